@@ -1,0 +1,38 @@
+# The two commands of the README: `make evaluate` (the main job) and `make test`.
+# Each creates or refreshes .venv and installs what it needs, so on a fresh machine they are all the set-up.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP_CORE := $(VENV)/.core-installed
+STAMP_TEST := $(VENV)/.test-installed
+PIP := $(BIN)/pip install -q -c constraints.txt
+
+.PHONY: test evaluate bench lint clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP_CORE): $(BIN)/python pyproject.toml constraints.txt
+	$(PIP) -e ".[rl]"
+	touch $@
+
+$(STAMP_TEST): $(STAMP_CORE)
+	$(PIP) -e ".[rl,test]"
+	touch $@
+
+test: $(STAMP_TEST)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -n 2
+
+evaluate: $(STAMP_CORE)
+	$(BIN)/python -m phantom_mmac.evaluate
+
+bench: $(STAMP_TEST)
+	$(BIN)/python benchmarks/bench_env.py
+	$(BIN)/python benchmarks/bench_policies.py
+
+lint: $(STAMP_TEST)
+	$(BIN)/ruff check .
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,1 @@
+"""phantom_mmac: the PHANToM tracking testbed."""
