@@ -1,1 +1,42 @@
-"""phantom_mmac: the PHANToM tracking testbed."""
+"""phantom_mmac: an open testbed for adaptive and learning control of the PHANToM Premium 1.5A.
+
+Importing the package registers the Gymnasium ids ``PhantomTracking-v0`` and
+``PhantomTrackingRandomized-v0``.
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from phantom_mmac.envs import (
+    NOMINAL_THETA,
+    THETA_NAMES,
+    PhantomParameters,
+    PhantomTrackingEnv,
+    PhantomTrackingVectorEnv,
+    PlantRandomization,
+)
+
+__version__ = "0.1.0"
+
+_ENV_IDS = {
+    "PhantomTracking-v0": {},
+    "PhantomTrackingRandomized-v0": {"randomize": True},
+}
+for _env_id, _kwargs in _ENV_IDS.items():
+    if _env_id not in registry:
+        register(
+            id=_env_id,
+            entry_point="phantom_mmac.envs.tracking:PhantomTrackingEnv",
+            vector_entry_point="phantom_mmac.envs.vector:PhantomTrackingVectorEnv",
+            max_episode_steps=4800,  # 24 s at 5 ms: three periods of the paper's square wave
+            kwargs=_kwargs,
+        )
+
+__all__ = [
+    "NOMINAL_THETA",
+    "THETA_NAMES",
+    "PhantomParameters",
+    "PhantomTrackingEnv",
+    "PhantomTrackingVectorEnv",
+    "PlantRandomization",
+    "__version__",
+]

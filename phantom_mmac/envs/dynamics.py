@@ -49,7 +49,7 @@ _JIT = {"cache": True, "nogil": True, "fastmath": False}
 # --------------------------------------------------------------------------------------
 @nb.njit(inline="always", **_JIT)
 def _mass_into(q, th, out):
-    s2, c2 = math.sin(q[1]), math.cos(q[1])
+    c2 = math.cos(q[1])
     s3 = math.sin(q[2])
     out[0, 0] = th[0] + th[1] * c2 * c2 + (th[2] + th[4]) * s3 * s3 + 2.0 * th[5] * c2 * s3
     out[0, 1] = 0.0
@@ -269,7 +269,7 @@ def forward_dynamics(
 ) -> np.ndarray:
     """Joint acceleration q̈ [rad/s²], ``(..., 3)``, from M q̈ + C q̇ + G + friction = τ.
 
-    ``tau (..., 3)`` [N·m]; ``viscous`` [N·m·s/rad] and ``coulomb`` [N·m] scalars or ``(..., 3)``."""
+    ``tau (..., 3)`` [N·m]; ``viscous`` [N·m·s/rad], ``coulomb`` [N·m]: scalars or ``(..., 3)``."""
     if coulomb_velocity <= 0:
         raise ValueError(f"coulomb_velocity must be > 0 rad/s, got {coulomb_velocity}")
     visc = np.broadcast_to(np.asarray(viscous, dtype=np.float64), np.shape(qd))
@@ -426,7 +426,9 @@ class PhantomParameters:
         names = {f.name for f in dataclasses.fields(self)}
         unknown = sorted(set(changes) - names)
         if unknown:
-            raise ValueError(f"unknown PhantomParameters field(s) {unknown}; known: {sorted(names)}")
+            raise ValueError(
+                f"unknown PhantomParameters field(s) {unknown}; known: {sorted(names)}"
+            )
         return dataclasses.replace(self, **changes)
 
 

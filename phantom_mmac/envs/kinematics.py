@@ -17,7 +17,7 @@ COUPLING_MAX_Q3_MINUS_Q2 = np.deg2rad(55.0)
 
 
 def joint_limit_excess(q: np.ndarray) -> np.ndarray:
-    """How far [rad] ``q (..., 3)`` lies outside the joint and coupling limits (0 inside), ``(...)``."""
+    """How far [rad] ``q (..., 3)`` lies outside the joint and coupling limits, ``(...)``."""
     q = np.asarray(q, dtype=np.float64)
     single = np.maximum(JOINT_LOWER - q, 0.0) + np.maximum(q - JOINT_UPPER, 0.0)
     d = q[..., 1] - q[..., 2]

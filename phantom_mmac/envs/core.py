@@ -1,0 +1,218 @@
+"""The tracking task over a batch of plants: the one implementation behind both the single
+``PhantomTrackingEnv`` (n = 1) and the native ``PhantomTrackingVectorEnv`` (n = N).
+
+Reward (dense, per control step, higher is better)::
+
+    r = −( Σ_j (e_j / error_scale)²  +  torque_weight · Σ_j (τ_j / τ_max,j)² )
+
+with e = q − q_d the true tracking error [rad] after the step and τ the applied torque. Both
+terms are also returned in ``info`` as ``tracking_cost`` and ``torque_cost``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from phantom_mmac.envs.episode import EpisodeFactory, EpisodeSpec
+from phantom_mmac.envs.observation import OBS_DIM
+from phantom_mmac.envs.plant import OK, TERMINATION_REASONS, PlantBatch
+from phantom_mmac.envs.reference import Reference, as_reference
+
+ERROR_SCALE = 0.02  # rad: an error of this size costs 1 per joint and step
+TORQUE_WEIGHT = 0.01
+
+
+class ReferenceTables:
+    """Per-env references, sampled once at the control instants k·dt of an episode.
+
+    The references are exact closed forms; tabulating them at reset moves their cost out of
+    the step. Envs sharing one reference object share one table (the usual case: one lookup)."""
+
+    def __init__(self, n: int, dt: float, horizon_steps: int) -> None:
+        self.dt = dt
+        self.horizon = horizon_steps
+        self.slot = np.full(n, -1, dtype=np.int64)  # env -> index into self._tables
+        self._tables: list[tuple[Reference, np.ndarray] | None] = []
+        self._users: list[int] = []
+
+    def set(self, i: int, reference: Reference) -> None:
+        old = int(self.slot[i])
+        if old >= 0:
+            self._users[old] -= 1
+            if self._users[old] == 0:
+                self._tables[old] = None
+        k = next(
+            (j for j, e in enumerate(self._tables) if e is not None and e[0] is reference), -1
+        )
+        if k < 0:
+            t = np.arange(self.horizon + 1) * self.dt
+            entry = (reference, np.concatenate(reference(t), axis=-1))
+            k = next((j for j, e in enumerate(self._tables) if e is None), len(self._tables))
+            if k == len(self._tables):
+                self._tables.append(entry)
+                self._users.append(0)
+            else:
+                self._tables[k] = entry
+        self._users[k] += 1
+        self.slot[i] = k
+
+    def lookup(self, steps: np.ndarray, index: np.ndarray | None = None) -> np.ndarray:
+        """``(k, 9)``: ``[q_d, qd_d, qdd_d]`` of envs ``index`` (all if None) at ``steps·dt``."""
+        live = [k for k, users in enumerate(self._users) if users > 0]
+        if len(live) == 1:
+            return self._rows(live[0], steps)
+        slots = self.slot if index is None else self.slot[index]
+        out = np.empty((len(steps), 9))
+        for k in live:
+            idx = np.flatnonzero(slots == k)
+            out[idx] = self._rows(k, steps[idx])
+        return out
+
+    def _rows(self, k: int, steps: np.ndarray) -> np.ndarray:
+        reference, table = self._tables[k]
+        rows = table[np.minimum(steps, self.horizon)]
+        beyond = steps > self.horizon
+        if beyond.any():
+            rows[beyond] = np.concatenate(reference(steps[beyond] * self.dt), axis=-1)
+        return rows
+
+
+class TrackingCore:
+    """Batched reset/step of the tracking task. Arrays only; the env classes adapt the API."""
+
+    def __init__(
+        self,
+        n: int,
+        factory: EpisodeFactory,
+        duration: float | None,
+        max_episode_steps: int | None = None,
+        error_scale: float = ERROR_SCALE,
+        torque_weight: float = TORQUE_WEIGHT,
+    ) -> None:
+        cfg = factory.plant_config
+        if duration is not None and not (duration > 0 and math.isfinite(duration)):
+            raise ValueError(f"duration must be a finite number > 0 s or None, got {duration!r}")
+        if error_scale <= 0 or torque_weight < 0:
+            raise ValueError("error_scale must be > 0 rad and torque_weight >= 0")
+        limits = []
+        if duration is not None:
+            limits.append(int(round(duration / cfg.dt)))
+        if max_episode_steps is not None:
+            limits.append(int(max_episode_steps))
+        self.max_steps = min(limits) if limits else None
+        self.n = n
+        self.factory = factory
+        self.plant = PlantBatch(n, cfg)
+        horizon = self.max_steps if self.max_steps is not None else int(round(60.0 / cfg.dt))
+        self.references = ReferenceTables(n, cfg.dt, horizon)
+        self.error_scale = error_scale
+        self.torque_weight = torque_weight
+        self.last_tau = np.zeros((n, 3))
+
+    def reset_envs(
+        self,
+        index: np.ndarray,
+        seeds: list[np.random.SeedSequence],
+        options: Mapping[str, Any] | None,
+    ) -> None:
+        """Start new episodes in envs ``index`` with one seed sequence each."""
+        if options and "reference" in options:
+            # one object for all these envs, so they share one reference table
+            options = {**options, "reference": as_reference(options["reference"])}
+        specs: list[EpisodeSpec] = [self.factory.build(options, s) for s in seeds]
+        k_max = max(len(s.schedule_t) for s in specs)
+        sched_t = np.full((len(specs), k_max), np.inf)
+        sched_theta = np.zeros((len(specs), k_max, 8))
+        for j, s in enumerate(specs):
+            sched_t[j, : len(s.schedule_t)] = s.schedule_t
+            sched_theta[j, : len(s.schedule_t)] = s.schedule_theta
+        self.plant.load(
+            index,
+            theta=np.array([s.theta for s in specs]),
+            q0=np.array([s.q0 for s in specs]),
+            qd0=np.array([s.qd0 for s in specs]),
+            viscous=np.array([s.viscous for s in specs]),
+            coulomb=np.array([s.coulomb for s in specs]),
+            disturbance=np.array([s.disturbance for s in specs]),
+            delay=np.array([s.delay for s in specs]),
+            noise_counts=np.array([s.encoder_noise for s in specs]),
+            noise_rngs=[s.noise_rng for s in specs],
+            schedule_t=sched_t,
+            schedule_theta=sched_theta,
+        )
+        for i, s in zip(index, specs, strict=True):
+            self.references.set(int(i), s.reference)
+        self.last_tau[index] = 0.0
+
+    def validate_action(self, action: Any) -> np.ndarray:
+        """Return the action as ``(n, 3)`` float64 or raise ``ValueError`` (shape, finiteness)."""
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape not in ((self.n, 3),) and not (self.n == 1 and a.shape == (3,)):
+            expected = "(3,)" if self.n == 1 else f"({self.n}, 3)"
+            raise ValueError(
+                f"action must have shape {expected} (joint torques N·m), got {a.shape}"
+            )
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite (joint torques N·m), got {a}")
+        return a.reshape(self.n, 3)
+
+    def observe(self, index: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(obs (k, 12), reference (k, 9))`` now, for envs ``index`` (all when None)."""
+        steps = self.plant.steps if index is None else self.plant.steps[index]
+        ref = self.references.lookup(steps, index)
+        obs = np.empty((len(steps), OBS_DIM))
+        obs[:, :3] = self.plant.measure(index)
+        obs[:, 3:] = ref
+        return obs, ref
+
+    def reset_info(self, index: np.ndarray, ref: np.ndarray) -> dict[str, np.ndarray]:
+        """Truth at the start of the episodes of envs ``index`` (zero torque so far)."""
+        q = self.plant.q[index]
+        return {
+            "q": q.copy(),
+            "qd": self.plant.qd[index].copy(),
+            "tau": np.zeros_like(q),
+            "theta": self.plant.theta[index].copy(),
+            "tracking_error": q - ref[:, :3],
+            "t": self.plant.t[index].copy(),
+        }
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """One control period for all envs: ``(obs, reward, terminated, truncated, info)``."""
+        tau, theta, code = self.plant.step(action)
+        self.last_tau = tau
+        obs, ref = self.observe()
+        error = self.plant.q - ref[:, :3]
+        tracking_cost = np.sum((error / self.error_scale) ** 2, axis=1)
+        torque_cost = self.torque_weight * np.sum((tau / self.plant.tau_max) ** 2, axis=1)
+        reward = -(tracking_cost + torque_cost)
+        terminated = code != OK
+        if self.max_steps is None:
+            truncated = np.zeros(self.n, dtype=bool)
+        else:
+            truncated = (self.plant.steps >= self.max_steps) & ~terminated
+        info = self.info(tau, theta, error)
+        info["tracking_cost"] = tracking_cost
+        info["torque_cost"] = torque_cost
+        if terminated.any():
+            info["termination_reason"] = np.array(
+                [TERMINATION_REASONS.get(int(c), "") for c in code], dtype=object
+            )
+        return obs, reward, terminated, truncated, info
+
+    def info(self, tau: np.ndarray, theta: np.ndarray, error: np.ndarray) -> dict[str, np.ndarray]:
+        """Privileged truth for metrics (never for a controller)."""
+        return {
+            "q": self.plant.q.copy(),
+            "qd": self.plant.qd.copy(),
+            "tau": np.array(tau, copy=True),
+            "theta": theta,
+            "tracking_error": error,
+            "t": self.plant.t.copy(),
+        }

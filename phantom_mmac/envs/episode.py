@@ -1,0 +1,264 @@
+"""What one episode is: the plant, its payload schedule, the initial state, the reference, the
+sensor and actuator imperfections — built from the env's defaults, the ``reset`` options and
+the episode's random streams.
+
+Randomness comes from three streams spawned from the episode's seed (plant, initial state,
+sensor noise), so episode k has the same plant whatever policy runs and however much noise it
+draws.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from phantom_mmac.envs.dynamics import PhantomParameters, point_mass_theta, validate_theta
+from phantom_mmac.envs.plant import PlantConfig
+from phantom_mmac.envs.reference import Reference, as_reference
+
+RESET_OPTION_KEYS = (
+    "theta",
+    "parameters",
+    "payload",
+    "payload_schedule",
+    "initial_state",
+    "reference",
+    "encoder_noise",
+    "delay",
+    "disturbance",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantRandomization:
+    """Distribution of plants for ``PhantomTrackingRandomized-v0`` (all draws independent).
+
+    Every mass and inertia of :class:`PhantomParameters` (and the COM offsets l5, l6) is scaled
+    by U(1 − ``scale``, 1 + ``scale``); link lengths are kept (geometry is known well). The tip
+    mass (gimbal + stylus) is drawn from U(``tip_mass``); a payload from U(``payload``); the
+    friction coefficients are scaled by U(``friction_scale``). With probability
+    ``payload_step_probability`` the payload then changes by U(``payload_step``) kg at a time
+    drawn from U(``payload_step_time``) s.
+    """
+
+    scale: float = 0.2
+    tip_mass: tuple[float, float] = (0.035, 0.065)
+    payload: tuple[float, float] = (0.0, 0.05)
+    friction_scale: tuple[float, float] = (0.5, 2.0)
+    payload_step_probability: float = 0.5
+    payload_step: tuple[float, float] = (0.0, 0.05)
+    payload_step_time: tuple[float, float] = (6.0, 18.0)
+
+    _SCALED = ("m_a", "m_c", "m_be", "m_df", "I_a", "I_c", "I_be", "I_df", "I_base_yy", "l5", "l6")
+
+    def draw(self, base: PhantomParameters, rng: np.random.Generator) -> dict[str, Any]:
+        """Draw one plant: returns ``parameters``, ``payload``, ``friction_scale`` and
+        ``payload_schedule`` (a list of ``(t, payload)``, possibly empty)."""
+        changes: dict[str, Any] = {}
+        for name in self._SCALED:
+            value = np.asarray(getattr(base, name), dtype=float)
+            scaled = value * rng.uniform(1 - self.scale, 1 + self.scale, size=value.shape)
+            changes[name] = tuple(scaled.tolist()) if value.ndim else float(scaled)
+        changes["tip_mass"] = float(rng.uniform(*self.tip_mass))
+        payload = float(rng.uniform(*self.payload))
+        friction = rng.uniform(*self.friction_scale, size=2)
+        schedule = []
+        if rng.uniform() < self.payload_step_probability:
+            t_step = float(rng.uniform(*self.payload_step_time))
+            schedule.append((t_step, payload + float(rng.uniform(*self.payload_step))))
+        return {
+            "parameters": base.replace(**changes),
+            "payload": payload,
+            "friction_scale": friction,
+            "payload_schedule": schedule,
+        }
+
+
+@dataclasses.dataclass
+class EpisodeSpec:
+    """Everything :meth:`PlantBatch.load` and the task need to start one env's episode."""
+
+    theta: np.ndarray  # (8,) plant θ at t = 0
+    schedule_t: np.ndarray  # (K,) times [s] of payload changes
+    schedule_theta: np.ndarray  # (K, 8) θ from each of those times on
+    q0: np.ndarray  # (3,) [rad]
+    qd0: np.ndarray  # (3,) [rad/s]
+    viscous: np.ndarray  # (3,) [N·m·s/rad]
+    coulomb: np.ndarray  # (3,) [N·m]
+    disturbance: np.ndarray  # (3,) constant external torque [N·m]
+    delay: int  # actuation delay [samples]
+    encoder_noise: float  # std [counts]
+    reference: Reference
+    noise_rng: np.random.Generator
+
+
+def _vector3(key: str, value: Any) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape == ():
+        arr = np.full(3, float(arr))
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(
+            f"reset option {key!r} must be a finite scalar or shape (3,), got {value!r}"
+        )
+    return arr
+
+
+def _nonneg_float(key: str, value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"reset option {key!r} must be a number >= 0, got {value!r}") from None
+    if not np.isfinite(v) or v < 0:
+        raise ValueError(f"reset option {key!r} must be a finite number >= 0, got {value!r}")
+    return v
+
+
+class EpisodeFactory:
+    """Builds :class:`EpisodeSpec` from the env's defaults and per-reset ``options``.
+
+    Defaults come from the env constructor; every key of ``options`` (see
+    ``RESET_OPTION_KEYS``) overrides one of them for that episode only.
+    """
+
+    def __init__(
+        self,
+        plant_config: PlantConfig,
+        parameters: PhantomParameters,
+        reference: Any = None,
+        payload: float = 0.0,
+        encoder_noise: float = 0.0,
+        delay: int = 0,
+        disturbance: Any = 0.0,
+        initial_state_noise: float = 0.0,
+        randomization: PlantRandomization | None = None,
+    ) -> None:
+        self.plant_config = plant_config
+        self.parameters = parameters
+        self.reference = as_reference(reference)
+        self.payload = _nonneg_float("payload", payload)
+        self.encoder_noise = _nonneg_float("encoder_noise", encoder_noise)
+        self.delay = self._check_delay(delay)
+        self.disturbance = _vector3("disturbance", disturbance)
+        self.initial_state_noise = _nonneg_float("initial_state_noise", initial_state_noise)
+        self.randomization = randomization
+
+    def _check_delay(self, value: Any) -> int:
+        max_delay = self.plant_config.max_delay
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise ValueError(f"reset option 'delay' must be an integer in [0, {max_delay}]")
+        if not 0 <= int(value) <= max_delay:
+            raise ValueError(
+                f"reset option 'delay' must be in [0, {max_delay}] samples, got {value}"
+            )
+        return int(value)
+
+    def build(self, options: Mapping[str, Any] | None, seed: np.random.SeedSequence) -> EpisodeSpec:
+        """One episode's spec; raises ``ValueError`` naming any unknown or invalid option."""
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(RESET_OPTION_KEYS))
+        if unknown:
+            raise ValueError(
+                f"unknown reset option(s) {unknown}; accepted: {list(RESET_OPTION_KEYS)}"
+            )
+        plant_seed, init_seed, noise_seed = seed.spawn(3)
+        plant_rng = np.random.default_rng(plant_seed)
+        cfg = self.plant_config
+
+        parameters = self.parameters
+        payload = self.payload
+        friction_scale = np.ones(2)
+        schedule: list[tuple[float, float]] = []
+        if self.randomization is not None:
+            drawn = self.randomization.draw(parameters, plant_rng)
+            parameters, payload = drawn["parameters"], drawn["payload"]
+            friction_scale, schedule = drawn["friction_scale"], drawn["payload_schedule"]
+        if "parameters" in options:
+            parameters = self._parameters_option(options["parameters"], parameters)
+        if "payload" in options:
+            payload = _nonneg_float("payload", options["payload"])
+        if "payload_schedule" in options:
+            schedule = self._schedule_option(options["payload_schedule"])
+
+        if "theta" in options:
+            base_theta = validate_theta(options["theta"], name="reset option 'theta'")
+            if base_theta.shape != (8,):
+                raise ValueError(
+                    f"reset option 'theta' must have shape (8,), got {base_theta.shape}"
+                )
+        else:
+            base_theta = parameters.replace(payload=0.0).theta()
+
+        def theta_with(mass: float) -> np.ndarray:
+            return base_theta + point_mass_theta(mass, parameters.l1, parameters.l2, parameters.g)
+
+        theta0 = validate_theta(theta_with(payload), name="plant theta")
+        schedule_theta = np.array([theta_with(m) for _, m in schedule]).reshape(-1, 8)
+        validate_theta(schedule_theta, name="reset option 'payload_schedule' theta")
+
+        reference = self.reference
+        if "reference" in options:
+            reference = as_reference(options["reference"])
+        q_d0, qd_d0, _ = reference(0.0)
+        q0, qd0 = q_d0.copy(), qd_d0.copy()
+        if self.initial_state_noise > 0:
+            q0 = q0 + self.initial_state_noise * np.random.default_rng(init_seed).standard_normal(3)
+        if "initial_state" in options:
+            q0, qd0 = self._initial_state_option(options["initial_state"], q0, qd0)
+
+        on = 1.0 if cfg.friction else 0.0
+        return EpisodeSpec(
+            theta=theta0,
+            schedule_t=np.array([t for t, _ in schedule], dtype=np.float64),
+            schedule_theta=schedule_theta,
+            q0=q0,
+            qd0=qd0,
+            viscous=on * friction_scale[0] * np.asarray(cfg.viscous, dtype=np.float64),
+            coulomb=on * friction_scale[1] * np.asarray(cfg.coulomb, dtype=np.float64),
+            disturbance=_vector3("disturbance", options.get("disturbance", self.disturbance)),
+            delay=self._check_delay(options.get("delay", self.delay)),
+            encoder_noise=_nonneg_float(
+                "encoder_noise", options.get("encoder_noise", self.encoder_noise)
+            ),
+            reference=reference,
+            noise_rng=np.random.default_rng(noise_seed),
+        )
+
+    @staticmethod
+    def _parameters_option(value: Any, base: PhantomParameters) -> PhantomParameters:
+        if isinstance(value, PhantomParameters):
+            return value
+        if not isinstance(value, Mapping):
+            raise ValueError(
+                "reset option 'parameters' must be a PhantomParameters or a dict of its fields"
+            )
+        return base.replace(**value)
+
+    @staticmethod
+    def _schedule_option(value: Any) -> list[tuple[float, float]]:
+        try:
+            pairs = [(float(t), float(m)) for t, m in value]
+        except (TypeError, ValueError):
+            raise ValueError(
+                "reset option 'payload_schedule' must be a list of (t [s], payload [kg]) pairs"
+            ) from None
+        times = [t for t, _ in pairs]
+        if any(not np.isfinite(t) or t < 0 for t in times) or times != sorted(times):
+            raise ValueError(
+                "reset option 'payload_schedule' times must be finite, >= 0, increasing"
+            )
+        if any(not np.isfinite(m) or m < 0 for _, m in pairs):
+            raise ValueError("reset option 'payload_schedule' payloads must be finite and >= 0 kg")
+        return pairs
+
+    @staticmethod
+    def _initial_state_option(value: Any, q0: np.ndarray, qd0: np.ndarray):
+        if not isinstance(value, Mapping) or set(value) - {"q", "qd"}:
+            raise ValueError(
+                "reset option 'initial_state' must be a dict with keys 'q' and/or 'qd'"
+            )
+        q = _vector3("initial_state.q", value["q"]) if "q" in value else q0
+        qd = _vector3("initial_state.qd", value["qd"]) if "qd" in value else qd0
+        return q, qd

@@ -1,0 +1,226 @@
+"""A batch of simulated PHANToM robots: what the hardware "is", independent of the task.
+
+State per env: joint angles ``q (n, 3)`` [rad], velocities ``qd (n, 3)`` [rad/s], time ``t (n,)``
+[s] and the plant parameters ``theta (n, 8)``. One :meth:`PlantBatch.step` is one control period:
+saturate the commanded torque (physics), delay it by whole samples if asked, add the external
+disturbance, integrate with fixed-step RK4 under zero-order hold, and check for divergence.
+The encoder (:meth:`PlantBatch.measure`) quantizes the true angle, with optional noise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from phantom_mmac.envs.integrator import rk4_period_into
+from phantom_mmac.envs.kinematics import joint_limit_excess
+
+# HEDM-5500 encoders, 1024 CPR (4096 counts/rev in quadrature), cable ratios 13.3 / 11.2 / 11.2
+ENCODER_RESOLUTION = tuple(2.0 * math.pi / (4096.0 * r) for r in (13.3, 11.2, 11.2))  # rad/count
+# Continuous joint torque limits: Maxon RE 25 nominal torque × cable ratio (phantom_model.md §6)
+TAU_MAX_CONTINUOUS = (0.380, 0.320, 0.320)  # N·m
+TAU_MAX_STALL = (1.716, 1.445, 1.445)  # N·m
+
+# Divergence codes returned by PlantBatch.step.
+OK, NON_FINITE, RUNAWAY_SPEED, JOINT_LIMIT = 0, 1, 2, 3
+TERMINATION_REASONS = {
+    NON_FINITE: "non_finite_state",
+    RUNAWAY_SPEED: "runaway_speed",
+    JOINT_LIMIT: "joint_limit_exceeded",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantConfig:
+    """Fixed properties of the simulated hardware and its integration (SI units).
+
+    ``viscous`` [N·m·s/rad] and ``coulomb`` [N·m] are the MAHI-lab simulation placeholders
+    (phantom_model.md §6: not identified values); ``friction=False`` removes both.
+    """
+
+    dt: float = 0.005  # control period [s] (the paper's 200 Hz)
+    n_substeps: int = 5  # RK4 sub-steps per control period
+    tau_max: tuple[float, float, float] = TAU_MAX_CONTINUOUS
+    friction: bool = True
+    viscous: tuple[float, float, float] = (5e-4, 5e-4, 5e-4)
+    coulomb: tuple[float, float, float] = (0.01, 0.01, 0.01)
+    coulomb_velocity: float = 0.01  # [rad/s] width of the smooth (tanh) Coulomb term
+    quantize: bool = True
+    encoder_resolution: tuple[float, float, float] = ENCODER_RESOLUTION
+    max_delay: int = 8  # largest actuation delay [samples] an episode may ask for
+    max_speed: float = 50.0  # [rad/s] beyond this the episode is a runaway
+    max_limit_excess: float = 0.5  # [rad] beyond the joint/coupling limits the episode ends
+
+    def __post_init__(self) -> None:
+        def check(name: str, ok: bool, accepted: str) -> None:
+            if not ok:
+                raise ValueError(f"{name} must be {accepted}, got {getattr(self, name)!r}")
+
+        check("dt", self.dt > 0 and math.isfinite(self.dt), "a finite number > 0 s")
+        check("n_substeps", int(self.n_substeps) == self.n_substeps >= 1, "an integer >= 1")
+        for name in ("tau_max", "encoder_resolution"):
+            v = np.asarray(getattr(self, name), dtype=float)
+            check(
+                name,
+                v.shape == (3,) and bool(np.all(v > 0) and np.all(np.isfinite(v))),
+                "3 finite numbers > 0",
+            )
+        for name in ("viscous", "coulomb"):
+            v = np.asarray(getattr(self, name), dtype=float)
+            check(
+                name,
+                v.shape == (3,) and bool(np.all(v >= 0) and np.all(np.isfinite(v))),
+                "3 finite numbers >= 0",
+            )
+        check("coulomb_velocity", self.coulomb_velocity > 0, "> 0 rad/s")
+        check("max_delay", int(self.max_delay) == self.max_delay >= 0, "an integer >= 0")
+        check("max_speed", self.max_speed > 0, "> 0 rad/s")
+        check("max_limit_excess", self.max_limit_excess > 0, "> 0 rad")
+
+
+class PlantBatch:
+    """``n`` independent robots stepped together by one compiled kernel call."""
+
+    def __init__(self, n: int, config: PlantConfig) -> None:
+        self.n = n
+        self.config = config
+        self.tau_max = np.asarray(config.tau_max, dtype=np.float64)
+        self.resolution = np.asarray(config.encoder_resolution, dtype=np.float64)
+        self.q = np.zeros((n, 3))
+        self.qd = np.zeros((n, 3))
+        self.t = np.zeros(n)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.theta = np.zeros((n, 8))
+        self.viscous = np.zeros((n, 3))
+        self.coulomb = np.zeros((n, 3))
+        self.disturbance = np.zeros((n, 3))
+        self.delay = np.zeros(n, dtype=np.int64)
+        self.noise_counts = np.zeros(n)  # encoder noise std [counts]
+        self._noise_rngs: list[np.random.Generator | None] = [None] * n
+        self._delay_buf = np.zeros((n, config.max_delay + 1, 3))
+        self._sched_t = np.full((n, 1), np.inf)  # payload-schedule switch times [s]
+        self._sched_theta = np.zeros((n, 1, 8))
+        self._sched_next = np.zeros(n, dtype=np.int64)
+        self._q_new = np.zeros((n, 3))
+        self._qd_new = np.zeros((n, 3))
+        self._tau_total = np.zeros((n, 3))
+        self._rows = np.arange(n)
+
+    def load(
+        self,
+        index: np.ndarray,
+        *,
+        theta: np.ndarray,
+        q0: np.ndarray,
+        qd0: np.ndarray,
+        viscous: np.ndarray,
+        coulomb: np.ndarray,
+        disturbance: np.ndarray,
+        delay: np.ndarray,
+        noise_counts: np.ndarray,
+        noise_rngs: list[np.random.Generator],
+        schedule_t: np.ndarray,
+        schedule_theta: np.ndarray,
+    ) -> None:
+        """Start new episodes in the envs ``index (k,)``; each argument has leading dim k.
+
+        ``schedule_t (k, K)`` (inf-padded) and ``schedule_theta (k, K, 8)``: from time
+        ``schedule_t[i, j]`` on, the plant of env ``index[i]`` has θ = ``schedule_theta[i, j]``."""
+        index = np.asarray(index, dtype=np.int64)
+        self.theta[index] = theta
+        self.q[index] = q0
+        self.qd[index] = qd0
+        self.t[index] = 0.0
+        self.steps[index] = 0
+        self.viscous[index] = viscous
+        self.coulomb[index] = coulomb
+        self.disturbance[index] = disturbance
+        self.delay[index] = delay
+        self.noise_counts[index] = noise_counts
+        for i, rng in zip(index, noise_rngs, strict=True):
+            self._noise_rngs[i] = rng
+        self._delay_buf[index] = 0.0
+        k_new = schedule_t.shape[1]
+        if k_new > self._sched_t.shape[1]:
+            pad = k_new - self._sched_t.shape[1]
+            self._sched_t = np.pad(self._sched_t, ((0, 0), (0, pad)), constant_values=np.inf)
+            self._sched_theta = np.pad(self._sched_theta, ((0, 0), (0, pad), (0, 0)))
+        self._sched_t[index] = np.inf
+        self._sched_t[index, :k_new] = schedule_t
+        self._sched_theta[index, :k_new] = schedule_theta
+        self._sched_next[index] = 0
+
+    def step(self, tau_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance every env by one control period under the commanded torque ``(n, 3)`` [N·m].
+
+        Returns ``(tau_applied (n, 3), theta_used (n, 8), code (n,))``: the saturated (and
+        delayed) torque that acted, the plant θ during the period, and a divergence code
+        (``OK`` or a key of ``TERMINATION_REASONS``). A non-finite result is rejected: those
+        envs keep their previous state, so NaN never enters the state."""
+        tau_sat = np.clip(tau_cmd, -self.tau_max, self.tau_max)
+        if self.delay.any():
+            slot = self.steps % self._delay_buf.shape[1]
+            self._delay_buf[self._rows, slot] = tau_sat
+            tau_applied = self._delay_buf[
+                self._rows, (self.steps - self.delay) % self._delay_buf.shape[1]
+            ]
+            tau_applied = np.where((self.steps >= self.delay)[:, None], tau_applied, 0.0)
+        else:
+            tau_applied = tau_sat
+        self._apply_schedule()
+        np.add(tau_applied, self.disturbance, out=self._tau_total)
+        cfg = self.config
+        rk4_period_into(
+            self.q,
+            self.qd,
+            self._tau_total,
+            self.theta,
+            self.viscous,
+            self.coulomb,
+            cfg.coulomb_velocity,
+            cfg.dt,
+            cfg.n_substeps,
+            self._q_new,
+            self._qd_new,
+        )
+        code = np.zeros(self.n, dtype=np.int8)
+        finite = np.isfinite(self._q_new).all(axis=1) & np.isfinite(self._qd_new).all(axis=1)
+        if finite.all():
+            self.q, self._q_new = self._q_new, self.q
+            self.qd, self._qd_new = self._qd_new, self.qd
+        else:
+            code[~finite] = NON_FINITE
+            self.q[finite] = self._q_new[finite]
+            self.qd[finite] = self._qd_new[finite]
+        code[(code == OK) & (np.abs(self.qd).max(axis=1) > cfg.max_speed)] = RUNAWAY_SPEED
+        code[(code == OK) & (joint_limit_excess(self.q) > cfg.max_limit_excess)] = JOINT_LIMIT
+        self.t += cfg.dt
+        self.steps += 1
+        return tau_applied, self.theta.copy(), code
+
+    def _apply_schedule(self) -> None:
+        # Parameter changes take effect at the start of the first control period at/after t_switch.
+        while True:
+            nxt = np.minimum(self._sched_next, self._sched_t.shape[1] - 1)
+            due = (self.t + 1e-12 >= self._sched_t[self._rows, nxt]) & (
+                self._sched_next < self._sched_t.shape[1]
+            )
+            if not due.any():
+                return
+            self.theta[due] = self._sched_theta[self._rows[due], nxt[due]]
+            self._sched_next[due] += 1
+
+    def measure(self, index: np.ndarray | None = None) -> np.ndarray:
+        """Encoder reading of envs ``index`` (all when None), ``(k, 3)`` [rad]: the true angle
+        plus optional Gaussian noise (std in counts), rounded to whole counts when quantization
+        is on. Noise is drawn from each env's own stream, so a batch equals single envs."""
+        envs = self._rows if index is None else np.asarray(index, dtype=np.int64)
+        counts = self.q[envs] / self.resolution
+        for j in np.flatnonzero(self.noise_counts[envs] > 0):
+            i = envs[j]
+            counts[j] += self.noise_counts[i] * self._noise_rngs[i].standard_normal(3)
+        if self.config.quantize:
+            counts = np.rint(counts)
+        return counts * self.resolution
