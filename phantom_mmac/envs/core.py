@@ -32,37 +32,46 @@ class ReferenceTables:
     The references are exact closed forms; tabulating them at reset moves their cost out of
     the step. Envs sharing one reference object share one table (the usual case: one lookup)."""
 
+    MAX_CACHED = 8
+
     def __init__(self, n: int, dt: float, horizon_steps: int) -> None:
         self.dt = dt
         self.horizon = horizon_steps
         self.slot = np.full(n, -1, dtype=np.int64)  # env -> index into self._tables
-        self._tables: list[tuple[Reference, np.ndarray] | None] = []
+        self._tables: list[tuple[Reference, np.ndarray]] = []
         self._users: list[int] = []
+        self._live: list[int] = []
 
     def set(self, i: int, reference: Reference) -> None:
+        k = next((j for j, e in enumerate(self._tables) if e[0] is reference), -1)
+        if k < 0:
+            self._evict_unused()
+            t = np.arange(self.horizon + 1) * self.dt
+            self._tables.append((reference, np.concatenate(reference(t), axis=-1)))
+            self._users.append(0)
+            k = len(self._tables) - 1
         old = int(self.slot[i])
         if old >= 0:
             self._users[old] -= 1
-            if self._users[old] == 0:
-                self._tables[old] = None
-        k = next(
-            (j for j, e in enumerate(self._tables) if e is not None and e[0] is reference), -1
-        )
-        if k < 0:
-            t = np.arange(self.horizon + 1) * self.dt
-            entry = (reference, np.concatenate(reference(t), axis=-1))
-            k = next((j for j, e in enumerate(self._tables) if e is None), len(self._tables))
-            if k == len(self._tables):
-                self._tables.append(entry)
-                self._users.append(0)
-            else:
-                self._tables[k] = entry
         self._users[k] += 1
         self.slot[i] = k
+        self._live = [j for j, users in enumerate(self._users) if users > 0]
+
+    def _evict_unused(self) -> None:
+        # Unused tables stay cached (the next reset usually reuses the same reference) until
+        # there are too many; then they are dropped and the slots renumbered.
+        if len(self._tables) < self.MAX_CACHED:
+            return
+        keep = [k for k, users in enumerate(self._users) if users > 0]
+        renumber = np.full(len(self._tables) + 1, -1, dtype=np.int64)
+        renumber[keep] = np.arange(len(keep))
+        self.slot = renumber[self.slot]
+        self._tables = [self._tables[k] for k in keep]
+        self._users = [self._users[k] for k in keep]
 
     def lookup(self, steps: np.ndarray, index: np.ndarray | None = None) -> np.ndarray:
         """``(k, 9)``: ``[q_d, qd_d, qdd_d]`` of envs ``index`` (all if None) at ``steps·dt``."""
-        live = [k for k, users in enumerate(self._users) if users > 0]
+        live = self._live
         if len(live) == 1:
             return self._rows(live[0], steps)
         slots = self.slot if index is None else self.slot[index]
@@ -74,10 +83,11 @@ class ReferenceTables:
 
     def _rows(self, k: int, steps: np.ndarray) -> np.ndarray:
         reference, table = self._tables[k]
+        if steps.max() <= self.horizon:
+            return table[steps]
         rows = table[np.minimum(steps, self.horizon)]
         beyond = steps > self.horizon
-        if beyond.any():
-            rows[beyond] = np.concatenate(reference(steps[beyond] * self.dt), axis=-1)
+        rows[beyond] = np.concatenate(reference(steps[beyond] * self.dt), axis=-1)
         return rows
 
 
@@ -111,6 +121,7 @@ class TrackingCore:
         self.references = ReferenceTables(n, cfg.dt, horizon)
         self.error_scale = error_scale
         self.torque_weight = torque_weight
+        self._torque_weights = torque_weight / self.plant.tau_max**2
         self.last_tau = np.zeros((n, 3))
 
     def reset_envs(
@@ -156,7 +167,7 @@ class TrackingCore:
             raise ValueError(
                 f"action must have shape {expected} (joint torques N·m), got {a.shape}"
             )
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError(f"action must be finite (joint torques N·m), got {a}")
         return a.reshape(self.n, 3)
 
@@ -189,14 +200,15 @@ class TrackingCore:
         self.last_tau = tau
         obs, ref = self.observe()
         error = self.plant.q - ref[:, :3]
-        tracking_cost = np.sum((error / self.error_scale) ** 2, axis=1)
-        torque_cost = self.torque_weight * np.sum((tau / self.plant.tau_max) ** 2, axis=1)
+        tracking_cost = np.einsum("ij,ij->i", error, error) / self.error_scale**2
+        torque_cost = np.einsum("ij,ij,j->i", tau, tau, self._torque_weights)
         reward = -(tracking_cost + torque_cost)
         terminated = code != OK
         if self.max_steps is None:
             truncated = np.zeros(self.n, dtype=bool)
         else:
-            truncated = (self.plant.steps >= self.max_steps) & ~terminated
+            truncated = self.plant.steps >= self.max_steps
+            truncated &= ~terminated
         info = self.info(tau, theta, error)
         info["tracking_cost"] = tracking_cost
         info["torque_cost"] = torque_cost
@@ -211,7 +223,7 @@ class TrackingCore:
         return {
             "q": self.plant.q.copy(),
             "qd": self.plant.qd.copy(),
-            "tau": np.array(tau, copy=True),
+            "tau": tau,
             "theta": theta,
             "tracking_error": error,
             "t": self.plant.t.copy(),

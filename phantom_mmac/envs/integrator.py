@@ -7,6 +7,8 @@ acceleration kernel as :func:`phantom_mmac.envs.dynamics.forward_dynamics`.
 
 from __future__ import annotations
 
+import types
+
 import numba as nb
 import numpy as np
 
@@ -15,59 +17,67 @@ from phantom_mmac.envs.dynamics import _JIT, _accel_into, _flatten
 PARALLEL_MIN_BATCH = 256  # below this, thread hand-off costs more than it saves
 
 
-def _rk4_period_py(q, qd, tau, th, visc, coul, v_eps, dt, n_sub, q_out, qd_out):
+@nb.njit(inline="always", **_JIT)
+def rk4_env_inplace(x, v, tau, th, visc, coul, v_eps, dt, n_sub, buf):
+    """Advance one env's ``x`` (angles) and ``v`` (velocities), both (3,), by ``dt`` with
+    ``n_sub`` RK4 steps under constant ``tau``; ``buf`` is (4, 3) scratch space."""
     h = dt / n_sub
+    xs, vs, acc, acc_sum = buf[0], buf[1], buf[2], buf[3]
+    for _ in range(n_sub):
+        _accel_into(x, v, tau, th, visc, coul, v_eps, acc)  # k1
+        for j in range(3):
+            acc_sum[j] = acc[j]
+            xs[j] = x[j] + 0.5 * h * v[j]
+            vs[j] = v[j] + 0.5 * h * acc[j]
+        p0, p1, p2 = v[0], v[1], v[2]
+        _accel_into(xs, vs, tau, th, visc, coul, v_eps, acc)  # k2
+        p0 += 2.0 * vs[0]
+        p1 += 2.0 * vs[1]
+        p2 += 2.0 * vs[2]
+        for j in range(3):
+            acc_sum[j] += 2.0 * acc[j]
+            xs[j] = x[j] + 0.5 * h * vs[j]
+            vs[j] = v[j] + 0.5 * h * acc[j]
+        _accel_into(xs, vs, tau, th, visc, coul, v_eps, acc)  # k3
+        p0 += 2.0 * vs[0]
+        p1 += 2.0 * vs[1]
+        p2 += 2.0 * vs[2]
+        for j in range(3):
+            acc_sum[j] += 2.0 * acc[j]
+            xs[j] = x[j] + h * vs[j]
+            vs[j] = v[j] + h * acc[j]
+        _accel_into(xs, vs, tau, th, visc, coul, v_eps, acc)  # k4
+        x[0] += h / 6.0 * (p0 + vs[0])
+        x[1] += h / 6.0 * (p1 + vs[1])
+        x[2] += h / 6.0 * (p2 + vs[2])
+        for j in range(3):
+            v[j] += h / 6.0 * (acc_sum[j] + acc[j])
+
+
+def _rk4_period_py(q, qd, tau, th, visc, coul, v_eps, dt, n_sub, q_out, qd_out):
     for n in nb.prange(q.shape[0]):
         buf = np.empty((6, 3))
-        x, v = buf[0], buf[1]
-        xs, vs = buf[2], buf[3]
-        acc, acc_sum = buf[4], buf[5]
+        x, v = buf[4], buf[5]
         for j in range(3):
             x[j] = q[n, j]
             v[j] = qd[n, j]
-        for _ in range(n_sub):
-            # k1
-            _accel_into(x, v, tau[n], th[n], visc[n], coul[n], v_eps, acc)
-            for j in range(3):
-                acc_sum[j] = acc[j]
-                xs[j] = x[j] + 0.5 * h * v[j]
-                vs[j] = v[j] + 0.5 * h * acc[j]
-            pos_sum0, pos_sum1, pos_sum2 = v[0], v[1], v[2]
-            # k2
-            _accel_into(xs, vs, tau[n], th[n], visc[n], coul[n], v_eps, acc)
-            pos_sum0 += 2.0 * vs[0]
-            pos_sum1 += 2.0 * vs[1]
-            pos_sum2 += 2.0 * vs[2]
-            for j in range(3):
-                acc_sum[j] += 2.0 * acc[j]
-                xs[j] = x[j] + 0.5 * h * vs[j]
-                vs[j] = v[j] + 0.5 * h * acc[j]
-            # k3
-            _accel_into(xs, vs, tau[n], th[n], visc[n], coul[n], v_eps, acc)
-            pos_sum0 += 2.0 * vs[0]
-            pos_sum1 += 2.0 * vs[1]
-            pos_sum2 += 2.0 * vs[2]
-            for j in range(3):
-                acc_sum[j] += 2.0 * acc[j]
-                xs[j] = x[j] + h * vs[j]
-                vs[j] = v[j] + h * acc[j]
-            # k4
-            _accel_into(xs, vs, tau[n], th[n], visc[n], coul[n], v_eps, acc)
-            pos_sum0 += vs[0]
-            pos_sum1 += vs[1]
-            pos_sum2 += vs[2]
-            x[0] += h / 6.0 * pos_sum0
-            x[1] += h / 6.0 * pos_sum1
-            x[2] += h / 6.0 * pos_sum2
-            for j in range(3):
-                v[j] += h / 6.0 * (acc_sum[j] + acc[j])
+        rk4_env_inplace(x, v, tau[n], th[n], visc[n], coul[n], v_eps, dt, n_sub, buf[:4])
         for j in range(3):
             q_out[n, j] = x[j]
             qd_out[n, j] = v[j]
 
 
-_rk4_period_serial = nb.njit(**_JIT)(_rk4_period_py)
-_rk4_period_parallel = nb.njit(parallel=True, **_JIT)(_rk4_period_py)
+def variant(func, suffix: str):
+    """A copy of ``func`` under another name: numba's on-disk cache is keyed by the function's
+    qualified name, so the serial and the parallel compilation of one source need two names
+    (otherwise one loads the other's machine code)."""
+    clone = types.FunctionType(func.__code__, func.__globals__, func.__name__ + suffix)
+    clone.__qualname__ = func.__qualname__ + suffix
+    return clone
+
+
+_rk4_period_serial = nb.njit(**_JIT)(variant(_rk4_period_py, "_serial"))
+_rk4_period_parallel = nb.njit(parallel=True, **_JIT)(variant(_rk4_period_py, "_parallel"))
 
 
 def rk4_period_into(

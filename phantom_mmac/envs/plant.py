@@ -12,10 +12,17 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numba as nb
 import numpy as np
 
-from phantom_mmac.envs.integrator import rk4_period_into
-from phantom_mmac.envs.kinematics import joint_limit_excess
+from phantom_mmac.envs.dynamics import _JIT
+from phantom_mmac.envs.integrator import PARALLEL_MIN_BATCH, rk4_env_inplace, variant
+from phantom_mmac.envs.kinematics import (
+    COUPLING_MAX_Q2_MINUS_Q3,
+    COUPLING_MAX_Q3_MINUS_Q2,
+    JOINT_LOWER,
+    JOINT_UPPER,
+)
 
 # HEDM-5500 encoders, 1024 CPR (4096 counts/rev in quadrature), cable ratios 13.3 / 11.2 / 11.2
 ENCODER_RESOLUTION = tuple(2.0 * math.pi / (4096.0 * r) for r in (13.3, 11.2, 11.2))  # rad/count
@@ -80,6 +87,83 @@ class PlantConfig:
         check("max_limit_excess", self.max_limit_excess > 0, "> 0 rad")
 
 
+def _plant_step_py(
+    q,
+    qd,
+    tau_cmd,
+    tau_max,
+    delay_buf,
+    delay,
+    steps,
+    t,
+    sched_t,
+    sched_theta,
+    sched_next,
+    theta,
+    disturbance,
+    visc,
+    coul,
+    v_eps,
+    dt,
+    n_sub,
+    limits,
+    max_speed,
+    max_excess,
+    tau_out,
+    code_out,
+):
+    """One control period of every env, fused: saturation, whole-sample delay, payload
+    schedule, disturbance, RK4 under zero-order hold, divergence checks. See PlantBatch.step."""
+    n_slots = delay_buf.shape[1]
+    n_sched = sched_t.shape[1]
+    for n in nb.prange(q.shape[0]):
+        buf = np.empty((7, 3))
+        x, v, tau = buf[4], buf[5], buf[6]
+        for j in range(3):
+            tau_sat = min(max(tau_cmd[n, j], -tau_max[j]), tau_max[j])  # saturation is physics
+            if delay[n] > 0:
+                delay_buf[n, steps[n] % n_slots, j] = tau_sat
+                if steps[n] >= delay[n]:
+                    tau_sat = delay_buf[n, (steps[n] - delay[n]) % n_slots, j]
+                else:
+                    tau_sat = 0.0  # nothing has reached the motors yet
+            tau_out[n, j] = tau_sat
+            tau[j] = tau_sat + disturbance[n, j]
+            x[j] = q[n, j]
+            v[j] = qd[n, j]
+        # parameter changes take effect at the first control period starting at/after t_switch
+        while sched_next[n] < n_sched and t[n] + 1e-12 >= sched_t[n, sched_next[n]]:
+            theta[n, :] = sched_theta[n, sched_next[n], :]
+            sched_next[n] += 1
+        rk4_env_inplace(x, v, tau, theta[n], visc[n], coul[n], v_eps, dt, n_sub, buf[:4])
+        t[n] += dt
+        steps[n] += 1
+        finite = True
+        for j in range(3):
+            finite = finite and math.isfinite(x[j]) and math.isfinite(v[j])
+        if not finite:
+            code_out[n] = NON_FINITE  # rejected: the state keeps its last finite value
+            continue
+        speed = 0.0
+        excess = 0.0
+        for j in range(3):
+            q[n, j] = x[j]
+            qd[n, j] = v[j]
+            speed = max(speed, abs(v[j]))
+            excess = max(excess, limits[j] - x[j], x[j] - limits[3 + j])
+        excess += max(x[1] - x[2] - limits[6], 0.0) + max(x[2] - x[1] - limits[7], 0.0)
+        if speed > max_speed:
+            code_out[n] = RUNAWAY_SPEED
+        elif excess > max_excess:
+            code_out[n] = JOINT_LIMIT
+        else:
+            code_out[n] = OK
+
+
+_plant_step_serial = nb.njit(**_JIT)(variant(_plant_step_py, "_serial"))
+_plant_step_parallel = nb.njit(parallel=True, **_JIT)(variant(_plant_step_py, "_parallel"))
+
+
 class PlantBatch:
     """``n`` independent robots stepped together by one compiled kernel call."""
 
@@ -98,14 +182,17 @@ class PlantBatch:
         self.disturbance = np.zeros((n, 3))
         self.delay = np.zeros(n, dtype=np.int64)
         self.noise_counts = np.zeros(n)  # encoder noise std [counts]
+        self._any_noise = False
         self._noise_rngs: list[np.random.Generator | None] = [None] * n
         self._delay_buf = np.zeros((n, config.max_delay + 1, 3))
         self._sched_t = np.full((n, 1), np.inf)  # payload-schedule switch times [s]
         self._sched_theta = np.zeros((n, 1, 8))
         self._sched_next = np.zeros(n, dtype=np.int64)
-        self._q_new = np.zeros((n, 3))
-        self._qd_new = np.zeros((n, 3))
-        self._tau_total = np.zeros((n, 3))
+        self._tau_applied = np.zeros((n, 3))
+        self._code = np.zeros(n, dtype=np.int8)
+        self._limits = np.concatenate(
+            [JOINT_LOWER, JOINT_UPPER, [COUPLING_MAX_Q2_MINUS_Q3, COUPLING_MAX_Q3_MINUS_Q2]]
+        )
         self._rows = np.arange(n)
 
     def load(
@@ -139,6 +226,7 @@ class PlantBatch:
         self.disturbance[index] = disturbance
         self.delay[index] = delay
         self.noise_counts[index] = noise_counts
+        self._any_noise = bool(np.any(self.noise_counts > 0))
         for i, rng in zip(index, noise_rngs, strict=True):
             self._noise_rngs[i] = rng
         self._delay_buf[index] = 0.0
@@ -159,68 +247,49 @@ class PlantBatch:
         delayed) torque that acted, the plant θ during the period, and a divergence code
         (``OK`` or a key of ``TERMINATION_REASONS``). A non-finite result is rejected: those
         envs keep their previous state, so NaN never enters the state."""
-        tau_sat = np.clip(tau_cmd, -self.tau_max, self.tau_max)
-        if self.delay.any():
-            slot = self.steps % self._delay_buf.shape[1]
-            self._delay_buf[self._rows, slot] = tau_sat
-            tau_applied = self._delay_buf[
-                self._rows, (self.steps - self.delay) % self._delay_buf.shape[1]
-            ]
-            tau_applied = np.where((self.steps >= self.delay)[:, None], tau_applied, 0.0)
-        else:
-            tau_applied = tau_sat
-        self._apply_schedule()
-        np.add(tau_applied, self.disturbance, out=self._tau_total)
         cfg = self.config
-        rk4_period_into(
+        tau_cmd = np.ascontiguousarray(tau_cmd, dtype=np.float64)
+        kernel = _plant_step_parallel if self.n >= PARALLEL_MIN_BATCH else _plant_step_serial
+        kernel(
             self.q,
             self.qd,
-            self._tau_total,
+            tau_cmd,
+            self.tau_max,
+            self._delay_buf,
+            self.delay,
+            self.steps,
+            self.t,
+            self._sched_t,
+            self._sched_theta,
+            self._sched_next,
             self.theta,
+            self.disturbance,
             self.viscous,
             self.coulomb,
             cfg.coulomb_velocity,
             cfg.dt,
             cfg.n_substeps,
-            self._q_new,
-            self._qd_new,
+            self._limits,
+            cfg.max_speed,
+            cfg.max_limit_excess,
+            self._tau_applied,
+            self._code,
         )
-        code = np.zeros(self.n, dtype=np.int8)
-        finite = np.isfinite(self._q_new).all(axis=1) & np.isfinite(self._qd_new).all(axis=1)
-        if finite.all():
-            self.q, self._q_new = self._q_new, self.q
-            self.qd, self._qd_new = self._qd_new, self.qd
-        else:
-            code[~finite] = NON_FINITE
-            self.q[finite] = self._q_new[finite]
-            self.qd[finite] = self._qd_new[finite]
-        code[(code == OK) & (np.abs(self.qd).max(axis=1) > cfg.max_speed)] = RUNAWAY_SPEED
-        code[(code == OK) & (joint_limit_excess(self.q) > cfg.max_limit_excess)] = JOINT_LIMIT
-        self.t += cfg.dt
-        self.steps += 1
-        return tau_applied, self.theta.copy(), code
-
-    def _apply_schedule(self) -> None:
-        # Parameter changes take effect at the start of the first control period at/after t_switch.
-        while True:
-            nxt = np.minimum(self._sched_next, self._sched_t.shape[1] - 1)
-            due = (self.t + 1e-12 >= self._sched_t[self._rows, nxt]) & (
-                self._sched_next < self._sched_t.shape[1]
-            )
-            if not due.any():
-                return
-            self.theta[due] = self._sched_theta[self._rows[due], nxt[due]]
-            self._sched_next[due] += 1
+        return self._tau_applied.copy(), self.theta.copy(), self._code.copy()
 
     def measure(self, index: np.ndarray | None = None) -> np.ndarray:
         """Encoder reading of envs ``index`` (all when None), ``(k, 3)`` [rad]: the true angle
         plus optional Gaussian noise (std in counts), rounded to whole counts when quantization
         is on. Noise is drawn from each env's own stream, so a batch equals single envs."""
-        envs = self._rows if index is None else np.asarray(index, dtype=np.int64)
-        counts = self.q[envs] / self.resolution
-        for j in np.flatnonzero(self.noise_counts[envs] > 0):
-            i = envs[j]
-            counts[j] += self.noise_counts[i] * self._noise_rngs[i].standard_normal(3)
+        if index is None:
+            envs, counts = self._rows, self.q / self.resolution
+        else:
+            envs = np.asarray(index, dtype=np.int64)
+            counts = self.q[envs] / self.resolution
+        if self._any_noise:
+            for j in np.flatnonzero(self.noise_counts[envs] > 0):
+                i = envs[j]
+                counts[j] += self.noise_counts[i] * self._noise_rngs[i].standard_normal(3)
         if self.config.quantize:
             counts = np.rint(counts)
         return counts * self.resolution
