@@ -122,7 +122,6 @@ class TrackingCore:
         self.error_scale = error_scale
         self.torque_weight = torque_weight
         self._torque_weights = torque_weight / self.plant.tau_max**2
-        self.last_tau = np.zeros((n, 3))
 
     def reset_envs(
         self,
@@ -157,7 +156,6 @@ class TrackingCore:
         )
         for i, s in zip(index, specs, strict=True):
             self.references.set(int(i), s.reference)
-        self.last_tau[index] = 0.0
 
     def validate_action(self, action: Any) -> np.ndarray:
         """Return the action as ``(n, 3)`` float64 or raise ``ValueError`` (shape, finiteness)."""
@@ -197,7 +195,6 @@ class TrackingCore:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """One control period for all envs: ``(obs, reward, terminated, truncated, info)``."""
         tau, theta, code = self.plant.step(action)
-        self.last_tau = tau
         obs, ref = self.observe()
         error = self.plant.q - ref[:, :3]
         tracking_cost = np.einsum("ij,ij->i", error, error) / self.error_scale**2
