@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from phantom_mmac.envs.episode import EpisodeFactory, EpisodeSpec
+from phantom_mmac.envs.episode import EpisodeFactory, EpisodeSpec, reference_option
 from phantom_mmac.envs.observation import OBS_DIM
 from phantom_mmac.envs.plant import OK, TERMINATION_REASONS, PlantBatch
-from phantom_mmac.envs.reference import Reference, as_reference
+from phantom_mmac.envs.reference import Reference
 
 ERROR_SCALE = 0.02  # rad: an error of this size costs 1 per joint and step
 TORQUE_WEIGHT = 0.01
@@ -132,7 +132,7 @@ class TrackingCore:
         """Start new episodes in envs ``index`` with one seed sequence each."""
         if options and "reference" in options:
             # one object for all these envs, so they share one reference table
-            options = {**options, "reference": as_reference(options["reference"])}
+            options = {**options, "reference": reference_option(options["reference"])}
         specs: list[EpisodeSpec] = [self.factory.build(options, s) for s in seeds]
         k_max = max(len(s.schedule_t) for s in specs)
         sched_t = np.full((len(specs), k_max), np.inf)

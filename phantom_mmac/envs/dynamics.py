@@ -252,8 +252,9 @@ def friction_torque(
 ) -> np.ndarray:
     """Joint friction [N·m]: ``viscous·q̇ + coulomb·tanh(q̇ / coulomb_velocity)``, ``(..., 3)``.
 
-    The tanh keeps the Coulomb term smooth, so fixed-step RK4 stays accurate (a sign function
-    would make the right-hand side discontinuous at q̇ = 0)."""
+    The tanh keeps the Coulomb term smooth (a sign function would make the right-hand side
+    discontinuous at q̇ = 0); fixed-step RK4 is accurate when a sub-step is small against the
+    friction time constant M·coulomb_velocity/coulomb."""
     qd = np.asarray(qd, dtype=np.float64)
     return np.asarray(viscous) * qd + np.asarray(coulomb) * np.tanh(qd / coulomb_velocity)
 

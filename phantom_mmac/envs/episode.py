@@ -106,6 +106,14 @@ def _vector3(key: str, value: Any) -> np.ndarray:
     return arr
 
 
+def reference_option(value: Any) -> Reference:
+    """The ``reference`` reset option as a Reference, or ``ValueError`` naming the key."""
+    try:
+        return as_reference(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"reset option 'reference': {exc}") from None
+
+
 def _nonneg_float(key: str, value: Any) -> float:
     try:
         v = float(value)
@@ -168,7 +176,7 @@ class EpisodeFactory:
         cfg = self.plant_config
 
         parameters = self.parameters
-        payload = self.payload
+        payload = self.payload  # the env's payload; PhantomParameters.payload adds to it
         friction_scale = np.ones(2)
         schedule: list[tuple[float, float]] = []
         if self.randomization is not None:
@@ -192,7 +200,8 @@ class EpisodeFactory:
             base_theta = parameters.replace(payload=0.0).theta()
 
         def theta_with(mass: float) -> np.ndarray:
-            return base_theta + point_mass_theta(mass, parameters.l1, parameters.l2, parameters.g)
+            total = mass + parameters.payload
+            return base_theta + point_mass_theta(total, parameters.l1, parameters.l2, parameters.g)
 
         theta0 = validate_theta(theta_with(payload), name="plant theta")
         schedule_theta = np.array([theta_with(m) for _, m in schedule]).reshape(-1, 8)
@@ -200,7 +209,7 @@ class EpisodeFactory:
 
         reference = self.reference
         if "reference" in options:
-            reference = as_reference(options["reference"])
+            reference = reference_option(options["reference"])
         q_d0, qd_d0, _ = reference(0.0)
         q0, qd0 = q_d0.copy(), qd_d0.copy()
         if self.initial_state_noise > 0:
@@ -245,7 +254,9 @@ class EpisodeFactory:
                 "reset option 'payload_schedule' must be a list of (t [s], payload [kg]) pairs"
             ) from None
         times = [t for t, _ in pairs]
-        if any(not np.isfinite(t) or t < 0 for t in times) or times != sorted(times):
+        if any(not np.isfinite(t) or t < 0 for t in times) or any(
+            b <= a for a, b in zip(times, times[1:], strict=False)
+        ):
             raise ValueError(
                 "reset option 'payload_schedule' times must be finite, >= 0, increasing"
             )

@@ -53,7 +53,9 @@ class PlantConfig:
     friction: bool = True
     viscous: tuple[float, float, float] = (5e-4, 5e-4, 5e-4)
     coulomb: tuple[float, float, float] = (0.01, 0.01, 0.01)
-    coulomb_velocity: float = 0.01  # [rad/s] width of the smooth (tanh) Coulomb term
+    # [rad/s] width of the smooth (tanh) Coulomb term: its time constant M/(coulomb/width)
+    # ≈ 12 ms spans many 1 ms RK4 sub-steps, so the default integration is accurate near rest
+    coulomb_velocity: float = 0.05
     quantize: bool = True
     encoder_resolution: tuple[float, float, float] = ENCODER_RESOLUTION
     max_delay: int = 8  # largest actuation delay [samples] an episode may ask for

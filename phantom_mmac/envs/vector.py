@@ -32,14 +32,12 @@ class PhantomTrackingVectorEnv(VectorEnv):
     ) -> None:
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        try:
-            mode = AutoresetMode(autoreset_mode)
-        except ValueError:
+        modes = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+        mode = modes.get(autoreset_mode, autoreset_mode)  # the enum itself, or its snake name
+        if mode not in modes.values():
             raise ValueError(
                 f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}"
-            ) from None
-        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', got {mode!r}")
+            )
         if render_mode is not None:
             raise ValueError("the vector env does not render; render a single PhantomTrackingEnv")
         self.num_envs = int(num_envs)
@@ -115,7 +113,7 @@ class PhantomTrackingVectorEnv(VectorEnv):
                 final_info = np.full(self.num_envs, None, dtype=object)
                 for i in idx:
                     final_obs[i] = obs[i].copy()
-                    final_info[i] = {k: v[i] for k, v in info.items()}
+                    final_info[i] = {k: np.copy(v[i]) for k, v in info.items()}
                 obs[idx], reset_info = self._reset_index(idx)
                 for key, value in reset_info.items():
                     info[key][idx] = value
@@ -128,8 +126,10 @@ class PhantomTrackingVectorEnv(VectorEnv):
         everywhere = np.ones(self.num_envs, dtype=bool)
         out = dict(info)
         for key, value in info.items():
-            if key in ("termination_reason", "final_obs", "final_info"):
-                out["_" + key] = np.array([v not in ("", None) for v in value], dtype=bool)
+            if key == "termination_reason":
+                out["_" + key] = value != ""
+            elif key in ("final_obs", "final_info"):
+                out["_" + key] = np.array([v is not None for v in value], dtype=bool)
             else:
                 out["_" + key] = everywhere
         return out

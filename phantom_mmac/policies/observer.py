@@ -1,0 +1,300 @@
+"""Joint-velocity sources for encoder-only control: backward difference and the observer (3).
+
+The environment measures joint angles only (quantized encoders), so a controller estimates q̇.
+Both sources keep per-env state for a batch of ``n_envs`` environments and share the interface
+of :class:`VelocitySource`:
+
+* ``reset(n_envs)`` allocates the state for ``n_envs`` envs and re-initialises all of them;
+  ``reset(n_envs, mask)`` re-initialises only the envs where ``mask (n_envs,)`` is True and
+  leaves the others untouched.
+* ``update(q_meas, q_d, qd_d) -> (q_hat, qd_hat)``, once per control step: the measured angles
+  and the reference angle and velocity in, the estimates of q and q̇ to use in the control law
+  at this step out. Every array is float64 ``(n_envs, n_joints)``, in rad and rad/s.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.linalg import expm
+
+DISCRETIZATIONS = ("euler", "exact")
+
+
+def _as_batch(name: str, x: ArrayLike, n_envs: int, n_joints: int) -> np.ndarray:
+    """``x`` as float64 ``(n_envs, n_joints)``, else ValueError naming ``name``."""
+    arr = np.asarray(x)
+    if arr.dtype.kind not in "iuf" or arr.shape != (n_envs, n_joints):
+        raise ValueError(
+            f"{name} must be a real array of shape ({n_envs}, {n_joints}), got shape {arr.shape}"
+        )
+    return arr.astype(np.float64, copy=False)
+
+
+def _positive(name: str, value: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ValueError(f"{name} must be a real number > 0, got {value!r}")
+    if not np.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return float(value)
+
+
+class VelocitySource(ABC):
+    """Per-env batched state, its ``reset`` bookkeeping and the ``update`` interface.
+
+    ``dt``: control period [s], > 0. ``n_joints``: joints per env, ≥ 1.
+    """
+
+    def __init__(self, dt: float, n_joints: int = 3) -> None:
+        self._dt = _positive("dt", dt)
+        if isinstance(n_joints, bool) or not isinstance(n_joints, int | np.integer) or n_joints < 1:
+            raise ValueError(f"n_joints must be an integer >= 1, got {n_joints!r}")
+        self._n_joints = int(n_joints)
+        self._n_envs: int | None = None
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return self._dt
+
+    @property
+    def n_joints(self) -> int:
+        return self._n_joints
+
+    @property
+    def n_envs(self) -> int | None:
+        """Allocated batch size, ``None`` before the first :meth:`reset`."""
+        return self._n_envs
+
+    def reset(
+        self,
+        n_envs: int,
+        mask: ArrayLike | None = None,
+        q_meas: ArrayLike | None = None,
+        q_d: ArrayLike | None = None,
+        qd_d: ArrayLike | None = None,
+    ) -> None:
+        """Allocate (``mask=None``) or re-initialise the envs selected by ``mask (n_envs,)`` bool.
+
+        ``q_meas``, ``q_d``, ``qd_d``: optional ``(n_envs, n_joints)`` measurement and reference
+        at the reset [rad, rad/s], for the whole batch (rows outside ``mask`` are ignored);
+        ``q_meas`` and ``q_d`` go together. What a source does with them is described by the
+        subclass; ``qd_d`` is checked but needed by neither (both start from q̇ estimate = q̇_d).
+        """
+        if isinstance(n_envs, bool) or not isinstance(n_envs, int | np.integer) or n_envs < 1:
+            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+        n_envs = int(n_envs)
+        if mask is None:
+            rows = np.ones(n_envs, dtype=bool)
+        else:
+            if self._n_envs != n_envs:
+                raise ValueError(
+                    f"n_envs must equal the allocated batch size {self._n_envs} when a mask is "
+                    f"given, got {n_envs}"
+                )
+            rows = np.asarray(mask)
+            if rows.dtype != bool or rows.shape != (n_envs,):
+                raise ValueError(f"mask must be a boolean array of shape ({n_envs},), got {mask!r}")
+        if (q_meas is None) != (q_d is None):
+            raise ValueError("q_meas and q_d must be given together (or neither) at a reset")
+        # Validate everything before touching the state, so a bad call leaves it as it was.
+        q_meas, q_d, _ = (
+            None if x is None else _as_batch(name, x, n_envs, self._n_joints)
+            for name, x in (("q_meas", q_meas), ("q_d", q_d), ("qd_d", qd_d))
+        )
+        if mask is None:
+            self._allocate(n_envs)
+            self._n_envs = n_envs
+        self._reinit(rows, q_meas, q_d)
+
+    @abstractmethod
+    def update(
+        self, q_meas: ArrayLike, q_d: ArrayLike, qd_d: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One control step: returns ``(q_hat, qd_hat)``, each ``(n_envs, n_joints)``."""
+
+    @abstractmethod
+    def _allocate(self, n_envs: int) -> None:
+        """Create the state arrays for ``n_envs`` envs."""
+
+    @abstractmethod
+    def _reinit(self, rows: np.ndarray, q_meas: np.ndarray | None, q_d: np.ndarray | None) -> None:
+        """Re-initialise the envs ``rows`` (bool ``(n_envs,)``); measurement as in :meth:`reset`."""
+
+    def _batch(self, name: str, x: ArrayLike) -> np.ndarray:
+        if self._n_envs is None:
+            raise RuntimeError(f"{type(self).__name__}: call reset(n_envs) before update")
+        return _as_batch(name, x, self._n_envs, self._n_joints)
+
+
+class BackwardDifference(VelocitySource):
+    """q_hat = q_meas, qd_hat = (q_meas − q_prev)/dt: what the paper uses for state feedback.
+
+    On the first update after an env's reset there is no previous sample; qd_hat is then the
+    reference velocity ``qd_d``, the best prior since an episode starts on the reference. The
+    reset's ``q_meas``, ``q_d``, ``qd_d`` are accepted for a common interface and not used: the
+    reset observation is normally also the first update's, which would give qd_hat = 0.
+    """
+
+    def _allocate(self, n_envs: int) -> None:
+        self._q_prev = np.zeros((n_envs, self._n_joints))
+        self._has_prev = np.zeros(n_envs, dtype=bool)
+
+    def _reinit(self, rows: np.ndarray, q_meas: np.ndarray | None, q_d: np.ndarray | None) -> None:
+        self._has_prev[rows] = False
+
+    def update(
+        self, q_meas: ArrayLike, q_d: ArrayLike, qd_d: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Returns ``(q_meas, backward-difference velocity)``, each ``(n_envs, n_joints)``."""
+        q = self._batch("q_meas", q_meas)
+        self._batch("q_d", q_d)
+        qd_ref = self._batch("qd_d", qd_d)
+        qd_hat = np.where(self._has_prev[:, None], (q - self._q_prev) / self._dt, qd_ref)
+        self._q_prev[...] = q
+        self._has_prev[:] = True
+        return q.copy(), qd_hat
+
+
+class HighGainObserver(VelocitySource):
+    """The paper's linear high-gain observer (3) on the tracking error e1 = q − q_d, per joint:
+
+        ê1' = ê2 + (H1/ε)(e1 − ê1),    ê2' = (H2/ε²)(e1 − ê1),
+
+    so x = (ê1, ê2) obeys x' = A x + B e1 with A = [[−H1/ε, 1], [−H2/ε², 0]], B = [H1/ε, H2/ε²],
+    Hurwitz for H1, H2, ε > 0 (characteristic polynomial s² + (H1/ε)s + H2/ε²). The estimates
+    are q_hat = q_d + ê1 and qd_hat = qd_d + ê2.
+
+    Arguments: ``dt`` [s] > 0; ``h1``, ``h2`` (dimensionless) > 0, scalars or ``(n_joints,)``;
+    ``epsilon`` [s] > 0; ``discretization``, with the measured e1_k held over the period:
+
+    * ``"euler"``: x_{k+1} = x_k + dt·(A x_k + B e1_k), as a sampled implementation runs it;
+    * ``"exact"``: x_{k+1} = A_d x_k + B_d e1_k, A_d = expm(A dt), B_d = A⁻¹(A_d − I)B (the
+      exact zero-order-hold solution).
+
+    One-step convention: ``update`` takes the current measurement e1_k and returns x_{k+1}, for
+    use in the control law right away, so the estimate already contains the newest sample.
+
+    Reset: ê1 = e1 measured at the reset, ê2 = 0 (velocity estimate = reference velocity). If
+    the reset gets no ``q_meas``/``q_d``, the env is initialised so from its next update's
+    measurement before that update's step, which gives the same result when the reset
+    observation is the first update's.
+    """
+
+    def __init__(
+        self,
+        dt: float,
+        n_joints: int = 3,
+        h1: float | ArrayLike = 15.0,
+        h2: float | ArrayLike = 5.0,
+        epsilon: float = 0.05,
+        discretization: str = "euler",
+    ) -> None:
+        super().__init__(dt, n_joints)
+        self._epsilon = _positive("epsilon", epsilon)
+        self._h1 = self._gain("h1", h1)
+        self._h2 = self._gain("h2", h2)
+        if discretization not in DISCRETIZATIONS:
+            raise ValueError(
+                f"discretization must be one of {DISCRETIZATIONS}, got {discretization!r}"
+            )
+        self._discretization = discretization
+        eps, n = self._epsilon, self._n_joints
+        a = np.zeros((n, 2, 2))
+        a[:, 0, 0] = -self._h1 / eps
+        a[:, 0, 1] = 1.0
+        a[:, 1, 0] = -self._h2 / eps**2
+        b = np.stack([self._h1 / eps, self._h2 / eps**2], axis=-1)
+        self._a = a
+        if discretization == "euler":
+            self._f = np.eye(2) + self._dt * a
+            self._g = self._dt * b
+        else:
+            # expm of the augmented [[A, B], [0, 0]]·dt holds A_d and ∫₀^dt e^{Aτ}dτ·B = B_d
+            # without inverting A.
+            aug = np.zeros((n, 3, 3))
+            aug[:, :2, :2] = a
+            aug[:, :2, 2] = b
+            phi = np.stack([expm(m * self._dt) for m in aug])
+            self._f = phi[:, :2, :2]
+            self._g = phi[:, :2, 2]
+
+    def _gain(self, name: str, value: float | ArrayLike) -> np.ndarray:
+        arr = np.asarray(value)
+        if arr.dtype.kind not in "iuf" or arr.shape not in ((), (self._n_joints,)):
+            raise ValueError(
+                f"{name} must be a real scalar or ({self._n_joints},) array, got {value!r}"
+            )
+        arr = np.broadcast_to(arr.astype(np.float64), (self._n_joints,)).copy()
+        if not np.all(np.isfinite(arr)) or not np.all(arr > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+        arr.flags.writeable = False
+        return arr
+
+    @property
+    def h1(self) -> np.ndarray:
+        """H1 per joint, ``(n_joints,)``."""
+        return self._h1
+
+    @property
+    def h2(self) -> np.ndarray:
+        """H2 per joint, ``(n_joints,)``."""
+        return self._h2
+
+    @property
+    def epsilon(self) -> float:
+        """ε [s]."""
+        return self._epsilon
+
+    @property
+    def discretization(self) -> str:
+        return self._discretization
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Continuous-time poles [1/s], complex ``(n_joints, 2)``, slowest (largest real) first."""
+        return np.sort_complex(np.linalg.eigvals(self._a))[:, ::-1]
+
+    @property
+    def discrete_poles(self) -> np.ndarray:
+        """Eigenvalues of the per-step state map, complex ``(n_joints, 2)``, largest |z| first.
+
+        The map is I + dt·A for ``"euler"`` and A_d = expm(A dt) for ``"exact"``.
+
+        The discretisation is stable iff all |z| < 1; the error decays like |z_slow|^k.
+        """
+        z = np.linalg.eigvals(self._f).astype(np.complex128)
+        return np.take_along_axis(z, np.argsort(-np.abs(z), axis=1, kind="stable"), axis=1)
+
+    def _allocate(self, n_envs: int) -> None:
+        self._e1_hat = np.zeros((n_envs, self._n_joints))
+        self._e2_hat = np.zeros((n_envs, self._n_joints))
+        self._pending = np.zeros(n_envs, dtype=bool)
+
+    def _reinit(self, rows: np.ndarray, q_meas: np.ndarray | None, q_d: np.ndarray | None) -> None:
+        if q_meas is None:
+            self._pending[rows] = True
+            return
+        self._e1_hat[rows] = (q_meas - q_d)[rows]
+        self._e2_hat[rows] = 0.0
+        self._pending[rows] = False
+
+    def update(
+        self, q_meas: ArrayLike, q_d: ArrayLike, qd_d: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Advance one period with e1 = q_meas − q_d; returns ``(q_d + ê1, qd_d + ê2)``."""
+        q = self._batch("q_meas", q_meas)
+        q_ref = self._batch("q_d", q_d)
+        qd_ref = self._batch("qd_d", qd_d)
+        e1 = q - q_ref
+        if self._pending.any():
+            self._e1_hat[self._pending] = e1[self._pending]
+            self._e2_hat[self._pending] = 0.0
+            self._pending[:] = False
+        f, g = self._f, self._g
+        x1, x2 = self._e1_hat, self._e2_hat
+        self._e1_hat = f[:, 0, 0] * x1 + f[:, 0, 1] * x2 + g[:, 0] * e1
+        self._e2_hat = f[:, 1, 0] * x1 + f[:, 1, 1] * x2 + g[:, 1] * e1
+        return q_ref + self._e1_hat, qd_ref + self._e2_hat
