@@ -1,0 +1,392 @@
+"""The one interface of every controller: Stable-Baselines3's ``predict``, with internal state.
+
+A :class:`Policy` maps encoder-only observations ``obs (12,)`` or ``(n, 12)`` (layout in
+:mod:`phantom_mmac.envs.observation`) to joint torques [N·m] of the same batch shape::
+
+    action, state = policy.predict(obs, state=None, episode_start=None, deterministic=True)
+
+Controllers are stateful (velocity estimate, θ̂, active model, dwell timer, regression
+integrals). Like SB3's non-recurrent models they keep that state inside and pass ``state``
+through untouched, which is all ``stable_baselines3.common.evaluation.evaluate_policy`` needs
+(it calls nothing but ``predict``). Per-env state is allocated on the first call and whenever
+the batch size changes; env i is re-initialised when ``episode_start[i]`` is true.
+
+The fixed controllers are one class, :class:`ControllerPolicy`, composed of parts
+(velocity source × control law × optional supervisor, see :mod:`phantom_mmac.policies.registry`);
+each part is batched over envs, holds its own per-env state and re-initialises envs by mask.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from phantom_mmac.envs.dynamics import regressor
+from phantom_mmac.envs.observation import OBS_DIM, split_observation
+from phantom_mmac.policies.observer import VelocitySource
+from phantom_mmac.policies.presets import CONTROL_PERIOD
+
+N_JOINTS = 3
+N_THETA = 8
+
+TAU_LIMITS: np.ndarray = np.array([0.38, 0.32, 0.32])
+"""Published continuous joint torque limits [N·m], (3,): Maxon RE 25 nominal torque × cable
+ratio (phantom_model.md §6), the limits the env saturates at. A policy may know them (they are
+on the data sheet); it uses them to know the torque that actually acted, never the env's info."""
+TAU_LIMITS.setflags(write=False)
+
+
+def _positive_scalar(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ValueError(f"{name} must be a real number > 0, got {value!r}")
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return float(value)
+
+
+class SymmetricGain:
+    """A constant symmetric positive definite gain matrix ``(m, m)`` applied to ``(n, m)`` rows.
+
+    A diagonal matrix (all the paper's gains) is applied elementwise: on small batches that
+    avoids a matrix-product dispatch, on large ones it is a few times cheaper."""
+
+    def __init__(self, matrix: ArrayLike) -> None:
+        self.matrix = np.array(matrix, dtype=np.float64)
+        self.matrix.setflags(write=False)
+        d = np.diagonal(self.matrix).copy()
+        self.diagonal: np.ndarray | None = d if np.all(self.matrix == np.diag(d)) else None
+        self._inverse = None if self.diagonal is not None else np.linalg.inv(self.matrix)
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        """K x for every row of ``x (..., m)``."""
+        return x * self.diagonal if self.diagonal is not None else x @ self.matrix
+
+    def quadratic(self, x: np.ndarray) -> np.ndarray:
+        """xᵀ K x over the last axis of ``x (..., m)``, shape ``(...)``."""
+        return np.einsum("...i,...i->...", x, self.apply(x))
+
+    def inverse_quadratic(self, x: np.ndarray) -> np.ndarray:
+        """xᵀ K⁻¹ x over the last axis of ``x (..., m)``, shape ``(...)``."""
+        kx = x / self.diagonal if self.diagonal is not None else x @ self._inverse
+        return np.einsum("...i,...i->...", x, kx)
+
+    @property
+    def for_metric(self) -> np.ndarray:
+        """The gain as candidate searches take Γ: its ``(m,)`` diagonal or the matrix."""
+        return self.diagonal if self.diagonal is not None else self.matrix
+
+
+class Policy:
+    """Base class: SB3 ``predict`` over a batch of envs, with per-env internal state.
+
+    Subclasses implement ``_allocate(n)`` (fresh state for n envs), ``_reset_envs(mask, obs)``
+    (re-initialise the envs where ``mask (n,)`` is true, ``obs (n, 12)`` being the episode's
+    first observation) and ``_step(obs) -> (n, 3)`` (one control period).
+
+    Args:
+        dt: control period [s], > 0 (the env's step; the paper's 5 ms by default).
+    """
+
+    def __init__(self, dt: float = CONTROL_PERIOD) -> None:
+        self._dt = _positive_scalar("dt", dt)
+        self._n_envs: int | None = None
+        self._steps = np.zeros(0, dtype=np.int64)
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return self._dt
+
+    @property
+    def n_envs(self) -> int | None:
+        """Batch size of the allocated state; ``None`` before the first call or after reset()."""
+        return self._n_envs
+
+    def step_index(self) -> np.ndarray:
+        """Index k of the step last acted on in each env's episode, ``(n,)`` int (time k·dt).
+
+        Time is kept as an integer step count, so equal intervals compare exactly."""
+        return self._steps - 1
+
+    def predict(
+        self,
+        observation: ArrayLike,
+        state: Any = None,
+        episode_start: ArrayLike | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """Torques for ``observation (12,)`` or ``(n, 12)``: ``(action, state)``.
+
+        ``action`` is float64 [N·m] of shape ``(3,)`` or ``(n, 3)``, unclipped (saturation is
+        the plant's). ``state`` is returned as given (the state is internal). ``episode_start``:
+        ``None``, a bool, or bool ``(n,)``; env i starts a new episode where it is true (and
+        every env does on the first call or when n changes). ``deterministic`` is accepted for
+        SB3 compatibility; fixed controllers are deterministic either way.
+        """
+        obs, batched = self._validate_observation(observation)
+        n = obs.shape[0]
+        starts = self._validate_episode_start(episode_start, n)
+        if self._n_envs != n:
+            self._allocate(n)
+            self._n_envs = n
+            self._steps = np.zeros(n, dtype=np.int64)
+            starts = np.ones(n, dtype=bool)
+        if starts.any():
+            self._steps[starts] = 0
+            self._reset_envs(starts, obs)
+        self._steps += 1
+        action = self._step(obs)
+        return (action if batched else action[0]), state
+
+    def reset(self) -> None:
+        """Forget all per-env state; the next ``predict`` starts every env afresh."""
+        self._n_envs = None
+
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """Per-env internals after the last step (copies), recorded by evaluation each step.
+
+        Keys: ``theta_hat (n, 8)`` θ used by the control law (NaN where a policy has none),
+        ``active_candidate (n,)`` int (−1: adapted θ̂ or none), ``switch_count (n,)`` int,
+        ``theta_ls (n, 8)`` least-squares θ of Alg. 2 (NaN until available or when absent),
+        ``delta_w (n,)`` most negative ΔW_i of Alg. 2 [J] (NaN likewise), ``qd_hat (n, 3)``
+        velocity estimate [rad/s] (NaN without one).
+        """
+        n = self._require_state()
+        return {
+            "theta_hat": np.full((n, N_THETA), np.nan),
+            "active_candidate": np.full(n, -1, dtype=np.int64),
+            "switch_count": np.zeros(n, dtype=np.int64),
+            "theta_ls": np.full((n, N_THETA), np.nan),
+            "delta_w": np.full(n, np.nan),
+            "qd_hat": np.full((n, N_JOINTS), np.nan),
+        }
+
+    def switch_times(self, i: int) -> list[float]:
+        """Times [s since the episode start] of env ``i``'s switches in its current episode."""
+        self._check_env_index(i)
+        return []
+
+    # ---- subclass hooks -------------------------------------------------------------------
+    def _allocate(self, n: int) -> None:
+        raise NotImplementedError
+
+    def _reset_envs(self, mask: np.ndarray, obs: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _step(self, obs: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    # ---- validation -----------------------------------------------------------------------
+    def _require_state(self) -> int:
+        if self._n_envs is None:
+            raise RuntimeError(f"{type(self).__name__}: no state yet; call predict() first")
+        return self._n_envs
+
+    def _check_env_index(self, i: int) -> int:
+        n = self._require_state()
+        if isinstance(i, bool) or not isinstance(i, int | np.integer) or not 0 <= i < n:
+            raise ValueError(f"env index i must be an integer in [0, {n - 1}], got {i!r}")
+        return int(i)
+
+    @staticmethod
+    def _validate_observation(observation: ArrayLike) -> tuple[np.ndarray, bool]:
+        try:
+            obs = np.asarray(observation, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"observation must be a real array of shape ({OBS_DIM},) or (n, {OBS_DIM})"
+            ) from None
+        if obs.ndim not in (1, 2) or obs.shape[-1] != OBS_DIM or obs.shape[0] == 0:
+            raise ValueError(
+                f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}) with n >= 1, "
+                f"got {obs.shape}"
+            )
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("observation must be finite (no NaN or inf)")
+        return np.atleast_2d(obs), obs.ndim == 2
+
+    @staticmethod
+    def _validate_episode_start(episode_start: ArrayLike | None, n: int) -> np.ndarray:
+        if episode_start is None:
+            return np.zeros(n, dtype=bool)
+        arr = np.asarray(episode_start)
+        if arr.dtype.kind not in "biu" or arr.shape not in ((), (n,)):
+            raise ValueError(
+                f"episode_start must be None, a bool or a bool array of shape ({n},), "
+                f"got {episode_start!r}"
+            )
+        if arr.dtype.kind != "b" and not np.all((arr == 0) | (arr == 1)):
+            raise ValueError(f"episode_start must hold booleans (or 0/1), got {episode_start!r}")
+        return np.broadcast_to(arr.astype(bool), (n,)).copy()
+
+
+@dataclasses.dataclass
+class TrackingSignals:
+    """The quantities of one control step for a batch of n envs (SI; every array ``(n, …)``).
+
+    ``q``, ``qd``: position and velocity estimates from the velocity source [rad, rad/s];
+    ``q_d``, ``qd_d``, ``qdd_d``: reference [rad, rad/s, rad/s²]; ``e1 = q − q_d``,
+    ``e2 = q̇ − q̇_d``; ``lam = λ0/(1 + ‖e1‖)`` [1/s] ``(n,)``; ``s = e2 + λ e1`` [rad/s];
+    ``qd_r = q̇_d − λ e1`` [rad/s]; ``step`` int ``(n,)``: index k of this step in the episode
+    (time k·dt); ``y`` the CAC regressor Y(q, q̇_r, q̇_d, q̈_d) ``(n, 3, 8)`` (None when no part
+    needs it).
+    """
+
+    q: np.ndarray
+    qd: np.ndarray
+    q_d: np.ndarray
+    qd_d: np.ndarray
+    qdd_d: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    lam: np.ndarray
+    s: np.ndarray
+    qd_r: np.ndarray
+    step: np.ndarray
+    y: np.ndarray | None = None
+
+
+class ControlLaw(Protocol):
+    """τ from the tracking signals, per env; may hold per-env state (θ̂)."""
+
+    needs_regressor: bool
+
+    def allocate(self, n: int) -> None: ...
+
+    def reset(self, mask: np.ndarray) -> None: ...
+
+    def torque(self, sig: TrackingSignals, theta: np.ndarray | None = None) -> np.ndarray: ...
+
+    def adapt(self, sig: TrackingSignals, mask: np.ndarray | None = None) -> None: ...
+
+    def theta_in_loop(self) -> np.ndarray | None: ...
+
+
+class Supervisor(Protocol):
+    """Multiple-model logic around an adaptive law: chooses the θ the law uses each step."""
+
+    def allocate(self, n: int) -> None: ...
+
+    def reset(self, mask: np.ndarray) -> None: ...
+
+    def select(self, sig: TrackingSignals, law: Any) -> tuple[np.ndarray, np.ndarray | None]:
+        """Before the torque: (θ for the law ``(n, 8)``, envs whose θ̂ adapts or None = all)."""
+        ...
+
+    def observe(self, sig: TrackingSignals, tau: np.ndarray) -> None:
+        """After the torque: the commanded torque ``(n, 3)`` [N·m] of this step."""
+        ...
+
+    def diagnostics(self) -> dict[str, np.ndarray]: ...
+
+    def switch_times(self, i: int) -> list[float]: ...
+
+
+class ControllerPolicy(Policy):
+    """A fixed controller composed of a velocity source, a control law and a supervisor.
+
+    Per step: (q̂, q̇̂) from the velocity source; the tracking signals (e1, e2, λ, S, q̇_r and,
+    if a part needs it, Y); the supervisor (if any) picks the θ the law uses; the law's
+    torque; the law's adaptation; the supervisor sees the torque. ``lambda0`` [1/s] is the
+    paper's λ0 in λ = λ0/(1 + ‖e1‖). ``name`` and ``config`` (the resolved settings, as
+    :func:`~phantom_mmac.policies.registry.make_policy` records them) describe the policy.
+    """
+
+    def __init__(
+        self,
+        velocity: VelocitySource,
+        law: ControlLaw,
+        lambda0: float,
+        supervisor: Supervisor | None = None,
+        dt: float = CONTROL_PERIOD,
+        name: str = "controller",
+        config: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(dt)
+        if abs(velocity.dt - self._dt) > 1e-12 * self._dt:
+            raise ValueError(f"velocity source dt {velocity.dt} differs from the policy dt {dt}")
+        self.velocity = velocity
+        self.law = law
+        self.supervisor = supervisor
+        self.lambda0 = _positive_scalar("lambda0", lambda0)
+        self.name = name
+        self.config = dict(config or {})
+        self._needs_regressor = law.needs_regressor or supervisor is not None
+        self._qd_hat = np.zeros((0, N_JOINTS))
+
+    def __repr__(self) -> str:
+        return f"ControllerPolicy(name={self.name!r}, dt={self._dt})"
+
+    def _allocate(self, n: int) -> None:
+        self.velocity.reset(n)
+        self.law.allocate(n)
+        if self.supervisor is not None:
+            self.supervisor.allocate(n)
+        self._qd_hat = np.zeros((n, N_JOINTS))
+
+    def _reset_envs(self, mask: np.ndarray, obs: np.ndarray) -> None:
+        q_enc, q_d, qd_d, _ = split_observation(obs)
+        self.velocity.reset(len(mask), mask, q_meas=q_enc, q_d=q_d, qd_d=qd_d)
+        self.law.reset(mask)
+        if self.supervisor is not None:
+            self.supervisor.reset(mask)
+        self._qd_hat[mask] = 0.0
+
+    def _step(self, obs: np.ndarray) -> np.ndarray:
+        q_enc, q_d, qd_d, qdd_d = split_observation(obs)
+        q, qd = self.velocity.update(q_enc, q_d, qd_d)
+        self._qd_hat = qd
+        sig = tracking_signals(
+            q, qd, q_d, qd_d, qdd_d, self.lambda0, self.step_index(), self._needs_regressor
+        )
+        if self.supervisor is None:
+            tau = self.law.torque(sig)
+            self.law.adapt(sig)
+            return tau
+        theta, adapting = self.supervisor.select(sig, self.law)
+        tau = self.law.torque(sig, theta)
+        self.law.adapt(sig, adapting)
+        self.supervisor.observe(sig, tau)
+        return tau
+
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        out = super().diagnostics()
+        theta = self.law.theta_in_loop()
+        if theta is not None:
+            out["theta_hat"] = theta.copy()
+        out["qd_hat"] = self._qd_hat.copy()
+        if self.supervisor is not None:
+            out.update(self.supervisor.diagnostics())
+        return out
+
+    def switch_times(self, i: int) -> list[float]:
+        i = self._check_env_index(i)
+        return [] if self.supervisor is None else self.supervisor.switch_times(i)
+
+
+def tracking_signals(
+    q: np.ndarray,
+    qd: np.ndarray,
+    q_d: np.ndarray,
+    qd_d: np.ndarray,
+    qdd_d: np.ndarray,
+    lambda0: float,
+    step: np.ndarray,
+    with_regressor: bool = True,
+) -> TrackingSignals:
+    """The paper's CAC signals (section 2) for ``(n, 3)`` inputs; see :class:`TrackingSignals`.
+
+    λ = λ0/(1 + ‖e1‖) shrinks the sliding-surface slope for large errors, so the reference
+    velocity q̇_r = q̇_d − λ e1 stays bounded; the regressor, if asked for, is
+    ``regressor(q, q̇_r, q̇_d, q̈_d)`` (Y θ = M(q) q̈_d + C(q, q̇_r) q̇_d + G(q)).
+    """
+    e1 = q - q_d
+    e2 = qd - qd_d
+    lam = lambda0 / (1.0 + np.sqrt(np.einsum("ni,ni->n", e1, e1)))
+    lam_e1 = lam[:, None] * e1
+    qd_r = qd_d - lam_e1
+    y = regressor(q, qd_r, qd_d, qdd_d) if with_regressor else None
+    return TrackingSignals(q, qd, q_d, qd_d, qdd_d, e1, e2, lam, e2 + lam_e1, qd_r, step, y)
