@@ -1,0 +1,79 @@
+"""Wall time of the evaluate command's work, against its targets and a reference run.
+
+Targets (issue "evaluate"): the default evaluate without ``randomized`` in under 60 s, and
+``randomized`` with 1,000 plants per policy in under 5 minutes, on this 2-core machine. The
+reference run, in the same process, steps the same number of env-steps with zero torque
+through the same vector env, so the printed overhead ratio says how much the controllers,
+recording and metrics cost on top of the plant.
+
+    python benchmarks/bench_evaluate.py [--quick] [--workers K]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import phantom_mmac  # noqa: F401
+from phantom_mmac.evaluate.cli import run_all
+from phantom_mmac.evaluate.scenarios import SCENARIOS
+
+
+def env_only_seconds(n_envs: int, n_steps: int, repeats: int) -> float:
+    """Seconds to step ``repeats`` batches of ``n_envs`` plants for ``n_steps`` with τ = 0."""
+    env = gym.make_vec(
+        "PhantomTracking-v0",
+        num_envs=n_envs,
+        vectorization_mode="vector_entry_point",
+        duration=None,
+    )
+    zeros = np.zeros((n_envs, 3))
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for _ in range(repeats):
+        env.reset(seed=0)
+        for _ in range(n_steps):
+            env.step(zeros)
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="100 randomized plants, not 1000")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+
+    default = [s for name, s in SCENARIOS.items() if name != "randomized"]
+    start = time.perf_counter()
+    results = run_all(default, None, args.workers, quiet=True)
+    t_default = time.perf_counter() - start
+    steps_default = sum(len(r.seeds) * 4800 for r in results)
+
+    n_plants = 100 if args.quick else 1000
+    start = time.perf_counter()
+    mc = run_all([SCENARIOS["randomized"]], n_plants, args.workers, quiet=True)
+    t_random = time.perf_counter() - start
+    steps_random = sum(len(r.seeds) * 4800 for r in mc)
+    target_random = 300.0 * n_plants / 1000
+
+    ref = env_only_seconds(1, 4800, 3) / 3 * len(results)
+    print(
+        f"default evaluate (no randomized): {t_default:7.1f} s for {len(results)} runs, "
+        f"{steps_default:,} env-steps; target 60 s -> ratio {t_default / 60:.2f}"
+    )
+    print(
+        f"  reference: the same runs' env stepping alone (1 env, tau = 0): {ref:.1f} s "
+        f"-> evaluate/env-only = {t_default / ref:.1f} (with {args.workers} workers)"
+    )
+    print(
+        f"randomized, {n_plants} plants x {len(mc)} policies: {t_random:7.1f} s, "
+        f"{steps_random:,} env-steps; target {target_random:.0f} s -> ratio "
+        f"{t_random / target_random:.2f}"
+    )
+
+
+if __name__ == "__main__":
+    main()

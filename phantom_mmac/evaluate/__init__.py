@@ -1,0 +1,1 @@
+"""Scenarios, metrics, figures, reports and the ``evaluate`` command."""

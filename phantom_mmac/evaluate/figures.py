@@ -1,0 +1,120 @@
+"""Figures in the style of the paper's Figs. 2–7, plus the ε study, the payload step and the
+Monte-Carlo distributions. They read only traces and metrics."""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Mapping
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from phantom_mmac.envs.dynamics import THETA_MEANINGS  # noqa: E402
+
+JOINTS = ("joint 1 (base yaw)", "joint 2 (upper arm)", "joint 3 (forearm)")
+STYLES = ("-", "--", ":", "-.")
+
+
+def _png(fig: plt.Figure) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def tracking_figure(traces: Mapping[str, Mapping[str, np.ndarray]], title: str) -> bytes:
+    """Figs. 2 and 5: tracking error (top) and applied torque (bottom) per joint, episode 0."""
+    fig, axes = plt.subplots(2, 3, figsize=(14, 6.5), sharex=True, layout="constrained")
+    for style, (label, tr) in zip(STYLES, traces.items(), strict=False):
+        t = tr["t"]
+        for j in range(3):
+            axes[0, j].plot(t, tr["error"][0, :, j], style, lw=1.1, label=label)
+            axes[1, j].plot(t, tr["tau"][0, :, j], style, lw=1.1, label=label)
+    axes[0, 0].set_ylabel("tracking error q - q_d [rad]")
+    axes[1, 0].set_ylabel("applied torque [N m]")
+    for j in range(3):
+        axes[0, j].set_title(JOINTS[j])
+        axes[1, j].set_xlabel("time [s]")
+        for ax in axes[:, j]:
+            ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(loc="best", fontsize=9)
+    fig.suptitle(title)
+    return _png(fig)
+
+
+def parameter_figure(traces: Mapping[str, Mapping[str, np.ndarray]], title: str) -> bytes:
+    """Figs. 3–4 and 6–7: θ̂1…θ̂8 against time for each run, with the plant's θ dotted."""
+    fig, axes = plt.subplots(2, 4, figsize=(16, 6.5), sharex=True, layout="constrained")
+    for style, (label, tr) in zip(STYLES, traces.items(), strict=False):
+        for p, ax in enumerate(axes.flat):
+            ax.plot(tr["t"], tr["theta_hat"][0, :, p], style, lw=1.1, label=label)
+    first = next(iter(traces.values()))
+    for p, ax in enumerate(axes.flat):
+        ax.plot(first["t"], first["theta"][0, :, p], "k:", lw=1.2, label="plant theta")
+        unit = THETA_MEANINGS[p].split("[")[-1].rstrip("]")
+        ax.set_title(f"theta{p + 1}", fontsize=10)
+        ax.set_ylabel(f"[{unit}]")
+        ax.grid(True, alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("time [s]")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    fig.suptitle(title)
+    return _png(fig)
+
+
+def epsilon_figure(points: Mapping[str, list[tuple[float, float, bool]]]) -> bytes:
+    """Peak tracking error against ε per observer setting; unstable runs marked with x."""
+    fig, ax = plt.subplots(figsize=(8, 5), layout="constrained")
+    for style, (setting, rows) in zip(("o-", "s--", "^-.", "d:"), points.items(), strict=False):
+        eps = [r[0] for r in rows]
+        peak = [r[1] for r in rows]
+        (line,) = ax.plot(eps, peak, style, label=setting)
+        bad = [(e, p) for e, p, unstable in rows if unstable]
+        if bad:
+            ax.plot(*zip(*bad, strict=True), "x", ms=12, mew=2.5, color=line.get_color())
+    ax.axvline(0.04, color="grey", lw=0.8)
+    ax.axvline(0.05, color="grey", lw=0.8)
+    ax.set_yscale("log")
+    ax.set_xlabel("observer constant eps")
+    ax.set_ylabel("peak tracking error, max over joints [rad]")
+    ax.set_title("CAOFB against the observer constant (x: unstable)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=9)
+    return _png(fig)
+
+
+def payload_figure(traces: Mapping[str, Mapping[str, np.ndarray]], t_step: float) -> bytes:
+    """Norm of the tracking error against time around a payload step, episode 0."""
+    fig, ax = plt.subplots(figsize=(11, 4.5), layout="constrained")
+    for style, (label, tr) in zip(STYLES * 2, traces.items(), strict=False):
+        ax.plot(tr["t"], np.linalg.norm(tr["error"][0], axis=-1), style, lw=1.0, label=label)
+    ax.axvline(t_step, color="k", lw=0.8)
+    ax.text(t_step, ax.get_ylim()[1] * 0.95, " payload step", va="top")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("||q - q_d|| [rad]")
+    ax.set_yscale("log")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=9, ncol=2)
+    ax.set_title("Sudden tip payload")
+    return _png(fig)
+
+
+def distribution_figure(values: Mapping[str, Mapping[str, np.ndarray]], title: str) -> bytes:
+    """Box plots per policy of Monte-Carlo metrics: ``values[metric][label] -> (n,)``."""
+    metrics = list(values)
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5.5 * len(metrics), 5), layout="constrained")
+    axes = np.atleast_1d(axes)
+    for ax, metric in zip(axes, metrics, strict=True):
+        labels = list(values[metric])
+        data = [np.asarray(values[metric][k], dtype=float) for k in labels]
+        data = [d[np.isfinite(d)] for d in data]
+        ax.boxplot(data, showfliers=True)
+        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=35, ha="right")
+        ax.set_yscale("log")
+        ax.set_ylabel(metric)
+        ax.grid(True, which="both", alpha=0.3)
+    fig.suptitle(title)
+    return _png(fig)

@@ -1,0 +1,301 @@
+"""Everything an evaluation writes: summary.json (schema in ``summary.schema.json``),
+summary.csv, report.md, per-run traces (.npz), PNG figures and the resolved configuration.
+Every file is written atomically (temporary file in the same folder, then rename)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import platform
+import re
+import subprocess
+import tempfile
+from collections.abc import Mapping, Sequence
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from phantom_mmac.evaluate import figures
+from phantom_mmac.evaluate.claims import ClaimResult
+from phantom_mmac.evaluate.metrics import METRICS, aggregate
+from phantom_mmac.evaluate.runner import RunResult
+from phantom_mmac.evaluate.scenarios import PAYLOAD_STEP_TIME, Scenario
+
+SCHEMA_VERSION = 1
+EPSILON_LABEL = re.compile(r"cac_ofb eps=([0-9.]+) (\w+) delay=(\d+)")
+SCHEMA_PATH = Path(__file__).with_name("summary.schema.json")
+FIGURE_PAIRS = {
+    "paper_state_feedback": ("cac", "mm_instant", "CAC (solid) and Theorem 2 (dashed)"),
+    "paper_output_feedback": ("cac_ofb", "mm_instant_ofb", "CAOFB (solid) and Theorem 3 (dashed)"),
+}
+TABLE_COLUMNS = (
+    ("rms_error_norm", "RMS ‖e‖ [rad]", False),
+    ("rms_error_transient", "RMS e, 1st period, max joint [rad]", True),
+    ("peak_error_transient", "peak e, 1st period, max joint [rad]", True),
+    ("effort", "∫‖τ‖²dt [N²m²s]", False),
+    ("effort_beyond_gravity", "∫‖τ−G‖²dt", False),
+    ("peak_torque", "peak τ, max joint [N m]", True),
+    ("torque_variation", "TV(τ)/s, max joint [N m/s]", True),
+    ("saturation_fraction", "saturated, max joint", True),
+    ("switch_count", "switches", False),
+    ("diverged", "diverged", False),
+)
+
+
+def atomic_write(path: Path, data: bytes | str) -> None:
+    """Write ``data`` to ``path`` so that a reader sees the old file or the new one, never half."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    raw = data.encode() if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(raw)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def versions() -> dict[str, str | None]:
+    """Versions of Python and of the packages that shape the numbers, and the git revision."""
+    out: dict[str, str | None] = {"python": platform.python_version()}
+    for pkg in (
+        "phantom-mmac",
+        "numpy",
+        "scipy",
+        "numba",
+        "gymnasium",
+        "matplotlib",
+        "stable-baselines3",
+        "torch",
+    ):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    try:
+        rev = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=False,
+        )
+        out["git_revision"] = rev.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        out["git_revision"] = None
+    return out
+
+
+def _mean_scalar(values: np.ndarray, per_joint_max: bool) -> float:
+    v = np.asarray(values, dtype=float)
+    if v.ndim == 2 and per_joint_max:
+        v = v.max(axis=1)
+    with np.errstate(all="ignore"):
+        return float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
+
+
+def build_summary(
+    scenarios: Sequence[Scenario],
+    results: Sequence[RunResult],
+    claims: Sequence[ClaimResult],
+    config: Mapping[str, Any],
+) -> dict[str, Any]:
+    """The ``summary.json`` document (see ``summary.schema.json``)."""
+    by_name = {s.name: s for s in scenarios}
+    doc: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION,
+        "versions": versions(),
+        "config": dict(config),
+        "metrics": {
+            k: {"per_joint": pj, "unit": u, "description": d} for k, (pj, u, d) in METRICS.items()
+        },
+        "scenarios": {},
+        "claims": [c.as_dict() for c in claims],
+    }
+    for r in results:
+        sc = by_name[r.scenario]
+        entry = doc["scenarios"].setdefault(
+            r.scenario, {"description": sc.description, "seeds": r.seeds, "runs": {}}
+        )
+        run = next(x for x in sc.runs if x.label == r.label)
+        entry["runs"][r.label] = {
+            **run.describe(),
+            "n_episodes": len(r.seeds),
+            "wall_time_s": r.wall_time,
+            "termination_reasons": r.termination_reasons,
+            "metrics": {k: aggregate(v) for k, v in r.metrics.items()},
+        }
+    return json.loads(json.dumps(doc, default=_json_default))
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return x.item()
+    return repr(x)
+
+
+def summary_csv(results: Sequence[RunResult]) -> str:
+    """One row per (scenario, run, episode); per-joint metrics as three columns."""
+    header = ["scenario", "run", "seed"]
+    for name, (per_joint, _, _) in METRICS.items():
+        header += [f"{name}_{j + 1}" for j in range(3)] if per_joint else [name]
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow(header)
+    for r in results:
+        for i, seed in enumerate(r.seeds):
+            row: list[Any] = [r.scenario, r.label, seed]
+            for name, (per_joint, _, _) in METRICS.items():
+                v = np.asarray(r.metrics[name][i], dtype=float)
+                row += [f"{x:.6g}" for x in np.atleast_1d(v)] if per_joint else [f"{float(v):.6g}"]
+            writer.writerow(row)
+    return buf.getvalue()
+
+
+def scenario_table(results: Sequence[RunResult]) -> str:
+    """Markdown table of the mean metrics of each run of one scenario."""
+    head = "| run | " + " | ".join(c[1] for c in TABLE_COLUMNS) + " | wall [s] |"
+    sep = "|" + "---|" * (len(TABLE_COLUMNS) + 2)
+    lines = [head, sep]
+    for r in results:
+        cells = [f"{_mean_scalar(r.metrics[m], pj):.4g}" for m, _, pj in TABLE_COLUMNS]
+        lines.append(f"| {r.label} | " + " | ".join(cells) + f" | {r.wall_time:.1f} |")
+    return "\n".join(lines)
+
+
+def claims_table(claims: Sequence[ClaimResult]) -> str:
+    lines = ["| # | claim of the paper | measured | verdict |", "|---|---|---|---|"]
+    for c in claims:
+        lines.append(f"| {c.number} | {c.claim} | {_measured_text(c)} | **{c.verdict}** |")
+    return "\n".join(lines)
+
+
+def _measured_text(c: ClaimResult) -> str:
+    parts = []
+    for key, value in c.measured.items():
+        if isinstance(value, Mapping):
+            nums = ", ".join(
+                f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                for k, v in value.items()
+                if k not in ("a_mean", "b_mean")
+            )
+            parts.append(f"{key}: {nums}")
+        else:
+            parts.append(f"{key}={value}")
+    text = "; ".join(parts) or "—"
+    return text + (f" ({c.conditions})" if c.conditions else "")
+
+
+def _traces_of(results: Sequence[RunResult], scenario: str, labels: Sequence[str]) -> dict:
+    found = {r.label: r.traces for r in results if r.scenario == scenario and r.traces}
+    return {label: found[label] for label in labels if label in found}
+
+
+def make_figures(results: Sequence[RunResult]) -> dict[str, bytes]:
+    """All figures that the results allow, as PNG bytes by file name."""
+    out: dict[str, bytes] = {}
+    for scenario, (a, b, title) in FIGURE_PAIRS.items():
+        pair = _traces_of(results, scenario, (a, b))
+        if len(pair) == 2:
+            out[f"tracking_{scenario}.png"] = figures.tracking_figure(pair, title)
+            out[f"parameters_{scenario}.png"] = figures.parameter_figure(pair, title)
+    eps_runs = [r for r in results if r.scenario == "observer_epsilon"]
+    if eps_runs:
+        from phantom_mmac.evaluate.claims import is_unstable
+
+        points: dict[str, list[tuple[float, float, bool]]] = {}
+        for r in eps_runs:
+            match = EPSILON_LABEL.fullmatch(r.label)
+            if match is None:  # a run the user added to the scenario, not part of the study
+                continue
+            eps_text, disc, delay = match.groups()
+            peak = float(np.nanmax(np.asarray(r.metrics["peak_error"]).max(axis=-1)))
+            points.setdefault(f"{disc}, delay={delay}", []).append(
+                (float(eps_text), peak, bool(is_unstable(r.metrics).any()))
+            )
+        if points:
+            out["observer_epsilon.png"] = figures.epsilon_figure(points)
+    payload = {r.label: r.traces for r in results if r.scenario == "payload_step" and r.traces}
+    if payload:
+        out["payload_step.png"] = figures.payload_figure(payload, PAYLOAD_STEP_TIME)
+    mc = [r for r in results if r.scenario == "randomized"]
+    if mc:
+        values = {
+            m: {
+                r.label: np.asarray(r.metrics[m], dtype=float).reshape(len(r.seeds), -1).max(1)
+                for r in mc
+            }
+            for m in ("rms_error_norm", "peak_error_transient", "effort")
+        }
+        out["randomized.png"] = figures.distribution_figure(
+            values, f"Monte Carlo over {len(mc[0].seeds)} randomized plants (paired seeds)"
+        )
+    return out
+
+
+def report_markdown(
+    scenarios: Sequence[Scenario],
+    results: Sequence[RunResult],
+    claims: Sequence[ClaimResult],
+    figure_names: Sequence[str],
+    header: str,
+) -> str:
+    parts = [
+        f"# phantom_mmac evaluation\n\n{header}\n",
+        "## The paper's claims\n",
+        claims_table(claims),
+        "\nVerdict rules:\n",
+    ]
+    parts += [f"- ({c.number}) {c.rule}" for c in claims]
+    for sc in scenarios:
+        rs = [r for r in results if r.scenario == sc.name]
+        if not rs:
+            continue
+        parts.append(
+            f"\n## {sc.name}\n\n{sc.description}\n\nSeeds: {rs[0].seeds[:10]}"
+            f"{' …' if len(rs[0].seeds) > 10 else ''} ({len(rs[0].seeds)} episodes, "
+            f"means over episodes).\n"
+        )
+        parts.append(scenario_table(rs))
+        for name in figure_names:
+            if sc.name in name or (sc.name == "observer_epsilon" and name.startswith("observer")):
+                parts.append(f"\n![{name}](figures/{name})")
+    return "\n".join(parts) + "\n"
+
+
+def write_run_folder(
+    out_dir: Path,
+    scenarios: Sequence[Scenario],
+    results: Sequence[RunResult],
+    claims: Sequence[ClaimResult],
+    config: Mapping[str, Any],
+    header: str,
+) -> dict[str, Any]:
+    """Write every output file into ``out_dir``; returns the summary document."""
+    out_dir = Path(out_dir)
+    summary = build_summary(scenarios, results, claims, config)
+    atomic_write(out_dir / "config.json", json.dumps(summary["config"], indent=2))
+    atomic_write(out_dir / "summary.json", json.dumps(summary, indent=1))
+    atomic_write(out_dir / "summary.csv", summary_csv(results))
+    for r in results:
+        if r.traces:
+            buf = io.BytesIO()
+            np.savez_compressed(buf, **r.traces)
+            safe = "".join(ch if ch.isalnum() or ch in "-_=." else "_" for ch in r.label)
+            atomic_write(out_dir / "traces" / f"{r.scenario}__{safe}.npz", buf.getvalue())
+    figs = make_figures(results)
+    for name, png in figs.items():
+        atomic_write(out_dir / "figures" / name, png)
+    atomic_write(
+        out_dir / "report.md", report_markdown(scenarios, results, claims, list(figs), header)
+    )
+    return summary

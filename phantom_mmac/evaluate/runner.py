@@ -1,0 +1,141 @@
+"""Play one run of a scenario on all its seeds at once: native vector env + batched policy.
+
+Each episode is played once to its end; an env that diverges is not reset (its later samples
+are marked invalid), and a policy that outputs a non-finite torque for an env is treated as a
+divergence of that env ("controller_non_finite"), so one bad episode never stops the others.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import phantom_mmac  # noqa: F401  (registers the env ids)
+from phantom_mmac.evaluate.metrics import episode_metrics
+from phantom_mmac.evaluate.scenarios import Run, Scenario
+from phantom_mmac.policies.registry import make_policy
+
+MAX_BATCH = 128  # episodes per batch: bounds the trace memory (≈1.3 MB per episode)
+
+
+@dataclasses.dataclass
+class RunResult:
+    scenario: str
+    label: str
+    seeds: list[int]
+    metrics: dict[str, np.ndarray]  # per episode, see metrics.METRICS
+    traces: dict[str, np.ndarray]  # the first ``keep_traces`` episodes (float32)
+    termination_reasons: list[str]
+    wall_time: float
+
+
+def build_policy(run: Run, dt: float) -> Any:
+    """The policy of a run: a fixed controller by name, or a learned agent from its path."""
+    if run.model_path is not None:
+        from phantom_mmac.policies.learned import load_learned_policy
+
+        return load_learned_policy(run.policy, run.model_path)
+    return make_policy(run.policy, dt=dt, **dict(run.overrides))
+
+
+def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.ndarray], list[str]]:
+    """Play the episodes of ``seeds``; returns full traces (see metrics.py) and, per episode,
+    the termination reason ("" when it ran to the end)."""
+    n = len(seeds)
+    env = gym.make_vec(
+        scenario.env_id,
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        duration=scenario.duration,
+        **dict(scenario.env_kwargs),
+    )
+    options = {**dict(scenario.reset_options), **dict(run.env_options)}
+    obs, info = env.reset(seed=seeds, options=options or None)
+    policy = build_policy(run, env.dt)
+    n_steps = int(env.core.max_steps)
+    tr = {
+        "t": np.arange(1, n_steps + 1) * env.dt,
+        "error": np.zeros((n, n_steps, 3)),
+        "q": np.zeros((n, n_steps, 3)),
+        "q_d": np.zeros((n, n_steps, 3)),
+        "tau": np.zeros((n, n_steps, 3)),
+        "theta": np.zeros((n, n_steps, 8)),
+        "theta_hat": np.full((n, n_steps, 8), np.nan),
+        "active_candidate": np.full((n, n_steps), -1, dtype=np.int64),
+        "switch_count": np.zeros((n, n_steps), dtype=np.int64),
+        "valid": np.zeros((n, n_steps), dtype=bool),
+        "diverged": np.zeros(n, dtype=bool),
+        "tau_max": env.single_action_space.high.copy(),
+    }
+    alive = np.ones(n, dtype=bool)
+    reasons = [""] * n
+    episode_start = np.ones(n, dtype=bool)
+    for k in range(n_steps):
+        action, _ = policy.predict(obs, episode_start=episode_start, deterministic=True)
+        episode_start[:] = False
+        action = np.array(action, dtype=np.float64, copy=True).reshape(n, 3)
+        bad = alive & ~np.isfinite(action).all(axis=1)
+        for i in np.flatnonzero(bad):
+            reasons[i] = "controller_non_finite"
+            tr["diverged"][i] = True
+        alive &= ~bad
+        action[~np.isfinite(action)] = 0.0
+        obs, _, terminated, _, info = env.step(action)
+        tr["valid"][:, k] = alive
+        tr["error"][:, k] = info["tracking_error"]
+        tr["q"][:, k] = info["q"]
+        tr["q_d"][:, k] = obs[:, 3:6]
+        tr["tau"][:, k] = info["tau"]
+        tr["theta"][:, k] = info["theta"]
+        diag = policy.diagnostics() if hasattr(policy, "diagnostics") else {}
+        if "theta_hat" in diag:
+            tr["theta_hat"][:, k] = diag["theta_hat"]
+        if "active_candidate" in diag:
+            tr["active_candidate"][:, k] = diag["active_candidate"]
+        if "switch_count" in diag:
+            tr["switch_count"][:, k] = diag["switch_count"]
+        for i in np.flatnonzero(alive & terminated):
+            reasons[i] = str(info["termination_reason"][i])
+            tr["diverged"][i] = True
+        alive &= ~terminated
+        if not alive.any():
+            break
+    env.close()
+    return tr, reasons
+
+
+def run_scenario_run(
+    scenario: Scenario, run: Run, seeds: list[int], keep_traces: int | None = None
+) -> RunResult:
+    """Play ``run`` on ``seeds`` (in batches of at most MAX_BATCH) and compute its metrics."""
+    keep = scenario.keep_traces if keep_traces is None else keep_traces
+    start = time.perf_counter()
+    metrics: dict[str, list[np.ndarray]] = {}
+    kept: dict[str, np.ndarray] = {}
+    reasons: list[str] = []
+    for b in range(0, len(seeds), MAX_BATCH):
+        batch = seeds[b : b + MAX_BATCH]
+        tr, why = play(scenario, run, batch)
+        for name, values in episode_metrics(tr, scenario.period).items():
+            metrics.setdefault(name, []).append(values)
+        reasons += why
+        if b == 0 and keep > 0:
+            kept = {
+                k: (v[:keep].astype(np.float32) if v.ndim > 1 and v.dtype == float else v[:keep])
+                if k not in ("t", "tau_max")
+                else v
+                for k, v in tr.items()
+            }
+    return RunResult(
+        scenario=scenario.name,
+        label=run.label,
+        seeds=list(seeds),
+        metrics={k: np.concatenate(v, axis=0) for k, v in metrics.items()},
+        traces=kept,
+        termination_reasons=reasons,
+        wall_time=time.perf_counter() - start,
+    )

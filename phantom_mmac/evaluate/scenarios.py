@@ -1,0 +1,229 @@
+"""Scenarios: named, documented configurations of env options and policy overrides.
+
+A scenario is data — env id and constructor arguments, reset options, duration, seeds, and the
+runs (a label, a policy name with overrides, and run-specific env options). Every run of a
+scenario plays the same seeds, so run k and run j face the same plants.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from phantom_mmac.envs.dynamics import NOMINAL_THETA
+from phantom_mmac.policies import presets
+
+REFERENCE_PERIOD = 8.0  # s, the paper's square wave
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """One policy configuration inside a scenario."""
+
+    label: str
+    policy: str
+    overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    env_options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    model_path: str | None = None  # learned policies: the saved model the user named
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "label": self.label,
+            "policy": self.policy,
+            "overrides": _jsonable(self.overrides),
+            "env_options": _jsonable(self.env_options),
+            "model_path": self.model_path,
+        }
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    runs: tuple[Run, ...]
+    env_id: str = "PhantomTracking-v0"
+    env_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    reset_options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    duration: float = 24.0
+    n_seeds: int = 1
+    period: float | None = REFERENCE_PERIOD
+    keep_traces: int = 1  # episodes per run whose full traces are saved
+
+    def seeds(self, n_seeds: int | None = None, base: int = 0) -> list[int]:
+        return [base + i for i in range(n_seeds or self.n_seeds)]
+
+    def with_runs(self, runs: tuple[Run, ...]) -> Scenario:
+        return dataclasses.replace(self, runs=runs)
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "description": self.description,
+            "env_id": self.env_id,
+            "env_kwargs": _jsonable(self.env_kwargs),
+            "reset_options": _jsonable(self.reset_options),
+            "duration": self.duration,
+            "period": self.period,
+            "runs": [r.describe() for r in self.runs],
+        }
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, Mapping):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, (str, int, float, bool)) or x is None:
+        return x
+    return repr(x)
+
+
+_NOMINAL = tuple(float(v) for v in NOMINAL_THETA)
+_GAMMA_SF = float(presets.GAMMA_STATE_FEEDBACK[0, 0])
+
+
+def default_run(name: str) -> Run:
+    """The run of a fixed policy by name with the scenario-independent defaults."""
+    return Run(name, name, {"theta": _NOMINAL} if name == "computed_torque" else {})
+
+
+# +50 g: with +100 g, joint 2's gravity torque (≈0.30 N·m) would sit at its 0.32 N·m limit
+PAYLOAD_STEP_KG = 0.05
+PAYLOAD_STEP_TIME = 12.0
+
+PAPER_STATE_FEEDBACK = Scenario(
+    name="paper_state_feedback",
+    description=(
+        "Figs. 2-4: filtered square wave on all joints, nominal plant, theta_hat(0) = 0, paper "
+        "gains, backward-difference velocity; CAC against Theorem 2 (mm_instant), with PD and "
+        "computed torque (true nominal theta) as lower and upper references, and Algorithm 1."
+    ),
+    runs=(
+        Run("pd", "pd"),
+        Run("computed_torque", "computed_torque", {"theta": _NOMINAL}),
+        Run("cac", "cac"),
+        Run("mm_instant", "mm_instant"),
+        Run("mm_prerouted", "mm_prerouted"),
+    ),
+)
+
+PAPER_OUTPUT_FEEDBACK = Scenario(
+    name="paper_output_feedback",
+    description=(
+        "Figs. 5-7: the same experiment with the high-gain observer (H1 = 15, H2 = 5, "
+        "eps = 0.05) and Gamma = I in mN m units; CAOFB against Theorem 3 (mm_instant_ofb)."
+    ),
+    runs=(
+        Run("cac_ofb", "cac_ofb"),
+        Run("mm_instant_ofb", "mm_instant_ofb"),
+        Run("mm_prerouted_ofb", "mm_prerouted_ofb"),
+    ),
+)
+
+EPSILONS = (0.03, 0.035, 0.04, 0.045, 0.05, 0.06)
+OBSERVER_EPSILON = Scenario(
+    name="observer_epsilon",
+    description=(
+        "CAOFB with eps from 0.03 to 0.06 (the paper: 0.05 works, 0.04 goes unbounded on the "
+        "robot), with both observer discretisations, without and with a one-sample actuation "
+        "delay."
+    ),
+    runs=tuple(
+        Run(
+            f"cac_ofb eps={eps:g} {disc} delay={delay}",
+            "cac_ofb",
+            {"epsilon": eps, "discretization": disc},
+            {"delay": delay},
+        )
+        for disc in ("euler", "exact")
+        for delay in (0, 1)
+        for eps in EPSILONS
+    ),
+)
+
+PAYLOAD_STEP = Scenario(
+    name="payload_step",
+    description=(
+        f"A sudden tip payload of +{PAYLOAD_STEP_KG * 1000:.0f} g at t = {PAYLOAD_STEP_TIME:g} s "
+        "(chosen so that joint 2 keeps torque headroom), all adaptive policies."
+    ),
+    reset_options={"payload_schedule": [(PAYLOAD_STEP_TIME, PAYLOAD_STEP_KG)]},
+    runs=(
+        Run("cac", "cac"),
+        Run("mm_instant", "mm_instant"),
+        Run("mm_prerouted", "mm_prerouted"),
+        Run("cac_ofb", "cac_ofb"),
+        Run("mm_instant_ofb", "mm_instant_ofb"),
+    ),
+)
+
+GAIN_REDUCTION = Scenario(
+    name="gain_reduction",
+    description=(
+        "The claim that switching needs smaller gains: CAC at the paper's Gamma against "
+        "mm_instant at Gamma/10 and Gamma/100, and both with K_P, K_D halved."
+    ),
+    runs=(
+        Run("cac Gamma", "cac"),
+        Run("cac Gamma/10", "cac", {"gamma": _GAMMA_SF / 10}),
+        Run("mm_instant Gamma/10", "mm_instant", {"gamma": _GAMMA_SF / 10}),
+        Run("mm_instant Gamma/100", "mm_instant", {"gamma": _GAMMA_SF / 100}),
+        Run(
+            "cac Kp,Kd/2",
+            "cac",
+            {"kp": (np.diag(presets.KP) / 2).tolist(), "kd": (np.diag(presets.KD) / 2).tolist()},
+        ),
+        Run(
+            "mm_instant Kp,Kd/2 Gamma/10",
+            "mm_instant",
+            {
+                "gamma": _GAMMA_SF / 10,
+                "kp": (np.diag(presets.KP) / 2).tolist(),
+                "kd": (np.diag(presets.KD) / 2).tolist(),
+            },
+        ),
+    ),
+)
+
+FIXED_POLICIES = (
+    "pd",
+    "computed_torque",
+    "cac",
+    "cac_ofb",
+    "mm_prerouted",
+    "mm_prerouted_ofb",
+    "mm_instant",
+    "mm_instant_ofb",
+)
+
+RANDOMIZED = Scenario(
+    name="randomized",
+    description=(
+        "Monte Carlo over plants drawn as PhantomTrackingRandomized-v0 draws them (masses and "
+        "inertias +-20 %, tip mass 35-65 g, payload 0-50 g, friction x0.5-2, and with "
+        "probability 1/2 a payload step); the same seeds for every policy."
+    ),
+    env_id="PhantomTrackingRandomized-v0",
+    n_seeds=50,
+    keep_traces=0,
+    runs=tuple(default_run(name) for name in FIXED_POLICIES),
+)
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        PAPER_STATE_FEEDBACK,
+        PAPER_OUTPUT_FEEDBACK,
+        OBSERVER_EPSILON,
+        PAYLOAD_STEP,
+        GAIN_REDUCTION,
+        RANDOMIZED,
+    )
+}

@@ -1,0 +1,185 @@
+"""report.py on hand-made results: atomic writes, summary.csv, summary.json, the claims table."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+
+import jsonschema
+import numpy as np
+import pytest
+
+from phantom_mmac.evaluate import report
+from phantom_mmac.evaluate.claims import evaluate_claims
+from phantom_mmac.evaluate.metrics import METRICS
+from phantom_mmac.evaluate.runner import RunResult
+from phantom_mmac.evaluate.scenarios import PAPER_STATE_FEEDBACK
+
+# ---------------------------------------------------------------- atomic_write
+
+
+def _leftovers(folder):
+    return sorted(p.name for p in folder.iterdir() if p.name.endswith(".tmp"))
+
+
+def test_atomic_write_creates_and_replaces(tmp_path):
+    target = tmp_path / "sub" / "file.json"
+    report.atomic_write(target, "first")
+    assert target.read_text() == "first"
+    report.atomic_write(target, b"\x00second\xff")
+    assert target.read_bytes() == b"\x00second\xff"
+    report.atomic_write(target, "é")
+    assert target.read_bytes() == "é".encode()
+    assert sorted(p.name for p in target.parent.iterdir()) == ["file.json"]
+
+
+def test_atomic_write_failure_keeps_the_old_file(tmp_path, monkeypatch):
+    target = tmp_path / "summary.json"
+    target.write_text("old content")
+
+    def broken_replace(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(report.os, "replace", broken_replace)
+    with pytest.raises(OSError, match="disk full"):
+        report.atomic_write(target, "new content " * 1000)
+    assert target.read_text() == "old content"
+    assert _leftovers(tmp_path) == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.json"]
+
+
+def test_atomic_write_failure_while_writing_keeps_the_old_file(tmp_path, monkeypatch):
+    target = tmp_path / "report.md"
+    target.write_text("old")
+    real_fdopen = os.fdopen
+
+    class Exploding:
+        def __init__(self, fd):
+            self.f = real_fdopen(fd, "wb")
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.f.close()
+
+        def write(self, raw):
+            self.f.write(raw[:3])
+            raise KeyboardInterrupt  # interrupted half-way
+
+    monkeypatch.setattr(report.os, "fdopen", lambda fd, mode: Exploding(fd))
+    with pytest.raises(KeyboardInterrupt):
+        report.atomic_write(target, "brand new")
+    assert target.read_text() == "old"
+    assert _leftovers(tmp_path) == []
+
+
+# ---------------------------------------------------------------- hand-made results
+
+
+def _result(label, seeds, value):
+    n = len(seeds)
+    metrics = {
+        name: np.full((n, 3), value) if per_joint else np.full(n, value)
+        for name, (per_joint, _, _) in METRICS.items()
+    }
+    metrics["mean_dwell"] = np.full(n, np.nan)  # fewer than 2 switches
+    metrics["rms_error"] = np.array([[value, 2 * value, 3 * value]] * n)
+    return RunResult(
+        scenario="paper_state_feedback",
+        label=label,
+        seeds=list(seeds),
+        metrics=metrics,
+        traces={},
+        termination_reasons=[""] * n,
+        wall_time=0.5,
+    )
+
+
+@pytest.fixture()
+def results():
+    return [_result("cac", [0, 1], 0.2), _result("mm_instant", [0, 1], 0.1)]
+
+
+def test_summary_csv_has_a_row_per_episode_and_per_joint_columns(results):
+    rows = list(csv.reader(io.StringIO(report.summary_csv(results))))
+    header, body = rows[0], rows[1:]
+    assert header[:3] == ["scenario", "run", "seed"]
+    for name, (per_joint, _, _) in METRICS.items():
+        if per_joint:
+            i = header.index(f"{name}_1")
+            assert header[i : i + 3] == [f"{name}_1", f"{name}_2", f"{name}_3"]
+            assert name not in header
+        else:
+            assert name in header
+    assert len(header) == 3 + sum(3 if pj else 1 for pj, _, _ in METRICS.values())
+    assert [(r[0], r[1], r[2]) for r in body] == [
+        ("paper_state_feedback", "cac", "0"),
+        ("paper_state_feedback", "cac", "1"),
+        ("paper_state_feedback", "mm_instant", "0"),
+        ("paper_state_feedback", "mm_instant", "1"),
+    ]
+    row = dict(zip(header, body[2], strict=True))
+    assert [float(row[f"rms_error_{j}"]) for j in (1, 2, 3)] == [0.1, 0.2, pytest.approx(0.3)]
+    assert float(row["effort"]) == 0.1
+    assert row["mean_dwell"] == "nan"
+
+
+def test_summary_json_validates_and_is_strict_json(results):
+    claims = evaluate_claims({"paper_state_feedback": {r.label: r.metrics for r in results}})
+    sc = PAPER_STATE_FEEDBACK
+    config = {
+        "command": "x",
+        "scenarios": [sc.describe()],
+        "seeds": {sc.name: [0, 1]},
+        "workers": 1,
+    }
+    doc = report.build_summary([sc], results, claims, config)
+    schema = json.loads(report.SCHEMA_PATH.read_text())
+    jsonschema.Draft202012Validator.check_schema(schema)
+    jsonschema.validate(doc, schema, cls=jsonschema.Draft202012Validator)
+    json.dumps(doc, allow_nan=False)
+    run = doc["scenarios"]["paper_state_feedback"]["runs"]["mm_instant"]
+    assert run["metrics"]["mean_dwell"]["mean"] is None
+    assert run["metrics"]["rms_error"]["mean"] == pytest.approx([0.1, 0.2, 0.3])
+    assert run["metrics"]["effort"]["per_episode"] == [0.1, 0.1]
+    assert run["n_episodes"] == 2
+    verdicts = {c["number"]: c["verdict"] for c in doc["claims"]}
+    assert verdicts[1] == verdicts[2] == "reproduced"  # 0.1 against 0.2 on both seeds
+    assert verdicts[3] == "not evaluated"
+
+
+def test_schema_rejects_a_broken_summary(results):
+    sc = PAPER_STATE_FEEDBACK
+    config = {"command": "x", "scenarios": [], "seeds": {}, "workers": 1}
+    doc = report.build_summary([sc], results, evaluate_claims({}), config)
+    schema = json.loads(report.SCHEMA_PATH.read_text())
+    bad = json.loads(json.dumps(doc))
+    bad["claims"][0]["verdict"] = "sort of"
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)
+    bad = json.loads(json.dumps(doc))
+    bad["scenarios"]["paper_state_feedback"]["runs"]["cac"]["metrics"]["effort"]["mean"] = "x"
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)
+
+
+def test_claims_table_has_seven_rows():
+    table = report.claims_table(evaluate_claims({}))
+    lines = table.splitlines()
+    assert len(lines) == 2 + 7
+    for number, line in enumerate(lines[2:], start=1):
+        assert line.startswith(f"| {number} |") and line.endswith("| **not evaluated** |")
+
+
+def test_scenario_table_means_use_the_max_joint(results):
+    table = report.scenario_table(results)
+    lines = table.splitlines()
+    assert len(lines) == 2 + 2
+    cells = [c.strip() for c in lines[3].strip("|").split("|")]
+    assert cells[0] == "mm_instant"
+    columns = [c[0] for c in report.TABLE_COLUMNS]
+    assert cells[1 + columns.index("rms_error_norm")] == "0.1"
+    assert cells[1 + columns.index("rms_error_transient")] == "0.1"

@@ -1,0 +1,165 @@
+"""runner.play / run_scenario_run: paired seeds, reproducibility, trace format, divergence."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from phantom_mmac.envs.dynamics import NOMINAL_THETA
+from phantom_mmac.evaluate import runner
+from phantom_mmac.evaluate.metrics import METRICS
+from phantom_mmac.evaluate.scenarios import (
+    PAPER_STATE_FEEDBACK,
+    RANDOMIZED,
+    SCENARIOS,
+    Run,
+    default_run,
+)
+
+SEEDS = [0, 1, 2]
+DT = 0.005
+
+
+@pytest.fixture(scope="module")
+def randomized():
+    return dataclasses.replace(RANDOMIZED, duration=1.0)
+
+
+@pytest.fixture(scope="module")
+def randomized_plays(randomized):
+    return {
+        name: runner.play(randomized, default_run(name), SEEDS) for name in ("pd", "mm_instant_ofb")
+    }
+
+
+def test_trace_shapes_follow_the_documented_format(randomized_plays):
+    tr, reasons = randomized_plays["mm_instant_ofb"]
+    steps = 200
+    assert tr["t"].shape == (steps,)
+    np.testing.assert_allclose(tr["t"], np.arange(1, steps + 1) * DT)
+    for key, shape in {
+        "error": (3, steps, 3),
+        "q": (3, steps, 3),
+        "tau": (3, steps, 3),
+        "theta": (3, steps, 8),
+        "theta_hat": (3, steps, 8),
+        "switch_count": (3, steps),
+        "valid": (3, steps),
+    }.items():
+        assert tr[key].shape == shape, key
+    np.testing.assert_allclose(tr["tau_max"], [0.38, 0.32, 0.32])
+    assert reasons == ["", "", ""] and tr["valid"].all()
+    assert np.isfinite(tr["theta_hat"]).all()  # an adaptive policy reports its estimate
+    assert (np.abs(tr["tau"]) <= tr["tau_max"] + 1e-12).all()
+    np.testing.assert_allclose(tr["error"], tr["q"] - tr["q_d"], atol=1e-12)
+    assert (np.diff(tr["switch_count"], axis=1) >= 0).all()  # cumulative
+
+
+def test_paired_seeds_give_identical_plants_across_policies(randomized_plays):
+    (a, _), (b, _) = randomized_plays["pd"], randomized_plays["mm_instant_ofb"]
+    np.testing.assert_array_equal(a["theta"][:, 0], b["theta"][:, 0])
+    # the plant's theta (payload steps included) never depends on the policy
+    np.testing.assert_array_equal(a["theta"], b["theta"])
+    # and the seeds draw different plants
+    assert not np.array_equal(a["theta"][0, 0], a["theta"][1, 0])
+    assert not np.array_equal(a["theta"][1, 0], a["theta"][2, 0])
+    assert not np.allclose(a["theta"][0, 0], NOMINAL_THETA)
+    # the policies differ, so the torques do
+    assert not np.allclose(a["tau"], b["tau"])
+
+
+def test_repeat_run_is_bit_for_bit_reproducible(randomized):
+    run = default_run("mm_instant_ofb")
+    first = runner.run_scenario_run(randomized, run, SEEDS)
+    second = runner.run_scenario_run(randomized, run, SEEDS)
+    assert first.seeds == second.seeds == SEEDS
+    assert set(first.metrics) == set(METRICS)
+    for name in METRICS:
+        np.testing.assert_array_equal(first.metrics[name], second.metrics[name], err_msg=name)
+    assert first.termination_reasons == second.termination_reasons
+    assert first.traces == {}  # the randomized scenario keeps no traces
+
+
+def test_seed_subset_plays_the_same_episode():
+    sc = dataclasses.replace(RANDOMIZED, duration=0.5)
+    run = default_run("cac")
+    whole, _ = runner.play(sc, run, [0, 1, 2])
+    alone, _ = runner.play(sc, run, [2])
+    for key in ("error", "tau", "theta", "theta_hat", "valid"):
+        np.testing.assert_array_equal(whole[key][2:], alone[key], err_msg=key)
+
+
+def test_run_scenario_run_batches_and_keeps_traces(monkeypatch):
+    monkeypatch.setattr(runner, "MAX_BATCH", 2)
+    sc = dataclasses.replace(PAPER_STATE_FEEDBACK, duration=0.25)
+    res = runner.run_scenario_run(sc, Run("pd", "pd"), [0, 1, 2], keep_traces=1)
+    assert res.seeds == [0, 1, 2]
+    for name, (per_joint, _, _) in METRICS.items():
+        assert res.metrics[name].shape == ((3, 3) if per_joint else (3,)), name
+    assert res.traces["error"].shape == (1, 50, 3)
+    assert res.traces["error"].dtype == np.float32
+    assert res.traces["valid"].dtype == bool
+    assert res.traces["t"].shape == (50,)
+
+
+def _runaway(duration: float):
+    """A plant that starts above the 50 rad/s speed limit: the env terminates on step 0."""
+    return dataclasses.replace(
+        PAPER_STATE_FEEDBACK,
+        duration=duration,
+        reset_options={"initial_state": {"q": [0.0, 0.0, 0.0], "qd": [60.0, 0.0, 0.0]}},
+    )
+
+
+def test_env_divergence_is_recorded():
+    res = runner.run_scenario_run(_runaway(0.05), Run("pd", "pd"), [0])
+    assert res.termination_reasons == ["runaway_speed"]
+    assert res.metrics["diverged"][0] == 1.0
+    assert res.metrics["diverged_time"][0] <= 2 * DT
+
+
+class _NaNAfter:
+    """A policy that outputs NaN for env 0 from step ``k`` on (zero torque otherwise)."""
+
+    def __init__(self, k):
+        self.k, self.step = k, 0
+
+    def predict(self, obs, episode_start=None, deterministic=True):
+        action = np.zeros((obs.shape[0], 3))
+        if self.step >= self.k:
+            action[0] = np.nan
+        self.step += 1
+        return action, None
+
+
+def test_non_finite_controller_output_is_a_divergence_of_that_env_only(monkeypatch):
+    monkeypatch.setattr(runner, "build_policy", lambda run, dt: _NaNAfter(30))
+    sc = dataclasses.replace(PAPER_STATE_FEEDBACK, duration=0.25)
+    tr, reasons = runner.play(sc, Run("pd", "pd"), [0, 1])
+    assert reasons == ["controller_non_finite", ""]
+    assert tr["valid"][0, :30].all() and not tr["valid"][0, 30:].any()
+    assert tr["valid"][1].all()
+    res = runner.run_scenario_run(sc, Run("pd", "pd"), [0, 1])
+    np.testing.assert_array_equal(res.metrics["diverged"], [1.0, 0.0])
+
+
+def test_divergence_on_the_last_step_is_flagged():
+    res = runner.run_scenario_run(_runaway(DT), Run("pd", "pd"), [0])  # a one-step episode
+    assert res.termination_reasons == ["runaway_speed"]
+    assert res.metrics["diverged"][0] == 1.0
+
+
+def test_diverged_time_is_when_the_env_terminated():
+    res = runner.run_scenario_run(_runaway(0.05), Run("pd", "pd"), [0])
+    assert res.metrics["diverged_time"][0] == pytest.approx(DT)
+
+
+def test_every_scenario_names_known_policies_and_unique_labels():
+    from phantom_mmac.policies.registry import POLICY_NAMES
+
+    for sc in SCENARIOS.values():
+        labels = [r.label for r in sc.runs]
+        assert len(labels) == len(set(labels)), sc.name
+        assert all(r.policy in POLICY_NAMES for r in sc.runs), sc.name
