@@ -114,7 +114,7 @@ def distribution_figure(values: Mapping[str, Mapping[str, np.ndarray]], title: s
         ax.boxplot(data, showfliers=True)
         ax.set_xticks(range(1, len(labels) + 1), labels, rotation=35, ha="right")
         ax.set_yscale("log")
-        ax.set_ylabel(metric)
+        ax.set_ylabel(metric, fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
     fig.suptitle(title)
     return _png(fig)

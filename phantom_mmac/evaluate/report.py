@@ -26,6 +26,8 @@ from phantom_mmac.evaluate.runner import RunResult
 from phantom_mmac.evaluate.scenarios import PAYLOAD_STEP_TIME, Scenario
 
 SCHEMA_VERSION = 1
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 EPSILON_LABEL = re.compile(r"cac_ofb eps=([0-9.]+) (\w+) delay=(\d+)")
 SCHEMA_PATH = Path(__file__).with_name("summary.schema.json")
 FIGURE_PAIRS = {
@@ -55,6 +57,7 @@ def atomic_write(path: Path, data: bytes | str) -> None:
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(raw)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are for reading
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -236,6 +239,7 @@ def make_figures(results: Sequence[RunResult]) -> dict[str, bytes]:
             }
             for m in ("rms_error_norm", "peak_error_transient", "effort")
         }
+        values = {f"{METRICS[m][2]} [{METRICS[m][1]}]": v for m, v in values.items()}
         out["randomized.png"] = figures.distribution_figure(
             values, f"Monte Carlo over {len(mc[0].seeds)} randomized plants (paired seeds)"
         )
