@@ -138,8 +138,8 @@ def _plant_step_py(
             theta[n, :] = sched_theta[n, sched_next[n], :]
             sched_next[n] += 1
         rk4_env_inplace(x, v, tau, theta[n], visc[n], coul[n], v_eps, dt, n_sub, buf[:4])
-        t[n] += dt
         steps[n] += 1
+        t[n] = steps[n] * dt  # not a running sum: no drift over long episodes
         finite = True
         for j in range(3):
             finite = finite and math.isfinite(x[j]) and math.isfinite(v[j])
