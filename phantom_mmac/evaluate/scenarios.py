@@ -15,6 +15,7 @@ import numpy as np
 
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.policies import presets
+from phantom_mmac.policies.registry import POLICY_NAMES
 
 REFERENCE_PERIOD = 8.0  # s, the paper's square wave
 
@@ -192,16 +193,6 @@ GAIN_REDUCTION = Scenario(
     ),
 )
 
-FIXED_POLICIES = (
-    "pd",
-    "computed_torque",
-    "cac",
-    "cac_ofb",
-    "mm_prerouted",
-    "mm_prerouted_ofb",
-    "mm_instant",
-    "mm_instant_ofb",
-)
 
 RANDOMIZED = Scenario(
     name="randomized",
@@ -213,7 +204,7 @@ RANDOMIZED = Scenario(
     env_id="PhantomTrackingRandomized-v0",
     n_seeds=50,
     keep_traces=0,
-    runs=tuple(default_run(name) for name in FIXED_POLICIES),
+    runs=tuple(default_run(name) for name in POLICY_NAMES),
 )
 
 SCENARIOS: dict[str, Scenario] = {
