@@ -1,0 +1,127 @@
+"""``phantom-mmac train``: train an RL agent on a task; ``python -m phantom_mmac.train`` too.
+
+    phantom-mmac train --task residual --algo sac [--timesteps N] [--n-envs K] [--seed S]
+                       [--config FILE.yaml] [--out DIR] [--quiet]
+    phantom-mmac train --resume RUN_DIR [--timesteps N] [--quiet]
+
+Bad input (unknown task, algorithm or config key, a wrong-typed value, a missing or corrupt
+checkpoint, a model of another task or layout) prints one line and exits with status 2;
+Ctrl-C exits with 130 and leaves the last checkpoint intact. See docs/training.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from collections.abc import Sequence
+from typing import NoReturn
+
+from phantom_mmac.train.runner import Run
+from phantom_mmac.train.tasks import TASKS, TrainError
+
+PROG = "phantom-mmac train"
+DESCRIPTION = "Train a Stable-Baselines3 agent on a PHANToM task (see docs/training.md)."
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the one-line error of the rest of the command (no usage dump)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def add_train_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``train`` options, on ``parser``."""
+    parser.add_argument("--task", metavar="TASK", help=f"task to learn: {', '.join(TASKS)}")
+    parser.add_argument(
+        "--algo", metavar="ALGO", help="ppo, sac, td3 (continuous tasks) or dqn (discrete)"
+    )
+    parser.add_argument(
+        "--timesteps", type=int, metavar="N", help="total environment steps (all envs)"
+    )
+    parser.add_argument("--n-envs", type=int, metavar="K", help="plants simulated together")
+    parser.add_argument(
+        "--seed", type=int, metavar="S", help="seed of the run (training env i: seed + i)"
+    )
+    parser.add_argument(
+        "--config", metavar="FILE.yaml", help="YAML file overriding keys of the shipped config"
+    )
+    parser.add_argument(
+        "--out", metavar="DIR", help="run folder (default runs/<task>-<algo>-seed<S>-<time>)"
+    )
+    parser.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its checkpoint")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+
+
+def _positive(name: str, value: int | None) -> None:
+    if value is not None and value < 1:
+        raise TrainError(f"{name} must be >= 1, got {value}")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the parsed ``train`` command; returns the exit status."""
+    run_folder = None
+    try:
+        missing = [m for m in ("torch", "stable_baselines3") if importlib.util.find_spec(m) is None]
+        if missing:
+            raise TrainError(
+                f"needs the 'rl' extra (pip install 'phantom-mmac[rl]'): no {missing[0]}"
+            )
+        _positive("--timesteps", args.timesteps)
+        _positive("--n-envs", args.n_envs)
+        if args.seed is not None and args.seed < 0:
+            raise TrainError(f"--seed must be >= 0, got {args.seed}")
+        if args.resume:
+            fixed = [f for f in ("config", "n_envs", "seed", "out") if getattr(args, f) is not None]
+            if fixed:
+                flag = "--" + fixed[0].replace("_", "-")
+                raise TrainError(f"{flag} cannot be changed when resuming a run")
+            training = Run.open(args.resume)
+            for flag, value, actual in (
+                ("--task", args.task, training.spec.name),
+                ("--algo", args.algo, training.algo),
+            ):
+                if value is not None and value != actual:
+                    raise TrainError(f"{flag} {value} does not match the run's {actual}")
+            if args.timesteps is not None:
+                training.config["total_timesteps"] = args.timesteps
+                training.write_config()
+        else:
+            if args.task is None or args.algo is None:
+                raise TrainError("--task and --algo are required (or --resume RUN_DIR)")
+            overrides = {
+                key: value
+                for key, value in (
+                    ("total_timesteps", args.timesteps),
+                    ("n_envs", args.n_envs),
+                    ("seed", args.seed),
+                )
+                if value is not None
+            }
+            training = Run.create(args.task, args.algo, args.config, overrides, args.out)
+        run_folder = training.folder
+        result = training.train(resume=bool(args.resume), quiet=args.quiet)
+    except TrainError as err:
+        print(f"{PROG}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; continue with: {PROG} --resume {run_folder}", file=sys.stderr)
+        return 130
+    if not args.quiet:
+        for name, stats in result["agents"].items():
+            rms = ", ".join(f"{1e3 * x:.2f}" for x in stats["tracking_rms_rad"])
+            print(
+                f"{name:>8}: mean return {stats['mean_reward']:.1f} ± {stats['std_reward']:.1f}, "
+                f"tracking RMS [{rms}] mrad",
+                file=sys.stderr,
+            )
+        print(f"saved {run_folder / 'model.zip'}", file=sys.stderr)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``phantom-mmac train`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    parser = _Parser(prog=PROG, description=DESCRIPTION)
+    add_train_arguments(parser)
+    return run(parser.parse_args(argv))
