@@ -31,6 +31,11 @@ for _env_id, _kwargs in _ENV_IDS.items():
             kwargs=_kwargs,
         )
 
+# The RL tasks' ids (PhantomResidual-v0, ...): registration imports neither torch nor SB3.
+from phantom_mmac.train import register_envs  # noqa: E402
+
+register_envs()
+
 __all__ = [
     "NOMINAL_THETA",
     "THETA_NAMES",

@@ -21,11 +21,15 @@ from phantom_mmac.evaluate import cli
 from phantom_mmac.evaluate.metrics import METRICS, episode_metrics
 from phantom_mmac.evaluate.report import SCHEMA_PATH
 from phantom_mmac.evaluate.scenarios import SCENARIOS
+from phantom_mmac.pretrained import rl_available, shipped_agents
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = ["--scenario", "paper_state_feedback", "--scenario", "paper_output_feedback"]
+# with the rl extra installed, the shipped agents join the paper's experiment
+SHIPPED = [f"{kind}_agent" for kind, _ in shipped_agents()] if rl_available() else []
 LABELS = {
-    "paper_state_feedback": ["pd", "computed_torque", "cac", "mm_instant", "mm_prerouted"],
+    "paper_state_feedback": ["pd", "computed_torque", "cac", "mm_instant", "mm_prerouted"]
+    + SHIPPED,
     "paper_output_feedback": ["cac_ofb", "mm_instant_ofb", "mm_prerouted_ofb"],
 }
 STEPS = 200  # 1 s at 5 ms
@@ -131,7 +135,7 @@ def test_report_md_has_the_claims_table(run_folder):
     for name in LABELS:
         assert f"## {name}" in text
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
-    assert len(links) == 4
+    assert len(links) == 4 + len(SHIPPED)
     for link in links:
         assert (run_folder / link).is_file(), link
 
@@ -162,8 +166,9 @@ def test_traces_are_loadable_with_the_documented_shapes(run_folder, summary):
 
 def test_figures_are_png(run_folder):
     names = sorted(p.name for p in (run_folder / "figures").iterdir())
+    curves = [f"learning_curve_{label}.png" for label in SHIPPED]  # from their training records
     assert names == sorted(
-        f"{kind}_{sc}.png" for kind in ("tracking", "parameters") for sc in LABELS
+        [f"{kind}_{sc}.png" for kind in ("tracking", "parameters") for sc in LABELS] + curves
     )
     for name in names:
         data = (run_folder / "figures" / name).read_bytes()

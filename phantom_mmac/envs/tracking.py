@@ -47,6 +47,7 @@ Unknown keys or impossible values raise ``ValueError`` naming the key.
 
 from __future__ import annotations
 
+from numbers import Real
 from typing import Any
 
 import gymnasium as gym
@@ -99,6 +100,13 @@ def build_core(
         )
         raise ValueError(f"unknown env argument(s) {unknown}; accepted: {accepted}")
     plant_config = PlantConfig(**plant_kwargs)
+    if duration is not None and (isinstance(duration, bool) or not isinstance(duration, Real)):
+        raise ValueError(f"duration must be a number of seconds or None, got {duration!r}")
+    if not isinstance(randomize, (bool, PlantRandomization, dict)):
+        raise ValueError(
+            f"randomize must be a bool, a PlantRandomization or a dict of its fields, "
+            f"got {randomize!r}"
+        )
     if parameters is None:
         parameters = NOMINAL_PARAMETERS
     elif isinstance(parameters, dict):

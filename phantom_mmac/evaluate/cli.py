@@ -22,9 +22,12 @@ from phantom_mmac.evaluate.claims import evaluate_claims
 from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult, run_scenario_run
 from phantom_mmac.evaluate.scenarios import SCENARIOS, Run, Scenario, default_run
 from phantom_mmac.policies.registry import POLICY_NAMES
+from phantom_mmac.pretrained import rl_available, shipped_agents
 
 LEARNED_KINDS = ("residual", "switching")
 MIN_DURATION = 0.005  # s: one control period
+# where the shipped agents join a default run: the paper's experiment and the held-out plants
+LEARNED_SCENARIOS = ("paper_state_feedback", "randomized")
 
 
 class CliError(Exception):
@@ -130,6 +133,17 @@ def parse_policies(specs: Sequence[str]) -> list[Run]:
     return runs
 
 
+def with_shipped_agents(sc: Scenario) -> Scenario:
+    """``sc`` plus the agents shipped in ``phantom_mmac/pretrained`` where they belong (the
+    comparison scenarios), when the ``rl`` extra is installed."""
+    if sc.name not in LEARNED_SCENARIOS or not rl_available():
+        return sc
+    shipped = tuple(
+        Run(f"{kind}_agent", kind, model_path=str(path)) for kind, path in shipped_agents()
+    )
+    return sc.with_runs(sc.runs + shipped)
+
+
 def select_scenarios(args: argparse.Namespace) -> list[Scenario]:
     names = args.scenario or list(SCENARIOS)
     unknown = [n for n in names if n not in SCENARIOS]
@@ -138,6 +152,8 @@ def select_scenarios(args: argparse.Namespace) -> list[Scenario]:
             f"--scenario {unknown[0]}: unknown scenario; accepted: {', '.join(SCENARIOS)}"
         )
     chosen = [SCENARIOS[n] for n in names]
+    if not args.policy:
+        chosen = [with_shipped_agents(sc) for sc in chosen]
     if args.duration is not None:
         chosen = [dataclasses.replace(s, duration=args.duration) for s in chosen]
     if args.policy:

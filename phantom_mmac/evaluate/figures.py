@@ -118,3 +118,30 @@ def distribution_figure(values: Mapping[str, Mapping[str, np.ndarray]], title: s
         ax.grid(True, which="both", alpha=0.3)
     fig.suptitle(title)
     return _png(fig)
+
+
+def learning_curve_figure(curve: Mapping[str, list], title: str) -> bytes:
+    """Held-out return and RMS tracking error against training timesteps.
+
+    ``curve``: ``timesteps`` (k,), ``mean_return`` (k,), and optionally ``tracking_rms`` (k, 3)
+    [rad] and ``baseline_return`` (the base controller alone, a horizontal line)."""
+    t = np.asarray(curve["timesteps"], dtype=float)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), layout="constrained")
+    axes[0].plot(t, curve["mean_return"], "o-", label="agent (held-out plants)")
+    if curve.get("baseline_return") is not None:
+        axes[0].axhline(
+            curve["baseline_return"], color="k", ls="--", label="base controller alone (final eval)"
+        )
+    axes[0].set_ylabel("mean episode return")
+    axes[0].legend(fontsize=9)
+    if curve.get("tracking_rms"):
+        rms = np.asarray(curve["tracking_rms"], dtype=float)
+        for j in range(rms.shape[1]):
+            axes[1].plot(t, rms[:, j], "o-", label=JOINTS[j])
+        axes[1].set_ylabel("RMS tracking error [rad]")
+        axes[1].legend(fontsize=9)
+    for ax in axes:
+        ax.set_xlabel("training timesteps")
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    return _png(fig)

@@ -20,7 +20,13 @@ from typing import Any
 import numpy as np
 
 from phantom_mmac.evaluate import figures
-from phantom_mmac.evaluate.claims import ClaimResult
+from phantom_mmac.evaluate.claims import (
+    CONDITIONAL,
+    NOT_REPRODUCED,
+    REPRODUCED,
+    ClaimResult,
+    compare_smaller,
+)
 from phantom_mmac.evaluate.metrics import METRICS, aggregate
 from phantom_mmac.evaluate.runner import RunResult
 from phantom_mmac.evaluate.scenarios import PAYLOAD_STEP_TIME, Scenario
@@ -246,12 +252,99 @@ def make_figures(results: Sequence[RunResult]) -> dict[str, bytes]:
     return out
 
 
+COMPARED_WITH_AGENTS = ("cac", "mm_instant", "mm_instant_ofb")
+# compare_smaller's verdicts, said of an agent: better on every plant and by > 5 % on average
+AGENT_VERDICT_WORDS = {REPRODUCED: "yes", CONDITIONAL: "partly", NOT_REPRODUCED: "no"}
+BASELINE_FOR_AGENTS = "mm_instant"  # Algorithm 2, what the agents try to beat
+
+
+def learned_comparison(scenarios: Sequence[Scenario], results: Sequence[RunResult]) -> dict:
+    """Learned agents against Algorithm 2 on the held-out randomized plants (paired seeds):
+    per run RMS ‖e‖, peak error, effort; per agent the paired verdict against mm_instant."""
+    learned = {
+        r.label
+        for sc in scenarios
+        if sc.name == "randomized"
+        for r in sc.runs
+        if r.model_path is not None
+    }
+    runs = {r.label: r for r in results if r.scenario == "randomized"}
+    if not learned or BASELINE_FOR_AGENTS not in runs:
+        return {}
+    rows = {}
+    for label in (*COMPARED_WITH_AGENTS, *sorted(learned)):
+        if label not in runs:
+            continue
+        m = runs[label].metrics
+        rms, peak = np.asarray(m["rms_error_norm"]), np.asarray(m["peak_error"]).max(axis=1)
+        rows[label] = {
+            "rms_error_norm_mean": float(np.nanmean(rms)),
+            "rms_error_norm_std": float(np.nanstd(rms)),
+            "peak_error_mean": float(np.nanmean(peak)),
+            "effort_mean": float(np.nanmean(m["effort"])),
+            "diverged": int(np.nansum(m["diverged"])),
+        }
+    base = runs[BASELINE_FOR_AGENTS].metrics["rms_error_norm"]
+    verdicts = {}
+    for label in sorted(learned & set(runs)):
+        verdict, numbers = compare_smaller(runs[label].metrics["rms_error_norm"], base)
+        verdicts[label] = {"beats_algorithm_2": AGENT_VERDICT_WORDS[verdict], **numbers}
+    return {
+        "n_plants": len(runs[BASELINE_FOR_AGENTS].seeds),
+        "seeds": runs[BASELINE_FOR_AGENTS].seeds,
+        "runs": rows,
+        "against_mm_instant": verdicts,
+    }
+
+
+def learned_markdown(comparison: Mapping[str, Any]) -> str:
+    if not comparison:
+        return ""
+    lines = [
+        f"\n## Learned agents against Algorithm 2\n\nHeld-out randomized plants "
+        f"({comparison['n_plants']}, seeds {comparison['seeds'][0]}…{comparison['seeds'][-1]}, "
+        "never used in training), paired across policies.\n",
+        "| run | RMS ‖e‖ [rad] (mean ± std) | peak error, max joint [rad] | ∫‖τ‖²dt | diverged |",
+        "|---|---|---|---|---|",
+    ]
+    for label, row in comparison["runs"].items():
+        lines.append(
+            f"| {label} | {row['rms_error_norm_mean']:.4g} ± {row['rms_error_norm_std']:.2g} | "
+            f"{row['peak_error_mean']:.4g} | {row['effort_mean']:.4g} | {row['diverged']} |"
+        )
+    lines.append("")
+    for label, v in comparison["against_mm_instant"].items():
+        lines.append(
+            f"- Does **{label}** beat Algorithm 2 (mm_instant) on RMS ‖e‖? "
+            f"**{v['beats_algorithm_2']}** — "
+            f"{v['relative_reduction']:+.1%} mean reduction, better on "
+            f"{v['fraction_of_seeds']:.0%} of the plants."
+        )
+    return "\n".join(lines)
+
+
+def learning_curve_figures(scenarios: Sequence[Scenario]) -> dict[str, bytes]:
+    """One learning-curve figure per learned agent that has a training record."""
+    from phantom_mmac.pretrained import training_record
+
+    out = {}
+    models = {r.label: r.model_path for sc in scenarios for r in sc.runs if r.model_path}
+    for label, path in sorted(models.items()):
+        record = training_record(path)
+        if record and record.get("learning_curve"):
+            out[f"learning_curve_{label}.png"] = figures.learning_curve_figure(
+                record["learning_curve"], f"{label}: {record.get('command', '')}"
+            )
+    return out
+
+
 def report_markdown(
     scenarios: Sequence[Scenario],
     results: Sequence[RunResult],
     claims: Sequence[ClaimResult],
     figure_names: Sequence[str],
     header: str,
+    comparison: Mapping[str, Any] | None = None,
 ) -> str:
     parts = [
         f"# phantom_mmac evaluation\n\n{header}\n",
@@ -260,6 +353,8 @@ def report_markdown(
         "\nVerdict rules:\n",
     ]
     parts += [f"- ({c.number}) {c.rule}" for c in claims]
+    parts.append(learned_markdown(comparison or {}))
+    parts += [f"\n![{n}](figures/{n})" for n in figure_names if n.startswith("learning_curve")]
     for sc in scenarios:
         rs = [r for r in results if r.scenario == sc.name]
         if not rs:
@@ -287,6 +382,9 @@ def write_run_folder(
     """Write every output file into ``out_dir``; returns the summary document."""
     out_dir = Path(out_dir)
     summary = build_summary(scenarios, results, claims, config)
+    comparison = learned_comparison(scenarios, results)
+    if comparison:
+        summary["learned_comparison"] = comparison
     atomic_write(out_dir / "config.json", json.dumps(summary["config"], indent=2))
     atomic_write(out_dir / "summary.json", json.dumps(summary, indent=1))
     atomic_write(out_dir / "summary.csv", summary_csv(results))
@@ -297,9 +395,9 @@ def write_run_folder(
             safe = "".join(ch if ch.isalnum() or ch in "-_=." else "_" for ch in r.label)
             atomic_write(out_dir / "traces" / f"{r.scenario}__{safe}.npz", buf.getvalue())
     figs = make_figures(results)
+    figs.update(learning_curve_figures(scenarios))
     for name, png in figs.items():
         atomic_write(out_dir / "figures" / name, png)
-    atomic_write(
-        out_dir / "report.md", report_markdown(scenarios, results, claims, list(figs), header)
-    )
+    markdown = report_markdown(scenarios, results, claims, list(figs), header, comparison)
+    atomic_write(out_dir / "report.md", markdown)
     return summary

@@ -18,6 +18,7 @@ from phantom_mmac.policies import presets
 from phantom_mmac.policies.registry import POLICY_NAMES
 
 REFERENCE_PERIOD = 8.0  # s, the paper's square wave
+HELD_OUT_SEED_BASE = 10_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,9 +53,10 @@ class Scenario:
     n_seeds: int = 1
     period: float | None = REFERENCE_PERIOD
     keep_traces: int = 1  # episodes per run whose full traces are saved
+    seed_base: int = 0  # episode seeds are seed_base, seed_base + 1, ...
 
-    def seeds(self, n_seeds: int | None = None, base: int = 0) -> list[int]:
-        return [base + i for i in range(n_seeds or self.n_seeds)]
+    def seeds(self, n_seeds: int | None = None) -> list[int]:
+        return [self.seed_base + i for i in range(n_seeds or self.n_seeds)]
 
     def with_runs(self, runs: tuple[Run, ...]) -> Scenario:
         return dataclasses.replace(self, runs=runs)
@@ -203,6 +205,8 @@ RANDOMIZED = Scenario(
     ),
     env_id="PhantomTrackingRandomized-v0",
     n_seeds=50,
+    # held out from training: `train` seeds its envs 0..n_envs-1 and evaluates on 1e6+, 2e6+
+    seed_base=HELD_OUT_SEED_BASE,
     keep_traces=0,
     runs=tuple(default_run(name) for name in POLICY_NAMES),
 )

@@ -50,11 +50,36 @@ class HeldOutEval(EvalCallback):
     def __init__(self, eval_env: VecEnv, seed: int, **kwargs: Any) -> None:
         super().__init__(eval_env, **kwargs)
         self.seed = seed
+        self.evaluations_tracking_rms: list[list[float]] = []  # per evaluation, per joint [rad]
+        self._squared = np.zeros(3)
+        self._samples = 0
 
     def _on_step(self) -> bool:
-        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+        evaluating = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+        if evaluating:
             self.eval_env.seed(self.seed)
-        return super()._on_step()
+            self._squared[:] = 0.0
+            self._samples = 0
+        keep_going = super()._on_step()
+        if evaluating and self._samples:
+            rms = np.sqrt(self._squared / self._samples)
+            self.evaluations_tracking_rms.append(rms.tolist())
+            if self.log_path is not None:
+                np.savez(
+                    self.log_path.removesuffix(".npz") + "_tracking_rms.npz",
+                    timesteps=np.asarray(self.evaluations_timesteps),
+                    tracking_rms=np.asarray(self.evaluations_tracking_rms),
+                )
+        return keep_going
+
+    def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+        # evaluate_policy calls this once per env and step while that env's episodes count:
+        # the true tracking error of those steps gives the learning curve's RMS error
+        super()._log_success_callback(locals_, globals_)
+        error = locals_["info"].get("tracking_error")
+        if error is not None:
+            self._squared += np.square(error)
+            self._samples += 1
 
     def state(self) -> dict[str, Any]:
         return {
@@ -63,6 +88,7 @@ class HeldOutEval(EvalCallback):
             "evaluations_results": self.evaluations_results,
             "evaluations_timesteps": self.evaluations_timesteps,
             "evaluations_length": self.evaluations_length,
+            "evaluations_tracking_rms": self.evaluations_tracking_rms,
         }
 
     def restore(self, state: dict[str, Any], num_timesteps: int, n_envs: int) -> None:
