@@ -26,7 +26,7 @@ from phantom_mmac.pretrained import rl_available, shipped_agents
 REPO = Path(__file__).resolve().parents[1]
 PAPER = ["--scenario", "paper_state_feedback", "--scenario", "paper_output_feedback"]
 # with the rl extra installed, the shipped agents join the paper's experiment
-SHIPPED = [f"{kind}_agent" for kind, _ in shipped_agents()] if rl_available() else []
+SHIPPED = [path.stem for _, path in shipped_agents()] if rl_available() else []
 LABELS = {
     "paper_state_feedback": ["pd", "computed_torque", "cac", "mm_instant", "mm_prerouted"]
     + SHIPPED,

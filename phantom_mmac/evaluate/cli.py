@@ -139,7 +139,7 @@ def with_shipped_agents(sc: Scenario) -> Scenario:
     if sc.name not in LEARNED_SCENARIOS or not rl_available():
         return sc
     shipped = tuple(
-        Run(f"{kind}_agent", kind, model_path=str(path)) for kind, path in shipped_agents()
+        Run(path.stem, kind, model_path=str(path)) for kind, path in shipped_agents()
     )
     return sc.with_runs(sc.runs + shipped)
 

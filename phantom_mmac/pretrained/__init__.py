@@ -16,8 +16,12 @@ from pathlib import Path
 from typing import Any
 
 PRETRAINED_DIR = Path(__file__).parent
-#: learned-policy kind -> file stem of the shipped agent
-SHIPPED: dict[str, str] = {"residual": "residual_sac", "switching": "switching_dqn"}
+#: file stem of each shipped agent -> its learned-policy kind
+SHIPPED: dict[str, str] = {
+    "residual_sac": "residual",  # SAC residual on mm_instant (Theorem 2)
+    "residual_sac_ofb": "residual",  # SAC residual on mm_instant_ofb (Theorem 3)
+    "switching_dqn": "switching",  # DQN choosing Algorithm 2's resets
+}
 
 
 def rl_available() -> bool:
@@ -28,7 +32,7 @@ def rl_available() -> bool:
 def shipped_agents() -> list[tuple[str, Path]]:
     """``(kind, model path)`` of every shipped agent whose files are present."""
     out = []
-    for kind, stem in SHIPPED.items():
+    for stem, kind in SHIPPED.items():
         model = PRETRAINED_DIR / f"{stem}.zip"
         if model.is_file() and model.with_suffix(".json").is_file():
             out.append((kind, model))
