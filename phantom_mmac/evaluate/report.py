@@ -252,17 +252,27 @@ def make_figures(results: Sequence[RunResult]) -> dict[str, bytes]:
     return out
 
 
-COMPARED_WITH_AGENTS = ("cac", "mm_instant", "mm_instant_ofb")
+COMPARED_WITH_AGENTS = ("cac", "cac_ofb", "mm_instant", "mm_instant_ofb")
 # compare_smaller's verdicts, said of an agent: better on every plant and by > 5 % on average
 AGENT_VERDICT_WORDS = {REPRODUCED: "yes", CONDITIONAL: "partly", NOT_REPRODUCED: "no"}
-BASELINE_FOR_AGENTS = "mm_instant"  # Algorithm 2, what the agents try to beat
+BASELINE_FOR_AGENTS = "mm_instant"  # Algorithm 2: an agent without a named base is held to it
+
+
+def agent_base(model_path: str) -> str:
+    """The fixed controller an agent builds on (its metadata's base or controller): the
+    Algorithm 2 variant the agent has to beat."""
+    from phantom_mmac.policies.learned import read_metadata
+
+    meta = read_metadata(model_path)
+    return str(meta.get("base") or meta.get("controller") or BASELINE_FOR_AGENTS)
 
 
 def learned_comparison(scenarios: Sequence[Scenario], results: Sequence[RunResult]) -> dict:
     """Learned agents against Algorithm 2 on the held-out randomized plants (paired seeds):
-    per run RMS ‖e‖, peak error, effort; per agent the paired verdict against mm_instant."""
+    per run RMS ‖e‖, peak error, effort; per agent the paired verdict against the Algorithm 2
+    controller it runs on (its base, from its metadata)."""
     learned = {
-        r.label
+        r.label: agent_base(r.model_path)
         for sc in scenarios
         if sc.name == "randomized"
         for r in sc.runs
@@ -284,16 +294,18 @@ def learned_comparison(scenarios: Sequence[Scenario], results: Sequence[RunResul
             "effort_mean": float(np.nanmean(m["effort"])),
             "diverged": int(np.nansum(m["diverged"])),
         }
-    base = runs[BASELINE_FOR_AGENTS].metrics["rms_error_norm"]
     verdicts = {}
-    for label in sorted(learned & set(runs)):
-        verdict, numbers = compare_smaller(runs[label].metrics["rms_error_norm"], base)
-        verdicts[label] = {"beats_algorithm_2": AGENT_VERDICT_WORDS[verdict], **numbers}
+    for label in sorted(set(learned) & set(runs)):
+        base = learned[label] if learned[label] in runs else BASELINE_FOR_AGENTS
+        verdict, numbers = compare_smaller(
+            runs[label].metrics["rms_error_norm"], runs[base].metrics["rms_error_norm"]
+        )
+        verdicts[label] = {"against": base, "beats_it": AGENT_VERDICT_WORDS[verdict], **numbers}
     return {
         "n_plants": len(runs[BASELINE_FOR_AGENTS].seeds),
         "seeds": runs[BASELINE_FOR_AGENTS].seeds,
         "runs": rows,
-        "against_mm_instant": verdicts,
+        "against_base": verdicts,
     }
 
 
@@ -313,10 +325,10 @@ def learned_markdown(comparison: Mapping[str, Any]) -> str:
             f"{row['peak_error_mean']:.4g} | {row['effort_mean']:.4g} | {row['diverged']} |"
         )
     lines.append("")
-    for label, v in comparison["against_mm_instant"].items():
+    for label, v in comparison["against_base"].items():
         lines.append(
-            f"- Does **{label}** beat Algorithm 2 (mm_instant) on RMS ‖e‖? "
-            f"**{v['beats_algorithm_2']}** — "
+            f"- Does **{label}** beat the Algorithm 2 controller it runs on ({v['against']}) "
+            f"in RMS ‖e‖? **{v['beats_it']}** — "
             f"{v['relative_reduction']:+.1%} mean reduction, better on "
             f"{v['fraction_of_seeds']:.0%} of the plants."
         )
