@@ -4,7 +4,9 @@ Observation sequences are recorded once from ``PhantomTracking-v0``'s vector env
 a little initial-state noise so the envs differ) under CAC. Each policy is then replayed on
 them: a warm-up part (long enough for Alg. 2's excitation gate to open, so its search runs in
 the timed part) and a timed part, replayed ``--repeats`` times from a copy of the warmed-up
-policy; the table shows medians. Printed, never asserted.
+policy; the table shows medians. The mm_instant / cac ratio (the controllers issue's target:
+at most 2× on the paper's 11⁸ grid) is the median over pairs of timings taken back to back,
+which the load of other processes disturbs least. Printed, never asserted.
 
     python benchmarks/bench_policies.py            # n = 1 and n = 1024
     python benchmarks/bench_policies.py --quick    # n = 1 and n = 256, shorter timed part
@@ -63,6 +65,17 @@ def time_steps(warm, obs: np.ndarray, steps: int, repeats: int) -> float:
     return float(np.median(samples))
 
 
+def paired_ratios(warm_a, warm_b, obs: np.ndarray, steps: int, pairs: int) -> list[float]:
+    """Cost ratios a / b, each from one timing of a right after one of b (same obs): on a
+    shared machine the load changes between measurements far more than within a pair."""
+    ratios = []
+    for _ in range(pairs):
+        b = time_steps(warm_b, obs, steps, 1)
+        a = time_steps(warm_a, obs, steps, 1)
+        ratios.append(a / b)
+    return ratios
+
+
 def brute_force_list() -> CandidateList:
     """All 5⁸ = 390 625 points of the paper's grid with 5 values per parameter, as a list."""
     grid = presets.paper_grid(5)
@@ -103,11 +116,14 @@ def main() -> None:
         print(row, flush=True)
 
     print()
-    for n in sizes:
+    warm_cac = {n: warm_up(build("cac"), obs) for n, obs in sizes.items()}
+    for n, obs in sizes.items():
         gate = np.isfinite(warm_instant[n].diagnostics()["theta_ls"][:, 0]).mean()
+        ratios = paired_ratios(warm_instant[n], warm_cac[n], obs, steps, max(repeats, 5))
         print(
-            f"n={n}: mm_instant / cac on the 11⁸ grid = "
-            f"{cost['mm_instant', n] / cost['cac', n]:.2f}× (target ≤ 2×); "
+            f"n={n}: mm_instant / cac on the 11⁸ grid = {np.median(ratios):.2f}× "
+            f"(target ≤ 2×; median of {len(ratios)} interleaved pairs, "
+            f"range {min(ratios):.2f}–{max(ratios):.2f}); "
             f"θ_LS available in {100 * gate:.0f} % of the envs after the warm-up"
         )
 

@@ -266,3 +266,44 @@ LIST = CandidateList([[0.0, 1.0], [2.0, 3.0]])
 def test_invalid_arguments_raise_value_error_naming_them(call, name: str) -> None:
     with pytest.raises(ValueError, match=name):
         call()
+
+
+def test_a_metric_built_once_searches_like_gamma() -> None:
+    """A validated Metric can stand for Γ in every search (built once per policy); it gives the
+    same results, and one of another size is refused."""
+    from phantom_mmac.policies.candidates import Metric
+
+    rng = np.random.default_rng(3)
+    grid = CandidateGrid.uniform(-PAPER_BOUND, PAPER_BOUND, 11)
+    target = targets_around(rng, grid.lower, grid.upper, 50)
+    for gamma in (np.full(8, 0.5), np.diag(rng.uniform(0.1, 1.0, 8))):
+        metric = Metric(gamma, 8)
+        for a, b in zip(grid.nearest(target, metric), grid.nearest(target, gamma), strict=True):
+            np.testing.assert_array_equal(a, b)
+        for a, b in zip(
+            grid.k_nearest(target, metric, 5), grid.k_nearest(target, gamma, 5), strict=True
+        ):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(
+            weighted_sq_distance(target, grid.lower, metric),
+            weighted_sq_distance(target, grid.lower, gamma),
+        )
+    with pytest.raises(ValueError, match="metric of 3 parameters"):
+        grid.nearest(target, Metric(np.ones(3), 3))
+
+
+def test_grid_search_guesses_and_falls_back_exactly() -> None:
+    """The compiled search guesses each coordinate's position from the mean spacing: right on
+    even grids, often wrong on uneven ones (then a binary search). Either way each coordinate
+    takes its nearest value, the lower one at an exact tie — checked on targets on, next to,
+    between (midpoints: exact or rounding ties) and beyond the values, where brute force
+    cannot judge (its sums round the per-coordinate differences away)."""
+    grid = CandidateGrid([np.linspace(-1.0, 1.0, 11), [0.0, 0.1, 0.15, 3.0], [2.0]])
+    v0, v1 = grid.values[0], grid.values[1]
+    t0 = np.r_[v0, 0.5 * (v0[1:] + v0[:-1]), -5.0, 5.0, np.nextafter(v0, np.inf)]
+    t1 = np.resize(np.r_[v1, 0.5 * (v1[1:] + v1[:-1]), -1.0, 9.0, 1.0, 2.9], len(t0))
+    target = np.stack([t0, t1, np.full(len(t0), 7.0)], axis=1)
+    expected = [[np.argmin(np.abs(v - t)) for v, t in zip(grid.values, row, strict=True)]
+                for row in target]  # fmt: skip
+    index = grid.nearest(target, np.ones(3))[1]
+    np.testing.assert_array_equal(np.stack(np.unravel_index(index, grid.counts), 1), expected)

@@ -255,3 +255,73 @@ def test_momentum_model_holds_on_the_exact_plant():
         has_prev[:] = True
     assert np.max(rel) < 5e-3
     assert np.min(rel_wrong) > 10 * np.max(rel)
+
+
+def test_fused_step_on_all_cores_equals_the_serial_one():
+    """From 256 envs on, Alg. 2's fused step runs in parallel chunks; every env's numbers are
+    those of the same env in a small (serial) batch, bit for bit, switches included."""
+    from phantom_mmac.envs.integrator import PARALLEL_MIN_BATCH
+
+    n = PARALLEL_MIN_BATCH + 8
+    obs = observation_sequences(n, 260, seed=8)
+    big = make_policy("mm_instant", excitation_threshold=1e-7)
+    small = make_policy("mm_instant", excitation_threshold=1e-7)
+    rows = np.array([0, 1, n // 2, n - 1])
+    for k in range(obs.shape[0]):
+        a_big, _ = big.predict(obs[k])
+        a_small, _ = small.predict(obs[k, rows])
+        np.testing.assert_array_equal(a_big[rows], a_small)
+    d_big, d_small = big.diagnostics(), small.diagnostics()
+    for key, value in d_small.items():
+        np.testing.assert_array_equal(d_big[key][rows], value, err_msg=key)
+    assert d_small["switch_count"].sum() > 10
+    assert [big.switch_times(int(i)) for i in rows] == [small.switch_times(i) for i in range(4)]
+
+
+@pytest.mark.parametrize("name", ["mm_instant", "mm_prerouted_ofb", "cac"])
+def test_prepare_then_act_is_predict(name):
+    """The two-phase step (for an external decider) gives exactly predict's torques."""
+    obs = observation_sequences(3, 300, seed=9)
+    overrides = {} if name == "cac" else {"dwell": 0.0}
+    one, two = make_policy(name, **overrides), make_policy(name, **overrides)
+    for k in range(obs.shape[0]):
+        a1, _ = one.predict(obs[k], episode_start=k == 150)
+        two.prepare(obs[k], episode_start=k == 150)
+        assert two.signals is not None and two.signals.q.shape == (3, 3)
+        a2 = two.act()
+        np.testing.assert_array_equal(a1, a2)
+    with pytest.raises(RuntimeError, match="prepare"):
+        two.act()
+    single = make_policy(name)
+    single.prepare(obs[0, 0])
+    assert single.act().shape == (3,)
+
+
+def test_external_decisions_reset_only_on_request():
+    """automatic=False: the regression runs (θ_LS, ΔW as in automatic mode) but θ̂ follows CAC
+    until a reset is requested; a request is carried out only where θ_LS is available."""
+    obs = observation_sequences(2, 300, seed=10)
+    auto = make_policy("mm_instant", excitation_threshold=1e-7)
+    ext = make_policy("mm_instant", excitation_threshold=1e-7)
+    ext.supervisor.automatic = False
+    cac = make_policy("cac")
+    requested = 0
+    for k in range(obs.shape[0]):
+        auto.predict(obs[k])
+        ext.prepare(obs[k])
+        sup = ext.supervisor
+        if k < 200:
+            np.testing.assert_array_equal(ext.act(), cac.predict(obs[k])[0])
+            if k == 0:  # θ_LS is not available yet: a request is dropped
+                sup.request_reset(np.array([0]), np.array([5]))
+            continue
+        theta, index, dw = sup.ranked_candidates(3, ext.law.theta_hat)
+        rows = np.flatnonzero(sup.available)
+        np.testing.assert_array_equal(index[rows, 0], sup._best_index[rows])
+        sup.request_reset(rows, index[rows, 1])  # the second best, always
+        requested += rows.size
+        ext.act()
+        np.testing.assert_array_equal(ext.law.theta_in_loop()[rows], theta[rows, 1])
+    assert requested > 50
+    assert ext.diagnostics()["switch_count"].sum() > 0
+    assert np.isfinite(auto.diagnostics()["theta_ls"]).all()

@@ -172,13 +172,6 @@ def test_bad_arguments_exit_2(argv, words, capsys):
     one_line_error(capsys, *words)
 
 
-def test_switching_is_not_available_yet(capsys):
-    code = main(["--task", "switching", "--algo", "dqn"])
-    if code == 2 and "not available yet" not in capsys.readouterr().err:
-        pytest.skip("the switching task exists now")
-    assert code == 2
-
-
 @pytest.mark.parametrize(
     "config, words",
     [

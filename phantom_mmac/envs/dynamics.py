@@ -82,11 +82,24 @@ def _coriolis_into(q, qd, th, out):
 
 
 @nb.njit(inline="always", **_JIT)
-def _regressor_into(q, v, w, a, out):
-    """Y with Y θ = M(q) a + C(q, v) w + G(q) (phantom_model.md §5 with dq→v, dqr→w, ddqr→a)."""
-    s2, c2 = math.sin(q[1]), math.cos(q[1])
-    s3, c3 = math.sin(q[2]), math.cos(q[2])
-    s23, c23 = math.sin(q[1] - q[2]), math.cos(q[1] - q[2])
+def _regressor_trig(q):
+    """The sines and cosines the regressor needs: (sin q2, cos q2, sin q3, cos q3,
+    sin(q2 − q3), cos(q2 − q3)); computed once per q by callers assembling several regressors."""
+    return (
+        math.sin(q[1]),
+        math.cos(q[1]),
+        math.sin(q[2]),
+        math.cos(q[2]),
+        math.sin(q[1] - q[2]),
+        math.cos(q[1] - q[2]),
+    )
+
+
+@nb.njit(inline="always", **_JIT)
+def _regressor_from_trig(trig, v, w, a, out):
+    """Y with Y θ = M(q) a + C(q, v) w + G(q), ``trig`` = :func:`_regressor_trig` (q)
+    (phantom_model.md §5 with dq→v, dqr→w, ddqr→a)."""
+    s2, c2, s3, c3, s23, c23 = trig
     p12 = v[0] * w[1] + v[1] * w[0]
     p13 = v[0] * w[2] + v[2] * w[0]
     p11 = v[0] * w[0]
@@ -107,6 +120,37 @@ def _regressor_into(q, v, w, a, out):
     out[2, 4] = a[2] - p11 * s3 * c3
     out[2, 5] = -a[1] * s23 - p11 * c2 * c3 - v[1] * w[1] * c23
     out[2, 7] = s3
+
+
+@nb.njit(inline="always", **_JIT)
+def _regressor_into(q, v, w, a, out):
+    """Y with Y θ = M(q) a + C(q, v) w + G(q) (phantom_model.md §5 with dq→v, dqr→w, ddqr→a)."""
+    _regressor_from_trig(_regressor_trig(q), v, w, a, out)
+
+
+@nb.njit(inline="always", **_JIT)
+def _kinetic_gradient_from_trig(trig, v, out, unit, zero, y_c):
+    """Y_k with Y_k θ = C(q, v)ᵀ v into ``out (3, 8)``: row k is vᵀ Y_C(q, v, e_k), where
+    Y_C w = C(q, v) w is the regressor with a = 0 (its gravity columns dropped), so the equations
+    stay written once. ``trig`` = :func:`_regressor_trig` (q); ``unit``, ``zero`` (3,) and
+    ``y_c`` (3, 8) are scratch."""
+    for j in range(3):
+        zero[j] = 0.0
+    for k in range(3):
+        for j in range(3):
+            unit[j] = 0.0
+        unit[k] = 1.0
+        _regressor_from_trig(trig, v, unit, zero, y_c)
+        for p in range(6):
+            out[k, p] = v[0] * y_c[0, p] + v[1] * y_c[1, p] + v[2] * y_c[2, p]
+        out[k, 6] = 0.0  # no gravity in a kinetic-energy gradient
+        out[k, 7] = 0.0
+
+
+@nb.njit(inline="always", **_JIT)
+def _kinetic_gradient_into(q, v, out, unit, zero, y_c):
+    """:func:`_kinetic_gradient_from_trig` at ``q``."""
+    _kinetic_gradient_from_trig(_regressor_trig(q), v, out, unit, zero, y_c)
 
 
 @nb.njit(inline="always", **_JIT)
@@ -151,6 +195,13 @@ def _coriolis_batch(q, qd, th, out):
 def _regressor_batch(q, v, w, a, out):
     for n in range(q.shape[0]):
         _regressor_into(q[n], v[n], w[n], a[n], out[n])
+
+
+@nb.njit(**_JIT)
+def _kinetic_gradient_batch(q, v, out):
+    unit, zero, y_c = np.empty(3), np.empty(3), np.empty((3, 8))
+    for n in range(q.shape[0]):
+        _kinetic_gradient_into(q[n], v[n], out[n], unit, zero, y_c)
 
 
 @nb.njit(**_JIT)
@@ -230,18 +281,13 @@ def momentum_regressor(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 def kinetic_gradient_regressor(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``Y_k (..., 3, 8)`` with ``Y_k θ = C(q, v)ᵀ v = ∂/∂q (½ vᵀ M(q) v)``.
 
-    Row k is ``vᵀ Y_C(q, v, e_k)``, where ``Y_C w = C(q, v) w``: built from the one regressor.
+    Row k is ``vᵀ Y_C(q, v, e_k)``, where ``Y_C w = C(q, v) w``: built from the one regressor
+    (one compiled pass, :func:`_kinetic_gradient_into`).
     """
-    v = np.asarray(v, dtype=np.float64)
-    zeros = np.zeros_like(v)
-    rows = []
-    for k in range(N_JOINTS):
-        e_k = np.zeros_like(v)
-        e_k[..., k] = 1.0
-        y_c = regressor(q, v, e_k, zeros)
-        y_c[..., 6:] = 0.0
-        rows.append(np.einsum("...j,...jp->...p", v, y_c))
-    return np.stack(rows, axis=-2)
+    batch, (qf, vf) = _flatten((q, v), (3, 3))
+    out = np.empty((qf.shape[0], 3, 8))
+    _kinetic_gradient_batch(qf, vf, out)
+    return out.reshape(batch + (3, 8))
 
 
 def friction_torque(

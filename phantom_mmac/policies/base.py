@@ -126,18 +126,7 @@ class Policy:
         every env does on the first call or when n changes). ``deterministic`` is accepted for
         SB3 compatibility; fixed controllers are deterministic either way.
         """
-        obs, batched = self._validate_observation(observation)
-        n = obs.shape[0]
-        starts = self._validate_episode_start(episode_start, n)
-        if self._n_envs != n:
-            self._allocate(n)
-            self._n_envs = n
-            self._steps = np.zeros(n, dtype=np.int64)
-            starts = np.ones(n, dtype=bool)
-        if starts.any():
-            self._steps[starts] = 0
-            self._reset_envs(starts, obs)
-        self._steps += 1
+        obs, batched = self._begin_step(observation, episode_start)
         action = self._step(obs)
         return (action if batched else action[0]), state
 
@@ -168,6 +157,25 @@ class Policy:
         """Times [s since the episode start] of env ``i``'s switches in its current episode."""
         self._check_env_index(i)
         return []
+
+    def _begin_step(
+        self, observation: ArrayLike, episode_start: ArrayLike | None
+    ) -> tuple[np.ndarray, bool]:
+        """Validate, (re)allocate, restart the envs that start an episode and count the step:
+        ``(obs (n, 12), batched)``, everything :meth:`predict` does before ``_step``."""
+        obs, batched = self._validate_observation(observation)
+        n = obs.shape[0]
+        starts = self._validate_episode_start(episode_start, n)
+        if self._n_envs != n:
+            self._allocate(n)
+            self._n_envs = n
+            self._steps = np.zeros(n, dtype=np.int64)
+            starts = np.ones(n, dtype=bool)
+        if starts.any():
+            self._steps[starts] = 0
+            self._reset_envs(starts, obs)
+        self._steps += 1
+        return obs, batched
 
     # ---- subclass hooks -------------------------------------------------------------------
     def _allocate(self, n: int) -> None:
@@ -272,6 +280,12 @@ class Supervisor(Protocol):
 
     def reset(self, mask: np.ndarray) -> None: ...
 
+    def update(self, sig: TrackingSignals, law: Any) -> None:
+        """After the signals, before the choice: take in this step's measurement (Alg. 2: its
+        regression, θ_LS, nearest candidate and ΔW). An external decider reads the result
+        between :meth:`update` and :meth:`select` (see ``ControllerPolicy.prepare``)."""
+        ...
+
     def select(self, sig: TrackingSignals, law: Any) -> tuple[np.ndarray, np.ndarray | None]:
         """Before the torque: (θ for the law ``(n, 8)``, envs whose θ̂ adapts or None = all)."""
         ...
@@ -289,10 +303,19 @@ class ControllerPolicy(Policy):
     """A fixed controller composed of a velocity source, a control law and a supervisor.
 
     Per step: (q̂, q̇̂) from the velocity source; the tracking signals (e1, e2, λ, S, q̇_r and,
-    if a part needs it, Y); the supervisor (if any) picks the θ the law uses; the law's
-    torque; the law's adaptation; the supervisor sees the torque. ``lambda0`` [1/s] is the
-    paper's λ0 in λ = λ0/(1 + ‖e1‖). ``name`` and ``config`` (the resolved settings, as
+    if a part needs it, Y); the supervisor (if any) takes in the measurement (``update``) and
+    picks the θ the law uses (``select``); the law's torque; the law's adaptation; the
+    supervisor sees the torque. ``lambda0`` [1/s] is the paper's λ0 in λ = λ0/(1 + ‖e1‖).
+    ``name`` and ``config`` (the resolved settings, as
     :func:`~phantom_mmac.policies.registry.make_policy` records them) describe the policy.
+
+    **Two-phase stepping** (for an external decider, e.g. the switching RL task):
+    ``prepare(obs, episode_start)`` then ``act()`` is exactly one ``predict`` split where the
+    supervisor's choice is made: ``prepare`` runs everything up to and including the
+    supervisor's ``update`` (velocity estimate, signals, Alg. 2's regression and candidate
+    search), so the decider can read ``supervisor`` and ``law`` state and, with Alg. 2 in
+    external-decision mode, request resets (``InstantaneousSupervisor.request_reset``);
+    ``act()`` then makes the choice, returns the torque and adapts.
     """
 
     def __init__(
@@ -316,6 +339,8 @@ class ControllerPolicy(Policy):
         self.config = dict(config or {})
         self._needs_regressor = law.needs_regressor or supervisor is not None
         self._qd_hat = np.zeros((0, N_JOINTS))
+        self._pending: tuple[TrackingSignals, bool] | None = None
+        self._signals: TrackingSignals | None = None
 
     def __repr__(self) -> str:
         return f"ControllerPolicy(name={self.name!r}, dt={self._dt})"
@@ -336,12 +361,21 @@ class ControllerPolicy(Policy):
         self._qd_hat[mask] = 0.0
 
     def _step(self, obs: np.ndarray) -> np.ndarray:
+        return self._act(self._sense(obs))
+
+    def _sense(self, obs: np.ndarray) -> TrackingSignals:
         q_enc, q_d, qd_d, qdd_d = split_observation(obs)
         q, qd = self.velocity.update(q_enc, q_d, qd_d)
         self._qd_hat = qd
         sig = tracking_signals(
             q, qd, q_d, qd_d, qdd_d, self.lambda0, self.step_index(), self._needs_regressor
         )
+        if self.supervisor is not None:
+            self.supervisor.update(sig, self.law)
+        self._signals = sig
+        return sig
+
+    def _act(self, sig: TrackingSignals) -> np.ndarray:
         if self.supervisor is None:
             tau = self.law.torque(sig)
             self.law.adapt(sig)
@@ -351,6 +385,34 @@ class ControllerPolicy(Policy):
         self.law.adapt(sig, adapting)
         self.supervisor.observe(sig, tau)
         return tau
+
+    def prepare(self, observation: ArrayLike, episode_start: ArrayLike | None = None) -> None:
+        """First phase of one :meth:`predict`: everything before the supervisor's choice.
+
+        Same arguments and validation as :meth:`predict`. Afterwards the velocity estimate
+        (``diagnostics()["qd_hat"]``), θ̂ (``law.theta_hat``) and the supervisor's state of this
+        step (Alg. 2: θ_LS, the nearest candidate and its ΔW) can be read, and resets requested.
+        Call :meth:`act` next; a second ``prepare`` before it would take in two measurements
+        for one torque."""
+        obs, batched = self._begin_step(observation, episode_start)
+        self._pending = (self._sense(obs), batched)
+
+    @property
+    def signals(self) -> TrackingSignals | None:
+        """The tracking signals (q̂, q̇̂, e1, e2, S, …) of the step last sensed (by ``predict`` or
+        ``prepare``); None before the first. Read-only use: the arrays are the policy's."""
+        return self._signals
+
+    def act(self) -> np.ndarray:
+        """Second phase: the supervisor's choice, the torque ``(3,)`` or ``(n, 3)`` [N·m] (as
+        :meth:`predict` returns it) and the adaptation. ``RuntimeError`` without :meth:`prepare`."""
+        pending = getattr(self, "_pending", None)
+        if pending is None:
+            raise RuntimeError("act() needs a prepare() of this step first")
+        self._pending = None
+        sig, batched = pending
+        tau = self._act(sig)
+        return tau if batched else tau[0]
 
     def diagnostics(self) -> dict[str, np.ndarray]:
         out = super().diagnostics()

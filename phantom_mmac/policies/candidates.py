@@ -23,9 +23,12 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Iterator, Sequence
 
+import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import solve_triangular
+
+from phantom_mmac.envs.dynamics import _JIT
 
 BRUTE_FORCE_LIMIT = 2_000_000
 """Largest grid searched by brute force (needed only for a non-diagonal Γ)."""
@@ -38,8 +41,12 @@ _TARGET_BLOCK = 256
 _SYMMETRY_RTOL = 1e-12
 
 
-class _Metric:
+class Metric:
     """The Γ⁻¹-weighted metric as a whitening map W with WᵀW = Γ⁻¹, so d(a, b) = ‖W(a − b)‖².
+
+    ``Metric(gamma, p)`` validates Γ (its ``(p,)`` diagonal or a ``(p, p)`` symmetric positive
+    definite matrix) once; every search takes either Γ or a ``Metric``, so a caller searching
+    every step (Algorithm 2) builds it once instead of re-validating Γ per call.
 
     ``diagonal`` holds Γ's diagonal when Γ is diagonal, else ``None``; then W = L⁻¹ with the
     Cholesky factor Γ = L Lᵀ, obtained by one triangular solve (Γ itself is never inverted).
@@ -49,6 +56,7 @@ class _Metric:
     """
 
     def __init__(self, gamma: ArrayLike, p: int) -> None:
+        self.p = int(p)
         g = np.asarray(gamma)
         if g.dtype.kind not in "iuf":
             raise ValueError(f"gamma must be a real ({p},) or ({p}, {p}) array, got {gamma!r}")
@@ -72,7 +80,17 @@ class _Metric:
         if not np.all(diagonal > 0.0):
             raise ValueError("gamma must be positive definite: its diagonal entries must be > 0")
         self.diagonal = diagonal.copy()
+        self.diagonal.flags.writeable = False
         self._sqrt_diagonal = np.sqrt(diagonal)
+
+    @classmethod
+    def of(cls, gamma: ArrayLike | Metric, p: int) -> Metric:
+        """``gamma`` itself if it is a Metric for ``p`` parameters, else a new validated one."""
+        if isinstance(gamma, Metric):
+            if gamma.p != p:
+                raise ValueError(f"gamma is a metric of {gamma.p} parameters, need {p}")
+            return gamma
+        return cls(gamma, p)
 
     @property
     def is_diagonal(self) -> bool:
@@ -90,17 +108,21 @@ class _Metric:
         return np.einsum("...i,...i->...", w, w)
 
 
+_Metric = Metric  # the former private name
+
+
 def weighted_sq_distance(a: ArrayLike, b: ArrayLike, gamma: ArrayLike) -> np.ndarray:
     """(a − b)ᵀ Γ⁻¹ (a − b) over the last axis, with ``a`` and ``b`` broadcast together.
 
     ``a``, ``b``: ``(..., p)`` parameter vectors; ``gamma``: Γ as its ``(p,)`` diagonal or a
-    ``(p, p)`` symmetric positive definite matrix. Returns float64 of the broadcast shape without
-    the last axis (in SI, 2× the parameter term of a Lyapunov function, J).
+    ``(p, p)`` symmetric positive definite matrix (or a :class:`Metric`). Returns float64 of
+    the broadcast shape without the last axis (in SI, 2× the parameter term of a Lyapunov
+    function, J).
     """
     diff = np.subtract(a, b, dtype=np.float64)
     if diff.ndim == 0:
         raise ValueError("a and b must have a last axis of p parameters")
-    return _Metric(gamma, diff.shape[-1]).sq_norm(diff)
+    return Metric.of(gamma, diff.shape[-1]).sq_norm(diff)
 
 
 def _as_targets(target: ArrayLike, p: int) -> tuple[np.ndarray, bool]:
@@ -133,6 +155,54 @@ def _lowest(cost: np.ndarray, index: np.ndarray, k: int) -> tuple[np.ndarray, np
     return np.take_along_axis(cost, order, axis=1), np.take_along_axis(index, order, axis=1)
 
 
+@nb.njit(inline="always", **_JIT)
+def grid_nearest_into(values, offsets, inv_step, target, theta_out, p):
+    """Nearest grid point to ``target (p,)`` under any diagonal metric: per coordinate the
+    nearest value (equidistant: the lower one). Writes the point into ``theta_out (p,)`` and
+    returns its C-order flat index. ``values``, ``offsets``, ``inv_step`` as
+    :attr:`CandidateGrid.search_tables`. Compiled and inlined into callers (Algorithm 2's
+    per-step kernel uses it too), so the search is written once.
+
+    Per coordinate, the insertion position (np.searchsorted, side="left") is first guessed from
+    the mean spacing — exact for evenly spaced values such as the paper's grids — and checked
+    against the two neighbouring values; only a wrong guess (uneven values, or rounding at a
+    value) falls back to a binary search. The result is the same either way."""
+    flat = 0
+    for j in range(p):
+        start = offsets[j]
+        count = offsets[j + 1] - start
+        t = target[j]
+        x = min(max((t - values[start]) * inv_step[j], 0.0), float(count))
+        pos = int(math.ceil(x))
+        if not (
+            (pos == 0 or values[start + pos - 1] < t) and (pos == count or values[start + pos] >= t)
+        ):
+            base, length = start, count  # binary search for the first value >= t
+            while length > 1:
+                half = length >> 1
+                base = base + half if values[base + half - 1] < t else base
+                length -= half
+            pos = base - start + (1 if values[base] < t else 0)
+        above = min(pos, count - 1)
+        below = max(pos - 1, 0)
+        m = below if t - values[start + below] <= values[start + above] - t else above
+        theta_out[j] = values[start + m]
+        flat = flat * count + m
+    return flat
+
+
+@nb.njit(**_JIT)
+def _grid_nearest_batch(values, offsets, inv_step, targets, theta_out, index_out):
+    p = targets.shape[1]
+    target, theta = np.empty(p), np.empty(p)  # scratch: views would cost refcount updates
+    for n in range(targets.shape[0]):
+        for j in range(p):
+            target[j] = targets[n, j]
+        index_out[n] = grid_nearest_into(values, offsets, inv_step, target, theta, p)
+        for j in range(p):
+            theta_out[n, j] = theta[j]
+
+
 class CandidateSet(ABC):
     """A finite set of candidate parameter vectors θ_i, numbered ``0 … n_candidates − 1``."""
 
@@ -162,12 +232,11 @@ class CandidateSet(ABC):
         """The candidate minimising d(θ_i, target) for each target.
 
         ``target``: ``(n, p)`` or ``(p,)``, SI. ``gamma``: Γ, ``(p,)`` diagonal or ``(p, p)``
-        symmetric positive definite. Returns ``theta`` float64 ``(n, p)`` and ``index`` int64
-        ``(n,)`` (no leading ``n`` for a ``(p,)`` target).
+        symmetric positive definite, or a :class:`Metric` built once from it. Returns ``theta``
+        float64 ``(n, p)`` and ``index`` int64 ``(n,)`` (no leading ``n`` for a ``(p,)`` target).
         """
         t, batched = _as_targets(target, self.n_params)
-        index = self._nearest_index(t, _Metric(gamma, self.n_params))
-        theta = self.theta_of(index)
+        theta, index = self._nearest(t, Metric.of(gamma, self.n_params))
         return (theta, index) if batched else (theta[0], index[0])
 
     def k_nearest(
@@ -180,7 +249,7 @@ class CandidateSet(ABC):
         :func:`weighted_sq_distance` to the target (no leading ``n`` for a ``(p,)`` target).
         """
         t, batched = _as_targets(target, self.n_params)
-        metric = _Metric(gamma, self.n_params)
+        metric = Metric.of(gamma, self.n_params)
         k = _check_k(k, self.n_candidates)
         index = self._k_nearest_index(t, metric, k)
         # Distances are recomputed in one way for every search path, so callers comparing them
@@ -190,14 +259,19 @@ class CandidateSet(ABC):
         theta = self.theta_of(index)
         return (theta, index, distance) if batched else (theta[0], index[0], distance[0])
 
-    def _nearest_index(self, t: np.ndarray, metric: _Metric) -> np.ndarray:
+    def _nearest(self, t: np.ndarray, metric: Metric) -> tuple[np.ndarray, np.ndarray]:
+        """``(theta (n, p), index (n,))`` of the nearest candidate of each target ``t (n, p)``."""
+        index = self._nearest_index(t, metric)
+        return self.theta_of(index), index
+
+    def _nearest_index(self, t: np.ndarray, metric: Metric) -> np.ndarray:
         return self._k_nearest_index(t, metric, 1)[:, 0]
 
-    def _k_nearest_index(self, t: np.ndarray, metric: _Metric, k: int) -> np.ndarray:
+    def _k_nearest_index(self, t: np.ndarray, metric: Metric, k: int) -> np.ndarray:
         """Flat indices ``(n, k)`` of the k nearest candidates of each target, in any order."""
         return self._brute_force(t, metric, k)
 
-    def _brute_force(self, t: np.ndarray, metric: _Metric, k: int) -> np.ndarray:
+    def _brute_force(self, t: np.ndarray, metric: Metric, k: int) -> np.ndarray:
         # With whitened candidate w and target u, d = ‖w‖² − 2 wᵀu + ‖u‖²; ‖u‖² is common to a
         # row, so one matrix product per chunk, [−2u, 1]·[w, ‖w‖²]ᵀ, ranks the candidates.
         # Centring both at the set's midpoint keeps the cancellation error far below the gaps
@@ -262,6 +336,17 @@ class CandidateGrid(CandidateSet):
             checked.append(arr)
         self._values = tuple(checked)
         self._counts = tuple(len(v) for v in checked)
+        # All values in one array, parameter j at flat[offsets[j]:offsets[j + 1]], for the
+        # compiled per-coordinate search (grid_nearest_into).
+        self._flat_values = np.concatenate(checked)
+        self._flat_values.flags.writeable = False
+        self._offsets = np.concatenate([[0], np.cumsum(self._counts)]).astype(np.int64)
+        self._offsets.flags.writeable = False
+        # 1 / mean spacing per parameter (0 for a single value): the search's first guess.
+        self._inv_step = np.array(
+            [(len(v) - 1) / (v[-1] - v[0]) if len(v) > 1 else 0.0 for v in checked]
+        )
+        self._inv_step.flags.writeable = False
         self._n_candidates = math.prod(self._counts)
         if self._n_candidates > np.iinfo(np.int64).max:
             raise ValueError("values span more grid points than an int64 index can number")
@@ -349,20 +434,29 @@ class CandidateGrid(CandidateSet):
     def _midpoint(self) -> np.ndarray:
         return 0.5 * (self.lower + self.upper)
 
-    def _nearest_index(self, t: np.ndarray, metric: _Metric) -> np.ndarray:
+    @property
+    def search_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(values, offsets, inv_step)``: every parameter's values in one read-only float64
+        array, parameter j's at ``values[offsets[j]:offsets[j + 1]]``, and the inverse of each
+        parameter's mean spacing (what the compiled search reads, :func:`grid_nearest_into`)."""
+        return self._flat_values, self._offsets, self._inv_step
+
+    def _nearest(self, t: np.ndarray, metric: Metric) -> tuple[np.ndarray, np.ndarray]:
+        if not metric.is_diagonal:
+            return super()._nearest(t, metric)
+        # Separable metric: the nearest grid point takes the nearest value in every coordinate,
+        # whatever the (positive) weights; one compiled pass (binary search per coordinate).
+        theta = np.empty_like(t)
+        index = np.empty(len(t), dtype=np.int64)
+        _grid_nearest_batch(self._flat_values, self._offsets, self._inv_step, t, theta, index)
+        return theta, index
+
+    def _nearest_index(self, t: np.ndarray, metric: Metric) -> np.ndarray:
         if not metric.is_diagonal:
             return super()._nearest_index(t, metric)
-        # Separable metric: the nearest grid point takes the nearest value in every coordinate,
-        # whatever the (positive) weights. Equidistant values resolve to the lower one.
-        multi = []
-        for j, v in enumerate(self._values):
-            pos = np.searchsorted(v, t[:, j])
-            hi = np.minimum(pos, len(v) - 1)
-            lo = np.maximum(pos - 1, 0)
-            multi.append(np.where(t[:, j] - v[lo] <= v[hi] - t[:, j], lo, hi))
-        return np.ravel_multi_index(multi, self._counts).astype(np.int64)
+        return self._nearest(t, metric)[1]
 
-    def _k_nearest_index(self, t: np.ndarray, metric: _Metric, k: int) -> np.ndarray:
+    def _k_nearest_index(self, t: np.ndarray, metric: Metric, k: int) -> np.ndarray:
         if metric.is_diagonal:
             return self._k_nearest_separable(t, metric.diagonal, k)
         if self._n_candidates > BRUTE_FORCE_LIMIT:

@@ -85,7 +85,7 @@ def check_metadata(meta: Mapping[str, Any], kind: str, obs_layout: str, source: 
 
 def load_learned_policy(kind: str, path: str | Path, device: str = "cpu") -> Policy:
     """The agent saved at ``path`` (``.zip``, suffix optional) as a Policy of task ``kind``
-    (``"residual"``; ``"switching"`` once that task exists).
+    (``"residual"`` or ``"switching"``).
 
     Raises ``FileNotFoundError`` if the model is missing and ``ValueError`` if its metadata is
     missing, of another task or of another observation layout. Unpickles the file: only load

@@ -44,6 +44,11 @@ Algorithm 2 — :class:`InstantaneousSupervisor` (mm_instant: Theorem 2; mm_inst
     test is exact and cheap: it holds iff ξ_s − μI has a Cholesky factorization. A singular
     or ill-conditioned ξ never passes, so it never resets θ̂ and never produces NaN.
 
+    Each step is one compiled pass over the envs (rows, regression, gate, solve, grid search,
+    ΔW, dwell, reset; see :class:`InstantaneousSupervisor`). In the external-decision mode
+    (``automatic=False``) the same pass runs but θ̂ is reset only on request
+    (:meth:`InstantaneousSupervisor.request_reset`): the hook of the switching RL task.
+
 Algorithm 1 — :class:`PreroutedSupervisor` (mm_prerouted, mm_prerouted_ofb)
     Controllers in a fixed ring: CAC (adapted θ̂), then the candidates θ_1 … θ_N in order,
     then back to CAC. The candidate controllers are the paper's (4)/(5): τ = Y θ_i − K_P e1 −
@@ -66,17 +71,28 @@ import math
 
 import numba as nb
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
+from numpy.typing import ArrayLike
 
 from phantom_mmac.envs.dynamics import (
     _JIT,
     NOMINAL_THETA,
-    kinetic_gradient_regressor,
+    _kinetic_gradient_from_trig,
+    _regressor_from_trig,
+    _regressor_trig,
     mass_matrix,
-    regressor,
 )
+from phantom_mmac.envs.integrator import PARALLEL_MIN_BATCH, variant
 from phantom_mmac.policies.adaptive import CACLaw
 from phantom_mmac.policies.base import TAU_LIMITS, SymmetricGain, TrackingSignals
-from phantom_mmac.policies.candidates import CandidateList, CandidateSet
+from phantom_mmac.policies.candidates import (
+    CandidateGrid,
+    CandidateList,
+    CandidateSet,
+    Metric,
+    grid_nearest_into,
+)
 
 PREDICTION_MODELS = ("paper", "momentum")
 # Defaults chosen by measurement on the nominal plant; the numbers are in docs/controllers.md.
@@ -85,70 +101,132 @@ DEFAULT_FILTER_BANDWIDTH = 20.0  # a [rad/s]: faster early estimates than 10, le
 DEFAULT_EXCITATION_THRESHOLD = 1e-5  # λ_min/trace of ξ_s; lowest tested keeping θ_LS in a cell
 DEFAULT_EXCITATION_FLOOR = 1e-6  # λ_min(ξ_s) [N²·m²·s] = (1 mN·m)² over 1 s: a tiny ξ never
 _N_GRAVITY = 2  # θ7, θ8: the last two columns of every regressor are the gravity terms
+_N_INERTIAL = 6
+_P = 8  # parameters θ1 … θ8; a compile-time constant of the fused step (unrolled loops)
+_CHUNKS_PER_THREAD = 4  # work split of the parallel kernel
+_WORK_SIZE = 330  # scratch doubles per chunk of the fused step (see _instant_range)
+
+
+@intrinsic
+def _address_as_pointer(typingctx, address):
+    """The integer ``address`` as a ``void*`` (for :func:`_unmanaged`)."""
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(types.voidptr))
+
+    return types.voidptr(address), codegen
+
+
+@nb.njit(**_JIT)
+def _unmanaged(a):
+    """A view of the C-contiguous array ``a`` that carries no reference count.
+
+    numba passes arrays to (inlined) helper functions with an atomic reference-count update
+    on entry and exit; in Algorithm 2's per-env loop those were a third of the step. The fused
+    step runs on such views; the caller keeps the arrays themselves alive meanwhile."""
+    if not a.flags.c_contiguous:
+        raise ValueError("the fused step needs C-contiguous arrays")
+    return nb.carray(_address_as_pointer(a.ctypes.data), a.shape, a.dtype)
 
 
 # --------------------------------------------------------------------------------------------
 # Regression: accumulate ξ, β and solve θ_LS behind the excitation gate (one compiled pass).
+#
+# The compiled helpers below take whole batch arrays and an env index n rather than per-env
+# views (arr[n]): a view costs two atomic reference-count updates, which were a third of
+# Algorithm 2's step. Small per-env inputs are copied into scratch arrays instead.
 # --------------------------------------------------------------------------------------------
-@nb.njit(**_JIT)
-def _cholesky_into(a, shift, out):
-    """Lower Cholesky factor of ``a − shift·I`` into ``out``; False if not positive definite."""
-    p = a.shape[0]
+@nb.njit(inline="always", **_JIT)
+def _cholesky_pair_into(a, shift, out_shifted, out, p):
+    """Lower Cholesky factors of the leading ``p × p`` blocks of ``a − shift·I`` (into
+    ``out_shifted``) and of ``a`` (into ``out``), column by column in one loop: the two are
+    independent, so their latency chains overlap, and each is exactly the textbook
+    factorization. Returns False (``out`` then incomplete) if ``a − shift·I`` is not positive
+    definite; then neither is needed. (``p`` is an argument so that a caller passing a
+    constant gets loops of known length, which the compiler unrolls.)"""
     for j in range(p):
-        d = a[j, j] - shift
+        d_s = a[j, j] - shift
+        d = a[j, j]
         for k in range(j):
+            d_s -= out_shifted[j, k] * out_shifted[j, k]
             d -= out[j, k] * out[j, k]
-        if not d > 0.0:  # also catches NaN
+        if not d_s > 0.0:  # also catches NaN; a ⪰ a − shift·I, so d > 0 whenever d_s > 0
             return False
+        d_s = math.sqrt(d_s)
         d = math.sqrt(d)
+        out_shifted[j, j] = d_s
         out[j, j] = d
-        inv_d = 1.0 / d  # one division per column, not per entry
+        inv_d_s = 1.0 / d_s  # one division per column, not per entry
+        inv_d = 1.0 / d
         for i in range(j + 1, p):
+            s_s = a[i, j]
             s = a[i, j]
             for k in range(j):
+                s_s -= out_shifted[i, k] * out_shifted[j, k]
                 s -= out[i, k] * out[j, k]
+            out_shifted[i, j] = s_s * inv_d_s
             out[i, j] = s * inv_d
+    return True
+
+
+@nb.njit(inline="always", **_JIT)
+def _regression_env(
+    xi, beta, theta, n, y, tau, valid, decay, dt, scale, threshold, floor, a, a2, chol, p
+):  # fmt: skip
+    """Env n of :func:`regression_step`: ``xi[n] (p, p)``, ``beta[n] (p,)`` updated in place
+    when ``valid`` with the rows ``y (3, p)``, ``tau (3,)``; θ_LS into ``theta[n]`` (NaN where
+    the gate fails); returns the gate's verdict. ``a``, ``a2``, ``chol`` are ``(p, p)``
+    scratch; ``p`` the number of parameters (a constant from Algorithm 2's fused step, so its
+    loops are unrolled)."""
+    trace = 0.0
+    for i in range(p):
+        if valid:  # Y has the 3 rows of the 3 joints, unrolled
+            beta[n, i] = decay * beta[n, i] + dt * (
+                y[0, i] * tau[0] + y[1, i] * tau[1] + y[2, i] * tau[2]
+            )
+        for j in range(i + 1):
+            if valid:
+                v = decay * xi[n, i, j] + dt * (
+                    y[0, i] * y[0, j] + y[1, i] * y[1, j] + y[2, i] * y[2, j]
+                )
+                xi[n, i, j] = v
+                xi[n, j, i] = v
+            a[i, j] = scale[i] * xi[n, i, j] * scale[j]  # ξ_s = B ξ B, lower triangle
+        trace += a[i, i]
+    # The gate: λ_min(ξ_s) > μ iff ξ_s − μI has a Cholesky factor; ξ_s's own solves for θ_LS.
+    if not (trace > 0.0 and _cholesky_pair_into(a, max(threshold * trace, floor), a2, chol, p)):
+        for i in range(p):
+            theta[n, i] = np.nan
+        return False
+    for i in range(p):  # forward substitution L w = B β (w kept in theta)
+        s = scale[i] * beta[n, i]
+        for k in range(i):
+            s -= chol[i, k] * theta[n, k]
+        theta[n, i] = s / chol[i, i]
+    for i in range(p - 1, -1, -1):  # back substitution Lᵀ u = w
+        s = theta[n, i]
+        for k in range(i + 1, p):
+            s -= chol[k, i] * theta[n, k]
+        theta[n, i] = s / chol[i, i]
+    for i in range(p):
+        theta[n, i] *= scale[i]
     return True
 
 
 @nb.njit(**_JIT)
 def _regression_kernel(xi, beta, y, tau, valid, decay, dt, scale, threshold, floor, theta, ok):
     p = beta.shape[1]
-    a = np.empty((p, p))  # ξ_s = B ξ B, lower triangle (all the factorization reads)
-    chol = np.empty((p, p))
+    a, a2, chol = np.empty((p, p)), np.empty((p, p)), np.empty((p, p))
+    y_n, tau_n = np.empty((3, p)), np.empty(3)
     for n in range(beta.shape[0]):
-        trace = 0.0
-        for i in range(p):
-            if valid[n]:  # Y has the 3 rows of the 3 joints, unrolled
-                beta[n, i] = decay * beta[n, i] + dt * (
-                    y[n, 0, i] * tau[n, 0] + y[n, 1, i] * tau[n, 1] + y[n, 2, i] * tau[n, 2]
-                )
-            for j in range(i + 1):
-                if valid[n]:
-                    v = decay * xi[n, i, j] + dt * (
-                        y[n, 0, i] * y[n, 0, j] + y[n, 1, i] * y[n, 1, j] + y[n, 2, i] * y[n, 2, j]
-                    )
-                    xi[n, i, j] = v
-                    xi[n, j, i] = v
-                a[i, j] = scale[i] * xi[n, i, j] * scale[j]
-            trace += a[i, i]
-        ok[n] = trace > 0.0 and _cholesky_into(a, max(threshold * trace, floor), chol)
-        if not ok[n]:
-            theta[n, :] = np.nan
-            continue
-        _cholesky_into(a, 0.0, chol)  # cannot fail: a − shift·I is positive definite
-        for i in range(p):  # forward substitution L w = B β (w kept in theta)
-            s = scale[i] * beta[n, i]
-            for k in range(i):
-                s -= chol[i, k] * theta[n, k]
-            theta[n, i] = s / chol[i, i]
-        for i in range(p - 1, -1, -1):  # back substitution Lᵀ u = w
-            s = theta[n, i]
-            for k in range(i + 1, p):
-                s -= chol[k, i] * theta[n, k]
-            theta[n, i] = s / chol[i, i]
-        for i in range(p):
-            theta[n, i] *= scale[i]
+        for i in range(3):
+            tau_n[i] = tau[n, i]
+            for j in range(p):
+                y_n[i, j] = y[n, i, j]
+        ok[n] = _regression_env(
+            xi, beta, theta, n, y_n, tau_n, valid[n], decay, dt, scale, threshold, floor,
+            a, a2, chol, p,
+        )  # fmt: skip
 
 
 def regression_step(
@@ -201,6 +279,48 @@ def delta_w(
     )
 
 
+@nb.njit(inline="always", **_JIT)
+def _inverse_quadratic(x, gamma_diag, gamma_inv, diagonal, p):
+    """xᵀ Γ⁻¹ x over ``x[:p]`` as ``SymmetricGain.inverse_quadratic`` forms it: Σ x_i (x_i / γ_i)
+    for a diagonal Γ, else Σ_i x_i (Σ_j x_j (Γ⁻¹)_ji)."""
+    s = 0.0
+    if diagonal:
+        for i in range(p):
+            s += x[i] * (x[i] / gamma_diag[i])
+    else:
+        for i in range(p):
+            kx = 0.0
+            for j in range(p):
+                kx += x[j] * gamma_inv[j, i]
+            s += x[i] * kx
+    return s
+
+
+@nb.njit(inline="always", **_JIT)
+def _delta_w_env(cand, theta_hat, theta_ls, n, gamma_diag, gamma_inv, diagonal, work):
+    """ΔW [J] of candidate ``cand (8,)`` for env n (see :func:`delta_w`); ``work (8,)``."""
+    for i in range(_P):
+        work[i] = cand[i] - theta_ls[n, i]
+    w_i = _inverse_quadratic(work, gamma_diag, gamma_inv, diagonal, _P)
+    for i in range(_P):
+        work[i] = theta_hat[n, i] - theta_ls[n, i]
+    return 0.5 * (w_i - _inverse_quadratic(work, gamma_diag, gamma_inv, diagonal, _P))
+
+
+@nb.njit(**_JIT)
+def _delta_w_rows(theta_i, theta_hat, theta_ls, gamma_diag, gamma_inv, diagonal, out):
+    """ΔW of ``theta_i (m, k, 8)`` against ``theta_hat (m, 8)``, ``theta_ls (m, 8)`` into ``out
+    (m, k)``: the same arithmetic as Algorithm 2's own decision."""
+    cand, work = np.empty(_P), np.empty(_P)
+    for r in range(theta_i.shape[0]):
+        for c in range(theta_i.shape[1]):
+            for i in range(_P):
+                cand[i] = theta_i[r, c, i]
+            out[r, c] = _delta_w_env(
+                cand, theta_hat, theta_ls, r, gamma_diag, gamma_inv, diagonal, work
+            )
+
+
 # --------------------------------------------------------------------------------------------
 # Torque-prediction models: rows (Y_data, τ_data) of the regression, one per step.
 # --------------------------------------------------------------------------------------------
@@ -220,7 +340,61 @@ class PaperPrediction:
         return self._y_prev, tau_prev
 
     def observe(self, sig: TrackingSignals) -> None:
-        self._y_prev = sig.y
+        self._y_prev[...] = sig.y
+
+
+@nb.njit(inline="always", **_JIT)
+def _momentum_rows_env(
+    q, qd, tau, fresh, bandwidth, keep, half_gain, mom, tau_filt, n, y_out, mg, yk, unit, zero,
+    y_c,
+):  # fmt: skip
+    """Env n of :meth:`MomentumPrediction.rows`: advances the filter state ``mom[n] (4, 3, 8)``
+    (p_prev, r_prev, f·p, f·r) and ``tau_filt[n] (3,)`` with ``tau (3,)`` (the torque held over
+    the last period) and writes Y_f into ``y_out (3, 8)``; ``q``, ``qd`` (3,): the estimates;
+    ``fresh``: the episode's first step (filters at rest). ``mg``, ``yk``, ``y_c`` (3, 8),
+    ``unit``, ``zero`` (3,) are scratch."""
+    for j in range(3):
+        zero[j] = 0.0
+    trig = _regressor_trig(q)  # shared by the four regressor assemblies below
+    # One regressor gives M(q) q̇̂ (columns θ1–θ6) and G(q) (θ7, θ8).
+    _regressor_from_trig(trig, zero, zero, qd, mg)
+    _kinetic_gradient_from_trig(trig, qd, yk, unit, zero, y_c)  # C(q, q̇̂)ᵀ q̇̂
+    for i in range(3):
+        for c in range(8):
+            if c < _N_INERTIAL:
+                p_now = mg[i, c]
+                r_now = 0.0 - yk[i, c]
+            else:
+                p_now = 0.0
+                r_now = mg[i, c] - yk[i, c]
+            p_f = mom[n, 2, i, c] * keep + half_gain * (p_now + mom[n, 0, i, c])
+            r_f = mom[n, 3, i, c] * keep + half_gain * (r_now + mom[n, 1, i, c])
+            if fresh:  # an episode's first step: no period behind it, the filters stay at rest
+                p_f = 0.0
+                r_f = 0.0
+            mom[n, 0, i, c] = p_now
+            mom[n, 1, i, c] = r_now
+            mom[n, 2, i, c] = p_f
+            mom[n, 3, i, c] = r_f
+            y_out[i, c] = bandwidth * (p_now - p_f) + r_f
+        t_f = tau_filt[n, i] * keep + (2.0 * half_gain) * tau[i]
+        tau_filt[n, i] = 0.0 if fresh else t_f
+
+
+@nb.njit(**_JIT)
+def _momentum_rows_kernel(q, qd, tau, has_prev, bandwidth, keep, half_gain, mom, tau_filt, y_out):
+    mg, yk, y_c, y_n = np.empty((3, 8)), np.empty((3, 8)), np.empty((3, 8)), np.empty((3, 8))
+    q_n, qd_n, tau_n, unit, zero = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for n in range(q.shape[0]):
+        for j in range(3):
+            q_n[j], qd_n[j], tau_n[j] = q[n, j], qd[n, j], tau[n, j]
+        _momentum_rows_env(
+            q_n, qd_n, tau_n, not has_prev[n], bandwidth, keep, half_gain, mom, tau_filt, n,
+            y_n, mg, yk, unit, zero, y_c,
+        )  # fmt: skip
+        for i in range(3):
+            for j in range(8):
+                y_out[n, i, j] = y_n[i, j]
 
 
 class MomentumPrediction:
@@ -230,47 +404,44 @@ class MomentumPrediction:
     Discretization over each period [t_{k−1}, t_k]: the exact zero-order-hold filter for the
     torque (it was held), the trapezoidal average of the two samples for the measured
     regressors, which vary continuously. The filters start at zero at the episode start,
-    where the motion starts from rest (p(0) ≈ 0), so both sides start consistently."""
+    where the motion starts from rest (p(0) ≈ 0), so both sides start consistently.
+
+    The per-env arithmetic is one compiled function, also inlined into Algorithm 2's fused
+    step (:class:`InstantaneousSupervisor`)."""
 
     def __init__(self, bandwidth: float, dt: float) -> None:
         self.bandwidth = float(bandwidth)
         self._keep = math.exp(-self.bandwidth * dt)  # the filter's per-step pole
+        self._half_gain = 0.5 * (1.0 - self._keep)
 
     def allocate(self, n: int) -> None:
-        self._p_prev = np.zeros((n, 3, 8))
-        self._r_prev = np.zeros((n, 3, 8))
-        self._p_filt = np.zeros((n, 3, 8))
-        self._r_filt = np.zeros((n, 3, 8))
+        self._mom = np.zeros((n, 4, 3, 8))  # p_prev, r_prev, f·p, f·r per env
         self._tau_filt = np.zeros((n, 3))
 
     def reset(self, mask: np.ndarray) -> None:
-        for x in (self._p_prev, self._r_prev, self._p_filt, self._r_filt, self._tau_filt):
-            x[mask] = 0.0
+        self._mom[mask] = 0.0
+        self._tau_filt[mask] = 0.0
 
     def rows(
         self, sig: TrackingSignals, tau_prev: np.ndarray, has_prev: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        # One regressor call gives M(q) q̇̂ (columns θ1–θ6) and G(q) (θ7, θ8).
-        zero = np.zeros_like(sig.qd)
-        mg = regressor(sig.q, zero, zero, sig.qd)
-        p_now = mg.copy()
-        p_now[..., -_N_GRAVITY:] = 0.0
-        r_now = mg
-        r_now[..., :-_N_GRAVITY] = 0.0
-        r_now -= kinetic_gradient_regressor(sig.q, sig.qd)
-        keep, half_gain = self._keep, 0.5 * (1.0 - self._keep)
-        self._p_filt *= keep
-        self._p_filt += half_gain * (p_now + self._p_prev)
-        self._r_filt *= keep
-        self._r_filt += half_gain * (r_now + self._r_prev)
-        self._tau_filt *= keep
-        self._tau_filt += 2.0 * half_gain * tau_prev
-        fresh = ~has_prev
-        if fresh.any():  # an episode's first step: no period behind it, the filters stay at rest
-            for x in (self._p_filt, self._r_filt, self._tau_filt):
-                x[fresh] = 0.0
-        self._p_prev, self._r_prev = p_now, r_now
-        return self.bandwidth * (p_now - self._p_filt) + self._r_filt, self._tau_filt
+        """``(Y_f (n, 3, 8), τ_f (n, 3))`` of this step, from the estimates in ``sig``, the
+        torque ``tau_prev (n, 3)`` [N·m] held over the last period and ``has_prev (n,)`` (False:
+        an episode's first step)."""
+        y = np.empty((len(has_prev), 3, 8))
+        _momentum_rows_kernel(
+            np.ascontiguousarray(sig.q, dtype=np.float64),
+            np.ascontiguousarray(sig.qd, dtype=np.float64),
+            np.ascontiguousarray(tau_prev, dtype=np.float64),
+            np.ascontiguousarray(has_prev, dtype=np.bool_),
+            self.bandwidth,
+            self._keep,
+            self._half_gain,
+            self._mom,
+            self._tau_filt,
+            y,
+        )
+        return y, self._tau_filt
 
     def observe(self, sig: TrackingSignals) -> None:
         """Nothing beyond what :meth:`rows` keeps."""
@@ -288,6 +459,168 @@ def make_prediction_model(
 
 
 # --------------------------------------------------------------------------------------------
+# Algorithm 2's step, fused: rows, regression, gate, solve, search, ΔW, dwell, reset.
+# --------------------------------------------------------------------------------------------
+@nb.njit(inline="always", **_JIT)
+def _dwell_over(step, last_step, dt, dwell):
+    """The dwell since the last reset is over (exact in whole steps; see _SwitchLog)."""
+    return (step - last_step) * dt >= dwell * (1.0 - 1e-12)
+
+
+@nb.njit(inline="always", **_JIT)
+def _reset_env(n, cand, index, step, theta_hat, active, last_step, count, switched):
+    """θ̂ of env n := candidate ``cand (8,)`` of flat ``index``; a change of candidate is a
+    switch (counted, flagged in ``switched`` for the time log)."""
+    for i in range(_P):
+        theta_hat[n, i] = cand[i]
+    if index != active[n]:
+        count[n] += 1
+        switched[n] = True
+    active[n] = index
+    last_step[n] = step
+
+
+@nb.njit(inline="always", **_JIT)
+def _decide_env(
+    n, cand, index, automatic, step, dt, dwell, gamma_diag, gamma_inv, diagonal,
+    theta_hat, theta_ls, delta_w, best_index, active, last_step, count, switched, work,
+):  # fmt: skip
+    """ΔW of env n's nearest candidate ``cand (8,)`` and, in automatic mode, Algorithm 2's
+    rule: reset where ΔW < 0 and the dwell is over."""
+    dw = _delta_w_env(cand, theta_hat, theta_ls, n, gamma_diag, gamma_inv, diagonal, work)
+    delta_w[n] = dw
+    best_index[n] = index
+    if automatic and dw < 0.0 and _dwell_over(step, last_step[n], dt, dwell):
+        _reset_env(n, cand, index, step, theta_hat, active, last_step, count, switched)
+
+
+@nb.njit(error_model="numpy", **_JIT)  # every divisor is > 0: no zero checks needed
+def _instant_range(
+    lo, hi, q, qd, y_ctrl, tau_raw, tau_limit, has_prev, step, momentum, bandwidth, keep,
+    half_gain, mom, tau_filt, y_prev, xi, beta, decay, dt, scale, threshold, floor, search,
+    values, offsets, inv_step, gamma_diag, gamma_inv, diagonal, automatic, dwell, theta_hat,
+    theta_ls, delta_w, best, best_index, ok, active, last_step, count, switched, ws,
+):  # fmt: skip
+    """Envs ``lo … hi − 1`` of one Algorithm 2 step (see ``InstantaneousSupervisor.update``);
+    returns the number of switches. ``ws (_WORK_SIZE,)``: scratch space."""
+    p = _P
+    q_n, qd_n, tau, tau_data = ws[0:3], ws[3:6], ws[6:9], ws[9:12]
+    unit, zero = ws[12:15], ws[15:18]
+    target, cand, work = ws[18:26], ws[26:34], ws[34:42]
+    y_data = ws[42:66].reshape((3, p))
+    mg, yk, y_c = ws[66:90].reshape((3, 8)), ws[90:114].reshape((3, 8)), ws[114:138].reshape((3, 8))
+    a, a2, chol = (
+        ws[138:202].reshape((p, p)), ws[202:266].reshape((p, p)), ws[266:330].reshape((p, p))
+    )  # fmt: skip
+    total = 0
+    for n in range(lo, hi):
+        switched[n] = False
+        for j in range(3):  # the torque that acted: the command, saturated at the limits
+            tau[j] = min(max(tau_raw[n, j], -tau_limit[j]), tau_limit[j])
+        if momentum:
+            for j in range(3):
+                q_n[j], qd_n[j] = q[n, j], qd[n, j]
+            _momentum_rows_env(
+                q_n, qd_n, tau, not has_prev[n], bandwidth, keep, half_gain, mom, tau_filt, n,
+                y_data, mg, yk, unit, zero, y_c,
+            )  # fmt: skip
+            for j in range(3):
+                tau_data[j] = tau_filt[n, j]
+        else:  # "paper": the previous step's control regressor against the previous torque
+            for i in range(3):
+                tau_data[i] = tau[i]
+                for j in range(p):
+                    y_data[i, j] = y_prev[n, i, j]
+                    y_prev[n, i, j] = y_ctrl[n, i, j]
+        ok[n] = _regression_env(
+            xi, beta, theta_ls, n, y_data, tau_data, has_prev[n], decay, dt, scale, threshold,
+            floor, a, a2, chol, p,
+        )  # fmt: skip
+        if not ok[n]:
+            delta_w[n] = np.nan
+            best_index[n] = -1
+        elif search:  # a grid with diagonal Γ: the nearest point per coordinate
+            for i in range(p):
+                target[i] = theta_ls[n, i]
+            index = grid_nearest_into(values, offsets, inv_step, target, cand, p)
+            for i in range(p):
+                best[n, i] = cand[i]
+            _decide_env(
+                n, cand, index, automatic, step[n], dt, dwell, gamma_diag, gamma_inv, diagonal,
+                theta_hat, theta_ls, delta_w, best_index, active, last_step, count, switched,
+                work,
+            )  # fmt: skip
+            total += switched[n]
+    return total
+
+
+def _instant_kernel_py(
+    n_chunks, q, qd, y_ctrl, tau_raw, tau_limit, has_prev, step, momentum, bandwidth, keep,
+    half_gain, mom, tau_filt, y_prev, xi, beta, decay, dt, scale, threshold, floor, search,
+    values, offsets, inv_step, gamma_diag, gamma_inv, diagonal, automatic, dwell, theta_hat,
+    theta_ls, delta_w, best, best_index, ok, active, last_step, count, switched, work,
+):  # fmt: skip
+    n = q.shape[0]
+    total = 0
+    for c in nb.prange(n_chunks):
+        u = _unmanaged  # every array as a view without reference counting (see there)
+        total += _instant_range(
+            c * n // n_chunks, (c + 1) * n // n_chunks, u(q), u(qd), u(y_ctrl), u(tau_raw),
+            u(tau_limit), u(has_prev), u(step), momentum, bandwidth, keep, half_gain, u(mom),
+            u(tau_filt), u(y_prev), u(xi), u(beta), decay, dt, u(scale), threshold, floor,
+            search, u(values), u(offsets), u(inv_step), u(gamma_diag), u(gamma_inv), diagonal,
+            automatic, dwell, u(theta_hat), u(theta_ls), u(delta_w), u(best), u(best_index),
+            u(ok), u(active), u(last_step), u(count), u(switched), u(work[c]),
+        )  # fmt: skip
+    return total
+
+
+_instant_kernel_serial = nb.njit(**_JIT)(variant(_instant_kernel_py, "_serial"))
+_instant_kernel_parallel = nb.njit(parallel=True, **_JIT)(variant(_instant_kernel_py, "_parallel"))
+
+
+@nb.njit(**_JIT)
+def _decide_kernel(
+    rows, cands, index, automatic, step, dt, dwell, gamma_diag, gamma_inv, diagonal, theta_hat,
+    theta_ls, delta_w, best_index, active, last_step, count, switched,
+):  # fmt: skip
+    """:func:`_decide_env` for envs ``rows`` with their nearest candidates ``cands (m, 8)``,
+    ``index (m,)`` found outside (a list, or a non-diagonal Γ); returns the switch count."""
+    cand, work = np.empty(_P), np.empty(_P)
+    total = 0
+    for r in range(rows.shape[0]):
+        n = rows[r]
+        for i in range(_P):
+            cand[i] = cands[r, i]
+        _decide_env(
+            n, cand, index[r], automatic, step[n], dt, dwell, gamma_diag, gamma_inv, diagonal,
+            theta_hat, theta_ls, delta_w, best_index, active, last_step, count, switched, work,
+        )  # fmt: skip
+        total += switched[n]
+    return total
+
+
+@nb.njit(**_JIT)
+def _request_kernel(
+    req_index, req_theta, ok, step, dt, dwell, theta_hat, active, last_step, count, switched
+):
+    """Requested resets (external-decision mode): env n to candidate ``req_index[n]`` (≥ 0)
+    where θ_LS is available and the dwell is over; returns the switch count."""
+    cand = np.empty(_P)
+    total = 0
+    for n in range(req_index.shape[0]):
+        switched[n] = False
+        if req_index[n] >= 0 and ok[n] and _dwell_over(step[n], last_step[n], dt, dwell):
+            for i in range(_P):
+                cand[i] = req_theta[n, i]
+            _reset_env(
+                n, cand, req_index[n], step[n], theta_hat, active, last_step, count, switched
+            )
+            total += switched[n]
+    return total
+
+
+# --------------------------------------------------------------------------------------------
 # Per-env switch bookkeeping shared by both supervisors.
 # --------------------------------------------------------------------------------------------
 class _SwitchLog:
@@ -296,7 +629,9 @@ class _SwitchLog:
     Switch events are kept as arrays (env, episode, step), one block per step with switches,
     instead of per-env Python lists: Alg. 1 switches in a third of all env-steps, and a loop
     over those envs cost 4× CAC's whole step at n = 1024. Blocks are merged (and events of
-    finished episodes dropped) when times are read or the block list grows long."""
+    finished episodes dropped) when times are read or the block list grows long. Algorithm 2's
+    compiled step updates ``active``, ``count`` and ``last_step`` itself and hands the envs
+    that switched to :meth:`record`."""
 
     _MAX_BLOCKS = 4096
 
@@ -330,10 +665,14 @@ class _SwitchLog:
         switched = rows[changed]
         if switched.size:
             self.count[switched] += 1
-            self._blocks.append(np.stack([switched, self._episode[switched], step[switched]]))
-            self._offsets = None
-            if len(self._blocks) > self._MAX_BLOCKS:
-                self._merge()
+            self.record(switched, step)
+
+    def record(self, switched: np.ndarray, step: np.ndarray) -> None:
+        """Log a switch of each env in ``switched`` (int array, already counted) at ``step``."""
+        self._blocks.append(np.stack([switched, self._episode[switched], step[switched]]))
+        self._offsets = None
+        if len(self._blocks) > self._MAX_BLOCKS:
+            self._merge()
 
     def times(self, i: int) -> list[float]:
         """Switch times of env ``i`` in its current episode [s], in order."""
@@ -357,6 +696,19 @@ class _SwitchLog:
 class InstantaneousSupervisor:
     """Algorithm 2 over a candidate set (see the module docstring).
 
+    Each step is one compiled pass per env (:meth:`update`): the prediction model's rows, the
+    regression (ξ, β, gate, θ_LS), the search for the nearest candidate (in the pass itself for
+    a grid with diagonal Γ, the usual case; a list or a non-diagonal Γ is searched by
+    ``candidates.nearest`` between two passes), ΔW and the reset rule. On n ≥ 256 envs the pass
+    runs on all cores.
+
+    **External-decision mode** (``automatic=False``): everything is computed as above (θ_LS,
+    the nearest candidate and its ΔW, in :meth:`diagnostics`), but θ̂ is reset only where a
+    decider asked for it with :meth:`request_reset`; the law is then plain CAC between resets.
+    :meth:`ranked_candidates` gives a decider the k candidates with the lowest ΔW. A decider
+    drives the policy in two phases (``ControllerPolicy.prepare`` → read, request → ``act``),
+    so its choice at step k is based on this step's θ_LS, exactly as Algorithm 2's own.
+
     Args:
         candidates: the θ_i (e.g. the paper's 11⁸ grid), SI.
         gamma: CAC's Γ (the metric of ΔW).
@@ -367,6 +719,7 @@ class InstantaneousSupervisor:
         theta_scale: B ``(8,)`` > 0 of the excitation gate (the grid half-widths).
         excitation_threshold: λ_min(ξ_s)/trace(ξ_s) needed, in (0, 1/8].
         excitation_floor: λ_min(ξ_s) needed [N²·m²·s], ≥ 0.
+        automatic: Algorithm 2's own reset rule (True) or external decisions (False).
     """
 
     def __init__(
@@ -380,8 +733,8 @@ class InstantaneousSupervisor:
         theta_scale: np.ndarray,
         excitation_threshold: float = DEFAULT_EXCITATION_THRESHOLD,
         excitation_floor: float = DEFAULT_EXCITATION_FLOOR,
+        automatic: bool = True,
     ) -> None:
-        self.candidates = candidates
         self.gamma = gamma
         self.dwell = float(dwell)
         self.dt = float(dt)
@@ -390,7 +743,33 @@ class InstantaneousSupervisor:
         self.theta_scale = np.array(theta_scale, dtype=np.float64)
         self.excitation_threshold = float(excitation_threshold)
         self.excitation_floor = float(excitation_floor)
+        self.automatic = bool(automatic)
+        p = self.theta_scale.size
+        if p != _P or candidates.n_params != _P:
+            raise ValueError(f"Algorithm 2 works on the {_P} parameters θ1 … θ{_P}")
+        self._diagonal = gamma.diagonal is not None
+        self._gamma_diag = gamma.diagonal if self._diagonal else np.ones(p)
+        self._gamma_inv = np.eye(p) if self._diagonal else np.array(gamma._inverse)
+        self._decay = math.exp(-self.forgetting * self.dt)
+        self._momentum = isinstance(prediction, MomentumPrediction)
         self._log = _SwitchLog(self.dt)
+        self.candidates = candidates
+
+    @property
+    def candidates(self) -> CandidateSet:
+        """The candidate set searched (assignable; the search tables follow)."""
+        return self._candidates
+
+    @candidates.setter
+    def candidates(self, value: CandidateSet) -> None:
+        self._candidates = value
+        self.metric = Metric(self.gamma.for_metric, value.n_params)  # Γ validated once
+        self._search = isinstance(value, CandidateGrid) and self.metric.is_diagonal
+        if self._search:
+            self._values, self._offsets, self._inv_step = value.search_tables
+        else:
+            self._values, self._offsets = np.zeros(1), np.zeros(2, dtype=np.int64)
+            self._inv_step = np.zeros(1)
 
     def allocate(self, n: int) -> None:
         p = self.theta_scale.size
@@ -398,53 +777,154 @@ class InstantaneousSupervisor:
         self._log.allocate(n)
         self._xi = np.zeros((n, p, p))
         self._beta = np.zeros((n, p))
-        self._tau_prev = np.zeros((n, 3))
+        self._tau_raw = np.zeros((n, 3))  # last command; the step saturates it at TAU_LIMITS
         self._has_prev = np.zeros(n, dtype=bool)
         self._theta_ls = np.full((n, p), np.nan)
         self._delta_w = np.full(n, np.nan)
+        self._best = np.zeros((n, p))
+        self._best_index = np.full(n, -1, dtype=np.int64)
+        self._ok = np.zeros(n, dtype=bool)
+        self._switched = np.zeros(n, dtype=bool)
+        self._req_index = np.full(n, -1, dtype=np.int64)
+        self._req_theta = np.zeros((n, p))
+        self._requested = False
+        parallel = n >= PARALLEL_MIN_BATCH  # below, thread hand-off costs more than it saves
+        self._n_chunks = _CHUNKS_PER_THREAD * nb.get_num_threads() if parallel else 1
+        self._kernel = _instant_kernel_parallel if parallel else _instant_kernel_serial
+        self._work = np.zeros((self._n_chunks, _WORK_SIZE))
+        if self._momentum:  # unused arrays of the other model, so one kernel serves both
+            self._mom, self._tau_filt = self.prediction._mom, self.prediction._tau_filt
+            self._y_prev = np.zeros((1, 3, p))
+        else:
+            self._mom, self._tau_filt = np.zeros((1, 4, 3, 8)), np.zeros((1, 3))
+            self._y_prev = self.prediction._y_prev
 
     def reset(self, mask: np.ndarray) -> None:
         self.prediction.reset(mask)
         self._log.reset(mask)
         self._xi[mask] = 0.0
         self._beta[mask] = 0.0
-        self._tau_prev[mask] = 0.0
+        self._tau_raw[mask] = 0.0
         self._has_prev[mask] = False
         self._theta_ls[mask] = np.nan
         self._delta_w[mask] = np.nan
+        self._best_index[mask] = -1
+        self._ok[mask] = False
+        self._req_index[mask] = -1
+
+    def update(self, sig: TrackingSignals, law: CACLaw) -> None:
+        """This step's regression, θ_LS, nearest candidate and ΔW; in automatic mode also
+        Algorithm 2's reset of ``law.theta_hat`` (in place)."""
+        pred = self.prediction
+        log = self._log
+        switches = self._kernel(
+            self._n_chunks, sig.q, sig.qd, sig.y, self._tau_raw, TAU_LIMITS, self._has_prev,
+            sig.step, self._momentum, getattr(pred, "bandwidth", 0.0),
+            getattr(pred, "_keep", 0.0), getattr(pred, "_half_gain", 0.0), self._mom,
+            self._tau_filt, self._y_prev, self._xi, self._beta, self._decay, self.dt,
+            self.theta_scale, self.excitation_threshold, self.excitation_floor, self._search,
+            self._values, self._offsets, self._inv_step, self._gamma_diag, self._gamma_inv,
+            self._diagonal, self.automatic, self.dwell, law.theta_hat, self._theta_ls,
+            self._delta_w, self._best, self._best_index, self._ok, log.active, log.last_step,
+            log.count, self._switched, self._work,
+        )  # fmt: skip
+        if not self._search:
+            rows = np.flatnonzero(self._ok)
+            if rows.size:
+                best, index = self._candidates.nearest(self._theta_ls[rows], self.metric)
+                self._best[rows] = best
+                switches += _decide_kernel(
+                    rows, best, index, self.automatic, sig.step, self.dt, self.dwell,
+                    self._gamma_diag, self._gamma_inv, self._diagonal, law.theta_hat,
+                    self._theta_ls, self._delta_w, self._best_index, log.active,
+                    log.last_step, log.count, self._switched,
+                )  # fmt: skip
+        if switches:
+            log.record(np.flatnonzero(self._switched), sig.step)
 
     def select(self, sig: TrackingSignals, law: CACLaw) -> tuple[np.ndarray, None]:
-        """Update the regression, and reset ``law.theta_hat`` where Alg. 2 says so."""
-        y_data, tau_data = self.prediction.rows(sig, self._tau_prev, self._has_prev)
-        self._theta_ls, ok = regression_step(
-            self._xi,
-            self._beta,
-            y_data,
-            tau_data,
-            self._has_prev,
-            self.dt,
-            self.forgetting,
-            self.theta_scale,
-            self.excitation_threshold,
-            self.excitation_floor,
-        )
-        self._delta_w = np.full(len(ok), np.nan)
-        rows = np.flatnonzero(ok)
-        if rows.size:
-            theta_ls = self._theta_ls[rows]
-            best, index = self.candidates.nearest(theta_ls, self.gamma.for_metric)
-            dw = delta_w(best, law.theta_hat[rows], theta_ls, self.gamma)
-            self._delta_w[rows] = dw
-            go = (dw < 0.0) & self._log.dwell_over(sig.step, self.dwell)[rows]
-            if go.any():
-                law.theta_hat[rows[go]] = best[go]
-                self._log.switch_to(rows[go], index[go], sig.step)
+        """θ for the law: θ̂, after the resets requested for this step (external mode)."""
+        if self._requested:
+            self._requested = False
+            switches = _request_kernel(
+                self._req_index, self._req_theta, self._ok, sig.step, self.dt, self.dwell,
+                law.theta_hat, self._log.active, self._log.last_step, self._log.count,
+                self._switched,
+            )  # fmt: skip
+            self._req_index[:] = -1
+            if switches:
+                self._log.record(np.flatnonzero(self._switched), sig.step)
         return law.theta_hat, None
 
     def observe(self, sig: TrackingSignals, tau: np.ndarray) -> None:
-        self._tau_prev = np.clip(tau, -TAU_LIMITS, TAU_LIMITS)
-        self._has_prev[:] = True
-        self.prediction.observe(sig)
+        self._tau_raw[...] = tau
+        self._has_prev.fill(True)
+
+    # ---- external-decision mode ------------------------------------------------------------
+    def request_reset(self, envs: ArrayLike, index: ArrayLike) -> None:
+        """Ask for θ̂ of ``envs`` (int ``(m,)``) to be reset to the candidates with flat indices
+        ``index`` (int ``(m,)``) at the next :meth:`select` — in the ``act()`` that follows the
+        ``prepare()`` the decision was based on. Carried out only where θ_LS is available at
+        that step and the dwell time has passed; elsewhere it acts as "keep". A reset to
+        another candidate than the last one is a switch (counted, timed). Only in external-
+        decision mode (``automatic=False``; else ``RuntimeError``)."""
+        if self.automatic:
+            raise RuntimeError("request_reset needs the external-decision mode (automatic=False)")
+        envs = np.asarray(envs)
+        idx = np.asarray(index)
+        n = len(self._ok)
+        if envs.dtype.kind not in "iu" or envs.ndim != 1 or np.any((envs < 0) | (envs >= n)):
+            raise ValueError(f"envs must be a 1-D array of env indices in [0, {n - 1}]")
+        if idx.shape != envs.shape:
+            raise ValueError(f"index must have the shape of envs {envs.shape}, got {idx.shape}")
+        if envs.size:
+            self._req_theta[envs] = self._candidates.theta_of(idx)  # validates the indices
+            self._req_index[envs] = idx
+            self._requested = True
+
+    def ranked_candidates(
+        self, k: int, theta_hat: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The k candidates with the lowest ΔW at this step (after :meth:`update`), per env.
+
+        ΔW_i = ½‖θ_i − θ_LS‖²_{Γ⁻¹} − ½‖θ̂ − θ_LS‖²_{Γ⁻¹} ranks like the distance to θ_LS, so
+        these are the k Γ⁻¹-nearest candidates (``candidates.k_nearest``), by increasing ΔW;
+        the first is Algorithm 2's choice (its nearest candidate). ``theta_hat (n, 8)``: the θ̂
+        the ΔW compare with (``law.theta_hat`` before this step's reset). Returns ``theta
+        (n, k, 8)``, flat ``index (n, k)`` int64 and ``delta_w (n, k)`` [J], computed as
+        Algorithm 2's own ΔW; NaN / −1 in envs without θ_LS (``diagnostics()["theta_ls"]``)."""
+        n, p = self._theta_ls.shape
+        theta = np.full((n, k, p), np.nan)
+        index = np.full((n, k), -1, dtype=np.int64)
+        dw = np.full((n, k), np.nan)
+        rows = np.flatnonzero(self._ok)
+        if rows.size:
+            th, ix, _ = self._candidates.k_nearest(self._theta_ls[rows], self.metric, k)
+            first = self._best_index[rows]
+            for r in np.flatnonzero(ix[:, 0] != first):
+                # A tie to rounding between two searches: put Algorithm 2's choice first.
+                others = [j for j in range(k) if ix[r, j] != first[r]][: k - 1]
+                ix[r] = np.r_[first[r], ix[r, others]]
+                th[r] = self._candidates.theta_of(ix[r])
+            theta[rows], index[rows] = th, ix
+            theta_hat = np.ascontiguousarray(theta_hat, dtype=np.float64)
+            out = np.empty((rows.size, k))
+            _delta_w_rows(
+                th, theta_hat[rows], self._theta_ls[rows], self._gamma_diag, self._gamma_inv,
+                self._diagonal, out,
+            )  # fmt: skip
+            dw[rows] = out
+        return theta, index, dw
+
+    @property
+    def theta_ls(self) -> np.ndarray:
+        """θ_LS of this step ``(n, 8)`` (NaN where the gate is closed); read-only use."""
+        return self._theta_ls
+
+    @property
+    def available(self) -> np.ndarray:
+        """Where θ_LS is available this step ``(n,)`` bool (the gate is open); read-only use."""
+        return self._ok
 
     def diagnostics(self) -> dict[str, np.ndarray]:
         return {
@@ -500,6 +980,9 @@ class PreroutedSupervisor:
         self._log.reset(mask)
         self._error_integral[mask] = 0.0
         self._started[mask] = False
+
+    def update(self, sig: TrackingSignals, law: CACLaw) -> None:
+        """Alg. 1 tests at :meth:`select`; nothing to take in before."""
 
     def lyapunov(self, sig: TrackingSignals) -> np.ndarray:
         """Computable V = ½ Sᵀ M̂(q) S + ½ e1ᵀ K_P e1 [J], ``(n,)``."""
