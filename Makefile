@@ -30,6 +30,8 @@ evaluate: $(STAMP_CORE)
 bench: $(STAMP_TEST)
 	$(BIN)/python benchmarks/bench_env.py
 	$(BIN)/python benchmarks/bench_policies.py
+	$(BIN)/python benchmarks/bench_evaluate.py
+	$(BIN)/python benchmarks/bench_train.py
 
 lint: $(STAMP_TEST)
 	$(BIN)/ruff check .
