@@ -452,3 +452,38 @@ def tracking_signals(
     qd_r = qd_d - lam_e1
     y = regressor(q, qd_r, qd_d, qdd_d) if with_regressor else None
     return TrackingSignals(q, qd, q_d, qd_d, qdd_d, e1, e2, lam, e2 + lam_e1, qd_r, step, y)
+
+
+class AgentOnController(Policy):
+    """A learned SB3 ``model`` acting through a fixed ``controller`` that keeps its own per-env
+    state: the parts every learned policy shares. ``predict`` hands ``deterministic`` to the
+    model (default True); env i's controller restarts in the same call that acts on it, so a
+    subclass's ``_step`` passes ``self._starts`` to the controller and then clears it."""
+
+    def __init__(self, model: Any, controller: Policy, dt: float | None = None) -> None:
+        super().__init__(controller.dt if dt is None else dt)
+        self.model = model
+        self.controller = controller
+        self._deterministic = True
+        self._starts = np.zeros(0, dtype=bool)
+
+    def predict(
+        self,
+        observation: ArrayLike,
+        state: Any = None,
+        episode_start: ArrayLike | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        self._deterministic = bool(deterministic)
+        return super().predict(observation, state, episode_start, deterministic)
+
+    def reset(self) -> None:
+        super().reset()
+        self.controller.reset()
+
+    def _allocate(self, n: int) -> None:
+        self._starts = np.ones(n, dtype=bool)
+
+    def _reset_envs(self, mask: np.ndarray, obs: np.ndarray) -> None:
+        self._starts |= mask
+

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from phantom_mmac.policies.base import Policy
+from phantom_mmac.policies.base import AgentOnController, Policy
 from phantom_mmac.train.residual import (
     as_residual_bound,
     make_base_policy,
@@ -120,7 +120,7 @@ def normalize_observation(obs: np.ndarray, normalization: Mapping[str, Any] | No
     return np.clip(scaled, -clip, clip).astype(np.float32)
 
 
-class LearnedResidualPolicy(Policy):
+class LearnedResidualPolicy(AgentOnController):
     """A residual agent with its base controller: ``τ = τ_base + b ⊙ clip(a, −1, 1)``.
 
     Per step the base controller (its own per-env state) gives τ_base [N·m] and its estimates;
@@ -144,13 +144,10 @@ class LearnedResidualPolicy(Policy):
         obs_normalization: Mapping[str, Any] | None = None,
         dt: float | None = None,
     ) -> None:
-        super().__init__(base.dt if dt is None else dt)
-        self.model = model
+        super().__init__(model, base, dt)
         self.base = base
         self.bound = as_residual_bound(bound)
         self.obs_normalization = obs_normalization
-        self._deterministic = True
-        self._starts = np.zeros(0, dtype=bool)
         self._residual = np.zeros((0, 3))
 
     @classmethod
@@ -159,27 +156,9 @@ class LearnedResidualPolicy(Policy):
         base = make_base_policy(meta["base"], meta["dt"], meta.get("base_overrides"))
         return cls(model, base, meta["residual_bound"], meta.get("obs_normalization"), meta["dt"])
 
-    def predict(
-        self,
-        observation: ArrayLike,
-        state: Any = None,
-        episode_start: ArrayLike | None = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        self._deterministic = bool(deterministic)
-        return super().predict(observation, state, episode_start, deterministic)
-
-    def reset(self) -> None:
-        super().reset()
-        self.base.reset()
-
     def _allocate(self, n: int) -> None:
-        self._starts = np.ones(n, dtype=bool)
+        super()._allocate(n)
         self._residual = np.zeros((n, 3))
-
-    def _reset_envs(self, mask: np.ndarray, obs: np.ndarray) -> None:
-        # The base controller restarts these envs in the same call that acts on them.
-        self._starts |= mask
 
     def _step(self, obs: np.ndarray) -> np.ndarray:
         tau_base, _ = self.base.predict(obs, episode_start=self._starts)

@@ -65,12 +65,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from numpy.typing import ArrayLike
 
 from phantom_mmac.envs.core import ERROR_SCALE
 from phantom_mmac.envs.plant import PlantConfig
 from phantom_mmac.envs.tracking import build_core
-from phantom_mmac.policies import ControllerPolicy, Policy, make_policy
+from phantom_mmac.policies import ControllerPolicy, make_policy
+from phantom_mmac.policies.base import AgentOnController
 from phantom_mmac.policies.presets import THETA_BOUND
 from phantom_mmac.policies.switching import InstantaneousSupervisor
 from phantom_mmac.train.residual import VELOCITY_ERROR_SCALE
@@ -357,7 +357,7 @@ def switching_vec_env(num_envs: int, seed: int | None = None, **env_kwargs: Any)
 # --------------------------------------------------------------------------------------------
 # A saved agent as a controller policy.
 # --------------------------------------------------------------------------------------------
-class SwitchingAgentPolicy(Policy):
+class SwitchingAgentPolicy(AgentOnController):
     """A switching agent with its Algorithm 2 controller, used like the fixed controllers.
 
     Per control step the controller takes in the measurement (``prepare``); at the decision
@@ -383,14 +383,10 @@ class SwitchingAgentPolicy(Policy):
         obs_normalization: Mapping[str, Any] | None = None,
         dt: float | None = None,
     ) -> None:
-        super().__init__(controller.dt if dt is None else dt)
-        self.model = model
-        self.controller = controller
+        super().__init__(model, controller, dt)
         self.decision_steps = _positive_int("decision_steps", decision_steps)
         self.n_candidates = _positive_int("n_candidates", n_candidates)
         self.obs_normalization = obs_normalization
-        self._deterministic = True
-        self._starts = np.zeros(0, dtype=bool)
 
     @classmethod
     def from_metadata(cls, model: Any, meta: Mapping[str, Any]) -> SwitchingAgentPolicy:
@@ -406,26 +402,6 @@ class SwitchingAgentPolicy(Policy):
             meta.get("obs_normalization"),
             meta["dt"],
         )
-
-    def predict(
-        self,
-        observation: ArrayLike,
-        state: Any = None,
-        episode_start: ArrayLike | None = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        self._deterministic = bool(deterministic)
-        return super().predict(observation, state, episode_start, deterministic)
-
-    def reset(self) -> None:
-        super().reset()
-        self.controller.reset()
-
-    def _allocate(self, n: int) -> None:
-        self._starts = np.ones(n, dtype=bool)
-
-    def _reset_envs(self, mask: np.ndarray, obs: np.ndarray) -> None:
-        self._starts |= mask  # the controller restarts these envs in the same call
 
     def _step(self, obs: np.ndarray) -> np.ndarray:
         from phantom_mmac.policies.learned import normalize_observation
