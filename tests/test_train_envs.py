@@ -19,6 +19,7 @@ pytest.importorskip("stable_baselines3")
 
 from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
+from vec_env_checks import assert_same_step
 
 from phantom_mmac.train.vec_env import residual_vec_env, tracking_vec_env  # noqa: E402
 
@@ -73,17 +74,6 @@ def test_zero_residual_is_the_base_controller(randomize):
             residual.reset()
 
 
-def _assert_same_step(ours, theirs, k):
-    for a, b, name in zip(ours[:3], theirs[:3], ("obs", "rewards", "dones"), strict=True):
-        assert a.dtype == b.dtype, (k, name)
-        np.testing.assert_array_equal(a, b, err_msg=f"step {k}: {name}")
-    for i, (mine, ref) in enumerate(zip(ours[3], theirs[3], strict=True)):
-        assert set(mine) == set(ref), (k, i, set(mine) ^ set(ref))
-        for key in ref:
-            assert type(mine[key]) is type(ref[key]), (k, i, key)
-            np.testing.assert_array_equal(mine[key], ref[key], err_msg=f"step {k} env {i} {key}")
-
-
 @pytest.mark.parametrize(
     "env_id, factory, kwargs",
     [
@@ -103,7 +93,7 @@ def test_vec_env_equals_dummy_vec_env(env_id, factory, kwargs):
     low, high = ours.action_space.low, ours.action_space.high
     for k in range(50):
         actions = rng.uniform(low, high, (n, 3)).astype(ours.action_space.dtype)
-        _assert_same_step(ours.step(actions), theirs.step(actions), k)
+        assert_same_step(ours.step(actions), theirs.step(actions), k)
         if k == 30:  # an unseeded reset continues every env's seed sequence in both
             np.testing.assert_array_equal(ours.reset(), theirs.reset())
 

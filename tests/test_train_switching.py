@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
+from vec_env_checks import assert_same_step
 
 import phantom_mmac  # noqa: F401  (registers the tracking ids)
 import phantom_mmac.train  # noqa: F401  (registers PhantomSwitching-v0)
@@ -152,17 +153,6 @@ def test_first_candidate_is_algorithm_2s_choice():
     assert checked > 100
 
 
-def _assert_same_step(ours, theirs, k):
-    for a, b, name in zip(ours[:3], theirs[:3], ("obs", "rewards", "dones"), strict=True):
-        assert a.dtype == b.dtype, (k, name)
-        np.testing.assert_array_equal(a, b, err_msg=f"step {k}: {name}")
-    for i, (mine, ref) in enumerate(zip(ours[3], theirs[3], strict=True)):
-        assert set(mine) == set(ref), (k, i, set(mine) ^ set(ref))
-        for key in ref:
-            assert type(mine[key]) is type(ref[key]), (k, i, key)
-            np.testing.assert_array_equal(mine[key], ref[key], err_msg=f"step {k} env {i} {key}")
-
-
 @pytest.mark.parametrize(
     "kwargs",
     [
@@ -187,7 +177,7 @@ def test_vec_env_equals_dummy_vec_env(kwargs):
     for k in range(40):
         actions = rng.integers(0, ours.action_space.n, n)
         step = ours.step(actions)
-        _assert_same_step(step, theirs.step(actions), k)
+        assert_same_step(step, theirs.step(actions), k)
         ended += step[2].sum()
         resets += sum(info["requested_reset"] for info in step[3])
         mid_decision += sum("termination_reason" in info for info in step[3])
