@@ -14,7 +14,8 @@ from phantom_mmac.envs.observation import make_observation
 from phantom_mmac.policies import make_policy, presets
 from phantom_mmac.policies.base import tracking_signals
 from phantom_mmac.policies.candidates import CandidateList
-from phantom_mmac.policies.switching import MomentumPrediction, regression_step
+from phantom_mmac.policies.regression import regression_step
+from phantom_mmac.policies.switching import MomentumPrediction
 
 DT = 0.005
 SCALE = np.array(presets.THETA_BOUND)

@@ -93,6 +93,13 @@ from phantom_mmac.policies.candidates import (
     Metric,
     grid_nearest_into,
 )
+from phantom_mmac.policies.regression import (
+    LANE_WORK,
+    LANES,
+    load_lane,
+    regression_lanes,
+    store_lane,
+)
 
 PREDICTION_MODELS = ("paper", "momentum")
 # Defaults chosen by measurement on the nominal plant; the numbers are in docs/controllers.md.
@@ -104,7 +111,8 @@ _N_GRAVITY = 2  # θ7, θ8: the last two columns of every regressor are the grav
 _N_INERTIAL = 6
 _P = 8  # parameters θ1 … θ8; a compile-time constant of the fused step (unrolled loops)
 _CHUNKS_PER_THREAD = 4  # work split of the parallel kernel
-_WORK_SIZE = 330  # scratch doubles per chunk of the fused step (see _instant_range)
+_ENV_WORK = 138  # per-env scratch doubles of the fused step (see _instant_range)
+_WORK_SIZE = _ENV_WORK + LANE_WORK  # scratch per chunk: the env's, then the regression's lanes
 
 
 @intrinsic
@@ -127,145 +135,6 @@ def _unmanaged(a):
     if not a.flags.c_contiguous:
         raise ValueError("the fused step needs C-contiguous arrays")
     return nb.carray(_address_as_pointer(a.ctypes.data), a.shape, a.dtype)
-
-
-# --------------------------------------------------------------------------------------------
-# Regression: accumulate ξ, β and solve θ_LS behind the excitation gate (one compiled pass).
-#
-# The compiled helpers below take whole batch arrays and an env index n rather than per-env
-# views (arr[n]): a view costs two atomic reference-count updates, which were a third of
-# Algorithm 2's step. Small per-env inputs are copied into scratch arrays instead.
-# --------------------------------------------------------------------------------------------
-@nb.njit(inline="always", **_JIT)
-def _cholesky_pair_into(a, shift, out_shifted, out, p):
-    """Lower Cholesky factors of the leading ``p × p`` blocks of ``a − shift·I`` (into
-    ``out_shifted``) and of ``a`` (into ``out``), column by column in one loop: the two are
-    independent, so their latency chains overlap, and each is exactly the textbook
-    factorization. Returns False (``out`` then incomplete) if ``a − shift·I`` is not positive
-    definite; then neither is needed. (``p`` is an argument so that a caller passing a
-    constant gets loops of known length, which the compiler unrolls.)"""
-    for j in range(p):
-        d_s = a[j, j] - shift
-        d = a[j, j]
-        for k in range(j):
-            d_s -= out_shifted[j, k] * out_shifted[j, k]
-            d -= out[j, k] * out[j, k]
-        if not d_s > 0.0:  # also catches NaN; a ⪰ a − shift·I, so d > 0 whenever d_s > 0
-            return False
-        d_s = math.sqrt(d_s)
-        d = math.sqrt(d)
-        out_shifted[j, j] = d_s
-        out[j, j] = d
-        inv_d_s = 1.0 / d_s  # one division per column, not per entry
-        inv_d = 1.0 / d
-        for i in range(j + 1, p):
-            s_s = a[i, j]
-            s = a[i, j]
-            for k in range(j):
-                s_s -= out_shifted[i, k] * out_shifted[j, k]
-                s -= out[i, k] * out[j, k]
-            out_shifted[i, j] = s_s * inv_d_s
-            out[i, j] = s * inv_d
-    return True
-
-
-@nb.njit(inline="always", **_JIT)
-def _regression_env(
-    xi, beta, theta, n, y, tau, valid, decay, dt, scale, threshold, floor, a, a2, chol, p
-):  # fmt: skip
-    """Env n of :func:`regression_step`: ``xi[n] (p, p)``, ``beta[n] (p,)`` updated in place
-    when ``valid`` with the rows ``y (3, p)``, ``tau (3,)``; θ_LS into ``theta[n]`` (NaN where
-    the gate fails); returns the gate's verdict. ``a``, ``a2``, ``chol`` are ``(p, p)``
-    scratch; ``p`` the number of parameters (a constant from Algorithm 2's fused step, so its
-    loops are unrolled)."""
-    trace = 0.0
-    for i in range(p):
-        if valid:  # Y has the 3 rows of the 3 joints, unrolled
-            beta[n, i] = decay * beta[n, i] + dt * (
-                y[0, i] * tau[0] + y[1, i] * tau[1] + y[2, i] * tau[2]
-            )
-        for j in range(i + 1):
-            if valid:
-                v = decay * xi[n, i, j] + dt * (
-                    y[0, i] * y[0, j] + y[1, i] * y[1, j] + y[2, i] * y[2, j]
-                )
-                xi[n, i, j] = v
-                xi[n, j, i] = v
-            a[i, j] = scale[i] * xi[n, i, j] * scale[j]  # ξ_s = B ξ B, lower triangle
-        trace += a[i, i]
-    # The gate: λ_min(ξ_s) > μ iff ξ_s − μI has a Cholesky factor; ξ_s's own solves for θ_LS.
-    if not (trace > 0.0 and _cholesky_pair_into(a, max(threshold * trace, floor), a2, chol, p)):
-        for i in range(p):
-            theta[n, i] = np.nan
-        return False
-    for i in range(p):  # forward substitution L w = B β (w kept in theta)
-        s = scale[i] * beta[n, i]
-        for k in range(i):
-            s -= chol[i, k] * theta[n, k]
-        theta[n, i] = s / chol[i, i]
-    for i in range(p - 1, -1, -1):  # back substitution Lᵀ u = w
-        s = theta[n, i]
-        for k in range(i + 1, p):
-            s -= chol[k, i] * theta[n, k]
-        theta[n, i] = s / chol[i, i]
-    for i in range(p):
-        theta[n, i] *= scale[i]
-    return True
-
-
-@nb.njit(**_JIT)
-def _regression_kernel(xi, beta, y, tau, valid, decay, dt, scale, threshold, floor, theta, ok):
-    p = beta.shape[1]
-    a, a2, chol = np.empty((p, p)), np.empty((p, p)), np.empty((p, p))
-    y_n, tau_n = np.empty((3, p)), np.empty(3)
-    for n in range(beta.shape[0]):
-        for i in range(3):
-            tau_n[i] = tau[n, i]
-            for j in range(p):
-                y_n[i, j] = y[n, i, j]
-        ok[n] = _regression_env(
-            xi, beta, theta, n, y_n, tau_n, valid[n], decay, dt, scale, threshold, floor,
-            a, a2, chol, p,
-        )  # fmt: skip
-
-
-def regression_step(
-    xi: np.ndarray,
-    beta: np.ndarray,
-    y: np.ndarray,
-    tau: np.ndarray,
-    valid: np.ndarray,
-    dt: float,
-    forgetting: float,
-    scale: np.ndarray,
-    threshold: float,
-    floor: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Advance ξ, β by one step where ``valid`` and solve θ_LS where the gate passes.
-
-    In place: ``xi (n, p, p)``, ``beta (n, p)`` become e^{−f dt}·(old) + dt·(Yᵀ Y, Yᵀ τ) for the
-    envs with ``valid (n,)``; ``y (n, 3, p)``, ``tau (n, 3)`` [N·m]; ``forgetting`` f [1/s];
-    ``scale (p,)`` the parameter scale B of the gate. Returns ``(theta_ls (n, p), ok (n,))``
-    with θ_LS = ξ⁻¹ β where ``ok`` and NaN elsewhere.
-    """
-    n, p = beta.shape
-    theta = np.empty((n, p))
-    ok = np.empty(n, dtype=np.bool_)
-    _regression_kernel(
-        xi,
-        beta,
-        np.ascontiguousarray(y, dtype=np.float64),
-        np.ascontiguousarray(tau, dtype=np.float64),
-        np.ascontiguousarray(valid, dtype=np.bool_),
-        math.exp(-forgetting * dt),
-        dt,
-        np.ascontiguousarray(scale, dtype=np.float64),
-        threshold,
-        floor,
-        theta,
-        ok,
-    )
-    return theta, ok
 
 
 def delta_w(
@@ -509,49 +378,67 @@ def _instant_range(
     target, cand, work = ws[18:26], ws[26:34], ws[34:42]
     y_data = ws[42:66].reshape((3, p))
     mg, yk, y_c = ws[66:90].reshape((3, 8)), ws[90:114].reshape((3, 8)), ws[114:138].reshape((3, 8))
-    a, a2, chol = (
-        ws[138:202].reshape((p, p)), ws[202:266].reshape((p, p)), ws[266:330].reshape((p, p))
-    )  # fmt: skip
+    lanes = ws[_ENV_WORK:]
     total = 0
-    for n in range(lo, hi):
-        switched[n] = False
-        for j in range(3):  # the torque that acted: the command, saturated at the limits
-            tau[j] = min(max(tau_raw[n, j], -tau_limit[j]), tau_limit[j])
-        if momentum:
-            for j in range(3):
-                q_n[j], qd_n[j] = q[n, j], qd[n, j]
-            _momentum_rows_env(
-                q_n, qd_n, tau, not has_prev[n], bandwidth, keep, half_gain, mom, tau_filt, n,
-                y_data, mg, yk, unit, zero, y_c,
+    for start in range(lo, hi, LANES):
+        m = min(LANES, hi - start)
+        for b in range(m):  # this block's regression rows, into the lanes
+            n = start + b
+            switched[n] = False
+            for j in range(3):  # the torque that acted: the command, saturated at the limits
+                tau[j] = min(max(tau_raw[n, j], -tau_limit[j]), tau_limit[j])
+            if momentum:
+                for j in range(3):
+                    q_n[j], qd_n[j] = q[n, j], qd[n, j]
+                _momentum_rows_env(
+                    q_n, qd_n, tau, not has_prev[n], bandwidth, keep, half_gain, mom, tau_filt,
+                    n, y_data, mg, yk, unit, zero, y_c,
+                )  # fmt: skip
+                for j in range(3):
+                    tau_data[j] = tau_filt[n, j]
+            else:  # "paper": the previous step's control regressor against the previous torque
+                for i in range(3):
+                    tau_data[i] = tau[i]
+                    for j in range(p):
+                        y_data[i, j] = y_prev[n, i, j]
+                        y_prev[n, i, j] = y_ctrl[n, i, j]
+            load_lane(lanes, b, n, xi, beta, has_prev[n], y_data, tau_data)
+        regression_lanes(m, lanes, decay, dt, scale, threshold, floor)  # SIMD over the block
+        for b in range(m):
+            total += _decide_lane(
+                lanes, b, start + b, xi, beta, search, values, offsets, inv_step, gamma_diag,
+                gamma_inv, diagonal, automatic, step, dt, dwell, theta_hat, theta_ls, delta_w,
+                best, best_index, ok, active, last_step, count, switched, target, cand, work,
             )  # fmt: skip
-            for j in range(3):
-                tau_data[j] = tau_filt[n, j]
-        else:  # "paper": the previous step's control regressor against the previous torque
-            for i in range(3):
-                tau_data[i] = tau[i]
-                for j in range(p):
-                    y_data[i, j] = y_prev[n, i, j]
-                    y_prev[n, i, j] = y_ctrl[n, i, j]
-        ok[n] = _regression_env(
-            xi, beta, theta_ls, n, y_data, tau_data, has_prev[n], decay, dt, scale, threshold,
-            floor, a, a2, chol, p,
-        )  # fmt: skip
-        if not ok[n]:
-            delta_w[n] = np.nan
-            best_index[n] = -1
-        elif search:  # a grid with diagonal Γ: the nearest point per coordinate
-            for i in range(p):
-                target[i] = theta_ls[n, i]
-            index = grid_nearest_into(values, offsets, inv_step, target, cand, p)
-            for i in range(p):
-                best[n, i] = cand[i]
-            _decide_env(
-                n, cand, index, automatic, step[n], dt, dwell, gamma_diag, gamma_inv, diagonal,
-                theta_hat, theta_ls, delta_w, best_index, active, last_step, count, switched,
-                work,
-            )  # fmt: skip
-            total += switched[n]
     return total
+
+
+@nb.njit(inline="always", **_JIT)
+def _decide_lane(
+    lanes, b, n, xi, beta, search, values, offsets, inv_step, gamma_diag, gamma_inv, diagonal,
+    automatic, step, dt, dwell, theta_hat, theta_ls, delta_w, best, best_index, ok, active,
+    last_step, count, switched, target, cand, work,
+):  # fmt: skip
+    """Env n (lane b) after the regression: its state stored back, then, where θ_LS exists and
+    the grid is searched here, the nearest candidate, ΔW and the reset rule; returns 1 for a
+    switch. ``target``, ``cand``, ``work`` (8,): scratch."""
+    ok[n] = store_lane(lanes, b, n, xi, beta, theta_ls)
+    if not ok[n]:
+        delta_w[n] = np.nan
+        best_index[n] = -1
+        return 0
+    if not search:  # a list or a non-diagonal Γ: searched between two passes
+        return 0
+    for i in range(_P):  # a grid with diagonal Γ: the nearest point per coordinate
+        target[i] = theta_ls[n, i]
+    index = grid_nearest_into(values, offsets, inv_step, target, cand, _P)
+    for i in range(_P):
+        best[n, i] = cand[i]
+    _decide_env(
+        n, cand, index, automatic, step[n], dt, dwell, gamma_diag, gamma_inv, diagonal,
+        theta_hat, theta_ls, delta_w, best_index, active, last_step, count, switched, work,
+    )  # fmt: skip
+    return 1 if switched[n] else 0
 
 
 def _instant_kernel_py(
