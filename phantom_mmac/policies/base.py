@@ -486,4 +486,3 @@ class AgentOnController(Policy):
 
     def _reset_envs(self, mask: np.ndarray, obs: np.ndarray) -> None:
         self._starts |= mask
-

@@ -191,6 +191,40 @@ def grid_nearest_into(values, offsets, inv_step, target, theta_out, p):
     return flat
 
 
+@nb.njit(inline="always", **_JIT)
+def grid_nearest_lanes(m, targets, values, offsets, inv_step, theta_out, flat_out, exact, p):
+    """:func:`grid_nearest_into` for lanes 0 … m−1 at once, as SIMD code over the lanes.
+
+    Lane-major arrays of ``width = len(exact)`` lanes: coordinate j of lane b at ``j * width +
+    b`` in ``targets`` and ``theta_out`` (float64), ``flat_out`` the flat indices. Only the
+    guessed insertion position is tried (no binary search, which would not vectorize):
+    ``exact[b]`` says whether it was right for every coordinate — always, on evenly spaced
+    values — and then lane b's result equals :func:`grid_nearest_into`'s; lanes with
+    ``exact[b]`` False must be searched by it. A NaN target gives an arbitrary in-range
+    result (it is never read out of bounds)."""
+    width = exact.shape[0]
+    for b in range(m):
+        flat_out[b] = 0
+        exact[b] = True
+    for j in range(p):
+        start = offsets[j]
+        count = offsets[j + 1] - start
+        first = values[start]
+        inv = inv_step[j]
+        for b in range(m):
+            t = targets[j * width + b]
+            t = t if t == t else first  # NaN → any value in range
+            pos = int(math.ceil(min(max((t - first) * inv, 0.0), float(count))))
+            above = min(pos, count - 1)
+            below = max(pos - 1, 0)
+            v_above = values[start + above]
+            v_below = values[start + below]
+            exact[b] = exact[b] & ((pos == 0) | (v_below < t)) & ((pos == count) | (v_above >= t))
+            nearest = below if t - v_below <= v_above - t else above
+            theta_out[j * width + b] = values[start + nearest]
+            flat_out[b] = flat_out[b] * count + nearest
+
+
 @nb.njit(**_JIT)
 def _grid_nearest_batch(values, offsets, inv_step, targets, theta_out, index_out):
     p = targets.shape[1]

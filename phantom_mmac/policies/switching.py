@@ -92,10 +92,12 @@ from phantom_mmac.policies.candidates import (
     CandidateSet,
     Metric,
     grid_nearest_into,
+    grid_nearest_lanes,
 )
 from phantom_mmac.policies.regression import (
     LANE_WORK,
     LANES,
+    THETA_AT,
     load_lane,
     regression_lanes,
     store_lane,
@@ -351,16 +353,36 @@ def _reset_env(n, cand, index, step, theta_hat, active, last_step, count, switch
 
 @nb.njit(inline="always", **_JIT)
 def _decide_env(
-    n, cand, index, automatic, step, dt, dwell, gamma_diag, gamma_inv, diagonal,
-    theta_hat, theta_ls, delta_w, best_index, active, last_step, count, switched, work,
+    n, cand, index, dw, automatic, step, dt, dwell, theta_hat, delta_w, best_index, active,
+    last_step, count, switched,
 ):  # fmt: skip
-    """ΔW of env n's nearest candidate ``cand (8,)`` and, in automatic mode, Algorithm 2's
-    rule: reset where ΔW < 0 and the dwell is over."""
-    dw = _delta_w_env(cand, theta_hat, theta_ls, n, gamma_diag, gamma_inv, diagonal, work)
+    """Env n's nearest candidate ``cand (8,)`` (flat ``index``) with its ΔW ``dw`` [J] and, in
+    automatic mode, Algorithm 2's rule: reset where ΔW < 0 and the dwell is over."""
     delta_w[n] = dw
     best_index[n] = index
     if automatic and dw < 0.0 and _dwell_over(step, last_step[n], dt, dwell):
         _reset_env(n, cand, index, step, theta_hat, active, last_step, count, switched)
+
+
+@nb.njit(inline="always", **_JIT)
+def _delta_w_lanes(m, start, cand_lanes, theta_lanes, theta_hat, gamma_diag, out, w_hat):
+    """ΔW [J] of lanes 0 … m−1 (envs start …) for a diagonal Γ, as SIMD code over the lanes:
+    the arithmetic of :func:`_delta_w_env` in the same order. ``cand_lanes``, ``theta_lanes``
+    lane-major (coordinate i of lane b at ``i * width + b``); ``out``, ``w_hat`` (width,)."""
+    width = out.shape[0]
+    for b in range(m):
+        out[b] = 0.0
+        w_hat[b] = 0.0
+    for i in range(_P):
+        g = gamma_diag[i]
+        for b in range(m):
+            t = theta_lanes[i * width + b]
+            x = cand_lanes[i * width + b] - t
+            out[b] += x * (x / g)
+            h = theta_hat[start + b, i] - t
+            w_hat[b] += h * (h / g)
+    for b in range(m):
+        out[b] = 0.5 * (out[b] - w_hat[b])
 
 
 @nb.njit(error_model="numpy", **_JIT)  # every divisor is > 0: no zero checks needed
@@ -379,6 +401,16 @@ def _instant_range(
     y_data = ws[42:66].reshape((3, p))
     mg, yk, y_c = ws[66:90].reshape((3, 8)), ws[90:114].reshape((3, 8)), ws[114:138].reshape((3, 8))
     lanes = ws[_ENV_WORK:]
+    theta_lanes = lanes[THETA_AT : THETA_AT + p * LANES]  # θ_LS of the block, lane-major
+    cand_lanes, flat, exact = (
+        np.empty(p * LANES),
+        np.empty(LANES, np.int64),
+        np.empty(LANES, np.bool_),
+    )
+    dw_lanes, w_hat = (
+        np.empty(LANES),
+        np.empty(LANES),
+    )
     total = 0
     for start in range(lo, hi, LANES):
         m = min(LANES, hi - start)
@@ -404,41 +436,45 @@ def _instant_range(
                         y_prev[n, i, j] = y_ctrl[n, i, j]
             load_lane(lanes, b, n, xi, beta, has_prev[n], y_data, tau_data)
         regression_lanes(m, lanes, decay, dt, scale, threshold, floor)  # SIMD over the block
-        for b in range(m):
-            total += _decide_lane(
-                lanes, b, start + b, xi, beta, search, values, offsets, inv_step, gamma_diag,
-                gamma_inv, diagonal, automatic, step, dt, dwell, theta_hat, theta_ls, delta_w,
-                best, best_index, ok, active, last_step, count, switched, target, cand, work,
+        if search:  # a grid with diagonal Γ: the nearest point per coordinate, SIMD too
+            grid_nearest_lanes(
+                m, theta_lanes, values, offsets, inv_step, cand_lanes, flat, exact, p
             )  # fmt: skip
+            if diagonal:
+                _delta_w_lanes(
+                    m, start, cand_lanes, theta_lanes, theta_hat, gamma_diag, dw_lanes, w_hat
+                )  # fmt: skip
+        for b in range(m):  # back to the env: state, then ΔW of the nearest candidate, reset
+            n = start + b
+            ok[n] = store_lane(lanes, b, n, xi, beta, theta_ls)
+            if not ok[n]:
+                delta_w[n] = np.nan
+                best_index[n] = -1
+                continue
+            if not search:  # a list or a non-diagonal Γ: searched between two passes
+                continue
+            index = flat[b]
+            if exact[b]:
+                for i in range(p):
+                    cand[i] = cand_lanes[i * LANES + b]
+            else:  # uneven values, where the lane search's guess missed: binary search
+                for i in range(p):
+                    target[i] = theta_ls[n, i]
+                index = grid_nearest_into(values, offsets, inv_step, target, cand, p)
+            for i in range(p):
+                best[n, i] = cand[i]
+            if exact[b] and diagonal:
+                dw = dw_lanes[b]
+            else:
+                dw = _delta_w_env(
+                    cand, theta_hat, theta_ls, n, gamma_diag, gamma_inv, diagonal, work
+                )  # fmt: skip
+            _decide_env(
+                n, cand, index, dw, automatic, step[n], dt, dwell, theta_hat, delta_w,
+                best_index, active, last_step, count, switched,
+            )  # fmt: skip
+            total += switched[n]
     return total
-
-
-@nb.njit(inline="always", **_JIT)
-def _decide_lane(
-    lanes, b, n, xi, beta, search, values, offsets, inv_step, gamma_diag, gamma_inv, diagonal,
-    automatic, step, dt, dwell, theta_hat, theta_ls, delta_w, best, best_index, ok, active,
-    last_step, count, switched, target, cand, work,
-):  # fmt: skip
-    """Env n (lane b) after the regression: its state stored back, then, where θ_LS exists and
-    the grid is searched here, the nearest candidate, ΔW and the reset rule; returns 1 for a
-    switch. ``target``, ``cand``, ``work`` (8,): scratch."""
-    ok[n] = store_lane(lanes, b, n, xi, beta, theta_ls)
-    if not ok[n]:
-        delta_w[n] = np.nan
-        best_index[n] = -1
-        return 0
-    if not search:  # a list or a non-diagonal Γ: searched between two passes
-        return 0
-    for i in range(_P):  # a grid with diagonal Γ: the nearest point per coordinate
-        target[i] = theta_ls[n, i]
-    index = grid_nearest_into(values, offsets, inv_step, target, cand, _P)
-    for i in range(_P):
-        best[n, i] = cand[i]
-    _decide_env(
-        n, cand, index, automatic, step[n], dt, dwell, gamma_diag, gamma_inv, diagonal,
-        theta_hat, theta_ls, delta_w, best_index, active, last_step, count, switched, work,
-    )  # fmt: skip
-    return 1 if switched[n] else 0
 
 
 def _instant_kernel_py(
@@ -479,9 +515,10 @@ def _decide_kernel(
         n = rows[r]
         for i in range(_P):
             cand[i] = cands[r, i]
+        dw = _delta_w_env(cand, theta_hat, theta_ls, n, gamma_diag, gamma_inv, diagonal, work)
         _decide_env(
-            n, cand, index[r], automatic, step[n], dt, dwell, gamma_diag, gamma_inv, diagonal,
-            theta_hat, theta_ls, delta_w, best_index, active, last_step, count, switched, work,
+            n, cand, index[r], dw, automatic, step[n], dt, dwell, theta_hat, delta_w,
+            best_index, active, last_step, count, switched,
         )  # fmt: skip
         total += switched[n]
     return total
