@@ -7,7 +7,7 @@ STAMP_CORE := $(VENV)/.core-installed
 STAMP_TEST := $(VENV)/.test-installed
 PIP := $(BIN)/pip install -q -c constraints.txt
 
-.PHONY: test evaluate bench lint clean
+.PHONY: test evaluate bench lint clean clean-cache
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -36,5 +36,10 @@ bench: $(STAMP_TEST)
 lint: $(STAMP_TEST)
 	$(BIN)/ruff check .
 
-clean:
+clean: clean-cache
 	rm -rf $(VENV) build *.egg-info
+
+# numba's disk cache: needed after editing a compiled helper or constant used by a kernel in
+# another file (the cache is invalidated only by a change of the kernel's own file).
+clean-cache:
+	find phantom_mmac -name '*.nbi' -delete -o -name '*.nbc' -delete

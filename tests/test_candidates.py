@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 import pytest
 
@@ -9,6 +10,8 @@ from phantom_mmac.policies.candidates import (
     BRUTE_FORCE_LIMIT,
     CandidateGrid,
     CandidateList,
+    grid_nearest_into,
+    grid_nearest_lanes,
     weighted_sq_distance,
 )
 
@@ -307,3 +310,53 @@ def test_grid_search_guesses_and_falls_back_exactly() -> None:
                 for row in target]  # fmt: skip
     index = grid.nearest(target, np.ones(3))[1]
     np.testing.assert_array_equal(np.stack(np.unravel_index(index, grid.counts), 1), expected)
+
+
+@nb.njit
+def _lanes_search(values, offsets, inv_step, targets, width):
+    """Targets (n, p) through grid_nearest_lanes in blocks of ``width`` lanes (the last block
+    partial), and through grid_nearest_into, as (theta_lanes, index_lanes, exact, index_env)."""
+    n, p = targets.shape
+    lanes_t, lanes_c = np.empty(p * width), np.empty(p * width)
+    flat, exact_b = np.empty(width, np.int64), np.empty(width, np.bool_)
+    theta, index, exact = np.empty((n, p)), np.empty(n, np.int64), np.empty(n, np.bool_)
+    index_env, t, c = np.empty(n, np.int64), np.empty(p), np.empty(p)
+    for start in range(0, n, width):
+        m = min(width, n - start)
+        for b in range(m):
+            for j in range(p):
+                lanes_t[j * width + b] = targets[start + b, j]
+        grid_nearest_lanes(m, lanes_t, values, offsets, inv_step, lanes_c, flat, exact_b, p)
+        for b in range(m):
+            index[start + b], exact[start + b] = flat[b], exact_b[b]
+            for j in range(p):
+                theta[start + b, j] = lanes_c[j * width + b]
+    for k in range(n):
+        for j in range(p):
+            t[j] = targets[k, j]
+        index_env[k] = grid_nearest_into(values, offsets, inv_step, t, c, p)
+    return theta, index, exact, index_env
+
+
+@pytest.mark.parametrize("even", [True, False])
+def test_lane_search_equals_the_per_env_search_where_exact(even: bool) -> None:
+    """The SIMD search over lanes gives the per-env search's point and index wherever it says
+    ``exact`` — on every target of an evenly spaced grid (the paper's case) off the values
+    themselves, where rounding can defeat the guess — and flags the guess's misses on an
+    uneven grid; a NaN target stays in range."""
+    rng = np.random.default_rng(7)
+    if even:
+        grid = CandidateGrid([np.linspace(-b, b, 11) for b in PAPER_BOUND])
+    else:
+        grid = CandidateGrid([np.cumsum(rng.uniform(0.1, 1.0, 6)) * b for b in PAPER_BOUND])
+    values, offsets, inv_step = grid.search_tables
+    targets = rng.uniform(grid.lower * 1.3 - 0.01, grid.upper * 1.3 + 0.01, size=(45, 8))
+    targets[3] = grid.theta_of(12345 % grid.n_candidates)  # exactly on grid values
+    theta, index, exact, index_env = _lanes_search(values, offsets, inv_step, targets, 16)
+    off_values = np.arange(len(targets)) != 3
+    assert exact[off_values].all() if even else 0 < exact.sum() < len(exact)
+    np.testing.assert_array_equal(index[exact], index_env[exact])
+    np.testing.assert_array_equal(theta[exact], grid.theta_of(index_env[exact]))
+    targets[0, 2] = np.nan
+    theta, index, *_ = _lanes_search(values, offsets, inv_step, targets, 16)
+    assert 0 <= index[0] < grid.n_candidates and np.isfinite(theta[0]).all()

@@ -43,6 +43,36 @@ def test_regression_recovers_theta_from_exact_data_and_forgets():
     np.testing.assert_array_equal(xi, frozen)
 
 
+def test_regression_lanes_equal_env_by_env_and_numpy():
+    """37 envs (two full lanes blocks and a partial one), gates passing and failing: each env's
+    ξ, β, θ_LS and verdict are bit-identical to its own one-env call, whatever its lane, and
+    agree with NumPy (eigenvalues for the gate, a dense solve for θ_LS)."""
+    rng = np.random.default_rng(5)
+    n, threshold, floor = 37, 2e-2, 1e-9
+    xi = np.zeros((n, 8, 8))
+    beta = np.zeros((n, 8))
+    for _ in range(12):
+        y = rng.normal(size=(n, 3, 8)) / SCALE * (rng.uniform(size=(n, 1, 8)) < 0.9)
+        tau = rng.normal(size=(n, 3))
+        valid = rng.uniform(size=n) < 0.8
+        single = [
+            regression_step(xi[i : i + 1].copy(), beta[i : i + 1].copy(), y[i : i + 1],
+                            tau[i : i + 1], valid[i : i + 1], DT, 0.5, SCALE, threshold, floor)
+            for i in range(n)
+        ]  # fmt: skip
+        theta, ok = regression_step(xi, beta, y, tau, valid, DT, 0.5, SCALE, threshold, floor)
+        np.testing.assert_array_equal(theta, np.concatenate([t for t, _ in single]))
+        np.testing.assert_array_equal(ok, np.concatenate([o for _, o in single]))
+    xi_s = xi * SCALE[:, None] * SCALE[None, :]
+    trace = np.trace(xi_s, axis1=1, axis2=2)
+    gate = np.linalg.eigvalsh(xi_s)[:, 0] > np.maximum(threshold * trace, floor)
+    assert 0 < gate.sum() < n  # both outcomes are exercised
+    np.testing.assert_array_equal(ok, gate)
+    expected = np.linalg.solve(xi[ok], beta[ok][..., None])[..., 0]
+    np.testing.assert_allclose(theta[ok] / SCALE, expected / SCALE, rtol=0, atol=1e-8)
+    assert np.isnan(theta[~ok]).all()
+
+
 def test_gate_is_exact_on_known_eigenvalues():
     """The gate passes iff λ_min(B ξ B) > max(threshold · trace, floor): checked just above and
     just below both limits on a matrix with prescribed eigenvalues."""

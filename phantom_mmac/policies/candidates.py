@@ -198,10 +198,10 @@ def grid_nearest_lanes(m, targets, values, offsets, inv_step, theta_out, flat_ou
     Lane-major arrays of ``width = len(exact)`` lanes: coordinate j of lane b at ``j * width +
     b`` in ``targets`` and ``theta_out`` (float64), ``flat_out`` the flat indices. Only the
     guessed insertion position is tried (no binary search, which would not vectorize):
-    ``exact[b]`` says whether it was right for every coordinate — always, on evenly spaced
-    values — and then lane b's result equals :func:`grid_nearest_into`'s; lanes with
-    ``exact[b]`` False must be searched by it. A NaN target gives an arbitrary in-range
-    result (it is never read out of bounds)."""
+    ``exact[b]`` says whether it was right for every coordinate — on evenly spaced values
+    always, but for rounding right at a value — and then lane b's result equals
+    :func:`grid_nearest_into`'s; lanes with ``exact[b]`` False must be searched by it. A NaN
+    target gives an arbitrary in-range result (it is never read out of bounds)."""
     width = exact.shape[0]
     for b in range(m):
         flat_out[b] = 0

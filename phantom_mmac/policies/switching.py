@@ -45,7 +45,10 @@ Algorithm 2 — :class:`InstantaneousSupervisor` (mm_instant: Theorem 2; mm_inst
     or ill-conditioned ξ never passes, so it never resets θ̂ and never produces NaN.
 
     Each step is one compiled pass over the envs (rows, regression, gate, solve, grid search,
-    ΔW, dwell, reset; see :class:`InstantaneousSupervisor`). In the external-decision mode
+    ΔW, dwell, reset; see :class:`InstantaneousSupervisor`), in blocks of
+    :data:`~phantom_mmac.policies.regression.LANES` envs: the rows per env, then the
+    regression (:mod:`~phantom_mmac.policies.regression`), the grid search and ΔW as SIMD code
+    over the block, then the rule per env. In the external-decision mode
     (``automatic=False``) the same pass runs but θ̂ is reset only on request
     (:meth:`InstantaneousSupervisor.request_reset`): the hook of the switching RL task.
 
