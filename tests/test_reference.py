@@ -74,13 +74,7 @@ def _square_wave_by_ode(ref: FilteredSquareWave, t_eval: np.ndarray) -> np.ndarr
             return np.array([x[1], w * w * (r - x[0]) - 2 * w * x[1]])
 
         sol = solve_ivp(
-            rhs,
-            (t0, t1),
-            state,
-            method="DOP853",
-            rtol=1e-12,
-            atol=1e-14,
-            max_step=0.01,
+            rhs, (t0, t1), state, method="DOP853", rtol=1e-12, atol=1e-14, max_step=0.01,
             dense_output=True,
         )
         x = sol.sol(t_eval[mask])
@@ -171,8 +165,7 @@ def test_quintic_boundaries_and_peak_velocity() -> None:
     np.testing.assert_allclose(np.max(np.abs(qd), axis=0), np.abs(peak), rtol=1e-12)
     # The accelerating and braking halves are mirror images: peak |qdd| = 10/√3 |Δ|/D².
     np.testing.assert_allclose(
-        np.max(np.abs(qdd), axis=0),
-        10 / math.sqrt(3) * np.abs(goal - start) / duration**2,
+        np.max(np.abs(qdd), axis=0), 10 / math.sqrt(3) * np.abs(goal - start) / duration**2,
         rtol=1e-5,
     )
 
