@@ -18,9 +18,14 @@ lanes), so the body — the 8 × 8 factorizations written out entry by entry —
 keyed to this file). Every lane does the arithmetic of the env-by-env loops in the same
 order, so results do not depend on the lane count or on an env's lane.
 
-Lane scratch: one float64 array of :data:`LANE_WORK` entries (per thread), cut by
-:func:`lane_views` into ``y (3p)``, ``tau (3)``, ``valid (1)``, the packed lower triangle
-of ``xi (p(p+1)/2)``, ``beta (p)``, ``theta (p)``, ``ok (1)`` lanes each; flags are 1.0 / 0.0.
+Each block of envs owns one lane-major float64 array of :data:`BLOCK_SIZE` entries, kept
+between steps (flags are 1.0 / 0.0): first the regression's **state** (:data:`STATE_SIZE`
+entries: the packed lower triangle of ``xi (p(p+1)/2)`` and ``beta (p)`` lanes each), then the
+step's **scratch**: ``y (3p)``, ``tau (3)``, ``valid (1)`` in, ``theta (p)``, ``ok (1)`` out.
+A batch of n envs holds ``(n_blocks(n), BLOCK_SIZE)``, env n in block ``n // LANES``, lane
+``n % LANES``. One array per block, state and scratch together, is what lets the compiler
+vectorize: with two it needs more runtime aliasing checks than it is willing to make. And
+keeping ξ, β in this layout between steps saves copying them in and out of the lanes.
 """
 
 from __future__ import annotations
@@ -36,14 +41,26 @@ LANES = 16  # envs per block: four 4-wide vectors per lane loop, scratch well in
 _P = 8  # parameters θ1 … θ8; the generated code is written for this size
 _TRI = _P * (_P + 1) // 2  # entries of a packed lower triangle
 _ROWS = 3  # Y_data has one row per joint
-# Lane arrays in the scratch, in order: name, entries per lane.
-_FIELDS = (("y", _ROWS * _P), ("tau", _ROWS), ("valid", 1), ("xi", _TRI), ("beta", _P),
-           ("theta", _P), ("ok", 1))  # fmt: skip
-_AT = {  # first index of each lane array in the scratch
-    name: LANES * sum(size for _, size in _FIELDS[:k]) for k, (name, _) in enumerate(_FIELDS)
-}
-Y_AT, TAU_AT, VALID_AT, XI_AT, BETA_AT, THETA_AT, OK_AT = _AT.values()
-LANE_WORK = LANES * sum(size for _, size in _FIELDS)
+
+
+def _layout(fields: tuple[tuple[str, int], ...]) -> dict[str, int]:
+    """First index of each lane array (name, entries per lane) laid out one after another."""
+    return {name: LANES * sum(size for _, size in fields[:k]) for k, (name, _) in enumerate(fields)}
+
+
+_STATE_FIELDS = (("xi", _TRI), ("beta", _P))
+_FIELDS = (*_STATE_FIELDS, ("y", _ROWS * _P), ("tau", _ROWS), ("valid", 1), ("theta", _P),
+           ("ok", 1))  # fmt: skip
+_AT = _layout(_FIELDS)
+XI_AT, BETA_AT = _AT["xi"], _AT["beta"]
+Y_AT, TAU_AT, VALID_AT, THETA_AT, OK_AT = (_AT[k] for k in ("y", "tau", "valid", "theta", "ok"))
+STATE_SIZE = LANES * sum(size for _, size in _STATE_FIELDS)
+BLOCK_SIZE = LANES * sum(size for _, size in _FIELDS)
+
+
+def n_blocks(n: int) -> int:
+    """Blocks of :data:`LANES` envs that hold n envs."""
+    return -(-n // LANES)
 
 
 def _tri(i: int, j: int) -> int:
@@ -52,17 +69,17 @@ def _tri(i: int, j: int) -> int:
 
 
 def _lane_source(p: int = _P, rows: int = _ROWS) -> str:
-    """Python source of ``_regression_lanes_py(m, work, decay, dt, scale, threshold, floor)``:
-    lanes 0 … m−1 of the lane scratch ``work``, ξ and β updated in place, θ_LS and the gate's
-    verdict written. The factorizations are the column-by-column textbook Cholesky of
-    ξ_s − μI (names ``g_i_j``, the gate) and of ξ_s (``l_i_j``); a lane whose gate fails
-    continues on unit pivots (no NaN is made) and gets θ = NaN."""
+    """Python source of ``_regression_lanes_py(m, block, decay, dt, scale, threshold, floor)``:
+    lanes 0 … m−1 of one block, ξ and β updated in place, θ_LS and the gate's verdict
+    written. The factorizations are the column-by-column textbook
+    Cholesky of ξ_s − μI (names ``g_i_j``, the gate) and of ξ_s (``l_i_j``); a lane whose
+    gate fails continues on unit pivots (no NaN is made) and gets θ = NaN."""
 
-    def lane(field: str, k: int) -> str:  # one scratch array: the compiler sees no aliasing
-        return f"work[{_AT[field] + k * LANES} + b]"
+    def lane(field: str, k: int) -> str:  # constant offsets into one array: no aliasing doubt
+        return f"block[{_AT[field] + k * LANES} + b]"
 
     src = [
-        "def _regression_lanes_py(m, work, decay, dt, scale, threshold, floor):",
+        "def _regression_lanes_py(m, block, decay, dt, scale, threshold, floor):",
         *(f"    sc_{i} = scale[{i}]" for i in range(p)),
         "    for b in range(m):",
         f"        upd = {lane('valid', 0)} > 0.0",
@@ -113,60 +130,60 @@ def _lane_source(p: int = _P, rows: int = _ROWS) -> str:
 
 # Compiled with this file as its source, so numba's disk cache is keyed (and invalidated) by it.
 exec(compile(_lane_source(), __file__, "exec"), globals())
-# regression_lanes(m, work, decay, dt, scale, threshold, floor): lanes 0 … m−1 (m ≤ LANES) of
-# the scratch ``work (LANE_WORK,)`` through one step (see _lane_source).
+# regression_lanes(m, block, decay, dt, scale, threshold, floor): lanes 0 … m−1 (m ≤ LANES) of
+# one block ``(BLOCK_SIZE,)`` through one step (see _lane_source).
 regression_lanes = nb.njit(error_model="numpy", **_JIT)(_regression_lanes_py)  # noqa: F821
 
 
 @nb.njit(inline="always", **_JIT)
-def load_lane(work, b, n, xi, beta, valid, y, tau):
-    """Lane b of the scratch ``work`` := env n's ξ (lower triangle), β and validity flag, and
-    its rows ``y (3, 8)``, ``tau (3,)`` (the env's own, not batch arrays)."""
-    k = 0
-    for i in range(_P):
-        work[BETA_AT + i * LANES + b] = beta[n, i]
-        for j in range(i + 1):
-            work[XI_AT + k * LANES + b] = xi[n, i, j]
-            k += 1
-    work[VALID_AT + b] = 1.0 if valid else 0.0
+def load_rows(block, b, valid, y, tau):
+    """Lane b of ``block`` := an env's validity flag and rows ``y (3, 8)``,
+    ``tau (3,)`` (the env's own arrays, not batch arrays)."""
+    block[VALID_AT + b] = 1.0 if valid else 0.0
     for r in range(_ROWS):
-        work[TAU_AT + r * LANES + b] = tau[r]
+        block[TAU_AT + r * LANES + b] = tau[r]
         for c in range(_P):
-            work[Y_AT + (r * _P + c) * LANES + b] = y[r, c]
+            block[Y_AT + (r * _P + c) * LANES + b] = y[r, c]
 
 
 @nb.njit(inline="always", **_JIT)
-def store_lane(work, b, n, xi, beta, theta):
-    """Env n's ξ (both triangles), β and θ_LS := lane b of ``work``; returns the gate's verdict."""
-    k = 0
+def store_theta(block, b, n, theta):
+    """``theta[n]`` := θ_LS of lane b of ``block``; returns the gate's verdict."""
     for i in range(_P):
-        beta[n, i] = work[BETA_AT + i * LANES + b]
-        theta[n, i] = work[THETA_AT + i * LANES + b]
-        for j in range(i + 1):
-            v = work[XI_AT + k * LANES + b]
-            xi[n, i, j] = v
-            xi[n, j, i] = v
-            k += 1
-    return work[OK_AT + b] > 0.0
+        theta[n, i] = block[THETA_AT + i * LANES + b]
+    return block[OK_AT + b] > 0.0
 
 
 @nb.njit(**_JIT)
 def _regression_kernel(xi, beta, y, tau, valid, decay, dt, scale, threshold, floor, theta, ok):
-    work = np.empty(LANE_WORK)
+    block = np.empty(BLOCK_SIZE)
     y_n, tau_n = np.empty((_ROWS, _P)), np.empty(_ROWS)
     n_envs = beta.shape[0]
     for start in range(0, n_envs, LANES):
         m = min(LANES, n_envs - start)
-        for b in range(m):
+        for b in range(m):  # (n, 8, 8) ξ and (n, 8) β into the block layout, and back below
             n = start + b
+            k = 0
+            for i in range(_P):
+                block[BETA_AT + i * LANES + b] = beta[n, i]
+                for j in range(i + 1):
+                    block[XI_AT + k * LANES + b] = xi[n, i, j]
+                    k += 1
             for r in range(_ROWS):
                 tau_n[r] = tau[n, r]
                 for c in range(_P):
                     y_n[r, c] = y[n, r, c]
-            load_lane(work, b, n, xi, beta, valid[n], y_n, tau_n)
-        regression_lanes(m, work, decay, dt, scale, threshold, floor)
+            load_rows(block, b, valid[n], y_n, tau_n)
+        regression_lanes(m, block, decay, dt, scale, threshold, floor)
         for b in range(m):
-            ok[start + b] = store_lane(work, b, start + b, xi, beta, theta)
+            n = start + b
+            ok[n] = store_theta(block, b, n, theta)
+            k = 0
+            for i in range(_P):
+                beta[n, i] = block[BETA_AT + i * LANES + b]
+                for j in range(i + 1):
+                    xi[n, i, j] = xi[n, j, i] = block[XI_AT + k * LANES + b]
+                    k += 1
 
 
 def regression_step(
@@ -187,7 +204,8 @@ def regression_step(
     envs with ``valid (n,)``; ``y (n, 3, 8)``, ``tau (n, 3)`` [N·m]; ``forgetting`` f [1/s];
     ``scale (8,)`` the parameter scale B of the gate. Returns ``(theta_ls (n, 8), ok (n,))``
     with θ_LS = ξ⁻¹ β where ``ok`` and NaN elsewhere. The same compiled code as Algorithm 2's
-    fused step (:class:`~phantom_mmac.policies.switching.InstantaneousSupervisor`).
+    fused step (:class:`~phantom_mmac.policies.switching.InstantaneousSupervisor`, which
+    keeps ξ, β in the block layout instead of these arrays).
     """
     n, p = beta.shape
     if p != _P or xi.shape != (n, p, p):

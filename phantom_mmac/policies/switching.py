@@ -98,12 +98,14 @@ from phantom_mmac.policies.candidates import (
     grid_nearest_lanes,
 )
 from phantom_mmac.policies.regression import (
-    LANE_WORK,
+    BLOCK_SIZE,
     LANES,
+    STATE_SIZE,
     THETA_AT,
-    load_lane,
+    load_rows,
+    n_blocks,
     regression_lanes,
-    store_lane,
+    store_theta,
 )
 
 PREDICTION_MODELS = ("paper", "momentum")
@@ -116,8 +118,7 @@ _N_GRAVITY = 2  # θ7, θ8: the last two columns of every regressor are the grav
 _N_INERTIAL = 6
 _P = 8  # parameters θ1 … θ8; a compile-time constant of the fused step (unrolled loops)
 _CHUNKS_PER_THREAD = 4  # work split of the parallel kernel
-_ENV_WORK = 138  # per-env scratch doubles of the fused step (see _instant_range)
-_WORK_SIZE = _ENV_WORK + LANE_WORK  # scratch per chunk: the env's, then the regression's lanes
+_WORK_SIZE = 138  # per-env scratch doubles per chunk of the fused step (see _instant_range)
 
 
 @intrinsic
@@ -391,20 +392,20 @@ def _delta_w_lanes(m, start, cand_lanes, theta_lanes, theta_hat, gamma_diag, out
 @nb.njit(error_model="numpy", **_JIT)  # every divisor is > 0: no zero checks needed
 def _instant_range(
     lo, hi, q, qd, y_ctrl, tau_raw, tau_limit, has_prev, step, momentum, bandwidth, keep,
-    half_gain, mom, tau_filt, y_prev, xi, beta, decay, dt, scale, threshold, floor, search,
+    half_gain, mom, tau_filt, y_prev, reg_state, decay, dt, scale, threshold, floor, search,
     values, offsets, inv_step, gamma_diag, gamma_inv, diagonal, automatic, dwell, theta_hat,
     theta_ls, delta_w, best, best_index, ok, active, last_step, count, switched, ws,
 ):  # fmt: skip
-    """Envs ``lo … hi − 1`` of one Algorithm 2 step (see ``InstantaneousSupervisor.update``);
-    returns the number of switches. ``ws (_WORK_SIZE,)``: scratch space."""
+    """Envs ``lo … hi − 1`` of one Algorithm 2 step (see ``InstantaneousSupervisor.update``),
+    ``lo`` a multiple of LANES; returns the number of switches. ``reg_state (n_blocks,
+    BLOCK_SIZE)``: the blocks of :mod:`.regression` (ξ, β and their scratch); ``ws
+    (_WORK_SIZE,)``: per-env scratch space."""
     p = _P
     q_n, qd_n, tau, tau_data = ws[0:3], ws[3:6], ws[6:9], ws[9:12]
     unit, zero = ws[12:15], ws[15:18]
     target, cand, work = ws[18:26], ws[26:34], ws[34:42]
     y_data = ws[42:66].reshape((3, p))
     mg, yk, y_c = ws[66:90].reshape((3, 8)), ws[90:114].reshape((3, 8)), ws[114:138].reshape((3, 8))
-    lanes = ws[_ENV_WORK:]
-    theta_lanes = lanes[THETA_AT : THETA_AT + p * LANES]  # θ_LS of the block, lane-major
     cand_lanes, flat, exact = (
         np.empty(p * LANES),
         np.empty(LANES, np.int64),
@@ -417,6 +418,7 @@ def _instant_range(
     total = 0
     for start in range(lo, hi, LANES):
         m = min(LANES, hi - start)
+        lanes = reg_state[start // LANES]  # this block's ξ, β and scratch, lane-major
         for b in range(m):  # this block's regression rows, into the lanes
             n = start + b
             switched[n] = False
@@ -437,8 +439,9 @@ def _instant_range(
                     for j in range(p):
                         y_data[i, j] = y_prev[n, i, j]
                         y_prev[n, i, j] = y_ctrl[n, i, j]
-            load_lane(lanes, b, n, xi, beta, has_prev[n], y_data, tau_data)
+            load_rows(lanes, b, has_prev[n], y_data, tau_data)
         regression_lanes(m, lanes, decay, dt, scale, threshold, floor)  # SIMD over the block
+        theta_lanes = lanes[THETA_AT : THETA_AT + p * LANES]  # θ_LS of the block
         if search:  # a grid with diagonal Γ: the nearest point per coordinate, SIMD too
             grid_nearest_lanes(
                 m, theta_lanes, values, offsets, inv_step, cand_lanes, flat, exact, p
@@ -449,7 +452,7 @@ def _instant_range(
                 )  # fmt: skip
         for b in range(m):  # back to the env: state, then ΔW of the nearest candidate, reset
             n = start + b
-            ok[n] = store_lane(lanes, b, n, xi, beta, theta_ls)
+            ok[n] = store_theta(lanes, b, n, theta_ls)
             if not ok[n]:
                 delta_w[n] = np.nan
                 best_index[n] = -1
@@ -482,18 +485,21 @@ def _instant_range(
 
 def _instant_kernel_py(
     n_chunks, q, qd, y_ctrl, tau_raw, tau_limit, has_prev, step, momentum, bandwidth, keep,
-    half_gain, mom, tau_filt, y_prev, xi, beta, decay, dt, scale, threshold, floor, search,
+    half_gain, mom, tau_filt, y_prev, reg_state, decay, dt, scale, threshold, floor, search,
     values, offsets, inv_step, gamma_diag, gamma_inv, diagonal, automatic, dwell, theta_hat,
     theta_ls, delta_w, best, best_index, ok, active, last_step, count, switched, work,
 ):  # fmt: skip
     n = q.shape[0]
+    blocks = reg_state.shape[0]
     total = 0
-    for c in nb.prange(n_chunks):
+    for c in nb.prange(n_chunks):  # whole blocks of LANES envs per chunk
         u = _unmanaged  # every array as a view without reference counting (see there)
+        lo = c * blocks // n_chunks * LANES
+        hi = min((c + 1) * blocks // n_chunks * LANES, n)
         total += _instant_range(
-            c * n // n_chunks, (c + 1) * n // n_chunks, u(q), u(qd), u(y_ctrl), u(tau_raw),
+            lo, hi, u(q), u(qd), u(y_ctrl), u(tau_raw),
             u(tau_limit), u(has_prev), u(step), momentum, bandwidth, keep, half_gain, u(mom),
-            u(tau_filt), u(y_prev), u(xi), u(beta), decay, dt, u(scale), threshold, floor,
+            u(tau_filt), u(y_prev), u(reg_state), decay, dt, u(scale), threshold, floor,
             search, u(values), u(offsets), u(inv_step), u(gamma_diag), u(gamma_inv), diagonal,
             automatic, dwell, u(theta_hat), u(theta_ls), u(delta_w), u(best), u(best_index),
             u(ok), u(active), u(last_step), u(count), u(switched), u(work[c]),
@@ -702,8 +708,7 @@ class InstantaneousSupervisor:
         p = self.theta_scale.size
         self.prediction.allocate(n)
         self._log.allocate(n)
-        self._xi = np.zeros((n, p, p))
-        self._beta = np.zeros((n, p))
+        self._reg_state = np.zeros((n_blocks(n), BLOCK_SIZE))  # ξ, β lane-major (regression.py)
         self._tau_raw = np.zeros((n, 3))  # last command; the step saturates it at TAU_LIMITS
         self._has_prev = np.zeros(n, dtype=bool)
         self._theta_ls = np.full((n, p), np.nan)
@@ -729,8 +734,9 @@ class InstantaneousSupervisor:
     def reset(self, mask: np.ndarray) -> None:
         self.prediction.reset(mask)
         self._log.reset(mask)
-        self._xi[mask] = 0.0
-        self._beta[mask] = 0.0
+        envs = np.flatnonzero(mask)
+        lanes = self._reg_state.reshape(len(self._reg_state), -1, LANES)
+        lanes[envs // LANES, : STATE_SIZE // LANES, envs % LANES] = 0.0  # ξ, β (not scratch)
         self._tau_raw[mask] = 0.0
         self._has_prev[mask] = False
         self._theta_ls[mask] = np.nan
@@ -748,7 +754,7 @@ class InstantaneousSupervisor:
             self._n_chunks, sig.q, sig.qd, sig.y, self._tau_raw, TAU_LIMITS, self._has_prev,
             sig.step, self._momentum, getattr(pred, "bandwidth", 0.0),
             getattr(pred, "_keep", 0.0), getattr(pred, "_half_gain", 0.0), self._mom,
-            self._tau_filt, self._y_prev, self._xi, self._beta, self._decay, self.dt,
+            self._tau_filt, self._y_prev, self._reg_state, self._decay, self.dt,
             self.theta_scale, self.excitation_threshold, self.excitation_floor, self._search,
             self._values, self._offsets, self._inv_step, self._gamma_diag, self._gamma_inv,
             self._diagonal, self.automatic, self.dwell, law.theta_hat, self._theta_ls,
