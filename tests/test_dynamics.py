@@ -23,6 +23,8 @@ from phantom_mmac.envs.dynamics import (
     point_mass_theta,
     potential_energy,
     regressor,
+    regressor_and_trig,
+    regressor_trig,
     total_energy,
     validate_theta,
 )
@@ -596,3 +598,18 @@ def test_validate_theta_shape_and_finiteness() -> None:
         validate_theta(th)
     out = validate_theta(np.tile(NOMINAL_THETA, (2, 3, 1)))
     assert out.shape == (2, 3, 8)
+
+
+def test_regressor_and_trig_returns_the_regressor_and_its_trigonometry():
+    """The sines and cosines handed on with the regressor (reused by Algorithm 2's momentum
+    rows) are those of q, for a batch with two leading axes, and Y is ``regressor``'s own."""
+    rng = np.random.default_rng(11)
+    q, v, w, a = (rng.uniform(-2.0, 2.0, size=(4, 5, 3)) for _ in range(4))
+    y, trig = regressor_and_trig(q, v, w, a)
+    np.testing.assert_array_equal(y, regressor(q, v, w, a))
+    q2, q3 = q[..., 1], q[..., 2]
+    expected = np.stack(
+        [np.sin(q2), np.cos(q2), np.sin(q3), np.cos(q3), np.sin(q2 - q3), np.cos(q2 - q3)], -1
+    )
+    np.testing.assert_allclose(trig, expected, rtol=0, atol=4e-16)  # libm vs NumPy: ≤ 1 ulp
+    np.testing.assert_array_equal(regressor_trig(q), trig)

@@ -192,9 +192,20 @@ def _coriolis_batch(q, qd, th, out):
 
 
 @nb.njit(**_JIT)
-def _regressor_batch(q, v, w, a, out):
+def _trig_batch(q, trig_out):
     for n in range(q.shape[0]):
-        _regressor_into(q[n], v[n], w[n], a[n], out[n])
+        trig = _regressor_trig(q[n])
+        for k in range(6):
+            trig_out[n, k] = trig[k]
+
+
+@nb.njit(**_JIT)
+def _regressor_batch(q, v, w, a, out, trig_out):
+    for n in range(q.shape[0]):
+        trig = _regressor_trig(q[n])
+        for k in range(6):
+            trig_out[n, k] = trig[k]
+        _regressor_from_trig(trig, v[n], w[n], a[n], out[n])
 
 
 @nb.njit(**_JIT)
@@ -264,10 +275,30 @@ def regressor(q: np.ndarray, v: np.ndarray, w: np.ndarray, a: np.ndarray) -> np.
     CAC feed-forward M q̈_d + C(q, q̇_r) q̇_d + G is ``regressor(q, qd_r, qd_d, qdd_d)``;
     Slotine–Li is ``regressor(q, qd, qd_r, qdd_r)``; inverse dynamics ``regressor(q, qd, qd, qdd)``.
     """
+    return regressor_and_trig(q, v, w, a)[0]
+
+
+def regressor_and_trig(
+    q: np.ndarray, v: np.ndarray, w: np.ndarray, a: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`regressor` ``(..., 3, 8)`` and the trigonometric functions of q it used,
+    ``(..., 6)``: sin q2, cos q2, sin q3, cos q3, sin(q2 − q3), cos(q2 − q3) — for callers that
+    assemble more regressors at the same q (Algorithm 2's momentum rows) without computing them
+    again."""
     batch, (qf, vf, wf, af) = _flatten((q, v, w, a), (3, 3, 3, 3))
     out = np.empty((qf.shape[0], 3, 8))
-    _regressor_batch(qf, vf, wf, af, out)
-    return out.reshape(batch + (3, 8))
+    trig = np.empty((qf.shape[0], 6))
+    _regressor_batch(qf, vf, wf, af, out, trig)
+    return out.reshape(batch + (3, 8)), trig.reshape(batch + (6,))
+
+
+def regressor_trig(q: np.ndarray) -> np.ndarray:
+    """The trigonometric functions of q ``(..., 3)`` the regressor needs, ``(..., 6)``, as
+    :func:`regressor_and_trig` returns them (the same compiled arithmetic)."""
+    batch, (qf,) = _flatten((q,), (3,))
+    trig = np.empty((qf.shape[0], 6))
+    _trig_batch(qf, trig)
+    return trig.reshape(batch + (6,))
 
 
 def momentum_regressor(q: np.ndarray, v: np.ndarray) -> np.ndarray:

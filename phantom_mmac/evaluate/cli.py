@@ -138,9 +138,7 @@ def with_shipped_agents(sc: Scenario) -> Scenario:
     comparison scenarios), when the ``rl`` extra is installed."""
     if sc.name not in LEARNED_SCENARIOS or not rl_available():
         return sc
-    shipped = tuple(
-        Run(path.stem, kind, model_path=str(path)) for kind, path in shipped_agents()
-    )
+    shipped = tuple(Run(path.stem, kind, model_path=str(path)) for kind, path in shipped_agents())
     return sc.with_runs(sc.runs + shipped)
 
 

@@ -24,7 +24,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike
 
-from phantom_mmac.envs.dynamics import regressor
+from phantom_mmac.envs.dynamics import regressor_and_trig
 from phantom_mmac.envs.observation import OBS_DIM, split_observation
 from phantom_mmac.policies.observer import VelocitySource
 from phantom_mmac.policies.presets import CONTROL_PERIOD
@@ -239,8 +239,9 @@ class TrackingSignals:
     ``q_d``, ``qd_d``, ``qdd_d``: reference [rad, rad/s, rad/s²]; ``e1 = q − q_d``,
     ``e2 = q̇ − q̇_d``; ``lam = λ0/(1 + ‖e1‖)`` [1/s] ``(n,)``; ``s = e2 + λ e1`` [rad/s];
     ``qd_r = q̇_d − λ e1`` [rad/s]; ``step`` int ``(n,)``: index k of this step in the episode
-    (time k·dt); ``y`` the CAC regressor Y(q, q̇_r, q̇_d, q̈_d) ``(n, 3, 8)`` (None when no part
-    needs it).
+    (time k·dt); ``y`` the CAC regressor Y(q, q̇_r, q̇_d, q̈_d) ``(n, 3, 8)`` and ``trig`` the
+    sines and cosines of q it used ``(n, 6)`` (``dynamics.regressor_and_trig``; both None when
+    no part needs the regressor).
     """
 
     q: np.ndarray
@@ -255,6 +256,7 @@ class TrackingSignals:
     qd_r: np.ndarray
     step: np.ndarray
     y: np.ndarray | None = None
+    trig: np.ndarray | None = None
 
 
 class ControlLaw(Protocol):
@@ -450,8 +452,8 @@ def tracking_signals(
     lam = lambda0 / (1.0 + np.sqrt(np.einsum("ni,ni->n", e1, e1)))
     lam_e1 = lam[:, None] * e1
     qd_r = qd_d - lam_e1
-    y = regressor(q, qd_r, qd_d, qdd_d) if with_regressor else None
-    return TrackingSignals(q, qd, q_d, qd_d, qdd_d, e1, e2, lam, e2 + lam_e1, qd_r, step, y)
+    y, trig = regressor_and_trig(q, qd_r, qd_d, qdd_d) if with_regressor else (None, None)
+    return TrackingSignals(q, qd, q_d, qd_d, qdd_d, e1, e2, lam, e2 + lam_e1, qd_r, step, y, trig)
 
 
 class AgentOnController(Policy):

@@ -83,8 +83,8 @@ from phantom_mmac.envs.dynamics import (
     NOMINAL_THETA,
     _kinetic_gradient_from_trig,
     _regressor_from_trig,
-    _regressor_trig,
     mass_matrix,
+    regressor_trig,
 )
 from phantom_mmac.envs.integrator import PARALLEL_MIN_BATCH, variant
 from phantom_mmac.policies.adaptive import CACLaw
@@ -220,17 +220,18 @@ class PaperPrediction:
 
 @nb.njit(inline="always", **_JIT)
 def _momentum_rows_env(
-    q, qd, tau, fresh, bandwidth, keep, half_gain, mom, tau_filt, n, y_out, mg, yk, unit, zero,
-    y_c,
+    trig, qd, tau, fresh, bandwidth, keep, half_gain, mom, tau_filt, n, y_out, mg, yk, unit,
+    zero, y_c,
 ):  # fmt: skip
     """Env n of :meth:`MomentumPrediction.rows`: advances the filter state ``mom[n] (4, 3, 8)``
     (p_prev, r_prev, f·p, f·r) and ``tau_filt[n] (3,)`` with ``tau (3,)`` (the torque held over
-    the last period) and writes Y_f into ``y_out (3, 8)``; ``q``, ``qd`` (3,): the estimates;
-    ``fresh``: the episode's first step (filters at rest). ``mg``, ``yk``, ``y_c`` (3, 8),
+    the last period) and writes Y_f into ``y_out (3, 8)``; ``trig[n] (6,)``: the sines
+    and cosines of the position estimate (``TrackingSignals.trig``); ``qd (3,)``: the velocity
+    estimate; ``fresh``: the episode's first step (filters at rest). ``mg``, ``yk``, ``y_c`` (3, 8),
     ``unit``, ``zero`` (3,) are scratch."""
     for j in range(3):
         zero[j] = 0.0
-    trig = _regressor_trig(q)  # shared by the four regressor assemblies below
+    trig = (trig[n, 0], trig[n, 1], trig[n, 2], trig[n, 3], trig[n, 4], trig[n, 5])
     # One regressor gives M(q) q̇̂ (columns θ1–θ6) and G(q) (θ7, θ8).
     _regressor_from_trig(trig, zero, zero, qd, mg)
     _kinetic_gradient_from_trig(trig, qd, yk, unit, zero, y_c)  # C(q, q̇̂)ᵀ q̇̂
@@ -257,19 +258,29 @@ def _momentum_rows_env(
 
 
 @nb.njit(**_JIT)
-def _momentum_rows_kernel(q, qd, tau, has_prev, bandwidth, keep, half_gain, mom, tau_filt, y_out):
+def _momentum_rows_kernel(
+    trig, qd, tau, has_prev, bandwidth, keep, half_gain, mom, tau_filt, y_out
+):  # fmt: skip
     mg, yk, y_c, y_n = np.empty((3, 8)), np.empty((3, 8)), np.empty((3, 8)), np.empty((3, 8))
-    q_n, qd_n, tau_n, unit, zero = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    for n in range(q.shape[0]):
+    qd_n, tau_n, unit, zero = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for n in range(qd.shape[0]):
         for j in range(3):
-            q_n[j], qd_n[j], tau_n[j] = q[n, j], qd[n, j], tau[n, j]
+            qd_n[j], tau_n[j] = qd[n, j], tau[n, j]
         _momentum_rows_env(
-            q_n, qd_n, tau_n, not has_prev[n], bandwidth, keep, half_gain, mom, tau_filt, n,
+            trig, qd_n, tau_n, not has_prev[n], bandwidth, keep, half_gain, mom, tau_filt, n,
             y_n, mg, yk, unit, zero, y_c,
         )  # fmt: skip
         for i in range(3):
             for j in range(8):
                 y_out[n, i, j] = y_n[i, j]
+
+
+def _trig(sig: TrackingSignals) -> np.ndarray:
+    """The sines and cosines of ``sig.q`` ``(n, 6)``: those computed with CAC's regressor, or
+    computed here when the signals came without one."""
+    if sig.trig is not None:
+        return np.ascontiguousarray(sig.trig, dtype=np.float64)
+    return regressor_trig(sig.q)
 
 
 class MomentumPrediction:
@@ -305,7 +316,7 @@ class MomentumPrediction:
         an episode's first step)."""
         y = np.empty((len(has_prev), 3, 8))
         _momentum_rows_kernel(
-            np.ascontiguousarray(sig.q, dtype=np.float64),
+            _trig(sig),
             np.ascontiguousarray(sig.qd, dtype=np.float64),
             np.ascontiguousarray(tau_prev, dtype=np.float64),
             np.ascontiguousarray(has_prev, dtype=np.bool_),
@@ -391,7 +402,7 @@ def _delta_w_lanes(m, start, cand_lanes, theta_lanes, theta_hat, gamma_diag, out
 
 @nb.njit(error_model="numpy", **_JIT)  # every divisor is > 0: no zero checks needed
 def _instant_range(
-    lo, hi, q, qd, y_ctrl, tau_raw, tau_limit, has_prev, step, momentum, bandwidth, keep,
+    lo, hi, trig, qd, y_ctrl, tau_raw, tau_limit, has_prev, step, momentum, bandwidth, keep,
     half_gain, mom, tau_filt, y_prev, reg_state, decay, dt, scale, threshold, floor, search,
     values, offsets, inv_step, gamma_diag, gamma_inv, diagonal, automatic, dwell, theta_hat,
     theta_ls, delta_w, best, best_index, ok, active, last_step, count, switched, ws,
@@ -401,7 +412,7 @@ def _instant_range(
     BLOCK_SIZE)``: the blocks of :mod:`.regression` (ξ, β and their scratch); ``ws
     (_WORK_SIZE,)``: per-env scratch space."""
     p = _P
-    q_n, qd_n, tau, tau_data = ws[0:3], ws[3:6], ws[6:9], ws[9:12]
+    qd_n, tau, tau_data = ws[3:6], ws[6:9], ws[9:12]
     unit, zero = ws[12:15], ws[15:18]
     target, cand, work = ws[18:26], ws[26:34], ws[34:42]
     y_data = ws[42:66].reshape((3, p))
@@ -426,9 +437,9 @@ def _instant_range(
                 tau[j] = min(max(tau_raw[n, j], -tau_limit[j]), tau_limit[j])
             if momentum:
                 for j in range(3):
-                    q_n[j], qd_n[j] = q[n, j], qd[n, j]
+                    qd_n[j] = qd[n, j]
                 _momentum_rows_env(
-                    q_n, qd_n, tau, not has_prev[n], bandwidth, keep, half_gain, mom, tau_filt,
+                    trig, qd_n, tau, not has_prev[n], bandwidth, keep, half_gain, mom, tau_filt,
                     n, y_data, mg, yk, unit, zero, y_c,
                 )  # fmt: skip
                 for j in range(3):
@@ -484,12 +495,12 @@ def _instant_range(
 
 
 def _instant_kernel_py(
-    n_chunks, q, qd, y_ctrl, tau_raw, tau_limit, has_prev, step, momentum, bandwidth, keep,
+    n_chunks, trig, qd, y_ctrl, tau_raw, tau_limit, has_prev, step, momentum, bandwidth, keep,
     half_gain, mom, tau_filt, y_prev, reg_state, decay, dt, scale, threshold, floor, search,
     values, offsets, inv_step, gamma_diag, gamma_inv, diagonal, automatic, dwell, theta_hat,
     theta_ls, delta_w, best, best_index, ok, active, last_step, count, switched, work,
 ):  # fmt: skip
-    n = q.shape[0]
+    n = qd.shape[0]
     blocks = reg_state.shape[0]
     total = 0
     for c in nb.prange(n_chunks):  # whole blocks of LANES envs per chunk
@@ -497,7 +508,7 @@ def _instant_kernel_py(
         lo = c * blocks // n_chunks * LANES
         hi = min((c + 1) * blocks // n_chunks * LANES, n)
         total += _instant_range(
-            lo, hi, u(q), u(qd), u(y_ctrl), u(tau_raw),
+            lo, hi, u(trig), u(qd), u(y_ctrl), u(tau_raw),
             u(tau_limit), u(has_prev), u(step), momentum, bandwidth, keep, half_gain, u(mom),
             u(tau_filt), u(y_prev), u(reg_state), decay, dt, u(scale), threshold, floor,
             search, u(values), u(offsets), u(inv_step), u(gamma_diag), u(gamma_inv), diagonal,
@@ -751,7 +762,7 @@ class InstantaneousSupervisor:
         pred = self.prediction
         log = self._log
         switches = self._kernel(
-            self._n_chunks, sig.q, sig.qd, sig.y, self._tau_raw, TAU_LIMITS, self._has_prev,
+            self._n_chunks, _trig(sig), sig.qd, sig.y, self._tau_raw, TAU_LIMITS, self._has_prev,
             sig.step, self._momentum, getattr(pred, "bandwidth", 0.0),
             getattr(pred, "_keep", 0.0), getattr(pred, "_half_gain", 0.0), self._mom,
             self._tau_filt, self._y_prev, self._reg_state, self._decay, self.dt,
