@@ -118,7 +118,7 @@ _N_GRAVITY = 2  # θ7, θ8: the last two columns of every regressor are the grav
 _N_INERTIAL = 6
 _P = 8  # parameters θ1 … θ8; a compile-time constant of the fused step (unrolled loops)
 _CHUNKS_PER_THREAD = 4  # work split of the parallel kernel
-_WORK_SIZE = 138  # per-env scratch doubles per chunk of the fused step (see _instant_range)
+_WORK_SIZE = 135 + (_P + 2) * LANES  # scratch doubles per chunk of the fused step (_instant_range)
 
 
 @intrinsic
@@ -412,20 +412,14 @@ def _instant_range(
     BLOCK_SIZE)``: the blocks of :mod:`.regression` (ξ, β and their scratch); ``ws
     (_WORK_SIZE,)``: per-env scratch space."""
     p = _P
-    qd_n, tau, tau_data = ws[3:6], ws[6:9], ws[9:12]
-    unit, zero = ws[12:15], ws[15:18]
-    target, cand, work = ws[18:26], ws[26:34], ws[34:42]
-    y_data = ws[42:66].reshape((3, p))
-    mg, yk, y_c = ws[66:90].reshape((3, 8)), ws[90:114].reshape((3, 8)), ws[114:138].reshape((3, 8))
-    cand_lanes, flat, exact = (
-        np.empty(p * LANES),
-        np.empty(LANES, np.int64),
-        np.empty(LANES, np.bool_),
-    )
-    dw_lanes, w_hat = (
-        np.empty(LANES),
-        np.empty(LANES),
-    )
+    qd_n, tau, tau_data = ws[0:3], ws[3:6], ws[6:9]
+    unit, zero = ws[9:12], ws[12:15]
+    target, cand, work = ws[15:23], ws[23:31], ws[31:39]
+    y_data = ws[39:63].reshape((3, p))
+    mg, yk, y_c = ws[63:87].reshape((3, 8)), ws[87:111].reshape((3, 8)), ws[111:135].reshape((3, 8))
+    cand_lanes = ws[135 : 135 + p * LANES]  # lane-major, as θ_LS in the block
+    dw_lanes, w_hat = ws[135 + p * LANES : 135 + (p + 1) * LANES], ws[135 + (p + 1) * LANES :]
+    flat, exact = np.empty(LANES, np.int64), np.empty(LANES, np.bool_)
     total = 0
     for start in range(lo, hi, LANES):
         m = min(LANES, hi - start)
