@@ -455,7 +455,7 @@ def _instant_range(
                 _delta_w_lanes(
                     m, start, cand_lanes, theta_lanes, theta_hat, gamma_diag, dw_lanes, w_hat
                 )  # fmt: skip
-        for b in range(m):  # back to the env: state, then ΔW of the nearest candidate, reset
+        for b in range(m):  # back to the env: θ_LS, then ΔW of the nearest candidate, reset
             n = start + b
             ok[n] = store_theta(lanes, b, n, theta_ls)
             if not ok[n]:
