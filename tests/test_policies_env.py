@@ -87,17 +87,45 @@ def test_computed_torque_tracks_to_the_encoder_scale():
     assert np.all(np.abs(rough).max(axis=0) > np.abs(clean).max(axis=0))  # friction shows
 
 
-def test_mm_instant_switches_on_the_nominal_plant():
-    """The gate opens after ≈ 4.3 s (the first square-wave move alone does not separate θ1
-    from θ2); the first reset follows within the episode (measured at 6.4 s)."""
-    policy = make_policy("mm_instant")
-    play(policy)
-    diag = policy.diagnostics()
-    assert diag["switch_count"][0] >= 1
-    assert np.all(np.isfinite(diag["theta_ls"][0]))
-    times = policy.switch_times(0)
-    assert len(times) == diag["switch_count"][0] and times[0] > 1.0
-    assert diag["active_candidate"][0] >= 0
+def _mm_instant_run(**overrides) -> tuple[dict[str, np.ndarray], object]:
+    policy = make_policy("mm_instant", **overrides)
+    return play(policy), policy
+
+
+@pytest.fixture(scope="module")
+def wellposed_and_identified():
+    return _mm_instant_run(), _mm_instant_run(gate="identified")
+
+
+def _joint_rms(error: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.mean(error**2, axis=0))
+
+
+def test_default_gate_uses_theta_ls_from_the_first_transient(cac_and_pd, wellposed_and_identified):
+    """The paper's reading (gate="wellposed"): θ_LS is used as soon as ξ is numerically
+    invertible, within 0.5 s of the start (measured 0.30 s), while the reference's first move
+    is still under way. The evidence then acts on the first transient: joint 2's RMS error and
+    the first period's peak error (max joint) fall below 0.85× CAC's (measured 0.76× and
+    0.58×): the issue's target for the paper's effect on the nominal plant."""
+    cac, _ = cac_and_pd
+    (run, policy), _ = wellposed_and_identified
+    since = policy.diagnostics()["theta_ls_since"][0]
+    assert 0.0 < since <= 0.5
+    assert policy.switch_times(0)[0] >= since
+    assert _joint_rms(run["error"])[1] < 0.85 * _joint_rms(cac["error"])[1]
+    peak = np.abs(run["error"][:PER_PERIOD]).max()
+    assert peak < 0.85 * np.abs(cac["error"][:PER_PERIOD]).max()
+
+
+def test_identified_gate_keeps_the_first_rounds_numbers(cac_and_pd, wellposed_and_identified):
+    """gate="identified" (excitation_threshold 1e-5, floor 1e-6) is the first round's default:
+    θ_LS first at 4.305 s (the first move alone does not separate θ1 from θ2), two switches
+    at 6.44 s and 8.1 s, and until the first reset the run is CAC's to the last bit."""
+    cac, _ = cac_and_pd
+    _, (run, policy) = wellposed_and_identified
+    assert policy.diagnostics()["theta_ls_since"][0] == pytest.approx(4.305, abs=1e-9)
+    assert policy.switch_times(0) == [6.44, 8.1]
+    np.testing.assert_array_equal(run["error"][:1280], cac["error"][:1280])  # 6.4 s
 
 
 @pytest.mark.parametrize("name", POLICY_NAMES)

@@ -19,6 +19,7 @@ DIAGNOSTIC_SHAPES = {
     "switch_count": (),
     "theta_ls": (8,),
     "delta_w": (),
+    "theta_ls_since": (),
     "qd_hat": (3,),
 }
 
@@ -28,7 +29,7 @@ def build(name: str, **overrides) -> object:
         overrides.setdefault("theta", NOMINAL_THETA)
     if name.startswith("mm_instant"):
         # Random short sequences: let the gate open early so that Alg. 2's reset path runs.
-        overrides.setdefault("excitation_threshold", 1e-7)
+        overrides.setdefault("gate", "wellposed")
     return make_policy(name, **overrides)
 
 
@@ -212,9 +213,13 @@ SPD_FAIL = np.diag([1.0, -1.0, 1.0])
         ("mm_instant", {"prediction_model": "paper", "filter_bandwidth": 5.0}, "filter_bandwidth"),
         ("mm_instant", {"filter_bandwidth": 0.0}, "filter_bandwidth"),
         ("mm_instant", {"forgetting": -0.1}, "forgetting"),
-        ("mm_instant", {"excitation_threshold": 0.0}, "excitation_threshold"),
-        ("mm_instant", {"excitation_threshold": 0.2}, "excitation_threshold"),
-        ("mm_instant", {"excitation_floor": -1.0}, "excitation_floor"),
+        ("mm_instant", {"gate": "identified", "excitation_threshold": 0.0}, "excitation_threshold"),
+        ("mm_instant", {"gate": "identified", "excitation_threshold": 0.2}, "excitation_threshold"),
+        ("mm_instant", {"gate": "identified", "excitation_floor": -1.0}, "excitation_floor"),
+        ("mm_instant", {"excitation_threshold": 1e-6}, "gate='identified'"),
+        ("mm_instant_ofb", {"excitation_floor": 1e-6}, "gate='identified'"),
+        ("mm_instant", {"gate": "exact"}, "gate"),
+        ("mm_instant", {"gate": None}, "gate"),
         ("mm_instant", {"gamma": np.eye(8) + 0.1 * np.ones((8, 8))}, "gamma"),  # 11⁸ grid
         ("mm_prerouted", {"k_f": -1.0}, "k_f"),
         ("mm_prerouted", {"decay_rate": -1.0}, "decay_rate"),

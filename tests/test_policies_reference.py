@@ -84,7 +84,7 @@ def regressor(q, v, w, a) -> np.ndarray:
 class Reference:
     """cac / mm_instant / mm_instant_ofb with their default settings, for n envs."""
 
-    def __init__(self, name: str, n: int) -> None:
+    def __init__(self, name: str, n: int, gate: str = "wellposed") -> None:
         self.ofb = name.endswith("_ofb")
         self.mm = name.startswith("mm_instant")
         self.kp = np.diag(presets.KP)  # the paper's gains are diagonal
@@ -95,7 +95,11 @@ class Reference:
         self.dwell = presets.DWELL_OUTPUT_FEEDBACK if self.ofb else presets.DWELL_STATE_FEEDBACK
         self.grid = presets.paper_grid().values
         self.a = 20.0  # filter bandwidth [rad/s]
-        self.threshold, self.floor = 1e-5, 1e-6
+        # gate="wellposed": cond(ξ_s) < 1/√u, u the float64 round-off; "identified": the
+        # first round's identification-accuracy thresholds.
+        self.threshold, self.floor = (
+            (np.sqrt(np.finfo(float).eps), 0.0) if gate == "wellposed" else (1e-5, 1e-6)
+        )
         h1, h2, eps = presets.OBSERVER_H1, presets.OBSERVER_H2, presets.OBSERVER_EPSILON
         self.obs_a = np.array([[-h1 / eps, 1.0], [-h2 / eps**2, 0.0]])
         self.obs_b = np.array([h1 / eps, h2 / eps**2])
@@ -185,11 +189,11 @@ class Reference:
         return ls, dw
 
 
-def play(name: str, randomize: bool) -> dict[str, np.ndarray]:
+def play(name: str, randomize: bool, **overrides) -> dict[str, np.ndarray]:
     """One 24 s episode of the package's policy: observations, torques, diagnostics."""
     env = gym.make("PhantomTracking-v0", randomize=randomize)
     obs, _ = env.reset(seed=11)
-    policy = make_policy(name)
+    policy = make_policy(name, **overrides)
     record: dict[str, list] = {"obs": [], "tau": []}
     for k in range(STEPS):
         tau, _ = policy.predict(obs, episode_start=k == 0)
@@ -203,11 +207,20 @@ def play(name: str, randomize: bool) -> dict[str, np.ndarray]:
     return {key: np.array(value) for key, value in record.items()}
 
 
-@pytest.mark.parametrize("name", ["mm_instant", "mm_instant_ofb", "cac"])
-def test_policy_equals_the_numpy_reference(name):
-    runs = [play(name, randomize) for randomize in (False, True)]
+@pytest.mark.parametrize(
+    "name, gate",
+    [
+        ("mm_instant", "wellposed"),
+        ("mm_instant_ofb", "wellposed"),
+        ("mm_instant", "identified"),
+        ("cac", None),
+    ],
+)
+def test_policy_equals_the_numpy_reference(name, gate):
+    overrides = {"gate": gate} if gate else {}
+    runs = [play(name, randomize, **overrides) for randomize in (False, True)]
     obs = np.stack([r["obs"] for r in runs], axis=1)  # (steps, 2, 12): both episodes at once
-    ref = Reference(name, 2)
+    ref = Reference(name, 2, gate or "wellposed")
     ref.reset(obs[0])
     switches = 0
     for k in range(STEPS):
@@ -226,12 +239,14 @@ def test_policy_equals_the_numpy_reference(name):
             assert np.isnan(run["theta_ls"][k, 0]) == np.isnan(diag["theta_ls"][i, 0]), (i, k)
             if np.isfinite(diag["theta_ls"][i, 0]):
                 scale = np.array(presets.THETA_BOUND)
-                np.testing.assert_allclose(
-                    run["theta_ls"][k] / scale, diag["theta_ls"][i] / scale, rtol=0, atol=1e-10
-                )
+                # Two solves of one ξ agree to about cond(ξ_s)·u: the well-posed gate admits
+                # cond < 1/√u ≈ 6.7e7, so up to 1.5e-8 relative (1e-10 once well excited).
+                # (norm-wise: the bound is on the vector, not on each entry)
+                got, want = run["theta_ls"][k] / scale, diag["theta_ls"][i] / scale
+                assert np.abs(got - want).max() <= 1e-7 * max(1.0, np.abs(want).max()), (i, k)
                 # ΔW is a difference of two larger terms: agreement to rounding of them
                 np.testing.assert_allclose(
-                    run["delta_w"][k], diag["delta_w"][i], rtol=1e-9, atol=1e-12
+                    run["delta_w"][k], diag["delta_w"][i], rtol=1e-7, atol=1e-12
                 )
     for run in runs:
         switches += run["switch_count"][-1]

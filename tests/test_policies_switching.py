@@ -102,7 +102,11 @@ def test_singular_xi_never_resets_and_never_gives_nan(threshold):
     for name in ("mm_instant", "mm_instant_ofb"):
         for model in ("paper", "momentum"):
             policy = make_policy(
-                name, excitation_threshold=threshold, excitation_floor=0.0, prediction_model=model
+                name,
+                gate="identified",
+                excitation_threshold=threshold,
+                excitation_floor=0.0,
+                prediction_model=model,
             )
             for _ in range(400):
                 action, _ = policy.predict(obs)
@@ -133,7 +137,7 @@ def test_delta_w_equals_brute_force_on_a_small_list(diagonal):
         gamma = 0.1 * (g @ g.T) + 0.1 * np.eye(8)
     gamma_inv = np.linalg.inv(gamma)
     policy = make_policy(
-        "mm_instant", candidates=CandidateList(thetas), gamma=gamma, excitation_threshold=1e-7
+        "mm_instant", candidates=CandidateList(thetas), gamma=gamma, gate="wellposed"
     )
     obs = observation_sequences(3, 200, seed=3)
     checked = resets = 0
@@ -175,7 +179,7 @@ def test_prerouted_dwell_is_respected_exactly():
 def test_instantaneous_dwell_is_respected_exactly(dwell, min_gap):
     """Resets (hence switches) of Alg. 2 are at least t_d apart; t_d = 0 allows one every step
     (the random motions make θ_LS wander over the paper's grid, so switches are frequent)."""
-    policy = make_policy("mm_instant", dwell=dwell, excitation_threshold=1e-7)
+    policy = make_policy("mm_instant", dwell=dwell, gate="wellposed")
     obs = observation_sequences(2, 400, seed=5)
     for k in range(obs.shape[0]):
         policy.predict(obs[k])
@@ -192,7 +196,7 @@ def test_instantaneous_dwell_is_respected_exactly(dwell, min_gap):
 def test_instantaneous_counts_only_changes_of_candidate():
     """With one candidate every reset goes to index 0: reset again and again, switched once."""
     policy = make_policy(
-        "mm_instant", candidates=NOMINAL_THETA[None], gamma=5.0, excitation_threshold=1e-7
+        "mm_instant", candidates=NOMINAL_THETA[None], gamma=5.0, gate="wellposed"
     )
     obs = observation_sequences(1, 300, seed=6)
     policy.predict(obs[0])
@@ -295,8 +299,8 @@ def test_fused_step_on_all_cores_equals_the_serial_one():
 
     n = PARALLEL_MIN_BATCH + 8
     obs = observation_sequences(n, 260, seed=8)
-    big = make_policy("mm_instant", excitation_threshold=1e-7)
-    small = make_policy("mm_instant", excitation_threshold=1e-7)
+    big = make_policy("mm_instant", gate="wellposed")
+    small = make_policy("mm_instant", gate="wellposed")
     rows = np.array([0, 1, n // 2, n - 1])
     for k in range(obs.shape[0]):
         a_big, _ = big.predict(obs[k])
@@ -332,8 +336,8 @@ def test_external_decisions_reset_only_on_request():
     """automatic=False: the regression runs (θ_LS, ΔW as in automatic mode) but θ̂ follows CAC
     until a reset is requested; a request is carried out only where θ_LS is available."""
     obs = observation_sequences(2, 300, seed=10)
-    auto = make_policy("mm_instant", excitation_threshold=1e-7)
-    ext = make_policy("mm_instant", excitation_threshold=1e-7)
+    auto = make_policy("mm_instant", gate="wellposed")
+    ext = make_policy("mm_instant", gate="wellposed")
     ext.supervisor.automatic = False
     cac = make_policy("cac")
     requested = 0

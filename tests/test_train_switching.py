@@ -32,7 +32,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env  # n
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 
 SHORT = 0.1  # s: 20 control steps, 2 decisions of 50 ms
-FAST_GATE = {"excitation_threshold": 1e-6}  # θ_LS from ≈ 2.2 s on: resets early in an episode
+FAST_GATE = {"gate": "wellposed"}  # the default gate: θ_LS from ≈ 0.3 s on, resets early
 
 
 def test_registration_imports_no_torch():

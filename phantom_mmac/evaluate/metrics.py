@@ -11,6 +11,7 @@ A trace batch holds ``n`` episodes of ``T`` control steps, sampled after each st
 | ``theta`` | (n, T, 8) | SI | plant θ during the step |
 | ``theta_hat`` | (n, T, 8) | SI | the policy's θ̂ (NaN if it has none) |
 | ``switch_count`` | (n, T) | – | cumulative switches of the supervisor |
+| ``theta_ls_since`` | (n,) | s | when Alg. 2's θ_LS was first available (optional; NaN: never) |
 | ``valid`` | (n, T) | – | the sample is real: the step ran before any divergence |
 | ``diverged`` | (n,) | – | the episode ended by divergence (optional; else ``~valid[:, -1]``) |
 | ``tau_max`` | (3,) | N·m | torque limits of the env |
@@ -45,6 +46,7 @@ METRICS: dict[str, tuple[bool, str, str]] = {
     "saturation_fraction": (True, "1", "fraction of time |tau| is at its limit"),
     "switch_count": (False, "1", "number of supervisor switches"),
     "mean_dwell": (False, "s", "mean time between switches (NaN with fewer than 2)"),
+    "theta_ls_since": (False, "s", "first time Alg. 2's theta_LS was used (NaN: never)"),
     "final_theta_error": (False, "SI", "||theta_hat - theta|| at the end (NaN if no estimate)"),
     "diverged": (False, "1", "1 if the episode ended by divergence"),
     "diverged_time": (False, "s", "time of divergence (NaN if none)"),
@@ -104,6 +106,7 @@ def episode_metrics(traces: dict[str, np.ndarray], period: float | None) -> dict
     count = np.where(valid, switches, 0).max(axis=1) if switches.size else np.zeros(n)
     out["switch_count"] = count.astype(float)
     out["mean_dwell"] = _mean_dwell(switches, valid, t)
+    out["theta_ls_since"] = np.asarray(traces.get("theta_ls_since", np.full(n, np.nan)), float)
     out["final_theta_error"] = _final_theta_error(traces["theta_hat"], traces["theta"], valid)
     diverged = np.asarray(traces["diverged"], bool) if "diverged" in traces else ~valid[:, -1]
     out["diverged"] = diverged.astype(float)

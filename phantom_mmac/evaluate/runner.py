@@ -67,6 +67,7 @@ def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.n
         "theta_hat": np.full((n, n_steps, 8), np.nan),
         "active_candidate": np.full((n, n_steps), -1, dtype=np.int64),
         "switch_count": np.zeros((n, n_steps), dtype=np.int64),
+        "theta_ls_since": np.full(n, np.nan),
         "valid": np.zeros((n, n_steps), dtype=bool),
         "diverged": np.zeros(n, dtype=bool),
         "tau_max": env.single_action_space.high.copy(),
@@ -98,6 +99,8 @@ def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.n
             tr["active_candidate"][:, k] = diag["active_candidate"]
         if "switch_count" in diag:
             tr["switch_count"][:, k] = diag["switch_count"]
+        if "theta_ls_since" in diag:
+            tr["theta_ls_since"][alive] = diag["theta_ls_since"][alive]
         for i in np.flatnonzero(alive & terminated):
             reasons[i] = str(info["termination_reason"][i])
             tr["diverged"][i] = True

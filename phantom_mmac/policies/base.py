@@ -140,8 +140,9 @@ class Policy:
         Keys: ``theta_hat (n, 8)`` θ used by the control law (NaN where a policy has none),
         ``active_candidate (n,)`` int (−1: adapted θ̂ or none), ``switch_count (n,)`` int,
         ``theta_ls (n, 8)`` least-squares θ of Alg. 2 (NaN until available or when absent),
-        ``delta_w (n,)`` most negative ΔW_i of Alg. 2 [J] (NaN likewise), ``qd_hat (n, 3)``
-        velocity estimate [rad/s] (NaN without one).
+        ``delta_w (n,)`` most negative ΔW_i of Alg. 2 [J] (NaN likewise), ``theta_ls_since
+        (n,)`` time [s since the episode start] θ_LS was first available (NaN until then and
+        without Alg. 2), ``qd_hat (n, 3)`` velocity estimate [rad/s] (NaN without one).
         """
         n = self._require_state()
         return {
@@ -150,6 +151,7 @@ class Policy:
             "switch_count": np.zeros(n, dtype=np.int64),
             "theta_ls": np.full((n, N_THETA), np.nan),
             "delta_w": np.full(n, np.nan),
+            "theta_ls_since": np.full(n, np.nan),
             "qd_hat": np.full((n, N_JOINTS), np.nan),
         }
 

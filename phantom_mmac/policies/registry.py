@@ -44,7 +44,9 @@ from phantom_mmac.policies.switching import (
     DEFAULT_EXCITATION_FLOOR,
     DEFAULT_EXCITATION_THRESHOLD,
     DEFAULT_FILTER_BANDWIDTH,
+    DEFAULT_GATE,
     DEFAULT_PREDICTION_MODEL,
+    GATES,
     PREDICTION_MODELS,
     InstantaneousSupervisor,
     PreroutedSupervisor,
@@ -77,6 +79,7 @@ ACCEPTED_OVERRIDES: dict[str, tuple[str, ...]] = {
         *_SUPERVISOR_KEYS,
         "prediction_model",
         "forgetting",
+        "gate",
         "excitation_threshold",
         "excitation_floor",
         "filter_bandwidth",
@@ -306,6 +309,18 @@ def _instant(o: _Overrides, dt: float, ofb: bool, law: CACLaw) -> InstantaneousS
     if model != "momentum" and "filter_bandwidth" in o.given:
         raise ValueError("filter_bandwidth applies only to prediction_model='momentum'")
     bandwidth = o.get("filter_bandwidth", DEFAULT_FILTER_BANDWIDTH, _positive)
+    gate = o.get("gate", DEFAULT_GATE, _gate_choice)
+    gate_keys = [k for k in ("excitation_threshold", "excitation_floor") if k in o.given]
+    if gate != "identified" and gate_keys:
+        raise ValueError(f"{gate_keys} apply only to gate='identified' (gate is {gate!r})")
+    gate_values = {}
+    if gate == "identified":
+        gate_values = dict(
+            excitation_threshold=o.get(
+                "excitation_threshold", DEFAULT_EXCITATION_THRESHOLD, _excitation_threshold
+            ),
+            excitation_floor=o.get("excitation_floor", DEFAULT_EXCITATION_FLOOR, _nonneg),
+        )
     return InstantaneousSupervisor(
         candidates=cands,
         gamma=law.gamma,
@@ -314,11 +329,13 @@ def _instant(o: _Overrides, dt: float, ofb: bool, law: CACLaw) -> InstantaneousS
         prediction=make_prediction_model(model, dt, bandwidth),
         forgetting=o.get("forgetting", 0.0, _nonneg),
         theta_scale=law.bound,
-        excitation_threshold=o.get(
-            "excitation_threshold", DEFAULT_EXCITATION_THRESHOLD, _excitation_threshold
-        ),
-        excitation_floor=o.get("excitation_floor", DEFAULT_EXCITATION_FLOOR, _nonneg),
+        gate=gate,
+        **gate_values,
     )
+
+
+def _gate_choice(k: str, v: Any) -> str:
+    return _choice(k, v, GATES)
 
 
 def _model_choice(k: str, v: Any) -> str:

@@ -38,11 +38,15 @@ Algorithm 2 — :class:`InstantaneousSupervisor` (mm_instant: Theorem 2; mm_inst
     published limits :data:`~phantom_mmac.policies.base.TAU_LIMITS` — the torque that acted
     over the last period (the env's info is not available to a controller).
 
-    Excitation gate: with ξ_s = B ξ B, B = diag(theta_scale) (the grid half-widths: ξ_s in
-    N²·m²·s is the torque energy a full-range change of each parameter explains), θ_LS is
-    used only if λ_min(ξ_s) > max(excitation_threshold · trace ξ_s, excitation_floor). The
-    test is exact and cheap: it holds iff ξ_s − μI has a Cholesky factorization. A singular
-    or ill-conditioned ξ never passes, so it never resets θ̂ and never produces NaN.
+    Gate: with ξ_s = B ξ B, B = diag(theta_scale) (the grid half-widths: ξ_s in N²·m²·s is
+    the torque energy a full-range change of each parameter explains), θ_LS is used only if
+    λ_min(ξ_s) > max(threshold · trace ξ_s, floor). ``gate="wellposed"`` (default, the paper:
+    "(θ − θ_i) = ξ⁻¹(t)ω_i(t) where ξ(t) > 0") takes threshold = :data:`WELLPOSED_RATIO` and
+    floor = 0, a test of numerical invertibility only; ``gate="identified"`` takes the
+    excitation_threshold and excitation_floor of an identification-accuracy test (a
+    departure from the paper). The test is exact and cheap: it holds iff ξ_s − μI has a
+    Cholesky factorization. A singular or ill-conditioned ξ never passes, so it never resets
+    θ̂ and never produces NaN.
 
     Each step is one compiled pass over the envs (rows, regression, gate, solve, grid search,
     ΔW, dwell, reset; see :class:`InstantaneousSupervisor`), in blocks of
@@ -112,6 +116,17 @@ PREDICTION_MODELS = ("paper", "momentum")
 # Defaults chosen by measurement on the nominal plant; the numbers are in docs/controllers.md.
 DEFAULT_PREDICTION_MODEL = "momentum"  # a better θ_LS than "paper" at every time from 1 s on
 DEFAULT_FILTER_BANDWIDTH = 20.0  # a [rad/s]: faster early estimates than 10, less bias than 40
+# The gate on ξ before θ_LS is used (docs/controllers.md, "When θ_LS is used"):
+# "wellposed" (default, the paper's reading: θ_LS as soon as ξ is numerically invertible) or
+# "identified" (a departure: wait until ξ is excited enough for θ_LS to be accurate).
+GATES = ("wellposed", "identified")
+DEFAULT_GATE = "wellposed"
+# λ_min(ξ_s)/trace ξ_s > √u (u the float64 unit round-off) bounds cond(ξ_s) < 1/√u ≈ 6.7e7:
+# the round-off of accumulating ξ over an episode (≈ N·u ≈ 1e-12 for N = 4800 steps) times
+# cond stays below 1e-4 relative in θ_LS, and the Cholesky solve keeps at least half of
+# float64's digits. Below it, ξ is not numerically invertible; it says nothing of accuracy.
+WELLPOSED_RATIO = math.sqrt(float(np.finfo(np.float64).eps))  # ≈ 1.49e-8
+# gate="identified": the first round's defaults (θ_LS first used at 4.3 s on the nominal plant).
 DEFAULT_EXCITATION_THRESHOLD = 1e-5  # λ_min/trace of ξ_s; lowest tested keeping θ_LS in a cell
 DEFAULT_EXCITATION_FLOOR = 1e-6  # λ_min(ξ_s) [N²·m²·s] = (1 mN·m)² over 1 s: a tiny ξ never
 _N_GRAVITY = 2  # θ7, θ8: the last two columns of every regressor are the gravity terms
@@ -654,9 +669,11 @@ class InstantaneousSupervisor:
         dt: control period [s].
         prediction: a torque-prediction model (:func:`make_prediction_model`).
         forgetting: f [1/s] ≥ 0 of ξ̇ = YᵀY − f ξ (0: plain integrals).
-        theta_scale: B ``(8,)`` > 0 of the excitation gate (the grid half-widths).
-        excitation_threshold: λ_min(ξ_s)/trace(ξ_s) needed, in (0, 1/8].
-        excitation_floor: λ_min(ξ_s) needed [N²·m²·s], ≥ 0.
+        theta_scale: B ``(8,)`` > 0 of the gate (the grid half-widths).
+        gate: ``"wellposed"`` (threshold :data:`WELLPOSED_RATIO`, floor 0) or ``"identified"``
+            (the two values below).
+        excitation_threshold: gate="identified": λ_min(ξ_s)/trace(ξ_s) needed, in (0, 1/8].
+        excitation_floor: gate="identified": λ_min(ξ_s) needed [N²·m²·s], ≥ 0.
         automatic: Algorithm 2's own reset rule (True) or external decisions (False).
     """
 
@@ -669,10 +686,16 @@ class InstantaneousSupervisor:
         prediction: PaperPrediction | MomentumPrediction,
         forgetting: float,
         theta_scale: np.ndarray,
+        gate: str = DEFAULT_GATE,
         excitation_threshold: float = DEFAULT_EXCITATION_THRESHOLD,
         excitation_floor: float = DEFAULT_EXCITATION_FLOOR,
         automatic: bool = True,
     ) -> None:
+        if gate not in GATES:
+            raise ValueError(f"gate must be one of {GATES}, got {gate!r}")
+        self.gate = gate
+        if gate == "wellposed":
+            excitation_threshold, excitation_floor = WELLPOSED_RATIO, 0.0
         self.gamma = gamma
         self.dwell = float(dwell)
         self.dt = float(dt)
@@ -721,6 +744,7 @@ class InstantaneousSupervisor:
         self._best = np.zeros((n, p))
         self._best_index = np.full(n, -1, dtype=np.int64)
         self._ok = np.zeros(n, dtype=bool)
+        self._first_ok_step = np.full(n, -1, dtype=np.int64)  # step θ_LS was first available
         self._switched = np.zeros(n, dtype=bool)
         self._req_index = np.full(n, -1, dtype=np.int64)
         self._req_theta = np.zeros((n, p))
@@ -748,6 +772,7 @@ class InstantaneousSupervisor:
         self._delta_w[mask] = np.nan
         self._best_index[mask] = -1
         self._ok[mask] = False
+        self._first_ok_step[mask] = -1
         self._req_index[mask] = -1
 
     def update(self, sig: TrackingSignals, law: CACLaw) -> None:
@@ -766,6 +791,8 @@ class InstantaneousSupervisor:
             self._delta_w, self._best, self._best_index, self._ok, log.active, log.last_step,
             log.count, self._switched, self._work,
         )  # fmt: skip
+        first = self._ok & (self._first_ok_step < 0)
+        self._first_ok_step[first] = sig.step[first]
         if not self._search:
             rows = np.flatnonzero(self._ok)
             if rows.size:
@@ -870,6 +897,9 @@ class InstantaneousSupervisor:
             "switch_count": self._log.count.copy(),
             "theta_ls": self._theta_ls.copy(),
             "delta_w": self._delta_w.copy(),
+            "theta_ls_since": np.where(
+                self._first_ok_step >= 0, self._first_ok_step * self.dt, np.nan
+            ),
         }
 
     def switch_times(self, i: int) -> list[float]:
