@@ -101,16 +101,8 @@ from phantom_mmac.policies.candidates import (
     grid_nearest_into,
     grid_nearest_lanes,
 )
-from phantom_mmac.policies.regression import (
-    BLOCK_SIZE,
-    LANES,
-    STATE_SIZE,
-    THETA_AT,
-    load_rows,
-    n_blocks,
-    regression_lanes,
-    store_theta,
-)
+from phantom_mmac.policies.lane_layout import BLOCK_SIZE, LANES, STATE_SIZE, THETA_AT, n_blocks
+from phantom_mmac.policies.regression import load_rows, regression_lanes, store_theta
 
 PREDICTION_MODELS = ("paper", "momentum")
 # Defaults chosen by measurement on the nominal plant; the numbers are in docs/controllers.md.
