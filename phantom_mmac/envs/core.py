@@ -137,9 +137,13 @@ class TrackingCore:
         k_max = max(len(s.schedule_t) for s in specs)
         sched_t = np.full((len(specs), k_max), np.inf)
         sched_theta = np.zeros((len(specs), k_max, 8))
+        sched_visc = np.zeros((len(specs), k_max, 3))
+        sched_coul = np.zeros((len(specs), k_max, 3))
         for j, s in enumerate(specs):
             sched_t[j, : len(s.schedule_t)] = s.schedule_t
             sched_theta[j, : len(s.schedule_t)] = s.schedule_theta
+            sched_visc[j, : len(s.schedule_t)] = s.schedule_viscous
+            sched_coul[j, : len(s.schedule_t)] = s.schedule_coulomb
         self.plant.load(
             index,
             theta=np.array([s.theta for s in specs]),
@@ -153,6 +157,8 @@ class TrackingCore:
             noise_rngs=[s.noise_rng for s in specs],
             schedule_t=sched_t,
             schedule_theta=sched_theta,
+            schedule_viscous=sched_visc,
+            schedule_coulomb=sched_coul,
         )
         for i, s in zip(index, specs, strict=True):
             self.references.set(int(i), s.reference)

@@ -24,6 +24,7 @@ RESET_OPTION_KEYS = (
     "parameters",
     "payload",
     "payload_schedule",
+    "friction_schedule",
     "initial_state",
     "reference",
     "encoder_noise",
@@ -82,12 +83,14 @@ class EpisodeSpec:
     """Everything :meth:`PlantBatch.load` and the task need to start one env's episode."""
 
     theta: np.ndarray  # (8,) plant θ at t = 0
-    schedule_t: np.ndarray  # (K,) times [s] of payload changes
+    schedule_t: np.ndarray  # (K,) times [s] of payload or friction changes
     schedule_theta: np.ndarray  # (K, 8) θ from each of those times on
     q0: np.ndarray  # (3,) [rad]
     qd0: np.ndarray  # (3,) [rad/s]
-    viscous: np.ndarray  # (3,) [N·m·s/rad]
-    coulomb: np.ndarray  # (3,) [N·m]
+    viscous: np.ndarray  # (3,) [N·m·s/rad] at t = 0
+    coulomb: np.ndarray  # (3,) [N·m] at t = 0
+    schedule_viscous: np.ndarray  # (K, 3) viscous coefficients from schedule_t[k] on
+    schedule_coulomb: np.ndarray  # (K, 3) Coulomb coefficients from schedule_t[k] on
     disturbance: np.ndarray  # (3,) constant external torque [N·m]
     delay: int  # actuation delay [samples]
     encoder_noise: float  # std [counts]
@@ -122,6 +125,31 @@ def _nonneg_float(key: str, value: Any) -> float:
     if not np.isfinite(v) or v < 0:
         raise ValueError(f"reset option {key!r} must be a finite number >= 0, got {value!r}")
     return v
+
+
+def _schedule_option(key: str, value: Any, unit: str) -> list[tuple[float, float]]:
+    """A schedule reset option as ``[(t [s], value), ...]``: times finite, >= 0 and
+    increasing, values finite and >= 0 (``unit``: kg for payloads, "" for friction factors);
+    else ``ValueError`` naming ``key``."""
+    what = f"value [{unit}]" if unit else "factor"
+    try:
+        pairs = [(float(t), float(v)) for t, v in value]
+    except (TypeError, ValueError):
+        raise ValueError(f"reset option {key!r} must be a list of (t [s], {what}) pairs") from None
+    times = [t for t, _ in pairs]
+    if any(not np.isfinite(t) or t < 0 for t in times) or any(
+        b <= a for a, b in zip(times, times[1:], strict=False)
+    ):
+        raise ValueError(f"reset option {key!r} times must be finite, >= 0, increasing")
+    if any(not np.isfinite(v) or v < 0 for _, v in pairs):
+        raise ValueError(f"reset option {key!r} values must be finite and >= 0 ({what})")
+    return pairs
+
+
+def _value_at(schedule: list[tuple[float, float]], t: float, initial: float) -> float:
+    """The value a schedule ``[(t_k, v_k), ...]`` (increasing t_k) holds at time ``t``."""
+    held = [v for t_k, v in schedule if t_k <= t]
+    return held[-1] if held else initial
 
 
 class EpisodeFactory:
@@ -188,7 +216,10 @@ class EpisodeFactory:
         if "payload" in options:
             payload = _nonneg_float("payload", options["payload"])
         if "payload_schedule" in options:
-            schedule = self._schedule_option(options["payload_schedule"])
+            schedule = _schedule_option("payload_schedule", options["payload_schedule"], "kg")
+        friction_steps: list[tuple[float, float]] = []
+        if "friction_schedule" in options:
+            friction_steps = _schedule_option("friction_schedule", options["friction_schedule"], "")
 
         if "theta" in options:
             base_theta = validate_theta(options["theta"], name="reset option 'theta'")
@@ -204,7 +235,11 @@ class EpisodeFactory:
             return base_theta + point_mass_theta(total, parameters.l1, parameters.l2, parameters.g)
 
         theta0 = validate_theta(theta_with(payload), name="plant theta")
-        schedule_theta = np.array([theta_with(m) for _, m in schedule]).reshape(-1, 8)
+        # one timeline for both schedules: at each change time, the whole (θ, friction) state
+        times = sorted({t for t, _ in schedule} | {t for t, _ in friction_steps})
+        masses = [_value_at(schedule, t, payload) for t in times]
+        factors = np.array([_value_at(friction_steps, t, 1.0) for t in times])[:, None]
+        schedule_theta = np.array([theta_with(m) for m in masses]).reshape(-1, 8)
         validate_theta(schedule_theta, name="reset option 'payload_schedule' theta")
 
         reference = self.reference
@@ -218,14 +253,18 @@ class EpisodeFactory:
             q0, qd0 = self._initial_state_option(options["initial_state"], q0, qd0)
 
         on = 1.0 if cfg.friction else 0.0
+        viscous = on * friction_scale[0] * np.asarray(cfg.viscous, dtype=np.float64)
+        coulomb = on * friction_scale[1] * np.asarray(cfg.coulomb, dtype=np.float64)
         return EpisodeSpec(
             theta=theta0,
-            schedule_t=np.array([t for t, _ in schedule], dtype=np.float64),
+            schedule_t=np.array(times, dtype=np.float64),
             schedule_theta=schedule_theta,
             q0=q0,
             qd0=qd0,
-            viscous=on * friction_scale[0] * np.asarray(cfg.viscous, dtype=np.float64),
-            coulomb=on * friction_scale[1] * np.asarray(cfg.coulomb, dtype=np.float64),
+            viscous=viscous,
+            coulomb=coulomb,
+            schedule_viscous=(factors * viscous).reshape(-1, 3),
+            schedule_coulomb=(factors * coulomb).reshape(-1, 3),
             disturbance=_vector3("disturbance", options.get("disturbance", self.disturbance)),
             delay=self._check_delay(options.get("delay", self.delay)),
             encoder_noise=_nonneg_float(
@@ -244,25 +283,6 @@ class EpisodeFactory:
                 "reset option 'parameters' must be a PhantomParameters or a dict of its fields"
             )
         return base.replace(**value)
-
-    @staticmethod
-    def _schedule_option(value: Any) -> list[tuple[float, float]]:
-        try:
-            pairs = [(float(t), float(m)) for t, m in value]
-        except (TypeError, ValueError):
-            raise ValueError(
-                "reset option 'payload_schedule' must be a list of (t [s], payload [kg]) pairs"
-            ) from None
-        times = [t for t, _ in pairs]
-        if any(not np.isfinite(t) or t < 0 for t in times) or any(
-            b <= a for a, b in zip(times, times[1:], strict=False)
-        ):
-            raise ValueError(
-                "reset option 'payload_schedule' times must be finite, >= 0, increasing"
-            )
-        if any(not np.isfinite(m) or m < 0 for _, m in pairs):
-            raise ValueError("reset option 'payload_schedule' payloads must be finite and >= 0 kg")
-        return pairs
 
     @staticmethod
     def _initial_state_option(value: Any, q0: np.ndarray, qd0: np.ndarray):

@@ -100,6 +100,8 @@ def _plant_step_py(
     t,
     sched_t,
     sched_theta,
+    sched_visc,
+    sched_coul,
     sched_next,
     theta,
     disturbance,
@@ -114,8 +116,9 @@ def _plant_step_py(
     tau_out,
     code_out,
 ):
-    """One control period of every env, fused: saturation, whole-sample delay, payload
-    schedule, disturbance, RK4 under zero-order hold, divergence checks. See PlantBatch.step."""
+    """One control period of every env, fused: saturation, whole-sample delay, payload and
+    friction schedule, disturbance, RK4 under zero-order hold, divergence checks. See
+    PlantBatch.step."""
     n_slots = delay_buf.shape[1]
     n_sched = sched_t.shape[1]
     for n in nb.prange(q.shape[0]):
@@ -136,6 +139,8 @@ def _plant_step_py(
         # parameter changes take effect at the first control period starting at/after t_switch
         while sched_next[n] < n_sched and t[n] + 1e-12 >= sched_t[n, sched_next[n]]:
             theta[n, :] = sched_theta[n, sched_next[n], :]
+            visc[n, :] = sched_visc[n, sched_next[n], :]
+            coul[n, :] = sched_coul[n, sched_next[n], :]
             sched_next[n] += 1
         rk4_env_inplace(x, v, tau, theta[n], visc[n], coul[n], v_eps, dt, n_sub, buf[:4])
         steps[n] += 1
@@ -187,8 +192,10 @@ class PlantBatch:
         self._any_noise = False
         self._noise_rngs: list[np.random.Generator | None] = [None] * n
         self._delay_buf = np.zeros((n, config.max_delay + 1, 3))
-        self._sched_t = np.full((n, 1), np.inf)  # payload-schedule switch times [s]
+        self._sched_t = np.full((n, 1), np.inf)  # payload/friction schedule switch times [s]
         self._sched_theta = np.zeros((n, 1, 8))
+        self._sched_viscous = np.zeros((n, 1, 3))
+        self._sched_coulomb = np.zeros((n, 1, 3))
         self._sched_next = np.zeros(n, dtype=np.int64)
         self._tau_applied = np.zeros((n, 3))
         self._code = np.zeros(n, dtype=np.int8)
@@ -212,11 +219,15 @@ class PlantBatch:
         noise_rngs: list[np.random.Generator],
         schedule_t: np.ndarray,
         schedule_theta: np.ndarray,
+        schedule_viscous: np.ndarray,
+        schedule_coulomb: np.ndarray,
     ) -> None:
         """Start new episodes in the envs ``index (k,)``; each argument has leading dim k.
 
         ``schedule_t (k, K)`` (inf-padded) and ``schedule_theta (k, K, 8)``: from time
-        ``schedule_t[i, j]`` on, the plant of env ``index[i]`` has θ = ``schedule_theta[i, j]``."""
+        ``schedule_t[i, j]`` on, the plant of env ``index[i]`` has θ = ``schedule_theta[i, j]``,
+        and the friction coefficients ``schedule_viscous (k, K, 3)`` [N·m·s/rad] and
+        ``schedule_coulomb (k, K, 3)`` [N·m] of entry j (they replace ``viscous``, ``coulomb``)."""
         index = np.asarray(index, dtype=np.int64)
         self.theta[index] = theta
         self.q[index] = q0
@@ -237,9 +248,13 @@ class PlantBatch:
             pad = k_new - self._sched_t.shape[1]
             self._sched_t = np.pad(self._sched_t, ((0, 0), (0, pad)), constant_values=np.inf)
             self._sched_theta = np.pad(self._sched_theta, ((0, 0), (0, pad), (0, 0)))
+            self._sched_viscous = np.pad(self._sched_viscous, ((0, 0), (0, pad), (0, 0)))
+            self._sched_coulomb = np.pad(self._sched_coulomb, ((0, 0), (0, pad), (0, 0)))
         self._sched_t[index] = np.inf
         self._sched_t[index, :k_new] = schedule_t
         self._sched_theta[index, :k_new] = schedule_theta
+        self._sched_viscous[index, :k_new] = schedule_viscous
+        self._sched_coulomb[index, :k_new] = schedule_coulomb
         self._sched_next[index] = 0
 
     def step(self, tau_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -263,6 +278,8 @@ class PlantBatch:
             self.t,
             self._sched_t,
             self._sched_theta,
+            self._sched_viscous,
+            self._sched_coulomb,
             self._sched_next,
             self.theta,
             self.disturbance,
