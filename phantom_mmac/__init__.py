@@ -27,7 +27,8 @@ for _env_id, _kwargs in _ENV_IDS.items():
             id=_env_id,
             entry_point="phantom_mmac.envs.tracking:PhantomTrackingEnv",
             vector_entry_point="phantom_mmac.envs.vector:PhantomTrackingVectorEnv",
-            max_episode_steps=4800,  # 24 s at 5 ms: three periods of the paper's square wave
+            # No TimeLimit: the env truncates at its `duration` (default 24 s = 4800 steps) and
+            # reports that length as env.spec.max_episode_steps, for every duration.
             kwargs=_kwargs,
         )
 

@@ -186,7 +186,7 @@ def test_bad_arguments_exit_2(argv, words, capsys):
         ({"seed": -1}, ["'seed' must be >= 0"]),
         ({"device": "tpu"}, ["'device' must be one of"]),
         ({"normalize": {"norm_obs": "yes"}}, ["'normalize.norm_obs' must be true or false"]),
-        ({"env": {"colour": "red"}}, ["config env", "unknown env argument"]),
+        ({"env": {"colour": "red"}}, ["config env", "unexpected keyword argument 'colour'"]),
         ({"env": {"base": "nope"}}, ["config env", "unknown policy name"]),
         ({"env": {"residual_bound": -1}}, ["config env", "residual_bound"]),
         ({"env": []}, ["'env' must be a mapping"]),

@@ -120,7 +120,7 @@ def test_residual_task_rejects_bad_input():
         ResidualTask(1, base="nope")
     with pytest.raises(ValueError, match="unknown override"):
         ResidualTask(1, base="pd", base_overrides={"gamma": 1.0})
-    with pytest.raises(ValueError, match="unknown env argument"):
+    with pytest.raises(TypeError, match="unexpected keyword argument 'colour'"):
         ResidualTask(1, colour="red")
     task = ResidualTask(2)
     task.seed([0, 1])

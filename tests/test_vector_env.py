@@ -52,7 +52,7 @@ CASES = [
 @pytest.mark.parametrize(("env_id", "kwargs", "options"), CASES)
 def test_next_step_autoreset_matches_single_envs(env_id, kwargs, options) -> None:
     seed = 1000
-    vec = _make_vec(env_id, duration=DURATION, **kwargs)
+    vec = _make_vec(env_id, duration=DURATION, autoreset_mode="next_step", **kwargs)
     assert vec.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
     singles = [gym.make(env_id, duration=DURATION, **kwargs).unwrapped for _ in range(N)]
 
@@ -131,17 +131,60 @@ def test_same_step_autoreset_matches_single_envs() -> None:
 
 @pytest.mark.parametrize(
     ("name", "mode"),
-    [("same_step", AutoresetMode.SAME_STEP), ("next_step", AutoresetMode.NEXT_STEP)],
+    [
+        ("same_step", AutoresetMode.SAME_STEP),
+        ("next_step", AutoresetMode.NEXT_STEP),
+        ("disabled", AutoresetMode.DISABLED),
+    ],
 )
 def test_autoreset_mode_accepts_documented_strings(name: str, mode: AutoresetMode) -> None:
     vec = _make_vec("PhantomTracking-v0", duration=DURATION, autoreset_mode=name)
     assert vec.metadata["autoreset_mode"] is mode
+    assert vec.unwrapped.autoreset_mode is mode
 
 
-def test_autoreset_mode_rejects_unknown_and_disabled() -> None:
-    for mode in ("bogus", AutoresetMode.DISABLED):
-        with pytest.raises(ValueError, match="autoreset_mode"):
-            PhantomTrackingVectorEnv(2, autoreset_mode=mode)
+def test_default_autoreset_is_same_step_and_unknown_modes_are_refused() -> None:
+    assert _make_vec("PhantomTracking-v0").unwrapped.autoreset_mode is AutoresetMode.SAME_STEP
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        PhantomTrackingVectorEnv(2, autoreset_mode="bogus")
+
+
+def test_disabled_autoreset_resets_only_the_masked_envs() -> None:
+    """DISABLED: step never resets; reset(options={"reset_mask": m}) restarts the envs of m
+    exactly as single envs restart, while the others' episodes go on untouched."""
+    seed = 31
+    vec = _make_vec("PhantomTrackingRandomized-v0", duration=DURATION, autoreset_mode="disabled")
+    singles = [gym.make("PhantomTrackingRandomized-v0", duration=DURATION).unwrapped for _ in range(N)]
+    obs, _ = vec.reset(seed=seed)
+    for i, env in enumerate(singles):
+        np.testing.assert_array_equal(obs[i], env.reset(seed=seed + i)[0])
+    actions = _actions(seed)
+    early = np.arange(N) < 2  # envs 0, 1 are restarted after 4 steps, the others run on
+    for k in range(14):
+        if k == 4:
+            obs, _ = vec.reset(options={"reset_mask": early})
+            for i in np.flatnonzero(early):
+                np.testing.assert_array_equal(obs[i], singles[i].reset()[0])
+        if k == 10:  # envs 2… ended at step 10 and must be reset before stepping on
+            with pytest.raises(RuntimeError, match="reset_mask"):
+                vec.step(actions[k])
+            obs, _ = vec.reset(options={"reset_mask": ~early})
+            for i in np.flatnonzero(~early):
+                np.testing.assert_array_equal(obs[i], singles[i].reset()[0])
+        obs, reward, terminated, truncated, _ = vec.step(actions[k])
+        for i, env in enumerate(singles):
+            o, r, term, trunc, _ = env.step(actions[k, i])
+            np.testing.assert_array_equal(obs[i], o, err_msg=f"step {k} env {i}")
+            assert reward[i] == r and bool(truncated[i]) == trunc
+    with pytest.raises(ValueError, match="reset_mask"):
+        vec.reset(options={"reset_mask": [True, False]})
+
+
+def test_step_before_reset_is_a_clear_error() -> None:
+    with pytest.raises(RuntimeError, match="before reset"):
+        PhantomTrackingVectorEnv(2).step(np.zeros((2, 3)))
+    with pytest.raises(RuntimeError, match="before reset"):
+        PhantomTrackingEnv().step(np.zeros(3))
 
 
 def test_list_of_seeds_equals_int_seed() -> None:
@@ -166,7 +209,7 @@ def _assert_masks(info: dict) -> None:
 
 
 def test_info_masks_every_key_including_termination() -> None:
-    vec = _make_vec("PhantomTracking-v0")
+    vec = _make_vec("PhantomTracking-v0", autoreset_mode="next_step")
     _, info = vec.reset(seed=0, options={"theta": NOMINAL_THETA * 1e-3})
     _assert_masks(info)
     assert set(INFO_KEYS) <= set(info)

@@ -29,10 +29,12 @@ true tracking error after the step; the two terms are ``info["tracking_cost"]`` 
 ``info["torque_cost"]``.
 
 ## Episode end
-Truncated after ``duration`` (default 24 s, three reference periods; the registered
-``max_episode_steps`` is 4800). Terminated only on divergence — non-finite state (rejected,
-the state stays finite), speed above 50 rad/s, or a joint more than 0.5 rad past its limits —
-with ``info["termination_reason"]``.
+Truncated after ``duration`` (default 24 s, three reference periods: 4800 steps). The env owns
+its episode length: the ids are registered without a ``TimeLimit``, and
+``env.spec.max_episode_steps`` reports the length ``duration`` gives (6000 steps for 30 s).
+Terminated only on divergence — non-finite state (rejected, the state stays finite), speed
+above 50 rad/s, or a joint more than 0.5 rad past its limits — with
+``info["termination_reason"]``.
 
 ## Info (privileged truth, for metrics only)
 ``q``, ``qd`` (true state), ``tau`` (applied torque after saturation), ``theta`` (plant θ during
@@ -43,15 +45,28 @@ the step), ``tracking_error`` (q − q_d), ``t`` [s], ``tracking_cost``, ``torqu
 ``payload_schedule`` [(t, kg), …], ``initial_state`` {"q", "qd"}, ``reference`` (dict, name or
 :class:`Reference`), ``encoder_noise`` [counts], ``delay`` [samples], ``disturbance`` [N·m].
 Unknown keys or impossible values raise ``ValueError`` naming the key.
+
+## Version History
+The package is unreleased, so the ids change in place (no -v1 yet):
+
+* v0, second round: registered without a ``TimeLimit`` (``duration`` owns the episode length,
+  reported as ``env.spec.max_episode_steps``); an unknown keyword argument raises
+  ``TypeError`` (also a ``ValueError``); ``render_fps`` = 200, one frame per step; stepping
+  before ``reset()`` raises ``RuntimeError``. The vector env defaults to ``same_step``
+  autoreset and supports ``disabled``.
+* v0, first round: the task as described above.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Iterable
 from numbers import Real
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.envs.registration import EnvSpec
 
 from phantom_mmac.envs.core import ERROR_SCALE, TORQUE_WEIGHT, TrackingCore
 from phantom_mmac.envs.dynamics import NOMINAL_PARAMETERS, PhantomParameters
@@ -60,6 +75,73 @@ from phantom_mmac.envs.observation import OBS_DIM
 from phantom_mmac.envs.plant import PlantConfig
 
 PLANT_CONFIG_KEYS = tuple(f.name for f in PlantConfig.__dataclass_fields__.values())
+RENDER_MODES = ("rgb_array", "human")
+
+
+class UnexpectedArgumentError(TypeError, ValueError):
+    """An unknown keyword argument to an env, worded as Python words its own ``TypeError``.
+
+    A ``TypeError``, as for any function called with a wrong keyword (clients such as torchrl
+    probe optional arguments and expect one), and a ``ValueError`` for callers written against
+    the first release, which raised that. It takes one message, as Gymnasium's ``make``
+    re-raises it with the env id appended."""
+
+    @classmethod
+    def naming(cls, name: str, accepted: Iterable[str]) -> UnexpectedArgumentError:
+        """The error for the unknown keyword ``name``, listing the ``accepted`` ones."""
+        listed = ", ".join(sorted(accepted))
+        return cls(f"got an unexpected keyword argument {name!r}; accepted: {listed}")
+
+
+def check_render_mode(render_mode: str | None, modes: Iterable[str] = RENDER_MODES) -> None:
+    """``render_mode`` is None or one of ``modes``; else ``ValueError`` naming the accepted."""
+    modes = tuple(modes)
+    if render_mode is not None and render_mode not in modes:
+        raise ValueError(f"render_mode must be one of {list(modes)} or None, got {render_mode!r}")
+
+
+def render_arm(core: TrackingCore, renderer: Any, env: int = 0) -> np.ndarray | None:
+    """Draw env ``env`` of ``core`` (its arm, and the reference as a ghost) with ``renderer``."""
+    plant = core.plant
+    q_d = core.references.lookup(plant.steps)[env, :3]
+    return renderer.draw(plant.q[env], q_d, float(plant.t[env]))
+
+
+class ArmFrames:
+    """RGB frames of every env of a core, one renderer reused (the vector env's render)."""
+
+    def __init__(self, core: TrackingCore) -> None:
+        self.core = core
+        self._renderer = None
+
+    def draw_all(self) -> tuple[np.ndarray, ...]:
+        from phantom_mmac.envs.rendering import ArmRenderer
+
+        if self._renderer is None:
+            self._renderer = ArmRenderer()
+        return tuple(render_arm(self.core, self._renderer, i) for i in range(self.core.n))
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def frame_rate(dt: float) -> int:
+    """Frames per second of a video with one frame per control period ``dt`` [s]."""
+    return max(1, round(1.0 / dt))
+
+
+def spec_with_length(spec: EnvSpec | None, core: TrackingCore) -> EnvSpec | None:
+    """``spec`` with ``max_episode_steps`` := the episode length the env itself enforces.
+
+    The ids are registered without a ``TimeLimit`` (a registered one would cut a longer
+    ``duration`` short); the env truncates at ``duration`` and reports that length here, so
+    ``env.spec.max_episode_steps`` is true for every ``duration`` (wrappers such as
+    sb3-contrib's TimeFeatureWrapper read it)."""
+    if spec is None or spec.max_episode_steps is not None:
+        return spec  # a TimeLimit of the caller's (gym.make(..., max_episode_steps=k)) stays
+    return dataclasses.replace(spec, max_episode_steps=core.max_steps)
 
 
 def build_core(
@@ -82,23 +164,20 @@ def build_core(
     """The batched task behind both env classes; keyword arguments are the env's."""
     unknown = sorted(set(plant_kwargs) - set(PLANT_CONFIG_KEYS))
     if unknown:
-        accepted = sorted(
-            set(PLANT_CONFIG_KEYS)
-            | {
-                "duration",
-                "parameters",
-                "reference",
-                "payload",
-                "encoder_noise",
-                "delay",
-                "disturbance",
-                "initial_state_noise",
-                "randomize",
-                "error_scale",
-                "torque_weight",
-            }
-        )
-        raise ValueError(f"unknown env argument(s) {unknown}; accepted: {accepted}")
+        accepted = set(PLANT_CONFIG_KEYS) | {
+            "duration",
+            "parameters",
+            "reference",
+            "payload",
+            "encoder_noise",
+            "delay",
+            "disturbance",
+            "initial_state_noise",
+            "randomize",
+            "error_scale",
+            "torque_weight",
+        }
+        raise UnexpectedArgumentError.naming(unknown[0], accepted)
     plant_config = PlantConfig(**plant_kwargs)
     if duration is not None and (isinstance(duration, bool) or not isinstance(duration, Real)):
         raise ValueError(f"duration must be a number of seconds or None, got {duration!r}")
@@ -149,20 +228,27 @@ def episode_seed(seed: int | None, fallback: np.random.Generator) -> np.random.S
 class PhantomTrackingEnv(gym.Env):
     """The single-env form of the task (see the module docstring for spaces, reward, options)."""
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 25}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 200}
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, "
-                f"got {render_mode!r}"
-            )
+        check_render_mode(render_mode)
         self.render_mode = render_mode
         self._core = build_core(1, **kwargs)
         self.observation_space, self.action_space = spaces_for(self._core)
         self.dt = self._core.plant.config.dt
+        self.metadata = {**type(self).metadata, "render_fps": frame_rate(self.dt)}
         self._seed_seq: np.random.SeedSequence | None = None
         self._renderer = None
+        self._spec: EnvSpec | None = None
+
+    @property
+    def spec(self) -> EnvSpec | None:  # type: ignore[override]
+        """The registration spec, with the episode length this env enforces."""
+        return self._spec
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        self._spec = spec_with_length(value, self._core)
 
     @property
     def core(self) -> TrackingCore:
@@ -182,6 +268,8 @@ class PhantomTrackingEnv(gym.Env):
         return obs[0], info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._seed_seq is None:
+            raise RuntimeError("PhantomTrackingEnv.step() before reset(): call reset() first")
         a = self._core.validate_action(action)
         obs, reward, terminated, truncated, info = self._core.step(a)
         out = {k: v[0] for k, v in info.items()}
@@ -200,9 +288,7 @@ class PhantomTrackingEnv(gym.Env):
 
         if self._renderer is None:
             self._renderer = ArmRenderer(human=self.render_mode == "human")
-        plant = self._core.plant
-        q_d = self._core.references.lookup(plant.steps)[0, :3]
-        return self._renderer.draw(plant.q[0], q_d, float(plant.t[0]))
+        return render_arm(self._core, self._renderer)
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -2,9 +2,19 @@
 
 ``gym.make_vec("PhantomTracking-v0", num_envs=N, vectorization_mode="vector_entry_point")``
 builds it. Env i seeded with ``seed + i`` produces the same numbers as a single
-``PhantomTrackingEnv`` reset with that seed. Autoreset follows Gymnasium's modes: ``next_step``
-(default: the step after an episode ends returns the reset observation, reward 0) or
-``same_step`` (the reset observation comes at once; the last one is in ``info["final_obs"]``).
+``PhantomTrackingEnv`` reset with that seed. Autoreset follows Gymnasium's modes
+(``autoreset_mode``):
+
+- ``same_step`` (default): an env whose episode ends is reset in the same step; the returned
+  observation is the new episode's first, the last one is in ``info["final_obs"]``. This is
+  SB3's convention, so the loop ``episode_start = terminated | truncated`` (of the previous
+  step) gives a stateful controller every episode exactly as a fresh single env does.
+- ``next_step``: the step after an episode ends only resets that env (its action is ignored,
+  reward 0) and returns the new episode's first observation. A stateful controller then needs
+  ``episode_start`` on the observation that step returns: ``episode_start = done`` of the step
+  *before* the previous one.
+- ``disabled``: nothing is reset by ``step``; the caller resets ended envs with
+  ``reset(options={"reset_mask": mask})`` (other envs keep running) before stepping them again.
 """
 
 from __future__ import annotations
@@ -15,7 +25,21 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from phantom_mmac.envs.tracking import build_core, episode_seed, spaces_for
+from phantom_mmac.envs.tracking import (
+    ArmFrames,
+    build_core,
+    check_render_mode,
+    episode_seed,
+    frame_rate,
+    spaces_for,
+    spec_with_length,
+)
+
+AUTORESET_MODES = {
+    "same_step": AutoresetMode.SAME_STEP,
+    "next_step": AutoresetMode.NEXT_STEP,
+    "disabled": AutoresetMode.DISABLED,
+}
 
 
 class PhantomTrackingVectorEnv(VectorEnv):
@@ -26,31 +50,50 @@ class PhantomTrackingVectorEnv(VectorEnv):
         num_envs: int = 1,
         *,
         max_episode_steps: int | None = None,
-        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP,
         render_mode: str | None = None,
         **kwargs: Any,
     ) -> None:
-        if int(num_envs) != num_envs or num_envs < 1:
+        if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        modes = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
-        mode = modes.get(autoreset_mode, autoreset_mode)  # the enum itself, or its snake name
-        if mode not in modes.values():
+        mode = AUTORESET_MODES.get(autoreset_mode, autoreset_mode)  # the enum, or its name
+        if mode not in AUTORESET_MODES.values():
             raise ValueError(
-                f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}"
+                f"autoreset_mode must be one of {list(AUTORESET_MODES)}, got {autoreset_mode!r}"
             )
-        if render_mode is not None:
-            raise ValueError("the vector env does not render; render a single PhantomTrackingEnv")
+        check_render_mode(render_mode, ("rgb_array",))
         self.num_envs = int(num_envs)
-        self.metadata = {"autoreset_mode": mode, "render_modes": []}
-        self.render_mode = None
         self._core = build_core(self.num_envs, max_episode_steps=max_episode_steps, **kwargs)
+        self.dt = self._core.plant.config.dt
+        self.metadata = {
+            "autoreset_mode": mode,
+            "render_modes": ["rgb_array"],
+            "render_fps": frame_rate(self.dt),
+        }
+        self.render_mode = render_mode
+        self._frames = ArmFrames(self._core) if render_mode else None
         self.single_observation_space, self.single_action_space = spaces_for(self._core)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.dt = self._core.plant.config.dt
         self._seqs: list[np.random.SeedSequence | None] = [None] * self.num_envs
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._options: dict[str, Any] | None = None
+        self._started = False
+        self._spec = None
+
+    @property
+    def autoreset_mode(self) -> AutoresetMode:
+        """How ended episodes restart (see the module docstring)."""
+        return self.metadata["autoreset_mode"]
+
+    @property
+    def spec(self):  # type: ignore[override]
+        """The registration spec, with the episode length these envs enforce."""
+        return self._spec
+
+    @spec.setter
+    def spec(self, value) -> None:
+        self._spec = spec_with_length(value, self._core)
 
     @property
     def core(self):
@@ -62,7 +105,10 @@ class PhantomTrackingVectorEnv(VectorEnv):
         seed: int | list[int | None] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset all envs; ``seed`` an int (env i gets ``seed + i``) or one seed per env."""
+        """Reset all envs, or those of ``options["reset_mask"]`` ``(num_envs,)`` bool; ``seed``
+        an int (env i gets ``seed + i``) or one seed per env."""
+        options = dict(options) if options else {}
+        mask = self._reset_mask(options.pop("reset_mask", None))
         if seed is None:
             seeds: list[int | None] = [None] * self.num_envs
         elif isinstance(seed, (int, np.integer)):
@@ -72,14 +118,32 @@ class PhantomTrackingVectorEnv(VectorEnv):
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds")
         super().reset(seed=seeds[0])
-        for i, s in enumerate(seeds):
-            if s is not None or self._seqs[i] is None:
-                self._seqs[i] = episode_seed(s, self.np_random)
-        self._options = options
-        index = np.arange(self.num_envs)
+        # the first reset starts every env; a later one those of the mask (with their seeds)
+        index = np.flatnonzero(mask) if self._started else np.arange(self.num_envs)
+        for i in index:
+            if seeds[i] is not None or self._seqs[i] is None:
+                self._seqs[i] = episode_seed(seeds[i], self.np_random)
+        self._options = options or None
         obs, info = self._reset_index(index)
-        self._needs_reset[:] = False
+        self._needs_reset[index] = False
+        self._started = True
+        if index.size < self.num_envs:  # a partial reset: the others' last observation
+            full = self._core.observe()[0]
+            full[index] = obs
+            obs = full
+            info = {k: _scatter(self.num_envs, index, v) for k, v in info.items()}
         return obs, self._with_masks(info)
+
+    def _reset_mask(self, mask: Any) -> np.ndarray:
+        if mask is None:
+            return np.ones(self.num_envs, dtype=bool)
+        m = np.asarray(mask)
+        if m.dtype != np.bool_ or m.shape != (self.num_envs,):
+            raise ValueError(
+                f"options['reset_mask'] must be a bool array of shape ({self.num_envs},), "
+                f"got {m.dtype} {m.shape}"
+            )
+        return m
 
     def _reset_index(self, index: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         self._core.reset_envs(index, [self._seqs[i].spawn(1)[0] for i in index], self._options)
@@ -89,9 +153,17 @@ class PhantomTrackingVectorEnv(VectorEnv):
     def step(
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError("PhantomTrackingVectorEnv.step() before reset(): call reset()")
+        mode = self.metadata["autoreset_mode"]
+        if mode is AutoresetMode.DISABLED and self._needs_reset.any():
+            ended = np.flatnonzero(self._needs_reset).tolist()
+            raise RuntimeError(
+                f"envs {ended} ended their episodes (autoreset_mode=disabled): reset them with "
+                "reset(options={'reset_mask': mask}) first"
+            )
         a = self._core.validate_action(actions)
         obs, reward, terminated, truncated, info = self._core.step(a)
-        mode = self.metadata["autoreset_mode"]
         if mode is AutoresetMode.NEXT_STEP:
             idx = np.flatnonzero(self._needs_reset)
             if idx.size:
@@ -106,7 +178,7 @@ class PhantomTrackingVectorEnv(VectorEnv):
                 if "termination_reason" in info:
                     info["termination_reason"][idx] = ""
             self._needs_reset = terminated | truncated
-        else:
+        elif mode is AutoresetMode.SAME_STEP:
             idx = np.flatnonzero(terminated | truncated)
             if idx.size:
                 final_obs = np.full(self.num_envs, None, dtype=object)
@@ -119,7 +191,19 @@ class PhantomTrackingVectorEnv(VectorEnv):
                     info[key][idx] = value
                 info["final_obs"] = final_obs
                 info["final_info"] = final_info
+        else:
+            self._needs_reset = terminated | truncated
         return obs, reward, terminated, truncated, self._with_masks(info)
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """One RGB frame ``(H, W, 3)`` uint8 per env (``render_mode="rgb_array"``)."""
+        if self._frames is None:
+            return None
+        return self._frames.draw_all()
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._frames is not None:
+            self._frames.close()
 
     def _with_masks(self, info: dict[str, Any]) -> dict[str, Any]:
         # Gymnasium's vector info convention: every key k has a boolean mask "_k".
@@ -133,3 +217,10 @@ class PhantomTrackingVectorEnv(VectorEnv):
             else:
                 out["_" + key] = everywhere
         return out
+
+
+def _scatter(n: int, index: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``values`` of envs ``index`` in an array of n rows (zeros, or "" for strings, elsewhere)."""
+    out = np.zeros((n, *values.shape[1:]), dtype=values.dtype)
+    out[index] = values
+    return out

@@ -50,6 +50,8 @@ def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.n
         scenario.env_id,
         num_envs=n,
         vectorization_mode="vector_entry_point",
+        # one episode per env: an env that ends is not restarted, so its last info stays
+        autoreset_mode="next_step",
         duration=scenario.duration,
         **dict(scenario.env_kwargs),
     )

@@ -20,8 +20,17 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.envs.registration import EnvSpec
 
-from phantom_mmac.envs.tracking import build_core, spaces_for
+from phantom_mmac.envs.core import TrackingCore
+from phantom_mmac.envs.tracking import (
+    ArmFrames,
+    build_core,
+    check_render_mode,
+    frame_rate,
+    spaces_for,
+    spec_with_length,
+)
 
 
 @dataclasses.dataclass
@@ -72,6 +81,11 @@ class BatchedTask(ABC):
         the next one at once (without reset options) and its last observation goes to
         ``final_obs``; without, the caller resets."""
 
+    @property
+    def tracking_core(self) -> TrackingCore:
+        """The batched tracking task these envs run on (episode length, rendering)."""
+        return self.tracking.core
+
     def metadata(self) -> dict[str, Any]:
         """What a saved agent of this task records next to the model to rebuild its inputs
         (JSON-able; subclasses add theirs): control period ``dt`` [s], observation size."""
@@ -90,6 +104,10 @@ class TrackingTask(BatchedTask):
         self.observation_space, self.action_space = spaces_for(self.core)
         self.dt = self.core.plant.config.dt
         self._roots: list[np.random.SeedSequence | None] = [None] * self.num_envs
+
+    @property
+    def tracking_core(self) -> TrackingCore:
+        return self.core
 
     def seed(self, seeds: Sequence[int | None]) -> None:
         if len(seeds) != self.num_envs:
@@ -150,18 +168,33 @@ def info_rows(info: Mapping[str, np.ndarray]) -> list[dict[str, Any]]:
 
 class TaskEnv(gym.Env):
     """A single Gymnasium env over a :class:`BatchedTask` of one env (subclasses set
-    ``task_class``; keyword arguments go to it). Seeding as ``PhantomTrackingEnv``."""
+    ``task_class``; keyword arguments go to it). Seeding as ``PhantomTrackingEnv``; renders the
+    arm as it does (``render_mode="rgb_array"``)."""
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 200}
     task_class: type[BatchedTask]
 
-    def __init__(self, **kwargs: Any) -> None:
-        self.render_mode = None
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        check_render_mode(render_mode, self.metadata["render_modes"])
+        self.render_mode = render_mode
         self.task = self.task_class(1, **kwargs)
         self.observation_space = self.task.observation_space
         self.action_space = self.task.action_space
         self.dt = self.task.dt
+        self.metadata = {**type(self).metadata, "render_fps": frame_rate(self.dt)}
         self._seeded = False
+        self._started = False
+        self._frames = ArmFrames(self.task.tracking_core) if render_mode else None
+        self._spec: EnvSpec | None = None
+
+    @property
+    def spec(self) -> EnvSpec | None:  # type: ignore[override]
+        """The registration spec, with the episode length this env enforces."""
+        return self._spec
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        self._spec = spec_with_length(value, self.task.tracking_core)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -172,9 +205,22 @@ class TaskEnv(gym.Env):
             self.task.seed([root])
             self._seeded = True
         obs, info = self.task.reset(options)
+        self._started = True
         return obs[0], info_rows(info)[0]
 
+    def render(self) -> np.ndarray | None:
+        if self._frames is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode=...")
+            return None
+        return self._frames.draw_all()[0]
+
+    def close(self) -> None:
+        if self._frames is not None:
+            self._frames.close()
+
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError(f"{type(self).__name__}.step() before reset(): call reset() first")
         step = self.task.step(np.asarray(action)[None], autoreset=False)
         return (
             step.obs[0],
