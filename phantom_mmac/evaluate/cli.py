@@ -20,7 +20,14 @@ from pathlib import Path
 
 from phantom_mmac.evaluate.claims import evaluate_claims
 from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult, run_scenario_run
-from phantom_mmac.evaluate.scenarios import SCENARIOS, Run, Scenario, default_run
+from phantom_mmac.evaluate.scenarios import (
+    DEFAULT_SCENARIOS,
+    SCENARIO_GROUPS,
+    SCENARIOS,
+    Run,
+    Scenario,
+    default_run,
+)
 from phantom_mmac.policies.registry import POLICY_NAMES
 from phantom_mmac.pretrained import rl_available, shipped_agents
 
@@ -70,7 +77,9 @@ def build_parser(prog: str = "phantom-mmac evaluate") -> OneLineParser:
         "--scenario",
         action="append",
         metavar="NAME",
-        help=f"scenario to run (repeatable; default: all): {', '.join(SCENARIOS)}",
+        help=f"scenario to run (repeatable; default: {', '.join(DEFAULT_SCENARIOS)}); also "
+        f"{', '.join(n for n in SCENARIOS if n not in DEFAULT_SCENARIOS)}, and "
+        + ", ".join(f"{g} (= {' + '.join(m)})" for g, m in SCENARIO_GROUPS.items()),
     )
     p.add_argument(
         "--policy",
@@ -143,12 +152,12 @@ def with_shipped_agents(sc: Scenario) -> Scenario:
 
 
 def select_scenarios(args: argparse.Namespace) -> list[Scenario]:
-    names = args.scenario or list(SCENARIOS)
+    names = [m for n in args.scenario or DEFAULT_SCENARIOS for m in SCENARIO_GROUPS.get(n, (n,))]
+    names = list(dict.fromkeys(names))  # a scenario named twice (or in a group) runs once
     unknown = [n for n in names if n not in SCENARIOS]
     if unknown:
-        raise CliError(
-            f"--scenario {unknown[0]}: unknown scenario; accepted: {', '.join(SCENARIOS)}"
-        )
+        accepted = ", ".join([*SCENARIOS, *SCENARIO_GROUPS])
+        raise CliError(f"--scenario {unknown[0]}: unknown scenario; accepted: {accepted}")
     chosen = [SCENARIOS[n] for n in names]
     if not args.policy:
         chosen = [with_shipped_agents(sc) for sc in chosen]

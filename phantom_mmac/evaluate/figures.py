@@ -145,3 +145,38 @@ def learning_curve_figure(curve: Mapping[str, list], title: str) -> bytes:
         ax.grid(True, alpha=0.3)
     fig.suptitle(title, fontsize=10)
     return _png(fig)
+
+
+def relative_change_heatmap(
+    panels: Mapping[str, tuple[np.ndarray, list[str], list[str]]], title: str, limit: float = 0.5
+) -> bytes:
+    """Heat maps of relative changes side by side, one per panel: ``panels[name] = (values
+    (rows, cols), row labels, column labels)``, each cell annotated in percent. The colour
+    scale is symmetric and clipped at ±``limit`` (green: negative, the first policy smaller;
+    red: positive); NaN cells (not played) stay blank."""
+    n_rows = max(v.shape[0] for v, _, _ in panels.values())
+    n_cols = max(v.shape[1] for v, _, _ in panels.values())
+    fig, axes = plt.subplots(
+        1,
+        len(panels),
+        figsize=(1.1 * n_cols * len(panels) + 4.5, 0.32 * n_rows + 2.2),
+        layout="constrained",
+        squeeze=False,
+    )
+    image = None
+    for ax, (name, (values, rows, cols)) in zip(axes[0], panels.items(), strict=True):
+        image = ax.imshow(
+            np.ma.masked_invalid(values), cmap="RdYlGn_r", vmin=-limit, vmax=limit, aspect="auto"
+        )
+        for (i, j), v in np.ndenumerate(values):
+            if np.isfinite(v):
+                ax.text(j, i, f"{v:+.0%}", ha="center", va="center", fontsize=7)
+        ax.set_xticks(range(len(cols)), cols, fontsize=7)
+        ax.set_yticks(range(len(rows)), rows, fontsize=7)
+        ax.xaxis.tick_top()
+        ax.set_title(name, fontsize=10)
+    if image is not None:
+        bar = fig.colorbar(image, ax=axes[0].tolist(), shrink=0.6)
+        bar.set_label(f"relative change (clipped at ±{limit:.0%})")
+    fig.suptitle(title)
+    return _png(fig)

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from phantom_mmac.evaluate import figures
+from phantom_mmac.evaluate import conditions, figures
 from phantom_mmac.evaluate.claims import (
     CONDITIONAL,
     NOT_REPRODUCED,
@@ -249,6 +249,9 @@ def make_figures(results: Sequence[RunResult]) -> dict[str, bytes]:
         out["randomized.png"] = figures.distribution_figure(
             values, f"Monte Carlo over {len(mc[0].seeds)} randomized plants (paired seeds)"
         )
+    rows = conditions.rows_of(results)
+    if rows:
+        out["conditions_map.png"] = conditions.map_figure(rows)
     return out
 
 
@@ -366,6 +369,8 @@ def report_markdown(
     ]
     parts += [f"- ({c.number}) {c.rule}" for c in claims]
     parts.append(learned_markdown(comparison or {}))
+    parts.append(conditions.map_markdown(conditions.rows_of(results)))
+    parts += [f"\n![{n}](figures/{n})" for n in figure_names if n == "conditions_map.png"]
     parts += [f"\n![{n}](figures/{n})" for n in figure_names if n.startswith("learning_curve")]
     for sc in scenarios:
         rs = [r for r in results if r.scenario == sc.name]
@@ -397,6 +402,9 @@ def write_run_folder(
     comparison = learned_comparison(scenarios, results)
     if comparison:
         summary["learned_comparison"] = comparison
+    rows = conditions.rows_of(results)
+    if rows:
+        summary["conditions_map"] = conditions.map_json(rows)
     atomic_write(out_dir / "config.json", json.dumps(summary["config"], indent=2))
     atomic_write(out_dir / "summary.json", json.dumps(summary, indent=1))
     atomic_write(out_dir / "summary.csv", summary_csv(results))

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
+from phantom_mmac.evaluate import conditions
 from phantom_mmac.policies import presets
 from phantom_mmac.policies.registry import POLICY_NAMES
 
@@ -211,6 +212,48 @@ RANDOMIZED = Scenario(
     runs=tuple(default_run(name) for name in POLICY_NAMES),
 )
 
+
+
+def _conditions_runs(cells: tuple[conditions.Cell, ...]) -> tuple[Run, ...]:
+    return tuple(Run(**spec) for spec in conditions.run_specs(cells))
+
+
+_CONDITIONS_TEXT = (
+    "Theorem 2 against CAC and Theorem 3 against CAOFB (paired, same settings on both sides) "
+    "over the choices the paper leaves open, one at a time around the paper's setting plus "
+    "the slices gate x Gamma and forgetting x payload step (docs/conditions_map.md)"
+)
+CONDITIONS_MAP_NOMINAL = Scenario(
+    name="conditions_map_nominal",
+    description=f"{_CONDITIONS_TEXT}; the nominal plant.",
+    runs=_conditions_runs(conditions.MAP_CELLS),
+    keep_traces=0,
+)
+CONDITIONS_MAP_RANDOMIZED = Scenario(
+    name="conditions_map_randomized",
+    description=(
+        f"{_CONDITIONS_TEXT}; {conditions.RANDOMIZED_PLANTS} plants drawn as "
+        "PhantomTrackingRandomized-v0 draws them, without its random payload step (the map's "
+        "payload step is a choice of its own), seeds of their own."
+    ),
+    env_id="PhantomTrackingRandomized-v0",
+    reset_options={"payload_schedule": []},
+    n_seeds=conditions.RANDOMIZED_PLANTS,
+    seed_base=conditions.RANDOMIZED_SEED_BASE,
+    keep_traces=0,
+    runs=_conditions_runs(conditions.MAP_CELLS),
+)
+CONDITIONS_SLICE = Scenario(
+    name="conditions_slice",
+    description=(
+        "The part of the conditions map in the default run: the nominal plant, the paper's "
+        "setting, the identification gate, Gamma x0.1 and x10, and the payload step. The full "
+        "map: --scenario conditions_map."
+    ),
+    runs=_conditions_runs(conditions.SLICE_CELLS),
+    keep_traces=0,
+)
+
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
@@ -220,5 +263,15 @@ SCENARIOS: dict[str, Scenario] = {
         PAYLOAD_STEP,
         GAIN_REDUCTION,
         RANDOMIZED,
+        CONDITIONS_SLICE,
+        CONDITIONS_MAP_NOMINAL,
+        CONDITIONS_MAP_RANDOMIZED,
     )
 }
+# Names that stand for several scenarios on the command line.
+SCENARIO_GROUPS: dict[str, tuple[str, ...]] = {
+    "conditions_map": (CONDITIONS_MAP_NOMINAL.name, CONDITIONS_MAP_RANDOMIZED.name),
+}
+# Scenarios only run when named: the full conditions map (minutes, not the default's seconds).
+OPT_IN_SCENARIOS: tuple[str, ...] = SCENARIO_GROUPS["conditions_map"]
+DEFAULT_SCENARIOS: tuple[str, ...] = tuple(n for n in SCENARIOS if n not in OPT_IN_SCENARIOS)

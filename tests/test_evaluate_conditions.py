@@ -1,0 +1,305 @@
+"""The conditions map: its cells (one axis at a time, both sides of a pair with the same
+settings), its scenarios (the slice is part of the map), and its table and figure builders on
+synthetic metrics."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from phantom_mmac.envs.plant import PlantConfig
+from phantom_mmac.evaluate import cli, conditions
+from phantom_mmac.evaluate.conditions import (
+    AXES,
+    MAP_CELLS,
+    PAIRS,
+    SLICE_CELLS,
+    Cell,
+    pair_specs,
+    paired_change,
+)
+from phantom_mmac.evaluate.scenarios import (
+    DEFAULT_SCENARIOS,
+    HELD_OUT_SEED_BASE,
+    SCENARIOS,
+    Run,
+)
+from phantom_mmac.policies import make_policy, presets
+
+NOMINAL, RANDOMIZED, SLICE = (
+    SCENARIOS["conditions_map_nominal"],
+    SCENARIOS["conditions_map_randomized"],
+    SCENARIOS["conditions_slice"],
+)
+ONE_AXIS = [c for c in MAP_CELLS if len(c.picks) == 1]
+
+
+# ------------------------------------------------------------------------------ cells
+
+
+def test_one_at_a_time_cells_vary_each_choice_alone_exactly_once():
+    expected = {(a.name, c.label) for a in AXES for c in a.choices[1:]}
+    assert sorted(c.picks[0] for c in ONE_AXIS) == sorted(expected)
+    assert Cell() in MAP_CELLS and Cell().label == conditions.PAPER_LABEL
+    assert len(set(MAP_CELLS)) == len(MAP_CELLS)
+
+
+def test_paper_cell_runs_are_the_package_defaults():
+    for feedback, names in PAIRS.items():
+        specs = pair_specs(Cell(), feedback)
+        assert [s["policy"] for s in specs] == list(names)
+        assert all(s["overrides"] == {} and s["env_options"] == {} for s in specs)
+
+
+def test_axes_touch_disjoint_settings():
+    # a key set by two axes would make a 2-D cell ambiguous (which axis wins?)
+    keys = []
+    for axis in AXES:
+        touched = set()
+        for c in axis.choices:
+            touched |= set(c.algorithm2) | set(c.both) | set(c.env_options)
+            if c.gamma_factor != 1:
+                touched.add("gamma")
+        keys.append(touched)
+    for i in range(len(keys)):
+        for j in range(i + 1, len(keys)):
+            assert not keys[i] & keys[j], (AXES[i].name, AXES[j].name)
+
+
+def test_two_dimensional_slices_combine_both_choices():
+    cell = Cell((("gate", "identified 3e-6"), ("gamma", "x10")))
+    assert cell in MAP_CELLS
+    mm, cac = pair_specs(cell, "output")
+    gamma = 10 * float(presets.GAMMA_OUTPUT_FEEDBACK[0, 0])
+    assert mm["overrides"] == {
+        "gate": "identified",
+        "excitation_threshold": 3e-6,
+        "excitation_floor": 0.0,
+        "gamma": gamma,
+    }
+    assert cac["overrides"] == {"gamma": gamma}
+    assert cac["label"] == conditions.run_label("cac_ofb", Cell((("gamma", "x10"),)))
+
+
+@pytest.mark.parametrize("cell", MAP_CELLS, ids=lambda c: c.label)
+def test_both_sides_of_a_pair_get_the_same_settings(cell):
+    for feedback in PAIRS:
+        mm_spec, cac_spec = pair_specs(cell, feedback)
+        assert mm_spec["env_options"] == cac_spec["env_options"]
+        mm = make_policy(mm_spec["policy"], **mm_spec["overrides"])
+        cac = make_policy(cac_spec["policy"], **cac_spec["overrides"])
+        # every setting of CAC's (gains, Γ, θ̂(0), bounds, velocity source) is Algorithm 2's too
+        for key, value in cac.config.items():
+            np.testing.assert_array_equal(mm.config[key], value, err_msg=f"{cell.label}: {key}")
+        # Γ is the feedback's paper Γ times the cell's factor
+        factor = math.prod(c.gamma_factor for c in cell.choices())
+        np.testing.assert_array_equal(cac.config["gamma"], factor * conditions_gamma(feedback))
+
+
+def conditions_gamma(feedback: str) -> np.ndarray:
+    return {"state": presets.GAMMA_STATE_FEEDBACK, "output": presets.GAMMA_OUTPUT_FEEDBACK}[
+        feedback
+    ]
+
+
+def test_an_algorithm2_only_choice_leaves_the_cac_run_at_the_paper_setting():
+    for cell in ONE_AXIS:
+        (choice,) = cell.choices()
+        for feedback in PAIRS:
+            mm, cac = pair_specs(cell, feedback)
+            if choice.shared:
+                assert cac["label"] != conditions.run_label(PAIRS[feedback][1], Cell())
+            else:
+                assert cac == pair_specs(Cell(), feedback)[1]
+                assert mm["overrides"] == dict(choice.algorithm2)
+
+
+def test_cells_reject_defaults_unknown_choices_and_disorder():
+    with pytest.raises(ValueError, match="default"):
+        Cell((("gamma", "x1"),))
+    with pytest.raises(ValueError, match="no choice"):
+        Cell((("gamma", "x3"),))
+    with pytest.raises(ValueError, match="order"):
+        Cell((("gamma", "x10"), ("gate", "identified 1e-5")))
+    with pytest.raises(ValueError, match="feedback"):
+        pair_specs(Cell(), "both")
+
+
+def test_friction_choices_equal_an_env_built_with_that_friction():
+    cfg = PlantConfig()
+    built = {
+        "off": {"friction": False},
+        "x2": {
+            "viscous": tuple(2 * v for v in cfg.viscous),
+            "coulomb": tuple(2 * v for v in cfg.coulomb),
+        },
+    }
+    axis = conditions.AXIS_BY_NAME["friction"]
+    for label, kwargs in built.items():
+        options = dict(axis.choice(label).env_options)
+        q = []
+        for env_kwargs, opts in ((kwargs, None), ({}, options)):
+            env = gym.make("PhantomTracking-v0", duration=0.1, **env_kwargs)
+            policy = make_policy("cac")
+            obs, _ = env.reset(seed=0, options=opts)
+            trace = []
+            for _ in range(20):
+                action, _ = policy.predict(obs)
+                obs, *_, info = env.step(action)
+                trace.append(info["q"])
+            q.append(np.array(trace))
+        np.testing.assert_array_equal(q[0], q[1], err_msg=label)
+
+
+# -------------------------------------------------------------------------- scenarios
+
+
+def test_scenarios_play_the_cells_runs():
+    for sc, cells in ((NOMINAL, MAP_CELLS), (RANDOMIZED, MAP_CELLS), (SLICE, SLICE_CELLS)):
+        labels = [r.label for r in sc.runs]
+        assert len(labels) == len(set(labels))
+        for cell in cells:
+            for feedback in PAIRS:
+                for spec in pair_specs(cell, feedback):
+                    assert Run(**spec) in sc.runs, (sc.name, spec["label"])
+
+
+def test_the_slice_is_part_of_the_map():
+    assert set(SLICE_CELLS) < set(MAP_CELLS)
+    assert all(run in NOMINAL.runs for run in SLICE.runs) and len(SLICE.runs) < len(NOMINAL.runs)
+    assert (SLICE.env_id, SLICE.duration, SLICE.period) == (
+        NOMINAL.env_id,
+        NOMINAL.duration,
+        NOMINAL.period,
+    )
+
+
+def test_randomized_plants_use_their_own_seeds():
+    seeds = RANDOMIZED.seeds()
+    assert seeds == list(range(20_000, 20_000 + conditions.RANDOMIZED_PLANTS))
+    assert len(seeds) >= 20
+    held_out = set(range(HELD_OUT_SEED_BASE, HELD_OUT_SEED_BASE + 50))
+    assert not held_out & set(seeds)
+
+
+def test_the_payload_step_starts_the_last_reference_period():
+    # "RMS ||e||, last period" is then the window after the step
+    for sc in (NOMINAL, RANDOMIZED, SLICE):
+        assert conditions.STEP_TIME == pytest.approx(sc.duration - sc.period)
+
+
+def test_the_full_map_is_opt_in_and_the_slice_is_in_the_default_run():
+    assert "conditions_slice" in DEFAULT_SCENARIOS
+    assert not {NOMINAL.name, RANDOMIZED.name} & set(DEFAULT_SCENARIOS)
+    default = cli.select_scenarios(cli.build_parser().parse_args([]))
+    assert [s.name for s in default] == list(DEFAULT_SCENARIOS)
+    args = cli.build_parser().parse_args(["--scenario", "conditions_map", "--policy", "cac"])
+    chosen = cli.select_scenarios(args)
+    assert [s.name for s in chosen] == [NOMINAL.name, RANDOMIZED.name]
+    assert {r.policy for s in chosen for r in s.runs} == {"cac"}
+
+
+# ------------------------------------------------------------------ table and figure
+
+
+def _metrics(rms, peak, last=None, diverged=None):
+    rms = np.asarray(rms, dtype=float)
+    n = rms.shape[0]
+    return {
+        "rms_error_norm": rms,
+        "peak_error_transient": np.asarray(peak, dtype=float),
+        "rms_error_norm_last_period": np.asarray(rms if last is None else last, dtype=float),
+        "theta_ls_since": np.full(n, 0.3),
+        "diverged": np.zeros(n) if diverged is None else np.asarray(diverged, dtype=float),
+    }
+
+
+def test_paired_change_equals_an_independent_computation():
+    a = _metrics([1.0, 3.0, 2.0], [[0.1, 0.3, 0.2], [0.2, 0.2, 0.2], [0.5, 0.1, 0.1]])
+    b = _metrics([2.0, 2.0, 2.0], [[0.2, 0.1, 0.1], [0.1, 0.4, 0.1], [0.1, 0.1, 0.1]])
+    rms = paired_change(a, b, "rms_error_norm")
+    assert rms.change == pytest.approx(((1 / 2 - 1) + (3 / 2 - 1) + (2 / 2 - 1)) / 3)
+    assert (rms.better, rms.n, rms.diverged) == (1, 3, 0)  # equal is not better
+    peak = paired_change(a, b, "peak_error_transient")  # max over joints per plant
+    assert peak.change == pytest.approx(((0.3 / 0.2 - 1) + (0.2 / 0.4 - 1) + (0.5 / 0.1 - 1)) / 3)
+    assert peak.better == 1
+
+
+def test_the_sign_flips_when_the_numbers_do():
+    rng = np.random.default_rng(20_000)
+    for _ in range(20):
+        x, y = rng.uniform(0.01, 1.0, size=(2, 1))
+        c = paired_change(_metrics(x, x), _metrics(y, y), "rms_error_norm")
+        swapped = paired_change(_metrics(y, y), _metrics(x, x), "rms_error_norm")
+        assert np.sign(c.change) == -np.sign(swapped.change) == np.sign(x[0] - y[0])
+        assert c.better + swapped.better == 1
+    smaller = paired_change(_metrics([1, 2], [1, 2]), _metrics([2, 3], [2, 3]), "rms_error_norm")
+    larger = paired_change(_metrics([2, 3], [2, 3]), _metrics([1, 2], [1, 2]), "rms_error_norm")
+    assert smaller.change < 0 < larger.change
+    assert (smaller.better, larger.better) == (2, 0)
+
+
+def test_paired_change_counts_divergences_and_needs_the_same_plants():
+    a = _metrics([1.0, 1.0], [1.0, 1.0], diverged=[0, 1])
+    b = _metrics([2.0, 2.0], [2.0, 2.0], diverged=[1, 1])
+    assert paired_change(a, b, "rms_error_norm").diverged == 2
+    with pytest.raises(ValueError, match="same plants"):
+        paired_change(_metrics([1.0], [1.0]), b, "rms_error_norm")
+
+
+def _synthetic_results():
+    """Metrics of the slice's runs: Algorithm 2 at 0.8× CAC (state) and 1.25× (output) on the
+    nominal plant; on 4 randomized plants only the paper's cell: 0.6× on 3, 2× on one."""
+    nominal, randomized = {}, {}
+    for feedback, factor in (("state", 0.8), ("output", 1.25)):
+        for cell in SLICE_CELLS:
+            mm, cac = pair_specs(cell, feedback)
+            nominal[cac["label"]] = _metrics([0.02], [0.04])
+            nominal[mm["label"]] = _metrics([0.02 * factor], [0.04 * factor])
+        mm, cac = pair_specs(Cell(), feedback)
+        randomized[cac["label"]] = _metrics([1.0, 1.0, 1.0, 1.0], [1.0, 1.0, 1.0, 1.0])
+        randomized[mm["label"]] = _metrics([0.6, 0.6, 0.6, 2.0], [1.0, 1.0, 1.0, 1.0])
+    return {"nominal": nominal, "randomized": randomized}
+
+
+def test_rows_table_and_heatmap_carry_the_same_changes():
+    rows = conditions.map_rows(_synthetic_results())
+    assert [r["cell"] for r in rows] == [c.label for c in SLICE_CELLS]
+    paper = rows[0]["feedback"]
+    assert paper["state"]["nominal"]["rms_error_norm"].change == pytest.approx(-0.2)
+    assert paper["output"]["nominal"]["rms_error_norm"].change == pytest.approx(0.25)
+    rand = paper["state"]["randomized"]["rms_error_norm"]
+    assert rand.change == pytest.approx((3 * -0.4 + 1.0) / 4) and rand.better == 3
+    assert "randomized" not in rows[1]["feedback"]["state"]  # not played there
+    text = conditions.map_markdown(rows)
+    row = "| paper | 0.30 | −20% | −20% | −20% | 0.30 | −5% (3/4) | +0% (0/4) | −5% (3/4) |"
+    assert row in text
+    assert "| paper | 0.30 | +25% | +25% | +25% |" in text
+    panels = conditions.heatmap_panels(rows)
+    (state, labels, columns), (output, _, _) = panels.values()
+    assert labels == [c.label for c in SLICE_CELLS] and len(columns) == 6
+    np.testing.assert_allclose(state[:, :3], -0.2)
+    np.testing.assert_allclose(output[:, :3], 0.25)
+    np.testing.assert_allclose(state[0, 3:], [-0.05, 0.0, -0.05])
+    assert np.isnan(state[1:, 3:]).all()
+    doc = conditions.map_json(rows)
+    assert doc[0]["feedback"]["state"]["randomized"]["rms_error_norm"]["better"] == 3
+
+
+def test_the_heatmap_is_a_png():
+    png = conditions.map_figure(conditions.map_rows(_synthetic_results()))
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_plant_sets_prefer_the_full_map_over_the_slice():
+    class R:
+        def __init__(self, scenario, label, value):
+            self.scenario, self.label, self.metrics = scenario, label, {"x": value}
+
+    found = conditions.metrics_by_plant_set(
+        [R("conditions_slice", "a", 1), R("conditions_map_nominal", "a", 2), R("other", "a", 3)]
+    )
+    assert found == {"nominal": {"a": {"x": 2}}}
