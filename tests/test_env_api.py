@@ -45,7 +45,9 @@ def test_duration_is_the_one_owner_of_the_episode_length(env_id, duration):
     long (no registered TimeLimit cuts a longer one short)."""
     steps = round(duration / DT)
     env = gym.make(env_id, duration=duration)
-    assert env.spec.max_episode_steps == steps
+    # the switching task's step is one decision of 10 control steps
+    per_step = 10 if env_id == "PhantomSwitching-v0" else 1
+    assert env.spec.max_episode_steps == steps // per_step
     if env_id in TRACKING_IDS:
         obs, _ = env.reset(seed=0)
         policy = make_policy("pd")  # stable on every plant: the episode runs to its end
@@ -56,7 +58,7 @@ def test_duration_is_the_one_owner_of_the_episode_length(env_id, duration):
             if terminated or truncated:
                 break
         assert (n, terminated, truncated) == (steps, False, True)
-    assert gym.make(env_id).spec.max_episode_steps == 4800
+    assert gym.make(env_id).spec.max_episode_steps == 4800 // per_step
 
 
 @pytest.mark.parametrize("duration", [10.0, 30.0])
@@ -153,3 +155,34 @@ def test_vector_env_loop_gives_every_episode_as_a_fresh_env(mode):
             if done.any():
                 obs, _ = vec.reset(options={"reset_mask": done})
     np.testing.assert_allclose(np.array(returns), fresh, rtol=1e-12)
+
+
+# ------------------------------------------------------------------------------------------
+# A reward that falling cannot beat.
+# ------------------------------------------------------------------------------------------
+def _episode(env_id: str, policy=None, seed: int = 0) -> tuple[float, int, dict]:
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=seed)
+    total, n = 0.0, 0
+    while True:
+        action = policy.predict(obs)[0] if policy is not None else np.zeros(3)
+        obs, r, terminated, truncated, info = env.step(action)
+        total += r
+        n += 1
+        if terminated or truncated:
+            return total, n, info
+
+
+def test_falling_scores_below_every_fixed_controllers_full_episode():
+    """Zero torque falls (the first round paid it −18,922 for 57 steps, above full episodes of
+    pd, cac_ofb and both Algorithm 1 variants). Now the divergence pays the per-step bound for
+    every step left, which no full episode can undercut: its steps each cost at most that."""
+    fall, steps, info = _episode("PhantomTracking-v0")
+    assert steps < 100 and info["termination_reason"]
+    cap = 3 * (0.25 / 0.02) ** 2 + 3 * 0.01  # the largest cost of one step
+    assert info["terminal_cost"] == pytest.approx((4800 - steps) * cap, rel=1e-12)
+    for name in ("pd", "cac_ofb", "mm_prerouted", "mm_prerouted_ofb"):
+        full, n, last = _episode("PhantomTracking-v0", make_policy(name))
+        assert n == 4800 and last["terminal_cost"] == 0.0
+        assert fall < full
+        assert full >= -4800 * cap  # every full episode lies within the bound

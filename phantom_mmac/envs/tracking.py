@@ -24,9 +24,12 @@ clipped, not rejected; a non-finite or wrongly shaped action raises ``ValueError
 wants [−1, 1] wraps the env in ``gymnasium.wrappers.RescaleAction``.
 
 ## Reward
-``r = −( Σ_j (e_j / 0.02 rad)² + 0.01 · Σ_j (τ_j / τ_max,j)² )`` per 5 ms step, e = q − q_d the
-true tracking error after the step; the two terms are ``info["tracking_cost"]`` and
-``info["torque_cost"]``.
+``r = −( min(Σ_j (e_j / 0.02 rad)², 468.75) + 0.01 · Σ_j (τ_j / τ_max,j)² )`` per 5 ms step, e =
+q − q_d the true tracking error after the step; the two terms are ``info["tracking_cost"]`` and
+``info["torque_cost"]``. The cap 468.75 = 3 (0.25 rad / 0.02 rad)² is every joint off by half
+the reference's amplitude, so a step costs at most 468.78. When the episode ends by divergence
+the step also pays that bound for every step left to play (``info["terminal_cost"]``, else 0):
+falling (the arm does, in ≈ 57 steps, under zero torque) never scores above a full episode.
 
 ## Episode end
 Truncated after ``duration`` (default 24 s, three reference periods: 4800 steps). The env owns
@@ -38,7 +41,8 @@ above 50 rad/s, or a joint more than 0.5 rad past its limits — with
 
 ## Info (privileged truth, for metrics only)
 ``q``, ``qd`` (true state), ``tau`` (applied torque after saturation), ``theta`` (plant θ during
-the step), ``tracking_error`` (q − q_d), ``t`` [s], ``tracking_cost``, ``torque_cost``.
+the step), ``tracking_error`` (q − q_d), ``t`` [s], ``tracking_cost``, ``torque_cost``,
+``terminal_cost`` (after a step).
 
 ## Reset options
 ``theta`` (8,), ``parameters`` (dict of :class:`PhantomParameters` fields), ``payload`` [kg],
@@ -53,7 +57,9 @@ The package is unreleased, so the ids change in place (no -v1 yet):
   reported as ``env.spec.max_episode_steps``); an unknown keyword argument raises
   ``TypeError`` (also a ``ValueError``); ``render_fps`` = 200, one frame per step; stepping
   before ``reset()`` raises ``RuntimeError``. The vector env defaults to ``same_step``
-  autoreset and supports ``disabled``.
+  autoreset and supports ``disabled``. Reward: the error term is capped at 468.75 per step and
+  a divergence pays the cap for every step left (the first round's zero torque fell at step
+  57 with a return of −18,922, above full episodes of pd, −56,608; now ≈ −2.2·10⁶).
 * v0, first round: the task as described above.
 """
 
@@ -132,8 +138,9 @@ def frame_rate(dt: float) -> int:
     return max(1, round(1.0 / dt))
 
 
-def spec_with_length(spec: EnvSpec | None, core: TrackingCore) -> EnvSpec | None:
-    """``spec`` with ``max_episode_steps`` := the episode length the env itself enforces.
+def spec_with_length(spec: EnvSpec | None, max_steps: int | None) -> EnvSpec | None:
+    """``spec`` with ``max_episode_steps`` := ``max_steps``, the episode length [steps] the env
+    itself enforces.
 
     The ids are registered without a ``TimeLimit`` (a registered one would cut a longer
     ``duration`` short); the env truncates at ``duration`` and reports that length here, so
@@ -141,7 +148,7 @@ def spec_with_length(spec: EnvSpec | None, core: TrackingCore) -> EnvSpec | None
     sb3-contrib's TimeFeatureWrapper read it)."""
     if spec is None or spec.max_episode_steps is not None:
         return spec  # a TimeLimit of the caller's (gym.make(..., max_episode_steps=k)) stays
-    return dataclasses.replace(spec, max_episode_steps=core.max_steps)
+    return dataclasses.replace(spec, max_episode_steps=max_steps)
 
 
 def build_core(
@@ -248,7 +255,7 @@ class PhantomTrackingEnv(gym.Env):
 
     @spec.setter
     def spec(self, value: EnvSpec | None) -> None:
-        self._spec = spec_with_length(value, self._core)
+        self._spec = spec_with_length(value, self._core.max_steps)
 
     @property
     def core(self) -> TrackingCore:
@@ -276,6 +283,7 @@ class PhantomTrackingEnv(gym.Env):
         out["t"] = float(out["t"])
         out["tracking_cost"] = float(out["tracking_cost"])
         out["torque_cost"] = float(out["torque_cost"])
+        out["terminal_cost"] = float(out["terminal_cost"])
         if not terminated[0]:
             out.pop("termination_reason", None)
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), out

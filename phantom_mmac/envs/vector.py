@@ -93,7 +93,7 @@ class PhantomTrackingVectorEnv(VectorEnv):
 
     @spec.setter
     def spec(self, value) -> None:
-        self._spec = spec_with_length(value, self._core)
+        self._spec = spec_with_length(value, self._core.max_steps)
 
     @property
     def core(self):
@@ -173,7 +173,7 @@ class PhantomTrackingVectorEnv(VectorEnv):
                 truncated[idx] = False
                 for key, value in reset_info.items():
                     info[key][idx] = value
-                for key in ("tracking_cost", "torque_cost"):
+                for key in ("tracking_cost", "torque_cost", "terminal_cost"):
                     info[key][idx] = 0.0
                 if "termination_reason" in info:
                     info["termination_reason"][idx] = ""

@@ -213,6 +213,12 @@ class SwitchingTask(BatchedTask):
         self.action_space = gym.spaces.Discrete(self.n_candidates + 1)
         self._decision: dict[str, np.ndarray] | None = None
 
+    @property
+    def episode_steps(self) -> int | None:
+        """Decisions in one episode: the tracking steps over ``decision_steps``, rounded up."""
+        steps = self.tracking_core.max_steps
+        return None if steps is None else -(-steps // self.decision_steps)
+
     def seed(self, seeds: Sequence[int | None]) -> None:
         self.tracking.seed(seeds)
 

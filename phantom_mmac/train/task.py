@@ -86,6 +86,11 @@ class BatchedTask(ABC):
         """The batched tracking task these envs run on (episode length, rendering)."""
         return self.tracking.core
 
+    @property
+    def episode_steps(self) -> int | None:
+        """Steps of this task in one episode (None: unbounded): the tracking task's."""
+        return self.tracking_core.max_steps
+
     def metadata(self) -> dict[str, Any]:
         """What a saved agent of this task records next to the model to rebuild its inputs
         (JSON-able; subclasses add theirs): control period ``dt`` [s], observation size."""
@@ -194,7 +199,7 @@ class TaskEnv(gym.Env):
 
     @spec.setter
     def spec(self, value: EnvSpec | None) -> None:
-        self._spec = spec_with_length(value, self.task.tracking_core)
+        self._spec = spec_with_length(value, self.task.episode_steps)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
