@@ -1,5 +1,5 @@
 """Tests of ``phantom_mmac.envs.dynamics`` and ``integrator``: the model against physics identities
-and against an independent implementation written from ``phantom_model.md`` §4 in this file.
+and against an independent implementation written from ``docs/model.md`` §4 in this file.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def _random_theta(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarra
 
 
 # --------------------------------------------------------------------------------------
-# Independent model, written from phantom_model.md §4 (plain NumPy, no code shared with dyn).
+# Independent model, written from docs/model.md §4 (plain NumPy, no code shared with dyn).
 # --------------------------------------------------------------------------------------
 def ref_mass(q: np.ndarray, th: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=float)
@@ -99,8 +99,8 @@ def ref_coriolis(q: np.ndarray, qd: np.ndarray, th: np.ndarray) -> np.ndarray:
 
 
 def test_reference_christoffel_index_convention() -> None:
-    # Guard the test's own einsum/axis juggling against the closed form C12 of phantom_model.md
-    # §5: C12 = −q̇1 s2 (θ2 c2 + θ6 s3). Central differences with h = 1e-6 are accurate to
+    # Guard the test's own einsum/axis juggling against the closed form C12 of docs/model.md
+    # §5.1: C12 = −q̇1 s2 (θ2 c2 + θ6 s3). Central differences with h = 1e-6 are accurate to
     # ~h² |M'''| + eps|M|/h ≈ 1e-12·|θ|, hence the 1e-9·max|θ| bound.
     rng = _rng(1)
     q, qd, th = _random_q(rng, ()), rng.normal(size=3), _random_theta(rng, ())
@@ -184,7 +184,7 @@ def test_mass_gravity_coriolis_match_independent_model() -> None:
 
 
 def test_nominal_home_mass_matrix_matches_reference_note() -> None:
-    # phantom_model.md §D: without rotor and tip mass, M(home) = diag(3.573e-3, 2.426e-3,
+    # docs/model.md §4.5: without rotor and tip mass, M(home) = diag(3.573e-3, 2.426e-3,
     # 9.319e-4) and at q = (0, −0.4, 1.2): M11 = 4.693e-3, M23 = 4.560e-4 (4 digits printed).
     th = PhantomParameters(tip_mass=0.0, rotor_inertia=0.0).theta()
     m0 = mass_matrix(np.zeros(3), th)
@@ -437,7 +437,7 @@ def test_rk4_period_rejects_bad_step() -> None:
 
 
 # --------------------------------------------------------------------------------------
-# θ from physical parameters (phantom_model.md §4 and appendix D)
+# θ from physical parameters (docs/model.md §4.2 and §4.5)
 # --------------------------------------------------------------------------------------
 # fmt: off
 CAVUSOGLU = [1.3097e-3, 2.2638e-3, -1.4948e-4, 2.4264e-3, 9.3189e-4, 4.5615e-4,

@@ -26,7 +26,7 @@ from phantom_mmac.envs.reference import FilteredSquareWave
 from phantom_mmac.envs.tracking import PhantomTrackingEnv
 
 DT = 0.005
-TAU_MAX = np.array([0.380, 0.320, 0.320])  # phantom_model.md §6, continuous limits [N·m]
+TAU_MAX = np.array([0.380, 0.320, 0.320])  # docs/model.md §6.1, continuous limits [N·m]
 RESOLUTION = 2 * np.pi / (4096 * np.array([13.3, 11.2, 11.2]))  # rad per encoder count
 VISCOUS, COULOMB, COULOMB_VELOCITY = 5e-4, 0.01, 0.05  # the env's default friction
 NO_GRAVITY_THETA = np.concatenate([NOMINAL_THETA[:6], [0.0, 0.0]])  # at rest it stays at rest

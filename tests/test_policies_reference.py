@@ -3,7 +3,7 @@
 ``mm_instant``, ``mm_instant_ofb`` and ``cac`` run in closed loop on ``PhantomTracking-v0`` for a
 24 s nominal episode and a randomized one; the observations they saw are then replayed through
 :class:`Reference`, written here from the equations alone (docs/controllers.md,
-phantom_model.md): the regressor from the inertia matrix's coefficient matrices and
+docs/model.md): the regressor from the inertia matrix's coefficient matrices and
 Christoffel symbols (not from the package's closed form), the gate from eigenvalues (not from a
 Cholesky test), θ_LS from ``np.linalg.solve``, the nearest grid point from ``argmin``. The
 torques, θ̂, θ_LS, ΔW and every switch must agree to rounding (measured: torques to 2e-14

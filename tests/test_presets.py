@@ -7,8 +7,8 @@ import pytest
 
 from phantom_mmac.policies import presets
 
-# Physical θ (SI) of the simulated robot, from phantom_model.md §4: the Cavusoglu values with
-# reflected rotor inertia (appendix D, "Cav.+rotor") plus a 50 g point mass at the forearm end
+# Physical θ (SI) of the simulated robot, from docs/model.md §4.5: the Cavusoglu values with
+# reflected rotor inertia (its "+ rotor" column) plus a 50 g point mass at the forearm end
 # (θ2, θ4 += m l1²; θ5 += m l2²; θ6 += m l1 l2; θ7 += g m l1; θ8 += g m l2; l1 = 0.215 m,
 # l2 = 0.170 m, g = 9.81 m/s²). Written out, not imported, as an independent reference.
 NOMINAL_THETA = np.array(

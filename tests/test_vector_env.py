@@ -154,7 +154,9 @@ def test_disabled_autoreset_resets_only_the_masked_envs() -> None:
     exactly as single envs restart, while the others' episodes go on untouched."""
     seed = 31
     vec = _make_vec("PhantomTrackingRandomized-v0", duration=DURATION, autoreset_mode="disabled")
-    singles = [gym.make("PhantomTrackingRandomized-v0", duration=DURATION).unwrapped for _ in range(N)]
+    singles = [
+        gym.make("PhantomTrackingRandomized-v0", duration=DURATION).unwrapped for _ in range(N)
+    ]
     obs, _ = vec.reset(seed=seed)
     for i, env in enumerate(singles):
         np.testing.assert_array_equal(obs[i], env.reset(seed=seed + i)[0])

@@ -3,10 +3,15 @@
 
 Reward (dense, per control step, higher is better)::
 
-    r = −( Σ_j (e_j / error_scale)²  +  torque_weight · Σ_j (τ_j / τ_max,j)² )
+    r = −( min(Σ_j (e_j / error_scale)², c_max)  +  torque_weight · Σ_j (τ_j / τ_max,j)² )
 
-with e = q − q_d the true tracking error [rad] after the step and τ the applied torque. Both
-terms are also returned in ``info`` as ``tracking_cost`` and ``torque_cost``.
+with e = q − q_d the true tracking error [rad] after the step and τ the applied torque. The two
+terms are returned in ``info`` as ``tracking_cost`` and ``torque_cost``. The error term is
+capped at c_max = 3 (FAILURE_ERROR / error_scale)², the cost of every joint off by half the
+reference's amplitude, so one step costs at most c_max + 3·torque_weight (a bounded scale for
+value functions). An episode that ends by divergence is charged that bound for every step it
+did not play (``info["terminal_cost"]``): falling can never score better than playing the whole
+episode, whatever the controller does meanwhile.
 """
 
 from __future__ import annotations
@@ -24,6 +29,10 @@ from phantom_mmac.envs.reference import Reference
 
 ERROR_SCALE = 0.02  # rad: an error of this size costs 1 per joint and step
 TORQUE_WEIGHT = 0.01
+FAILURE_ERROR = 0.25  # rad: half the reference amplitude; beyond it tracking has failed
+# Remaining steps charged after a divergence when the episode has no length (duration=None):
+# the default episode's (24 s at 5 ms).
+UNBOUNDED_EPISODE_STEPS = 4800
 
 
 class ReferenceTables:
@@ -122,6 +131,8 @@ class TrackingCore:
         self.error_scale = error_scale
         self.torque_weight = torque_weight
         self._torque_weights = torque_weight / self.plant.tau_max**2
+        self.error_cost_cap = 3 * (FAILURE_ERROR / error_scale) ** 2
+        self.max_step_cost = self.error_cost_cap + 3 * torque_weight
 
     def reset_envs(
         self,
@@ -204,9 +215,16 @@ class TrackingCore:
         obs, ref = self.observe()
         error = self.plant.q - ref[:, :3]
         tracking_cost = np.einsum("ij,ij->i", error, error) / self.error_scale**2
+        np.minimum(tracking_cost, self.error_cost_cap, out=tracking_cost)
         torque_cost = np.einsum("ij,ij,j->i", tau, tau, self._torque_weights)
         reward = -(tracking_cost + torque_cost)
         terminated = code != OK
+        terminal_cost = np.zeros(self.n)
+        if terminated.any():
+            length = self.max_steps if self.max_steps is not None else UNBOUNDED_EPISODE_STEPS
+            left = np.maximum(length - self.plant.steps[terminated], 0)
+            terminal_cost[terminated] = left * self.max_step_cost
+            reward -= terminal_cost
         if self.max_steps is None:
             truncated = np.zeros(self.n, dtype=bool)
         else:
@@ -215,6 +233,7 @@ class TrackingCore:
         info = self.info(tau, theta, error)
         info["tracking_cost"] = tracking_cost
         info["torque_cost"] = torque_cost
+        info["terminal_cost"] = terminal_cost
         if terminated.any():
             info["termination_reason"] = np.array(
                 [TERMINATION_REASONS.get(int(c), "") for c in code], dtype=object

@@ -2,7 +2,7 @@
 
     M(q) q̈ + C(q, q̇) q̇ + G(q) + τ_friction(q̇) = τ
 
-with θ = (θ1 … θ8) entering linearly (see ``../shared/reference/phantom_model.md`` §4–5):
+with θ = (θ1 … θ8) entering linearly (see ``docs/model.md`` §4–5):
 
     M11 = θ1 + θ2 cos²q2 + (θ3 + θ5) sin²q3 + 2 θ6 cos q2 sin q3,  M22 = θ4,  M33 = θ5,
     M23 = M32 = θ6 sin(q3 − q2),  M12 = M13 = 0,  G = (0, θ7 cos q2, θ8 sin q3).
@@ -98,7 +98,7 @@ def _regressor_trig(q):
 @nb.njit(inline="always", **_JIT)
 def _regressor_from_trig(trig, v, w, a, out):
     """Y with Y θ = M(q) a + C(q, v) w + G(q), ``trig`` = :func:`_regressor_trig` (q)
-    (phantom_model.md §5 with dq→v, dqr→w, ddqr→a)."""
+    (docs/model.md §5.2)."""
     s2, c2, s3, c3, s23, c23 = trig
     p12 = v[0] * w[1] + v[1] * w[0]
     p13 = v[0] * w[2] + v[2] * w[0]
@@ -124,7 +124,7 @@ def _regressor_from_trig(trig, v, w, a, out):
 
 @nb.njit(inline="always", **_JIT)
 def _regressor_into(q, v, w, a, out):
-    """Y with Y θ = M(q) a + C(q, v) w + G(q) (phantom_model.md §5 with dq→v, dqr→w, ddqr→a)."""
+    """Y with Y θ = M(q) a + C(q, v) w + G(q) (docs/model.md §5.2)."""
     _regressor_from_trig(_regressor_trig(q), v, w, a, out)
 
 
@@ -429,12 +429,12 @@ def validate_theta(theta: np.ndarray, name: str = "theta") -> np.ndarray:
 class PhantomParameters:
     """Physical parameters of Cavusoglu's five-body PHANToM 1.5 model (SI).
 
-    Defaults: the published values (phantom_model.md §3, sources S1/S2), plus the reflected
+    Defaults: the published values (docs/model.md §3.3, sources S1/S2), plus the reflected
     rotor inertia ``rotor_inertia · gear_ratio²`` (Maxon RE 25, 1.03e-6 kg·m²; cable ratios
     13.3 / 11.2 / 11.2), plus a point mass ``tip_mass`` at the end of the forearm standing for
     the standard gimbal and stylus. The tip mass is an assumption: the paper's robot carried the
     gimbal, and without ≥ 32 g there, joint 3 is not stable at 200 Hz with the paper's K_D
-    (phantom_model.md §7). ``payload`` is extra mass at the same point (a carried load).
+    (docs/model.md §7.4). ``payload`` is extra mass at the same point (a carried load).
     """
 
     l1: float = 0.215  # upper-arm length [m]
@@ -477,7 +477,7 @@ class PhantomParameters:
                 raise ValueError(f"PhantomParameters.{name} must be 3 non-negative numbers")
 
     def theta(self) -> np.ndarray:
-        """The 8 parameters θ1…θ8 (SI) by the exact mapping of phantom_model.md §4."""
+        """The 8 parameters θ1…θ8 (SI) by the exact mapping of docs/model.md §4.2."""
         l1, l2, l3 = self.l1, self.l2, self.l3
         ra, rc = l2 / 2.0, l1 / 2.0  # Cavusoglu's COM positions of forearm and coupler rod
         iax, iay, iaz = self.I_a

@@ -1,4 +1,4 @@
-"""Joint limits and forward kinematics of the PHANToM 1.5 (phantom_model.md §2 and §6).
+"""Joint limits and forward kinematics of the PHANToM 1.5 (docs/model.md §2 and §6.3).
 
 World frame: y up, z from the base toward the user, x lateral; q = 0 has the upper arm
 horizontal and the forearm vertical, with the tip at the origin.

@@ -26,7 +26,7 @@ from phantom_mmac.envs.kinematics import (
 
 # HEDM-5500 encoders, 1024 CPR (4096 counts/rev in quadrature), cable ratios 13.3 / 11.2 / 11.2
 ENCODER_RESOLUTION = tuple(2.0 * math.pi / (4096.0 * r) for r in (13.3, 11.2, 11.2))  # rad/count
-# Continuous joint torque limits: Maxon RE 25 nominal torque × cable ratio (phantom_model.md §6)
+# Continuous joint torque limits: Maxon RE 25 nominal torque × cable ratio (docs/model.md §6.1)
 TAU_MAX_CONTINUOUS = (0.380, 0.320, 0.320)  # N·m
 TAU_MAX_STALL = (1.716, 1.445, 1.445)  # N·m
 
@@ -44,7 +44,7 @@ class PlantConfig:
     """Fixed properties of the simulated hardware and its integration (SI units).
 
     ``viscous`` [N·m·s/rad] and ``coulomb`` [N·m] are the MAHI-lab simulation placeholders
-    (phantom_model.md §6: not identified values); ``friction=False`` removes both.
+    (docs/model.md §6.4: not identified values); ``friction=False`` removes both.
     """
 
     dt: float = 0.005  # control period [s] (the paper's 200 Hz)

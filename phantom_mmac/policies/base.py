@@ -34,7 +34,7 @@ N_THETA = 8
 
 TAU_LIMITS: np.ndarray = np.array([0.38, 0.32, 0.32])
 """Published continuous joint torque limits [N·m], (3,): Maxon RE 25 nominal torque × cable
-ratio (phantom_model.md §6), the limits the env saturates at. A policy may know them (they are
+ratio (docs/model.md §6.1), the limits the env saturates at. A policy may know them (they are
 on the data sheet); it uses them to know the torque that actually acted, never the env's info."""
 TAU_LIMITS.setflags(write=False)
 

@@ -2,7 +2,7 @@
 
 The paper's numbers are in the units of the PHANToM's HDAPI: torque in mN·m, so inertial
 parameters in g·m² (1 g·m²·s⁻² = 1 mN·m) and gravity parameters θ7, θ8 in mN·m
-(phantom_model.md §7; read literally in SI they would exceed the device by 10³–10⁵). Changing
+(docs/model.md §7; read literally in SI they would exceed the device by 10³–10⁵). Changing
 the torque unit by 10³ leaves λ0, the observer (H1, H2, ε), the dwell times and the sampling
 period unchanged, and scales gains, θ and Γ by 10⁻³. Each constant below gives the paper's
 value and unit beside its conversion. Arrays are float64 and read-only.

@@ -10,6 +10,8 @@
 | ``mm_prerouted_ofb`` | high-gain observer | CAC + candidates (5) | Alg. 1, t_d = 5 ms |
 | ``mm_instant`` | backward difference | CAC | Alg. 2, t_d = 3 ms (Thm 2) |
 | ``mm_instant_ofb`` | high-gain observer | CAC | Alg. 2, t_d = 5 ms (Thm 3) |
+| ``mm_robust`` | backward difference | CAC | robust per-parameter resets (beyond the paper) |
+| ``mm_robust_ofb`` | high-gain observer | CAC | the same, t_d = 5 ms (beyond the paper) |
 
 Every controller is built from the nominal model and its gains (presets.py), never from the
 plant's θ; only ``computed_torque`` is handed θ, as the ideal reference. Overrides are checked:
@@ -40,6 +42,11 @@ from phantom_mmac.policies.observer import (
     HighGainObserver,
     VelocitySource,
 )
+from phantom_mmac.policies.robust import (
+    DEFAULT_CONFIDENCE,
+    DEFAULT_CONFIDENCE_OFB,
+    RobustSupervisor,
+)
 from phantom_mmac.policies.switching import (
     DEFAULT_EXCITATION_FLOOR,
     DEFAULT_EXCITATION_THRESHOLD,
@@ -62,6 +69,8 @@ POLICY_NAMES: tuple[str, ...] = (
     "mm_prerouted_ofb",
     "mm_instant",
     "mm_instant_ofb",
+    "mm_robust",
+    "mm_robust_ofb",
 )
 VELOCITY_SOURCES = ("backward_difference", "observer")
 DEFAULT_DECAY_RATE = 0.0  # Alg. 1 tests V̇ ≤ k_f as the paper's step C states (see docs)
@@ -85,7 +94,8 @@ ACCEPTED_OVERRIDES: dict[str, tuple[str, ...]] = {
         "filter_bandwidth",
     ),
 }
-for _base in ("cac", "mm_prerouted", "mm_instant"):
+ACCEPTED_OVERRIDES["mm_robust"] = (*ACCEPTED_OVERRIDES["mm_instant"], "confidence")
+for _base in ("cac", "mm_prerouted", "mm_instant", "mm_robust"):
     ACCEPTED_OVERRIDES[f"{_base}_ofb"] = ACCEPTED_OVERRIDES[_base]
 
 
@@ -293,7 +303,15 @@ def _candidate_set(o: _Overrides) -> CandidateSet:
     return presets.paper_grid(o.get("grid_count", presets.GRID_COUNT, _grid_count))
 
 
-def _instant(o: _Overrides, dt: float, ofb: bool, law: CACLaw) -> InstantaneousSupervisor:
+def _instant(
+    o: _Overrides,
+    dt: float,
+    ofb: bool,
+    law: CACLaw,
+    supervisor: type[InstantaneousSupervisor] = InstantaneousSupervisor,
+    **extra: Any,
+) -> InstantaneousSupervisor:
+    """Algorithm 2 (``supervisor``: its class or a subclass taking the ``extra`` arguments)."""
     cands = _candidate_set(o)
     if (
         law.gamma.diagonal is None
@@ -321,7 +339,7 @@ def _instant(o: _Overrides, dt: float, ofb: bool, law: CACLaw) -> InstantaneousS
             ),
             excitation_floor=o.get("excitation_floor", DEFAULT_EXCITATION_FLOOR, _nonneg),
         )
-    return InstantaneousSupervisor(
+    return supervisor(
         candidates=cands,
         gamma=law.gamma,
         dwell=o.get("dwell", _default_dwell(ofb), _nonneg),
@@ -331,7 +349,17 @@ def _instant(o: _Overrides, dt: float, ofb: bool, law: CACLaw) -> InstantaneousS
         theta_scale=law.bound,
         gate=gate,
         **gate_values,
+        **extra,
     )
+
+
+def _robust(o: _Overrides, dt: float, ofb: bool, law: CACLaw) -> InstantaneousSupervisor:
+    """The robust multiple-model law (beyond the paper): Algorithm 2's regression and grid,
+    per-parameter resets on a confidence bound (a list of candidates or a non-diagonal Γ is a
+    ``ValueError`` of :class:`RobustSupervisor`)."""
+    default = DEFAULT_CONFIDENCE_OFB if ofb else DEFAULT_CONFIDENCE
+    confidence = o.get("confidence", default, _nonneg)
+    return _instant(o, dt, ofb, law, RobustSupervisor, confidence=confidence)
 
 
 def _gate_choice(k: str, v: Any) -> str:
@@ -394,6 +422,8 @@ def make_policy(name: str, dt: float = presets.CONTROL_PERIOD, **overrides: Any)
         law = _cac_law(o, dt, ofb)
         if name.startswith("mm_instant"):
             supervisor = _instant(o, dt, ofb, law)
+        elif name.startswith("mm_robust"):
+            supervisor = _robust(o, dt, ofb, law)
         elif name.startswith("mm_prerouted"):
             supervisor = _prerouted(o, dt, ofb, law)
     # PD and computed torque do not use λ (no S, no q̇_r), so they take no lambda0.
