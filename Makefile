@@ -27,7 +27,13 @@ test: $(STAMP_TEST)
 evaluate: $(STAMP_CORE)
 	$(BIN)/python -m phantom_mmac.evaluate
 
-bench: $(STAMP_TEST)
+STAMP_BENCH := $(VENV)/.bench-installed
+
+$(STAMP_BENCH): $(STAMP_TEST)
+	$(PIP) -e ".[rl,test,bench]"
+	touch $@
+
+bench: $(STAMP_BENCH)
 	$(BIN)/python benchmarks/bench_env.py
 	$(BIN)/python benchmarks/bench_policies.py
 	$(BIN)/python benchmarks/bench_evaluate.py
