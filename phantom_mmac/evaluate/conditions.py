@@ -230,14 +230,16 @@ MAP_CELLS: tuple[Cell, ...] = (
     *slice_2d("gate", "gamma"),
     *slice_2d("forgetting", "step"),
 )
-# The slice in the default evaluate (nominal plant): the paper's setting, the late gate of the
-# earlier releases, a faster and a slower Γ, and the payload step (claim 9).
+# The slice in the default evaluate (nominal plant): the paper's setting; the identification
+# gate (θ_LS first used at 4.3 s, the earlier releases' verdict on claim 1); Γ ×10, where
+# claim 1 turns; the payload step with the paper's ξ and with the forgetting that decides claim 9.
+_STEP = f"+{STEP_PAYLOAD * 1000:.0f} g"
 SLICE_CELLS: tuple[Cell, ...] = (
     Cell(),
     Cell((("gate", "identified 1e-5"),)),
-    Cell((("gamma", "x0.1"),)),
     Cell((("gamma", "x10"),)),
-    Cell((("step", f"+{STEP_PAYLOAD * 1000:.0f} g"),)),
+    Cell((("step", _STEP),)),
+    Cell((("forgetting", "1"), ("step", _STEP))),
 )
 
 
@@ -426,7 +428,10 @@ def heatmap_panels(
     """Per feedback title: the matrix (cells × (plant set, metric)) of relative changes, its
     row labels and column labels (NaN where a cell was not played)."""
     plant_sets = _plant_sets(rows)
-    columns = [(p, m, f"{t}\n{p}") for p in plant_sets for m, t in COMPARED_METRICS]
+    # one line per part of a column title: the figure's columns are narrow
+    columns = [
+        (p, m, "\n".join([*t.split(", "), p])) for p in plant_sets for m, t in COMPARED_METRICS
+    ]
     panels = {}
     for feedback, title in FEEDBACK_TITLES.items():
         kept = [r for r in rows if feedback in r["feedback"]]
@@ -472,4 +477,6 @@ def map_figure(rows: Sequence[Mapping[str, Any]]) -> bytes:
     # matplotlib only when a figure is drawn: scenarios.py imports this module
     from phantom_mmac.evaluate.figures import relative_change_heatmap
 
-    return relative_change_heatmap(heatmap_panels(rows), FIGURE_TITLE)
+    return relative_change_heatmap(
+        heatmap_panels(rows), FIGURE_TITLE, group_size=len(COMPARED_METRICS)
+    )

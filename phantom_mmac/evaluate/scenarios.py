@@ -246,9 +246,9 @@ CONDITIONS_MAP_RANDOMIZED = Scenario(
 CONDITIONS_SLICE = Scenario(
     name="conditions_slice",
     description=(
-        "The part of the conditions map in the default run: the nominal plant, the paper's "
-        "setting, the identification gate, Gamma x0.1 and x10, and the payload step. The full "
-        "map: --scenario conditions_map."
+        "The part of the conditions map in the default run, on the nominal plant: "
+        f"{'; '.join(c.label for c in conditions.SLICE_CELLS)}. The full map: --scenario "
+        "conditions_map."
     ),
     runs=_conditions_runs(conditions.SLICE_CELLS),
     keep_traces=0,
