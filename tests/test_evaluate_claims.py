@@ -19,34 +19,55 @@ from phantom_mmac.evaluate.claims import (
 from phantom_mmac.evaluate.metrics import METRICS
 from phantom_mmac.evaluate.scenarios import EPSILONS, SCENARIOS
 
-# claim number -> (scenario, smaller run, larger run, metrics compared): the paper's statements
+# The paper's statements, written out independently of claims.py: claim number -> (the
+# paper's settings as (scenario, smaller run, larger run), the metrics compared, one setting
+# that is not the paper's).
 PAIR_CLAIMS = {
     1: (
-        "paper_state_feedback",
-        "mm_instant",
-        "cac",
+        [("paper_state_feedback", "mm_instant", "cac")],
         ("rms_error_transient", "peak_error_transient"),
+        ("paper_state_feedback", "mm_instant gate=identified", "cac"),
     ),
-    2: ("paper_state_feedback", "mm_instant", "cac", ("effort", "effort_beyond_gravity")),
+    2: (
+        [("paper_state_feedback", "mm_instant", "cac")],
+        ("effort", "effort_beyond_gravity"),
+        ("randomized", "mm_instant", "cac"),
+    ),
     3: (
-        "paper_output_feedback",
-        "mm_instant_ofb",
-        "cac_ofb",
+        [("paper_output_feedback", "mm_instant_ofb", "cac_ofb")],
         ("rms_error_norm", "rms_error_transient", "effort"),
+        ("randomized", "mm_instant_ofb", "cac_ofb"),
     ),
-    4: ("paper_output_feedback", "mm_instant_ofb", "cac_ofb", ("torque_variation",)),
+    4: (
+        [("paper_output_feedback", "mm_instant_ofb", "cac_ofb")],
+        ("torque_variation",),
+        ("randomized", "mm_instant_ofb", "cac_ofb"),
+    ),
     7: (
-        "paper_state_feedback",
-        "mm_instant",
-        "mm_prerouted",
+        [("paper_state_feedback", "mm_instant", "mm_prerouted")],
         ("peak_error_transient", "rms_error_transient"),
+        ("randomized", "mm_instant", "mm_prerouted"),
+    ),
+    8: (
+        [
+            ("paper_state_feedback", "mm_instant", "cac"),
+            ("paper_output_feedback", "mm_instant_ofb", "cac_ofb"),
+        ],
+        ("theta_convergence_time", "gravity_convergence_time"),
+        ("paper_state_feedback", "mm_instant gate=identified", "cac"),
+    ),
+    9: (
+        [("payload_step", "mm_instant", "cac"), ("payload_step", "mm_instant", "mm_prerouted")],
+        ("rms_error_norm_after_event", "theta_error_after_event"),
+        ("friction_step", "mm_instant", "cac"),
     ),
 }
+SMALL, LARGE = 0.1, 0.5
 
 
 def complete(metrics):
     """Every run gets every documented metric (equal values where the test sets none), as a real
-    evaluation has: evaluate_claims runs all seven checks."""
+    evaluation has: evaluate_claims runs all nine checks."""
     out = {}
     for scenario, runs in metrics.items():
         out[scenario] = {}
@@ -63,6 +84,39 @@ def complete(metrics):
 def verdict_of(number: int, metrics) -> claims.ClaimResult:
     (result,) = [c for c in evaluate_claims(complete(metrics)) if c.number == number]
     return result
+
+
+def level(metric: str, value: float, n: int = 2) -> np.ndarray:
+    """Per-episode values around ``value`` (seed i: value·(1 + i/100)), per joint if the metric
+    has joints."""
+    per_seed = value * (1 + np.arange(n) / 100)
+    return np.outer(per_seed, np.ones(3)) if METRICS[metric][0] else per_seed
+
+
+def pair_metrics(settings, names, a_value, b_value, metrics=None):
+    """``metrics`` plus, in each setting, run a at ``a_value`` and run b at ``b_value``."""
+    metrics = {} if metrics is None else metrics
+    for scenario, a, b in settings:
+        runs = metrics.setdefault(scenario, {})
+        runs.setdefault(a, {}).update({n: level(n, a_value) for n in names})
+        runs.setdefault(b, {}).update({n: level(n, b_value) for n in names})
+    return metrics
+
+
+def add_other(metrics, setting, names, wins: bool):
+    """Run a of a non-paper ``setting`` won (a fifth of b) or lost (twice b); its run b keeps
+    the values it already has where the paper's setting shares it (CAC in claims 1, 2, 8)."""
+    scenario, a, b = setting
+    runs = metrics.setdefault(scenario, {})
+    if b not in runs:
+        runs[b] = {n: level(n, LARGE) for n in names}
+    runs[a] = {n: np.asarray(runs[b][n]) * (0.2 if wins else 2.0) for n in names}
+    return metrics
+
+
+def _key(setting) -> str:
+    scenario, a, b = setting
+    return f"{scenario}: {a} vs {b}"
 
 
 # ---------------------------------------------------------------- compare_smaller
@@ -119,58 +173,155 @@ def test_compare_smaller_reduces_per_joint_metrics_by_their_max_joint():
 # ---------------------------------------------------------------- the pairwise claims
 
 
-def _pair_metrics(scenario, a, b, names, a_values, b_values):
-    return {scenario: {a: dict(a_values), b: dict(b_values)}}
-
-
 @pytest.mark.parametrize("number", sorted(PAIR_CLAIMS))
-def test_pair_claim_clear_win_and_clear_loss(number):
-    scenario, a, b, names = PAIR_CLAIMS[number]
-    small = {n: np.array([[0.1, 0.2, 0.1], [0.2, 0.1, 0.1]]) for n in names}
-    large = {n: np.array([[0.5, 0.4, 0.3], [0.6, 0.4, 0.2]]) for n in names}
-    won = verdict_of(number, _pair_metrics(scenario, a, b, names, small, large))
+def test_pair_claim_won_in_the_papers_setting_is_reproduced_and_lost_is_not(number):
+    paper, names, _ = PAIR_CLAIMS[number]
+    won = verdict_of(number, pair_metrics(paper, names, SMALL, LARGE))
     assert won.verdict == REPRODUCED and won.conditions == ""
-    assert set(won.measured) == set(names)
-    assert won.measured[names[0]][a] == pytest.approx(0.2)
-    assert won.measured[names[0]][b] == pytest.approx(0.55)
-    lost = verdict_of(number, _pair_metrics(scenario, a, b, names, large, small))
+    assert set(won.measured) == {_key(s) for s in paper}
+    entry = won.measured[_key(paper[0])]
+    assert entry["paper_setting"] is True
+    assert set(entry["metrics"]) == set(names)
+    numbers = entry["metrics"][names[0]]
+    a, b = paper[0][1], paper[0][2]
+    assert numbers[a] == pytest.approx(SMALL * 1.005) and numbers[b] == pytest.approx(LARGE * 1.005)
+    assert numbers["relative_reduction"] == pytest.approx(0.8)
+    assert numbers["fraction_of_seeds"] == 1.0 and numbers["n_seeds"] == 2
+    lost = verdict_of(number, pair_metrics(paper, names, LARGE, SMALL))
     assert lost.verdict == NOT_REPRODUCED
 
 
 @pytest.mark.parametrize("number", sorted(PAIR_CLAIMS))
+def test_pair_claim_that_holds_only_outside_the_papers_setting_is_conditional(number):
+    paper, names, other = PAIR_CLAIMS[number]
+    metrics = pair_metrics(paper, names, LARGE, SMALL)  # lost where the paper claims it
+    metrics = add_other(metrics, other, names, wins=True)
+    result = verdict_of(number, metrics)
+    assert result.verdict == CONDITIONAL
+    held, _, missed = result.conditions.partition("not in:")
+    assert f"{other[1]} vs {other[2]}" in held
+    assert f"{paper[0][1]} vs {paper[0][2]} (the paper's)" in missed
+    assert result.measured[_key(other)]["paper_setting"] is False
+
+
+@pytest.mark.parametrize("number", sorted(PAIR_CLAIMS))
+def test_pair_claim_reproduced_in_the_papers_setting_says_where_else_it_fails(number):
+    paper, names, other = PAIR_CLAIMS[number]
+    metrics = add_other(pair_metrics(paper, names, SMALL, LARGE), other, names, wins=False)
+    result = verdict_of(number, metrics)
+    assert result.verdict == REPRODUCED
+    assert result.conditions.split("not in: ")[1].startswith(claims_label(number, other))
+
+
+def claims_label(number, setting) -> str:
+    """How claims.py words a setting: its text, then "a vs b"."""
+    (check,) = [c for c in claims.CLAIM_CHECKS if getattr(c, "number", None) == number]
+    (s,) = [s for s in check.settings if (s.scenario, s.a, s.b) == setting]
+    return f"{s.text}, {s.a} vs {s.b}"
+
+
+@pytest.mark.parametrize("number", sorted(PAIR_CLAIMS))
 def test_pair_claim_missing_run_or_scenario_is_not_evaluated(number):
-    scenario, a, b, names = PAIR_CLAIMS[number]
-    values = {n: np.ones(2) for n in names}
+    paper, names, _ = PAIR_CLAIMS[number]
+    scenario, a, b = paper[0]
+    values = {n: level(n, 1.0) for n in names}
     assert verdict_of(number, {}).verdict == NOT_EVALUATED
     assert verdict_of(number, {scenario: {a: values}}).verdict == NOT_EVALUATED
     assert verdict_of(number, {"other": {a: values, b: values}}).verdict == NOT_EVALUATED
 
 
-@pytest.mark.parametrize("number", [n for n in sorted(PAIR_CLAIMS) if len(PAIR_CLAIMS[n][3]) > 1])
+@pytest.mark.parametrize("number", [n for n in sorted(PAIR_CLAIMS) if len(PAIR_CLAIMS[n][1]) > 1])
 def test_pair_claim_mixed_metrics_is_conditional_and_names_what_held(number):
-    scenario, a, b, names = PAIR_CLAIMS[number]
-    a_values = {n: np.array([0.1, 0.1]) for n in names}
-    b_values = {n: np.array([0.5, 0.5]) for n in names}
-    a_values[names[-1]] = np.array([0.9, 0.9])  # the last metric is lost
-    result = verdict_of(number, _pair_metrics(scenario, a, b, names, a_values, b_values))
+    paper, names, _ = PAIR_CLAIMS[number]
+    metrics = pair_metrics(paper, names, SMALL, LARGE)
+    for scenario, a, _ in paper:
+        metrics[scenario][a][names[-1]] = level(names[-1], 0.9)  # the last metric is lost
+    result = verdict_of(number, metrics)
     assert result.verdict == CONDITIONAL
-    assert repr(names[0]) in result.conditions
-    assert "holds for" in result.conditions
+    assert f"(only {claims.METRIC_WORDS[names[0]]}" in result.conditions
+    assert claims.METRIC_WORDS[names[-1]] not in result.conditions
 
 
-def test_pair_claim_mixed_seeds_is_conditional():
-    scenario, a, b, names = PAIR_CLAIMS[1]
-    a_values = {n: np.array([0.1, 0.1, 0.6]) for n in names}
-    b_values = {n: np.array([0.5, 0.5, 0.5]) for n in names}
-    result = verdict_of(1, _pair_metrics(scenario, a, b, names, a_values, b_values))
-    assert result.verdict == CONDITIONAL
-    assert result.measured[names[0]]["fraction_of_seeds"] == pytest.approx(2 / 3)
+@pytest.mark.parametrize("number", [n for n in sorted(PAIR_CLAIMS) if len(PAIR_CLAIMS[n][0]) > 1])
+def test_pair_claim_won_in_only_one_of_the_papers_settings_is_conditional(number):
+    paper, names, _ = PAIR_CLAIMS[number]
+    metrics = pair_metrics(paper[:1], names, SMALL, LARGE)
+    for scenario, a, b in paper[1:]:  # lost there: b at half of a (claim 9 shares run a)
+        runs = metrics.setdefault(scenario, {})
+        runs.setdefault(a, {n: level(n, LARGE) for n in names})
+        runs[b] = {n: np.asarray(runs[a][n]) * 0.5 for n in names}
+    assert verdict_of(number, metrics).verdict == CONDITIONAL
+    both = pair_metrics(paper, names, SMALL, LARGE)
+    assert verdict_of(number, both).verdict == REPRODUCED
+
+
+def test_pair_claim_lost_on_one_seed_does_not_hold():
+    paper, names, _ = PAIR_CLAIMS[1]
+    scenario, a, b = paper[0]
+    metrics = pair_metrics(paper, names, SMALL, LARGE)
+    for n in names:
+        metrics[scenario][a][n] = np.outer([0.1, 0.1, 0.6], np.ones(3))  # mean wins, seed 3 lost
+        metrics[scenario][b][n] = np.full((3, 3), 0.5)
+    result = verdict_of(1, metrics)
+    assert result.verdict == NOT_REPRODUCED
+    numbers = result.measured[_key(paper[0])]["metrics"][names[0]]
+    assert numbers["fraction_of_seeds"] == pytest.approx(2 / 3)
+    assert numbers["relative_reduction"] == pytest.approx(1 - (0.8 / 3) / 0.5)
+
+
+@pytest.mark.parametrize(("joint1", "verdict"), [(0.52, REPRODUCED), (0.6, NOT_REPRODUCED)])
+def test_a_joint_worse_than_the_margin_breaks_a_per_joint_claim(joint1, verdict):
+    # the worst joint of a (0.2) is below b's (0.5) either way; joint 1 is 4 % or 20 % worse
+    paper, names, _ = PAIR_CLAIMS[1]
+    scenario, a, b = paper[0]
+    metrics = {scenario: {a: {}, b: {}}}
+    for n in names:
+        metrics[scenario][a][n] = np.tile([joint1, 0.1, 0.2], (2, 1))
+        metrics[scenario][b][n] = np.tile([0.5, 0.9, 0.9], (2, 1))
+    result = verdict_of(1, metrics)
+    assert result.verdict == verdict
+    numbers = result.measured[_key(paper[0])]["metrics"][names[0]]
+    assert numbers["relative_reduction"] == pytest.approx((0.9 - joint1) / 0.9)
+    assert numbers["joints_worse"] == ([] if joint1 < 0.5 * (1 + MARGIN) else [1])
+    assert numbers["joints_better"] == [2, 3]
+    assert numbers["per_joint"][0]["relative_reduction"] == pytest.approx((0.5 - joint1) / 0.5)
+
+
+def test_convergence_claim_counts_a_censored_time_as_a_lower_bound():
+    # a reaches 10 % at 5 s; b never does (censored at the 24 s episode end, flag 0)
+    paper, names, _ = PAIR_CLAIMS[8]
+    metrics = {}
+    for scenario, a, b in paper:
+        metrics[scenario] = {
+            a: {**{n: np.full(2, 5.0) for n in names}, "theta_converged": np.ones(2),
+                "gravity_converged": np.ones(2)},
+            b: {**{n: np.full(2, 24.0) for n in names}, "theta_converged": np.zeros(2),
+                "gravity_converged": np.zeros(2)},
+        }  # fmt: skip
+    result = verdict_of(8, metrics)
+    assert result.verdict == REPRODUCED
+    numbers = result.measured[_key(paper[0])]["metrics"]["theta_convergence_time"]
+    assert numbers["converged"] == {"mm_instant": 2, "cac": 0}
+    # both censored: equal times, no claim
+    for scenario, a, _ in paper:
+        metrics[scenario][a].update({n: np.full(2, 24.0) for n in names})
+    assert verdict_of(8, metrics).verdict == NOT_REPRODUCED
+
+
+def test_pair_claim_settings_name_runs_that_the_scenarios_have():
+    pair_checks = [c for c in claims.CLAIM_CHECKS if isinstance(c, claims.PairClaim)]
+    assert sorted(c.number for c in pair_checks) == sorted(PAIR_CLAIMS)
+    for check in pair_checks:
+        paper, names, other = PAIR_CLAIMS[check.number]
+        assert check.names == names
+        assert [(s.scenario, s.a, s.b) for s in check.settings if s.paper] == paper
+        assert other in [(s.scenario, s.a, s.b) for s in check.settings]
+        for s in check.settings:
+            assert {s.a, s.b} <= {r.label for r in SCENARIOS[s.scenario].runs}, s
+            assert set(names) <= set(METRICS)
 
 
 def test_claim_definitions_name_runs_that_the_scenarios_have():
-    for scenario, a, b, _ in PAIR_CLAIMS.values():
-        labels = {r.label for r in SCENARIOS[scenario].runs}
-        assert {a, b} <= labels
     labels = {r.label for r in SCENARIOS["observer_epsilon"].runs}
     for disc in ("euler", "exact"):
         for delay in (0, 1):
@@ -181,11 +332,11 @@ def test_claim_definitions_name_runs_that_the_scenarios_have():
     assert {"cac Gamma", "cac Gamma/10", "mm_instant Gamma/10"} <= gains
 
 
-def test_no_metrics_gives_seven_not_evaluated():
+def test_no_metrics_gives_nine_not_evaluated():
     results = evaluate_claims({})
-    assert [c.number for c in results] == [1, 2, 3, 4, 5, 6, 7]
+    assert [c.number for c in results] == list(range(1, 10))
     assert all(c.verdict == NOT_EVALUATED for c in results)
-    assert all(c.rule and c.claim for c in results)
+    assert all(c.rule and c.claim and c.setting for c in results)
 
 
 # ---------------------------------------------------------------- the epsilon claim

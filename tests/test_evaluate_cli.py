@@ -28,7 +28,14 @@ PAPER = ["--scenario", "paper_state_feedback", "--scenario", "paper_output_feedb
 # with the rl extra installed, the shipped agents join the paper's experiment
 SHIPPED = [path.stem for _, path in shipped_agents()] if rl_available() else []
 LABELS = {
-    "paper_state_feedback": ["pd", "computed_torque", "cac", "mm_instant", "mm_prerouted"]
+    "paper_state_feedback": [
+        "pd",
+        "computed_torque",
+        "cac",
+        "mm_instant",
+        "mm_instant gate=identified",
+        "mm_prerouted",
+    ]
     + SHIPPED,
     "paper_output_feedback": ["cac_ofb", "mm_instant_ofb", "mm_prerouted_ofb"],
 }
@@ -96,7 +103,7 @@ def test_summary_json_content(summary, run_folder):
     assert summary["config"]["workers"] == 1
     assert [s["duration"] for s in summary["config"]["scenarios"]] == [1.0, 1.0]
     verdicts = {c["number"]: c["verdict"] for c in summary["claims"]}
-    assert sorted(verdicts) == [1, 2, 3, 4, 5, 6, 7]
+    assert sorted(verdicts) == list(range(1, 10))
     assert verdicts[5] == verdicts[6] == "not evaluated"  # their scenarios were not run
     assert all(verdicts[n] != "not evaluated" for n in (1, 2, 3, 4, 7))
 
@@ -123,7 +130,7 @@ def test_summary_csv_rows_match_summary_json(run_folder, summary):
 def test_report_md_has_the_claims_table(run_folder):
     text = (run_folder / "report.md").read_text()
     rows = [line for line in text.splitlines() if line.startswith("| ") and "**" in line]
-    assert [r.split("|")[1].strip() for r in rows] == [str(n) for n in range(1, 8)]
+    assert [r.split("|")[1].strip() for r in rows] == [str(n) for n in range(1, 10)]
     for row in rows:
         verdict = row.rstrip(" |").rsplit("**", 2)[-2]
         assert verdict in (
@@ -142,7 +149,9 @@ def test_report_md_has_the_claims_table(run_folder):
 
 def test_traces_are_loadable_with_the_documented_shapes(run_folder, summary):
     files = sorted(p.name for p in (run_folder / "traces").iterdir())
-    assert files == sorted(f"{sc}__{label}.npz" for sc, ls in LABELS.items() for label in ls)
+    safe = {label.replace(" ", "_"): label for ls in LABELS.values() for label in ls}
+    assert files == sorted(f"{sc}__{label}.npz" for sc, ls in LABELS.items() for label in safe
+                           if safe[label] in ls)  # fmt: skip
     for path in (run_folder / "traces").iterdir():
         with np.load(path) as npz:
             tr = {k: npz[k] for k in npz.files}
@@ -157,6 +166,7 @@ def test_traces_are_loadable_with_the_documented_shapes(run_folder, summary):
         assert tr["valid"].all()
         # the saved traces give back the summary's metrics (float32 precision)
         sc, label = path.stem.split("__")
+        label = safe[label]
         m = episode_metrics(tr, SCENARIOS[sc].period)
         run = summary["scenarios"][sc]["runs"][label]["metrics"]
         for name in ("rms_error", "peak_error", "effort", "switch_count"):
@@ -204,11 +214,13 @@ def test_policy_selection_runs_exactly_those_runs(tmp_path):
     )
     doc = _strict_json(folder / "summary.json")
     assert list(doc["scenarios"]) == ["paper_state_feedback"]
-    assert list(doc["scenarios"]["paper_state_feedback"]["runs"]) == ["cac", "mm_instant"]
+    # the scenario's variant of mm_instant (the other gate, claim 1) comes with it
+    runs = ["cac", "mm_instant", "mm_instant gate=identified"]
+    assert list(doc["scenarios"]["paper_state_feedback"]["runs"]) == runs
     with open(folder / "summary.csv", newline="") as f:
-        assert [r["run"] for r in csv.DictReader(f)] == ["cac", "mm_instant"]
+        assert [r["run"] for r in csv.DictReader(f)] == runs
     traces = sorted(p.name for p in (folder / "traces").iterdir())
-    assert traces == ["paper_state_feedback__cac.npz", "paper_state_feedback__mm_instant.npz"]
+    assert traces == [f"paper_state_feedback__{r.replace(' ', '_')}.npz" for r in runs]
     verdicts = {c["number"]: c["verdict"] for c in doc["claims"]}
     assert verdicts[7] == "not evaluated"  # no Algorithm 1 run
     assert verdicts[1] != "not evaluated"

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from phantom_mmac.evaluate import report
-from phantom_mmac.evaluate.claims import evaluate_claims
+from phantom_mmac.evaluate.claims import SETTINGS_LEGEND, evaluate_claims
 from phantom_mmac.evaluate.metrics import METRICS
 from phantom_mmac.evaluate.runner import RunResult
 from phantom_mmac.evaluate.scenarios import PAPER_STATE_FEEDBACK
@@ -166,12 +166,34 @@ def test_schema_rejects_a_broken_summary(results):
         jsonschema.validate(bad, schema)
 
 
-def test_claims_table_has_seven_rows():
+def test_claims_table_has_nine_rows_and_the_settings_legend():
     table = report.claims_table(evaluate_claims({}))
     lines = table.splitlines()
-    assert len(lines) == 2 + 7
-    for number, line in enumerate(lines[2:], start=1):
+    assert len(lines) == 2 + 9 + 2
+    for number, line in enumerate(lines[2:11], start=1):
         assert line.startswith(f"| {number} |") and line.endswith("| **not evaluated** |")
+        assert "(setting: " in line  # the paper's setting, even when it was not run
+    assert lines[-1] == SETTINGS_LEGEND
+
+
+def test_claims_table_shows_each_setting_and_joints_that_disagree():
+    # claim 1: joint 1 of mm_instant 20 % worse than CAC's, joints 2 and 3 much better
+    a = {n: np.tile([0.6, 0.1, 0.2], (2, 1)) for n in ("rms_error_transient",
+                                                        "peak_error_transient")}
+    b = {n: np.tile([0.5, 0.9, 0.9], (2, 1)) for n in a}
+    metrics = {"paper_state_feedback": {"mm_instant": a, "cac": b}}
+    filled = {
+        name: np.ones((2, 3)) if per_joint else np.zeros(2)
+        for name, (per_joint, _, _) in METRICS.items()
+    }
+    metrics = {sc: {k: {**filled, **v} for k, v in runs.items()} for sc, runs in metrics.items()}
+    (row,) = [ln for ln in report.claims_table(evaluate_claims(metrics)).splitlines()
+              if ln.startswith("| 1 |")]  # fmt: skip
+    assert "*nominal plant, state feedback, gate=wellposed* (the paper's setting)" in row
+    # worst joint 0.6 vs 0.9 rad: -33 %, but joint 1 is +20 %: shown, and the claim fails
+    assert "RMS e, 1st period, worst joint 0.6 vs 0.9 rad (-33%, 2/2 seeds)" in row
+    assert "[per joint: j1 +20%, j2 -89%, j3 -78%]" in row
+    assert row.endswith("| **not reproduced** |")
 
 
 def test_scenario_table_means_use_the_max_joint(results):

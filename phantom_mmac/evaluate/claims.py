@@ -1,16 +1,25 @@
 """The paper's claims, each checked against the measured numbers by a rule written here.
 
 A verdict is one of ``reproduced``, ``not reproduced``, ``reproduced only under stated
-conditions`` or ``not evaluated`` (its scenario was not run). Comparisons of two policies are
-paired over the same seeds: a claim "A is smaller than B" is reproduced when A's mean is below
-B's by more than ``MARGIN`` (relative) *and* A is below B on every seed; partially (some
-metrics or some seeds) gives the conditional verdict.
+conditions`` or ``not evaluated`` (none of its settings was run).
+
+Most claims say "A is smaller than B". Each such claim is measured in one or more *settings*
+(a scenario and two of its runs: plant nominal or randomized, state or output feedback,
+Algorithm 2's gate, ...); one or more of them is the paper's own setting. In a setting, a metric
+**holds** when A's mean is below B's by more than ``MARGIN`` (relative), A is below B on every
+seed (paired), and — for per-joint metrics, compared by their worst joint — no joint of A is
+worse than B's by more than ``MARGIN``. The verdict:
+
+- ``reproduced``: every metric holds in every paper setting that was run;
+- ``reproduced only under stated conditions``: some metric holds in some setting (the
+  conditions list where it holds and where it does not);
+- ``not reproduced``: no metric holds in any setting that was run.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -30,15 +39,38 @@ Metrics = Mapping[str, Mapping[str, Mapping[str, np.ndarray]]]
 
 @dataclasses.dataclass
 class ClaimResult:
+    """One claim's verdict. ``setting``: the paper's setting it is judged in; ``measured``: the
+    numbers per setting (JSON-ready); ``conditions``: where it holds and where it does not."""
+
     number: int
     claim: str
     verdict: str
     measured: dict[str, Any]
     rule: str
     conditions: str = ""
+    setting: str = ""
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class Setting:
+    """Where a comparison "run ``a`` is smaller than run ``b``" is measured."""
+
+    scenario: str
+    a: str
+    b: str
+    text: str  # the conditions in words: plant, feedback, gate, ...
+    paper: bool = False  # the paper's own setting
+
+    @property
+    def key(self) -> str:
+        return f"{self.scenario}: {self.a} vs {self.b}"
+
+    @property
+    def label(self) -> str:
+        return f"{self.text}, {self.a} vs {self.b}" + (" (the paper's)" if self.paper else "")
 
 
 def _scalar(values: np.ndarray) -> np.ndarray:
@@ -48,7 +80,10 @@ def _scalar(values: np.ndarray) -> np.ndarray:
 
 
 def compare_smaller(a: np.ndarray, b: np.ndarray) -> tuple[str, dict[str, float]]:
-    """Is ``a`` (per episode) smaller than ``b`` on the same seeds? Verdict and numbers."""
+    """Is ``a`` (per episode) smaller than ``b`` on the same seeds? Verdict and numbers.
+
+    ``reproduced``: mean smaller by more than ``MARGIN`` and smaller on every seed;
+    ``reproduced only under stated conditions``: one of the two; else ``not reproduced``."""
     a, b = _scalar(a), _scalar(b)
     ma, mb = float(np.nanmean(a)), float(np.nanmean(b))
     rel = (mb - ma) / mb if mb else 0.0
@@ -61,26 +96,114 @@ def compare_smaller(a: np.ndarray, b: np.ndarray) -> tuple[str, dict[str, float]
     return NOT_REPRODUCED, numbers
 
 
-def _combine(verdicts: list[str]) -> str:
-    if all(v == REPRODUCED for v in verdicts):
-        return REPRODUCED
-    if all(v == NOT_REPRODUCED for v in verdicts):
-        return NOT_REPRODUCED
-    return CONDITIONAL
+# a convergence time that never happened is censored at the episode's end; its flag says so
+CONVERGED_FLAGS = {
+    "theta_convergence_time": "theta_converged",
+    "gravity_convergence_time": "gravity_converged",
+}
 
 
-def _pairwise(
-    metrics: Metrics, scenario: str, a: str, b: str, names: tuple[str, ...]
-) -> tuple[str, dict[str, Any]] | None:
-    runs = metrics.get(scenario, {})
-    if a not in runs or b not in runs:
-        return None
-    verdicts, measured = [], {}
-    for name in names:
-        verdict, numbers = compare_smaller(runs[a][name], runs[b][name])
-        verdicts.append(verdict)
-        measured[name] = {a: numbers["a_mean"], b: numbers["b_mean"], **numbers}
-    return _combine(verdicts), measured
+def compare_in_setting(
+    a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray], setting: Setting, metric: str
+) -> dict[str, Any]:
+    """One metric of one setting: both means, the relative reduction, the fraction of seeds on
+    which ``a`` is smaller, per joint where the metric has joints, and whether it holds."""
+    verdict, numbers = compare_smaller(a[metric], b[metric])
+    va, vb = np.asarray(a[metric], dtype=float), np.asarray(b[metric], dtype=float)
+    entry: dict[str, Any] = {
+        setting.a: numbers["a_mean"],
+        setting.b: numbers["b_mean"],
+        "relative_reduction": numbers["relative_reduction"],
+        "fraction_of_seeds": numbers["fraction_of_seeds"],
+        "n_seeds": int(va.shape[0]),
+        "holds": verdict == REPRODUCED,
+    }
+    if va.ndim == 2:
+        joints = [compare_smaller(va[:, j], vb[:, j])[1] for j in range(va.shape[1])]
+        entry["per_joint"] = [
+            {setting.a: n["a_mean"], setting.b: n["b_mean"], "relative_reduction": rel}
+            for n in joints
+            for rel in (n["relative_reduction"],)
+        ]
+        worse = [j + 1 for j, n in enumerate(joints) if n["relative_reduction"] < -MARGIN]
+        better = [j + 1 for j, n in enumerate(joints) if n["relative_reduction"] > MARGIN]
+        entry["joints_better"], entry["joints_worse"] = better, worse
+        entry["holds"] = entry["holds"] and not worse
+    flag = CONVERGED_FLAGS.get(metric)
+    if flag is not None and flag in a and flag in b:  # how many episodes got there at all
+        entry["converged"] = {
+            setting.a: int(np.sum(np.asarray(a[flag]) > 0)),
+            setting.b: int(np.sum(np.asarray(b[flag]) > 0)),
+        }
+    return entry
+
+
+def pair_verdict(
+    metrics: Metrics, settings: Sequence[Setting], names: Sequence[str]
+) -> tuple[str, dict[str, Any], str]:
+    """The verdict of "a is smaller than b in ``names``" over ``settings`` (module docstring):
+    ``(verdict, measured by setting key, conditions)``."""
+    measured: dict[str, Any] = {}
+    held: list[str] = []
+    failed: list[str] = []
+    paper_ok = []
+    for s in settings:
+        runs = metrics.get(s.scenario, {})
+        if s.a not in runs or s.b not in runs:
+            continue
+        entries = {n: compare_in_setting(runs[s.a], runs[s.b], s, n) for n in names}
+        ok = [n for n in names if entries[n]["holds"]]
+        measured[s.key] = {
+            "setting": s.text,
+            "a": s.a,
+            "b": s.b,
+            "paper_setting": s.paper,
+            "metrics": entries,
+        }
+        if ok:
+            only = f" (only {', '.join(METRIC_WORDS.get(n, n) for n in ok)})"
+            held.append(s.label + (only if len(ok) < len(names) else ""))
+        else:
+            failed.append(s.label)
+        if s.paper:
+            paper_ok.append(len(ok) == len(names))
+    if not measured:
+        return NOT_EVALUATED, {}, ""
+    if paper_ok and all(paper_ok):
+        verdict = REPRODUCED
+    elif held:
+        verdict = CONDITIONAL
+    else:
+        verdict = NOT_REPRODUCED
+    parts = []
+    if held and (failed or verdict == CONDITIONAL):
+        parts.append("holds in: " + "; ".join(held))
+    if failed and held:
+        parts.append("not in: " + "; ".join(failed))
+    if not paper_ok:
+        parts.append("the paper's setting was not run")
+    return verdict, measured, ". ".join(parts)
+
+
+@dataclasses.dataclass(frozen=True)
+class PairClaim:
+    """A claim "a is smaller than b in ``names``", checked over ``settings`` by
+    :func:`pair_verdict`; calling it on the metrics gives its :class:`ClaimResult`."""
+
+    number: int
+    claim: str
+    settings: tuple[Setting, ...]
+    names: tuple[str, ...]
+    rule: str
+
+    def __call__(self, metrics: Metrics) -> ClaimResult:
+        verdict, measured, conditions = pair_verdict(metrics, self.settings, self.names)
+        paper = "; ".join(
+            f"{s.text}, {s.a} vs {s.b} ({s.scenario})" for s in self.settings if s.paper
+        )
+        return ClaimResult(
+            self.number, self.claim, verdict, measured, self.rule, conditions, paper
+        )
 
 
 def is_unstable(m: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -93,36 +216,18 @@ def is_unstable(m: Mapping[str, np.ndarray]) -> np.ndarray:
     )
 
 
-def _claim_pair(number, claim, scenario, a, b, names, rule) -> Callable[[Metrics], ClaimResult]:
-    def check(metrics: Metrics) -> ClaimResult:
-        result = _pairwise(metrics, scenario, a, b, names)
-        if result is None:
-            return ClaimResult(number, claim, NOT_EVALUATED, {}, rule)
-        verdict, measured = result
-        conditions = ""
-        if verdict == CONDITIONAL:
-            held = [
-                n
-                for n in names
-                if compare_smaller(metrics[scenario][a][n], metrics[scenario][b][n])[0]
-                == REPRODUCED
-            ]
-            conditions = f"holds for {held or 'no metric'} of {list(names)}"
-        return ClaimResult(number, claim, verdict, measured, rule, conditions)
-
-    return check
+EPSILON_PAPER_SETTING = "euler, delay=0"
 
 
 def _claim_epsilon(metrics: Metrics) -> ClaimResult:
     claim = "CAOFB goes unbounded at eps = 0.04 (and is bounded at eps = 0.05)"
+    setting = "nominal plant, observer discretised by Euler, no actuation delay (observer_epsilon)"
     rule = (
         "unstable = diverged, or peak error > 0.25 rad, or saturated > 25 % of the time; "
         "reproduced if the paper-like setting (Euler observer, no delay) is unstable at 0.04 "
         "and stable at 0.05; conditional if that holds only in another setting"
     )
     runs = metrics.get("observer_epsilon", {})
-    if not runs:
-        return ClaimResult(5, claim, NOT_EVALUATED, {}, rule)
     measured, holds = {}, []
     for disc in ("euler", "exact"):
         for delay in (0, 1):
@@ -132,26 +237,29 @@ def _claim_epsilon(metrics: Metrics) -> ClaimResult:
                 continue
             u04 = bool(is_unstable(runs[key04]).any())
             u05 = bool(is_unstable(runs[key05]).any())
-            setting = f"{disc}, delay={delay}"
-            measured[setting] = {
+            name = f"{disc}, delay={delay}"
+            measured[name] = {
                 "unstable_at_0.04": u04,
                 "unstable_at_0.05": u05,
                 "peak_error_0.04": float(np.nanmax(_scalar(runs[key04]["peak_error"]))),
                 "peak_error_0.05": float(np.nanmax(_scalar(runs[key05]["peak_error"]))),
             }
             if u04 and not u05:
-                holds.append(setting)
+                holds.append(name)
     if not measured:
-        return ClaimResult(5, claim, NOT_EVALUATED, {}, rule)
-    if "euler, delay=0" in holds:
-        return ClaimResult(5, claim, REPRODUCED, measured, rule)
-    if holds:
-        return ClaimResult(5, claim, CONDITIONAL, measured, rule, f"only with {holds}")
-    return ClaimResult(5, claim, NOT_REPRODUCED, measured, rule)
+        return ClaimResult(5, claim, NOT_EVALUATED, {}, rule, setting=setting)
+    if EPSILON_PAPER_SETTING in holds:
+        verdict, conditions = REPRODUCED, ""
+    elif holds:
+        verdict, conditions = CONDITIONAL, f"holds only with {holds}"
+    else:
+        verdict, conditions = NOT_REPRODUCED, ""
+    return ClaimResult(5, claim, verdict, measured, rule, conditions, setting)
 
 
 def _claim_gains(metrics: Metrics) -> ClaimResult:
     claim = "switching needs smaller gains for the same tracking"
+    setting = f"{SF}, {WELLPOSED} (gain_reduction)"
     rule = (
         "reproduced if mm_instant at Gamma/10 tracks (RMS ||e||, whole episode and transient) "
         f"no worse than CAC at the paper's Gamma (within {MARGIN:.0%}) while CAC at Gamma/10 "
@@ -160,7 +268,7 @@ def _claim_gains(metrics: Metrics) -> ClaimResult:
     runs = metrics.get("gain_reduction", {})
     needed = ("cac Gamma", "cac Gamma/10", "mm_instant Gamma/10")
     if not all(k in runs for k in needed):
-        return ClaimResult(6, claim, NOT_EVALUATED, {}, rule)
+        return ClaimResult(6, claim, NOT_EVALUATED, {}, rule, setting=setting)
     names = ("rms_error_norm", "rms_error_norm_transient")
     measured = {label: {n: float(np.nanmean(runs[label][n])) for n in names} for label in runs}
     ok_same = all(
@@ -171,65 +279,159 @@ def _claim_gains(metrics: Metrics) -> ClaimResult:
         for n in names
     )
     if ok_same and cac_worse:
-        return ClaimResult(6, claim, REPRODUCED, measured, rule)
+        return ClaimResult(6, claim, REPRODUCED, measured, rule, setting=setting)
     if ok_same or cac_worse:
-        cond = "mm_instant at Gamma/10 matches CAC" if ok_same else "CAC degrades at Gamma/10"
-        return ClaimResult(6, claim, CONDITIONAL, measured, rule, f"only: {cond}")
-    return ClaimResult(6, claim, NOT_REPRODUCED, measured, rule)
+        cond = (
+            "holds only in part: mm_instant at Gamma/10 matches CAC at Gamma, but CAC at "
+            "Gamma/10 is not worse"
+            if ok_same
+            else "holds only in part: CAC degrades at Gamma/10 more than Algorithm 2, but "
+            "Algorithm 2 at Gamma/10 does not match CAC at the paper's Gamma"
+        )
+        return ClaimResult(6, claim, CONDITIONAL, measured, rule, cond, setting)
+    return ClaimResult(6, claim, NOT_REPRODUCED, measured, rule, setting=setting)
+
+
+# ---------------------------------------------------------------- the settings
+
+# the words of SETTINGS_LEGEND
+SF = "nominal plant, state feedback"
+OFB = "nominal plant, observer"
+RAND = "randomized plants"
+WELLPOSED = "gate=wellposed"
+IDENTIFIED = "gate=identified"
+SETTINGS_LEGEND = (
+    "Settings: *nominal plant* = the published PHANToM parameters with a 50 g tip (one "
+    "episode: the plant and the reference are deterministic); *randomized plants* = "
+    "PhantomTrackingRandomized-v0 on the held-out seeds; *state feedback* = backward-difference "
+    "velocity, Γ = 500·I (mN·m units); *observer* = the high-gain observer (3), ε = 0.05, "
+    "Γ = I; *gate=wellposed* = Algorithm 2 uses θ_LS as soon as ξ is invertible (the default, "
+    "the paper's reading); *gate=identified* = only once ξ passes an excitation test (a "
+    "departure from the paper); *payload step* = +50 g at 12 s; *friction step* = viscous and "
+    "Coulomb friction ×3 at 12 s (friction is outside the 8-parameter model). \"a vs b\": the "
+    "claim is that a is smaller; a change is a's relative to b."
+)
+# how the claims name a metric (per-joint metrics are compared by their worst joint)
+METRIC_WORDS = {
+    "rms_error_transient": "RMS e, 1st period, worst joint",
+    "peak_error_transient": "peak e, 1st period, worst joint",
+    "rms_error_norm": "RMS ‖e‖",
+    "effort": "∫‖τ‖²dt",
+    "effort_beyond_gravity": "∫‖τ−G‖²dt",
+    "torque_variation": "TV(τ)/s, worst joint",
+    "theta_convergence_time": "time to ½‖θ̃‖²_Γ⁻¹ < 10 %",
+    "gravity_convergence_time": "the same for θ7, θ8",
+    "rms_error_norm_after_event": "RMS ‖e‖ 4 s after",
+    "theta_error_after_event": "mean ½‖θ̃‖²_Γ⁻¹ 4 s after",
+    "effort_after_event": "∫‖τ‖²dt 4 s after",
+}
+
+
+def _theorem2_settings(with_identified: bool = True) -> tuple[Setting, ...]:
+    """Theorem 2 (mm_instant) against CAC: the paper's experiment, the other gate, and the
+    randomized plants."""
+    out = [Setting("paper_state_feedback", "mm_instant", "cac", f"{SF}, {WELLPOSED}", True)]
+    if with_identified:
+        identified = "mm_instant gate=identified"
+        out.append(Setting("paper_state_feedback", identified, "cac", f"{SF}, {IDENTIFIED}"))
+    out.append(Setting("randomized", "mm_instant", "cac", f"{RAND}, state feedback, {WELLPOSED}"))
+    return tuple(out)
+
+
+THEOREM3_SETTINGS = (
+    Setting("paper_output_feedback", "mm_instant_ofb", "cac_ofb", f"{OFB}, {WELLPOSED}", True),
+    Setting("randomized", "mm_instant_ofb", "cac_ofb", f"{RAND}, observer, {WELLPOSED}"),
+)
+
+ALGORITHM1_SETTINGS = (
+    Setting("paper_state_feedback", "mm_instant", "mm_prerouted", f"{SF}, {WELLPOSED}", True),
+    Setting("randomized", "mm_instant", "mm_prerouted", f"{RAND}, state feedback, {WELLPOSED}"),
+)
+
+
+def _sudden_change_settings() -> tuple[Setting, ...]:
+    """Claim 9: Algorithm 2 against CAC and against Algorithm 1 after a payload step (the
+    paper's case: θ changes) and after a friction step (outside the 8-parameter model), with
+    either gate, and Theorem 3 against CAOFB after both steps."""
+    payload, friction = "payload step", "friction step"
+    identified = "mm_instant gate=identified"
+    out = []
+    for b in ("cac", "mm_prerouted"):
+        out += [
+            Setting("payload_step", "mm_instant", b, f"{SF}, {payload}, {WELLPOSED}", True),
+            Setting("payload_step", identified, b, f"{SF}, {payload}, {IDENTIFIED}"),
+            Setting("friction_step", "mm_instant", b, f"{SF}, {friction}, {WELLPOSED}"),
+        ]
+    for scenario, step in (("payload_step", payload), ("friction_step", friction)):
+        out.append(Setting(scenario, "mm_instant_ofb", "cac_ofb", f"{OFB}, {step}, {WELLPOSED}"))
+    return tuple(out)
 
 
 CLAIM_CHECKS: tuple[Callable[[Metrics], ClaimResult], ...] = (
-    _claim_pair(
+    PairClaim(
         1,
         "Theorem 2 gives smaller transient tracking errors than CAC",
-        "paper_state_feedback",
-        "mm_instant",
-        "cac",
+        _theorem2_settings(),
         ("rms_error_transient", "peak_error_transient"),
-        "paired over seeds on the first reference period: RMS and peak error (max over joints)",
+        "first reference period: RMS and peak error per joint, compared by the worst joint, "
+        "no joint worse; paired over seeds",
     ),
-    _claim_pair(
+    PairClaim(
         2,
         "Theorem 2 gives smaller control effort than CAC",
-        "paper_state_feedback",
-        "mm_instant",
-        "cac",
+        _theorem2_settings(),
         ("effort", "effort_beyond_gravity"),
-        "paired over seeds: integral of ||tau||^2 and of ||tau - G||^2 over the episode",
+        "integral of ||tau||^2 and of ||tau - G||^2 over the episode, paired over seeds",
     ),
-    _claim_pair(
+    PairClaim(
         3,
         "Theorem 3 gives smaller errors and effort than CAOFB",
-        "paper_output_feedback",
-        "mm_instant_ofb",
-        "cac_ofb",
+        THEOREM3_SETTINGS,
         ("rms_error_norm", "rms_error_transient", "effort"),
-        "paired over seeds: RMS ||e|| (episode), RMS transient error, integral of ||tau||^2",
+        "RMS ||e|| (episode), RMS transient error per joint (worst joint, no joint worse), "
+        "integral of ||tau||^2; paired over seeds",
     ),
-    _claim_pair(
+    PairClaim(
         4,
         "Theorem 3 shows less joint oscillation than CAOFB",
-        "paper_output_feedback",
-        "mm_instant_ofb",
-        "cac_ofb",
+        THEOREM3_SETTINGS,
         ("torque_variation",),
-        "paired over seeds: total variation of the torque per second (max over joints)",
+        "total variation of the torque per second per joint (worst joint, no joint worse), "
+        "paired over seeds",
     ),
     _claim_epsilon,
     _claim_gains,
-    _claim_pair(
+    PairClaim(
         7,
         "Algorithm 1 can give large transients with many candidates",
-        "paper_state_feedback",
-        "mm_instant",
-        "mm_prerouted",
+        ALGORITHM1_SETTINGS,
         ("peak_error_transient", "rms_error_transient"),
-        "reproduced if Algorithm 1's transient (peak and RMS, first period) exceeds "
+        "reproduced if Algorithm 1's transient (peak and RMS, first period, per joint) exceeds "
         "Algorithm 2's, i.e. Algorithm 2 is smaller, paired over seeds",
+    ),
+    PairClaim(
+        8,
+        "switching to distributed candidate models makes the adaptation converge faster than "
+        "CAC (Theorems 2 and 3, Figs. 3-4 and 6-7)",
+        (*_theorem2_settings(), *THEOREM3_SETTINGS),
+        ("theta_convergence_time", "gravity_convergence_time"),
+        "time until 1/2 ||theta_hat - theta||^2_(Gamma^-1) (all 8 parameters; and theta7, "
+        "theta8 alone) first falls below 10 % of its value after the first step, Gamma the "
+        "policy's own; an episode that never gets there counts with the episode's length (a "
+        "lower bound); paired over seeds",
+    ),
+    PairClaim(
+        9,
+        "after a sudden parameter change Algorithm 2 keeps tracking error and parameter error "
+        "smaller than CAC and than Algorithm 1",
+        _sudden_change_settings(),
+        ("rms_error_norm_after_event", "theta_error_after_event"),
+        "over the 4 s after the step (to the next reference edge): RMS ||e|| and mean "
+        "1/2 ||theta_hat - theta||^2_(Gamma^-1), Gamma the policy's own; paired over seeds",
     ),
 )
 
 
 def evaluate_claims(metrics: Metrics) -> list[ClaimResult]:
-    """All seven claims against ``metrics`` (scenarios not run give ``not evaluated``)."""
+    """All nine claims against ``metrics`` (scenarios not run give ``not evaluated``)."""
     return [check(metrics) for check in CLAIM_CHECKS]

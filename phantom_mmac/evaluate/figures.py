@@ -13,6 +13,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from phantom_mmac.envs.dynamics import THETA_MEANINGS  # noqa: E402
+from phantom_mmac.evaluate.metrics import (  # noqa: E402
+    CONVERGENCE_FRACTION,
+    GRAVITY_PARAMETERS,
+    convergence_time,
+    parameter_energy,
+)
 
 JOINTS = ("joint 1 (base yaw)", "joint 2 (upper arm)", "joint 3 (forearm)")
 STYLES = ("-", "--", ":", "-.")
@@ -46,22 +52,50 @@ def tracking_figure(traces: Mapping[str, Mapping[str, np.ndarray]], title: str) 
 
 
 def parameter_figure(traces: Mapping[str, Mapping[str, np.ndarray]], title: str) -> bytes:
-    """Figs. 3–4 and 6–7: θ̂1…θ̂8 against time for each run, with the plant's θ dotted."""
-    fig, axes = plt.subplots(2, 4, figsize=(16, 6.5), sharex=True, layout="constrained")
-    for style, (label, tr) in zip(STYLES, traces.items(), strict=False):
-        for p, ax in enumerate(axes.flat):
-            ax.plot(tr["t"], tr["theta_hat"][0, :, p], style, lw=1.1, label=label)
+    """Figs. 3–4 and 6–7: θ̂1…θ̂8 against time for each run, with the plant's θ dotted, and
+    (bottom) ½‖θ̂ − θ‖²_Γ⁻¹ relative to its value after the first step, for all parameters and
+    for θ7, θ8 alone; each run's convergence time (below ``CONVERGENCE_FRACTION``, claim 8) is
+    a vertical line in its style, in the θ panels (all parameters; θ7, θ8: their own) and at
+    the bottom."""
+    fig = plt.figure(figsize=(16, 9.5), layout="constrained")
+    grid = fig.add_gridspec(3, 4, height_ratios=(1, 1, 0.9))
+    axes = np.array([[fig.add_subplot(grid[r, c]) for c in range(4)] for r in range(2)])
+    energy_axes = (fig.add_subplot(grid[2, :2]), fig.add_subplot(grid[2, 2:]))
     first = next(iter(traces.values()))
+    for style, (label, tr) in zip(STYLES, traces.items(), strict=False):
+        gamma = np.asarray(tr.get("gamma", np.full((8, 8), np.nan)), dtype=float)
+        valid = np.asarray(tr["valid"], dtype=bool)[:1]
+        times = []
+        for ax, index in zip(energy_axes, (None, GRAVITY_PARAMETERS), strict=True):
+            energy = parameter_energy(tr["theta_hat"][:1], tr["theta"][:1], gamma, index)
+            (time,), (reached,) = convergence_time(energy, valid, tr["t"])
+            times.append(time if reached else np.nan)
+            (line,) = ax.semilogy(tr["t"], energy[0] / energy[0, 0], style, lw=1.1, label=label)
+            if reached:
+                ax.axvline(time, color=line.get_color(), ls=style, lw=0.9)
+        for p, ax in enumerate(axes.flat):
+            (line,) = ax.plot(tr["t"], tr["theta_hat"][0, :, p], style, lw=1.1, label=label)
+            mark = times[1] if p in GRAVITY_PARAMETERS else times[0]
+            if np.isfinite(mark):
+                ax.axvline(mark, color=line.get_color(), ls=style, lw=0.8, alpha=0.7)
     for p, ax in enumerate(axes.flat):
         ax.plot(first["t"], first["theta"][0, :, p], "k:", lw=1.2, label="plant theta")
         unit = THETA_MEANINGS[p].split("[")[-1].rstrip("]")
         ax.set_title(f"theta{p + 1}", fontsize=10)
         ax.set_ylabel(f"[{unit}]")
         ax.grid(True, alpha=0.3)
-    for ax in axes[1]:
+    for ax, what in zip(energy_axes, ("all 8 parameters", "theta7, theta8"), strict=True):
+        ax.axhline(CONVERGENCE_FRACTION, color="k", lw=0.8, ls=":")
+        ax.set_title(
+            f"1/2 |theta_hat - theta|^2_(Gamma^-1) / its value after the first step: {what} "
+            f"(vertical lines: below {CONVERGENCE_FRACTION:g})",
+            fontsize=9,
+        )
         ax.set_xlabel("time [s]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
     axes[0, 0].legend(loc="best", fontsize=8)
-    fig.suptitle(title)
+    fig.suptitle(title + " (plant theta dotted; vertical lines: convergence times)")
     return _png(fig)
 
 
@@ -148,16 +182,12 @@ def learning_curve_figure(curve: Mapping[str, list], title: str) -> bytes:
 
 
 def relative_change_heatmap(
-    panels: Mapping[str, tuple[np.ndarray, list[str], list[str]]],
-    title: str,
-    limit: float = 0.5,
-    group_size: int | None = None,
+    panels: Mapping[str, tuple[np.ndarray, list[str], list[str]]], title: str, limit: float = 0.5
 ) -> bytes:
     """Heat maps of relative changes side by side, one per panel: ``panels[name] = (values
     (rows, cols), row labels, column labels)``, each cell annotated in percent. The colour
     scale is symmetric and clipped at ±``limit`` (green: negative, the first policy smaller;
-    red: positive); NaN cells (not played) stay blank. ``group_size``: a separating line after
-    every that many columns. A panel with the row labels of the one before shows them once."""
+    red: positive); NaN cells (not played) stay blank."""
     n_rows = max(v.shape[0] for v, _, _ in panels.values())
     n_cols = max(v.shape[1] for v, _, _ in panels.values())
     fig, axes = plt.subplots(
@@ -167,7 +197,7 @@ def relative_change_heatmap(
         layout="constrained",
         squeeze=False,
     )
-    image, previous_rows = None, None
+    image = None
     for ax, (name, (values, rows, cols)) in zip(axes[0], panels.items(), strict=True):
         image = ax.imshow(
             np.ma.masked_invalid(values), cmap="RdYlGn_r", vmin=-limit, vmax=limit, aspect="auto"
@@ -176,10 +206,7 @@ def relative_change_heatmap(
             if np.isfinite(v):
                 ax.text(j, i, f"{v:+.0%}", ha="center", va="center", fontsize=7)
         ax.set_xticks(range(len(cols)), cols, fontsize=7)
-        ax.set_yticks(range(len(rows)), [] if rows == previous_rows else rows, fontsize=7)
-        previous_rows = rows
-        for x in range(group_size or len(cols), len(cols), group_size or len(cols)):
-            ax.axvline(x - 0.5, color="white", lw=3)
+        ax.set_yticks(range(len(rows)), rows, fontsize=7)
         ax.xaxis.tick_top()
         ax.set_title(name, fontsize=10)
     if image is not None:

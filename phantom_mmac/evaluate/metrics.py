@@ -12,11 +12,16 @@ A trace batch holds ``n`` episodes of ``T`` control steps, sampled after each st
 | ``theta_hat`` | (n, T, 8) | SI | the policy's θ̂ (NaN if it has none) |
 | ``switch_count`` | (n, T) | – | cumulative switches of the supervisor |
 | ``theta_ls_since`` | (n,) | s | when Alg. 2's θ_LS was first available (optional; NaN: never) |
+| ``gamma`` | (8, 8) | SI | the policy's adaptation gain Γ (optional; NaN: no adaptive law) |
 | ``valid`` | (n, T) | – | the sample is real: the step ran before any divergence |
 | ``diverged`` | (n,) | – | the episode ended by divergence (optional; else ``~valid[:, -1]``) |
 | ``tau_max`` | (3,) | N·m | torque limits of the env |
 
 Samples after a divergence are invalid and excluded from every sum and peak.
+
+The parameter error is measured as the adaptive part of the paper's Lyapunov function,
+½ θ̃ᵀ Γ⁻¹ θ̃ [J] with θ̃ = θ̂ − θ and the policy's own Γ. A scenario may name an event time
+(a payload or friction step); the ``*_after_event`` metrics cover the ``EVENT_WINDOW`` after it.
 """
 
 from __future__ import annotations
@@ -29,6 +34,11 @@ import numpy as np
 from phantom_mmac.envs.dynamics import gravity
 
 SATURATION_TOLERANCE = 1e-9  # N·m: |τ| this close to the limit counts as saturated
+# θ̂ has converged once ½θ̃ᵀΓ⁻¹θ̃ is below this share of its value after the first step
+CONVERGENCE_FRACTION = 0.1
+GRAVITY_PARAMETERS = (6, 7)  # θ7, θ8: the gravity terms (99 % of ½θᵀΓ⁻¹θ on the nominal plant)
+# s after an event: half the reference period, i.e. up to the next edge of the square wave
+EVENT_WINDOW = 4.0
 
 #: name -> (per joint?, unit, description); the documented metric set of summary.json
 METRICS: dict[str, tuple[bool, str, str]] = {
@@ -48,6 +58,32 @@ METRICS: dict[str, tuple[bool, str, str]] = {
     "mean_dwell": (False, "s", "mean time between switches (NaN with fewer than 2)"),
     "theta_ls_since": (False, "s", "first time Alg. 2's theta_LS was used (NaN: never)"),
     "final_theta_error": (False, "SI", "||theta_hat - theta|| at the end (NaN if no estimate)"),
+    "theta_convergence_time": (
+        False,
+        "s",
+        f"first time 1/2 ||theta_hat - theta||^2_(Gamma^-1) is below {CONVERGENCE_FRACTION:g} "
+        "of its value after the first step; the episode's end if never (see theta_converged); "
+        "NaN: no adaptive law",
+    ),
+    "theta_converged": (False, "1", "1 if theta_convergence_time was reached in the episode"),
+    "gravity_convergence_time": (
+        False,
+        "s",
+        "the same for the gravity parameters theta7, theta8 alone",
+    ),
+    "gravity_converged": (False, "1", "1 if gravity_convergence_time was reached"),
+    "rms_error_after_event": (
+        True,
+        "rad",
+        f"RMS tracking error over the {EVENT_WINDOW:g} s after the scenario's event (NaN: none)",
+    ),
+    "rms_error_norm_after_event": (False, "rad", "RMS of ||e|| over the window after the event"),
+    "effort_after_event": (False, "N^2 m^2 s", "integral of ||tau||^2 dt over that window"),
+    "theta_error_after_event": (
+        False,
+        "J",
+        "mean of 1/2 ||theta_hat - theta||^2_(Gamma^-1) over that window (NaN: no adaptive law)",
+    ),
     "diverged": (False, "1", "1 if the episode ended by divergence"),
     "diverged_time": (False, "s", "time of divergence (NaN if none)"),
 }
@@ -69,12 +105,15 @@ def _peak(x: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.ma.filled(np.ma.max(np.abs(_masked(x, valid)), axis=1).astype(float), np.nan)
 
 
-def episode_metrics(traces: dict[str, np.ndarray], period: float | None) -> dict[str, np.ndarray]:
+def episode_metrics(
+    traces: dict[str, np.ndarray], period: float | None, event_time: float | None = None
+) -> dict[str, np.ndarray]:
     """Every metric of :data:`METRICS` for each of the n episodes.
 
     ``period`` [s] is the reference period (the transient window is the first one; the last
-    window is the last one); ``None`` uses the whole episode for both. Returns arrays of shape
-    ``(n, 3)`` for per-joint metrics and ``(n,)`` otherwise."""
+    window is the last one); ``None`` uses the whole episode for both. ``event_time`` [s]: the
+    scenario's sudden change (the ``*_after_event`` metrics are NaN without one). Returns arrays
+    of shape ``(n, 3)`` for per-joint metrics and ``(n,)`` otherwise."""
     t = np.asarray(traces["t"], dtype=float)
     dt = float(t[1] - t[0]) if len(t) > 1 else float(t[0])
     error, tau, valid = traces["error"], traces["tau"], traces["valid"].astype(bool)
@@ -108,12 +147,82 @@ def episode_metrics(traces: dict[str, np.ndarray], period: float | None) -> dict
     out["mean_dwell"] = _mean_dwell(switches, valid, t)
     out["theta_ls_since"] = np.asarray(traces.get("theta_ls_since", np.full(n, np.nan)), float)
     out["final_theta_error"] = _final_theta_error(traces["theta_hat"], traces["theta"], valid)
+    gamma = np.asarray(traces.get("gamma", np.full((8, 8), np.nan)), dtype=float)
+    energy = parameter_energy(traces["theta_hat"], traces["theta"], gamma)
+    gravity_energy = parameter_energy(
+        traces["theta_hat"], traces["theta"], gamma, GRAVITY_PARAMETERS
+    )
+    out["theta_convergence_time"], out["theta_converged"] = convergence_time(energy, valid, t)
+    out["gravity_convergence_time"], out["gravity_converged"] = convergence_time(
+        gravity_energy, valid, t
+    )
+    out.update(_after_event(error, enorm, tau, energy, valid, t, dt, event_time))
     diverged = np.asarray(traces["diverged"], bool) if "diverged" in traces else ~valid[:, -1]
     out["diverged"] = diverged.astype(float)
     # the step on which the env terminated is the last valid sample (its state is real)
     last_valid = np.maximum(valid.sum(axis=1) - 1, 0)
     out["diverged_time"] = np.where(diverged, t[last_valid], np.nan)
     return out
+
+
+def parameter_energy(
+    theta_hat: np.ndarray,
+    theta: np.ndarray,
+    gamma: np.ndarray,
+    index: tuple[int, ...] | None = None,
+) -> np.ndarray:
+    """½ θ̃ᵀ Γ⁻¹ θ̃ [J] per sample, ``(n, T)``, θ̃ = θ̂ − θ from ``theta_hat``, ``theta``
+    ``(n, T, 8)`` (SI) and Γ ``(8, 8)``; with ``index`` only those parameters count (the block of
+    Γ⁻¹ on them). NaN where θ̂ or Γ is NaN (a policy without an adaptive law)."""
+    err = np.asarray(theta_hat, dtype=float) - np.asarray(theta, dtype=float)
+    if not np.isfinite(gamma).all():
+        return np.full(err.shape[:2], np.nan)
+    weight = np.linalg.inv(gamma)
+    if index is not None:
+        idx = list(index)
+        err, weight = err[..., idx], weight[np.ix_(idx, idx)]
+    return 0.5 * np.einsum("ntp,pq,ntq->nt", err, weight, err)
+
+
+def convergence_time(
+    energy: np.ndarray, valid: np.ndarray, t: np.ndarray, fraction: float = CONVERGENCE_FRACTION
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per episode ``(time [s], reached (0/1))``: the first time a valid sample of ``energy
+    (n, T)`` is at or below ``fraction`` of its first sample (that of the first step). Never
+    reached: the time of the last valid sample (censored, a lower bound) and 0. NaN and 0 where
+    the energy is undefined (NaN: no adaptive law)."""
+    time = np.full(energy.shape[0], np.nan)
+    reached = np.zeros(energy.shape[0])
+    for i in range(energy.shape[0]):
+        e = energy[i][valid[i]]
+        if len(e) == 0 or not np.isfinite(e[0]):
+            continue
+        below = np.flatnonzero(e <= fraction * e[0])  # NaN compares False: never counted
+        reached[i] = float(len(below) > 0)
+        time[i] = t[below[0]] if len(below) else t[len(e) - 1]
+    return time, reached
+
+
+def _after_event(error, enorm, tau, energy, valid, t, dt, event_time) -> dict[str, np.ndarray]:
+    """The ``*_after_event`` metrics over (event_time, event_time + EVENT_WINDOW]."""
+    n = error.shape[0]
+    if event_time is None:
+        window = np.zeros_like(t, dtype=bool)
+    else:
+        window = (t > event_time + 1e-12) & (t <= event_time + EVENT_WINDOW + 1e-12)
+    if not window.any():
+        nan = np.full(n, np.nan)
+        keys = ("rms_error_norm_after_event", "effort_after_event", "theta_error_after_event")
+        return {"rms_error_after_event": np.full((n, 3), np.nan), **{k: nan.copy() for k in keys}}
+    ok = valid[:, window]
+    # unmasked NaN energy (a policy without an adaptive law) gives a NaN mean, as it should
+    mean_energy = np.ma.masked_array(energy[:, window], ~ok).mean(axis=1)
+    return {
+        "rms_error_after_event": _rms(error[:, window], ok),
+        "rms_error_norm_after_event": _rms(enorm[:, window], ok),
+        "effort_after_event": np.sum(np.where(ok, np.sum(tau[:, window] ** 2, -1), 0.0), 1) * dt,
+        "theta_error_after_event": np.ma.filled(mean_energy.astype(float), np.nan),
+    }
 
 
 def _mean_dwell(switches: np.ndarray, valid: np.ndarray, t: np.ndarray) -> np.ndarray:

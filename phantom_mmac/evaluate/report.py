@@ -22,8 +22,10 @@ import numpy as np
 from phantom_mmac.evaluate import conditions, figures
 from phantom_mmac.evaluate.claims import (
     CONDITIONAL,
+    METRIC_WORDS,
     NOT_REPRODUCED,
     REPRODUCED,
+    SETTINGS_LEGEND,
     ClaimResult,
     compare_smaller,
 )
@@ -182,26 +184,70 @@ def scenario_table(results: Sequence[RunResult]) -> str:
 
 
 def claims_table(claims: Sequence[ClaimResult]) -> str:
-    lines = ["| # | claim of the paper | measured | verdict |", "|---|---|---|---|"]
+    """Markdown table of the verdicts: per claim the numbers of every setting it was measured
+    in (the paper's marked), the verdict and the conditions under which it holds."""
+    lines = [
+        "| # | claim of the paper | measured, per setting | verdict |",
+        "|---|---|---|---|",
+    ]
     for c in claims:
-        lines.append(f"| {c.number} | {c.claim} | {_measured_text(c)} | **{c.verdict}** |")
-    return "\n".join(lines)
+        verdict = f"**{c.verdict}**" + (f": {c.conditions}" if c.conditions else "")
+        lines.append(f"| {c.number} | {c.claim} | {_measured_text(c)} | {verdict} |")
+    return "\n".join(lines) + f"\n\n{SETTINGS_LEGEND}"
 
 
 def _measured_text(c: ClaimResult) -> str:
+    """The numbers of one claim as a table cell: settings separated by line breaks."""
+    if not c.measured:
+        return f"— (setting: {c.setting})" if c.setting else "—"
     parts = []
     for key, value in c.measured.items():
-        if isinstance(value, Mapping):
-            nums = ", ".join(
-                f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
-                for k, v in value.items()
-                if k not in ("a_mean", "b_mean")
-            )
+        if isinstance(value, Mapping) and "metrics" in value:
+            parts.append(_setting_text(value))
+        elif isinstance(value, Mapping):
+            nums = ", ".join(f"{k} {_number(v)}" for k, v in value.items())
             parts.append(f"{key}: {nums}")
         else:
-            parts.append(f"{key}={value}")
-    text = "; ".join(parts) or "—"
-    return text + (f" ({c.conditions})" if c.conditions else "")
+            parts.append(f"{key}: {_number(value)}")
+    if "metrics" not in next(iter(c.measured.values()), {}) and c.setting:
+        parts.insert(0, f"*{c.setting}* (the paper's setting)")
+    return "<br>".join(parts)
+
+
+def _number(v: Any) -> str:
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def _setting_text(entry: Mapping[str, Any]) -> str:
+    """``setting: metric a vs b unit (change, seeds)`` for each metric of one setting."""
+    paper = " (the paper's setting)" if entry["paper_setting"] else ""
+    a, b = entry["a"], entry["b"]
+    items = []
+    for metric, m in entry["metrics"].items():
+        unit = METRICS[metric][1] if metric in METRICS else ""
+        seeds = round(m["fraction_of_seeds"] * m["n_seeds"])
+        text = (
+            f"{METRIC_WORDS.get(metric, metric)} {_number(m[a])} vs {_number(m[b])} {unit} "
+            f"({-m['relative_reduction']:+.0%}, {seeds}/{m['n_seeds']} seeds"
+        )
+        if "converged" in m:
+            got = m["converged"]
+            text += f"; reached in {got[a]} vs {got[b]}"
+        text += ")"
+        if m.get("joints_worse") or (m.get("joints_better") and _mixed_joints(m)):
+            per = ", ".join(
+                f"j{j} {-pj['relative_reduction']:+.0%}" for j, pj in enumerate(m["per_joint"], 1)
+            )
+            text += f" [per joint: {per}]"
+        items.append(text)
+    return f"*{entry['setting']}*{paper}, {a} vs {b}: " + "; ".join(items)
+
+
+def _mixed_joints(m: Mapping[str, Any]) -> bool:
+    """Joints that moved in different directions (one better, another at all worse)."""
+    return any(pj["relative_reduction"] < 0 for pj in m["per_joint"])
 
 
 def _traces_of(results: Sequence[RunResult], scenario: str, labels: Sequence[str]) -> dict:

@@ -42,6 +42,14 @@ def build_policy(run: Run, dt: float) -> Any:
     return make_policy(run.policy, dt=dt, **dict(run.overrides))
 
 
+def adaptation_gain(policy: Any) -> np.ndarray:
+    """Γ ``(8, 8)`` (SI) of the policy's adaptive law, or of the controller a learned agent
+    acts through; NaN where there is none (PD, computed torque)."""
+    law = getattr(policy, "law", None) or getattr(getattr(policy, "controller", None), "law", None)
+    gain = getattr(law, "gamma", None)
+    return np.array(gain.matrix) if gain is not None else np.full((8, 8), np.nan)
+
+
 def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.ndarray], list[str]]:
     """Play the episodes of ``seeds``; returns full traces (see metrics.py) and, per episode,
     the termination reason ("" when it ran to the end)."""
@@ -73,6 +81,7 @@ def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.n
         "valid": np.zeros((n, n_steps), dtype=bool),
         "diverged": np.zeros(n, dtype=bool),
         "tau_max": env.single_action_space.high.copy(),
+        "gamma": adaptation_gain(policy),
     }
     alive = np.ones(n, dtype=bool)
     reasons = [""] * n
@@ -125,13 +134,13 @@ def run_scenario_run(
     for b in range(0, len(seeds), MAX_BATCH):
         batch = seeds[b : b + MAX_BATCH]
         tr, why = play(scenario, run, batch)
-        for name, values in episode_metrics(tr, scenario.period).items():
+        for name, values in episode_metrics(tr, scenario.period, scenario.event_time).items():
             metrics.setdefault(name, []).append(values)
         reasons += why
         if b == 0 and keep > 0:
             kept = {
                 k: (v[:keep].astype(np.float32) if v.ndim > 1 and v.dtype == float else v[:keep])
-                if k not in ("t", "tau_max")
+                if k not in ("t", "tau_max", "gamma")
                 else v
                 for k, v in tr.items()
             }

@@ -55,6 +55,7 @@ class Scenario:
     period: float | None = REFERENCE_PERIOD
     keep_traces: int = 1  # episodes per run whose full traces are saved
     seed_base: int = 0  # episode seeds are seed_base, seed_base + 1, ...
+    event_time: float | None = None  # s: a sudden plant change (the *_after_event metrics)
 
     def seeds(self, n_seeds: int | None = None) -> list[int]:
         return [self.seed_base + i for i in range(n_seeds or self.n_seeds)]
@@ -71,6 +72,7 @@ class Scenario:
             "reset_options": _jsonable(self.reset_options),
             "duration": self.duration,
             "period": self.period,
+            "event_time": self.event_time,
             "runs": [r.describe() for r in self.runs],
         }
 
@@ -101,6 +103,10 @@ def default_run(name: str) -> Run:
 # +50 g: with +100 g, joint 2's gravity torque (≈0.30 N·m) would sit at its 0.32 N·m limit
 PAYLOAD_STEP_KG = 0.05
 PAYLOAD_STEP_TIME = 12.0
+# ×3 the nominal friction (Coulomb 0.01 → 0.03 N m): beyond the randomized range (×0.5–2), yet
+# below a tenth of the torque limits; at the same time as the payload step, on a reference edge
+FRICTION_STEP_FACTOR = 3.0
+FRICTION_STEP_TIME = PAYLOAD_STEP_TIME
 
 PAPER_STATE_FEEDBACK = Scenario(
     name="paper_state_feedback",
@@ -114,6 +120,7 @@ PAPER_STATE_FEEDBACK = Scenario(
         Run("computed_torque", "computed_torque", {"theta": _NOMINAL}),
         Run("cac", "cac"),
         Run("mm_instant", "mm_instant"),
+        Run("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),
         Run("mm_prerouted", "mm_prerouted"),
     ),
 )
@@ -159,6 +166,26 @@ PAYLOAD_STEP = Scenario(
         "(chosen so that joint 2 keeps torque headroom), all adaptive policies."
     ),
     reset_options={"payload_schedule": [(PAYLOAD_STEP_TIME, PAYLOAD_STEP_KG)]},
+    event_time=PAYLOAD_STEP_TIME,
+    runs=(
+        Run("cac", "cac"),
+        Run("mm_instant", "mm_instant"),
+        Run("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),
+        Run("mm_prerouted", "mm_prerouted"),
+        Run("cac_ofb", "cac_ofb"),
+        Run("mm_instant_ofb", "mm_instant_ofb"),
+    ),
+)
+
+FRICTION_STEP = Scenario(
+    name="friction_step",
+    description=(
+        f"A sudden friction change: viscous and Coulomb friction x{FRICTION_STEP_FACTOR:g} at "
+        f"t = {FRICTION_STEP_TIME:g} s (friction is outside the controllers' 8-parameter model), "
+        "nominal plant, the adaptive policies of payload_step."
+    ),
+    reset_options={"friction_schedule": [(FRICTION_STEP_TIME, FRICTION_STEP_FACTOR)]},
+    event_time=FRICTION_STEP_TIME,
     runs=(
         Run("cac", "cac"),
         Run("mm_instant", "mm_instant"),
@@ -261,6 +288,7 @@ SCENARIOS: dict[str, Scenario] = {
         PAPER_OUTPUT_FEEDBACK,
         OBSERVER_EPSILON,
         PAYLOAD_STEP,
+        FRICTION_STEP,
         GAIN_REDUCTION,
         RANDOMIZED,
         CONDITIONS_SLICE,
