@@ -182,12 +182,16 @@ def learning_curve_figure(curve: Mapping[str, list], title: str) -> bytes:
 
 
 def relative_change_heatmap(
-    panels: Mapping[str, tuple[np.ndarray, list[str], list[str]]], title: str, limit: float = 0.5
+    panels: Mapping[str, tuple[np.ndarray, list[str], list[str]]],
+    title: str,
+    limit: float = 0.5,
+    group_size: int | None = None,
 ) -> bytes:
     """Heat maps of relative changes side by side, one per panel: ``panels[name] = (values
     (rows, cols), row labels, column labels)``, each cell annotated in percent. The colour
     scale is symmetric and clipped at ±``limit`` (green: negative, the first policy smaller;
-    red: positive); NaN cells (not played) stay blank."""
+    red: positive); NaN cells (not played) stay blank. ``group_size``: a separating line after
+    every that many columns. A panel with the row labels of the one before shows them once."""
     n_rows = max(v.shape[0] for v, _, _ in panels.values())
     n_cols = max(v.shape[1] for v, _, _ in panels.values())
     fig, axes = plt.subplots(
@@ -197,7 +201,7 @@ def relative_change_heatmap(
         layout="constrained",
         squeeze=False,
     )
-    image = None
+    image, previous_rows = None, None
     for ax, (name, (values, rows, cols)) in zip(axes[0], panels.items(), strict=True):
         image = ax.imshow(
             np.ma.masked_invalid(values), cmap="RdYlGn_r", vmin=-limit, vmax=limit, aspect="auto"
@@ -206,7 +210,10 @@ def relative_change_heatmap(
             if np.isfinite(v):
                 ax.text(j, i, f"{v:+.0%}", ha="center", va="center", fontsize=7)
         ax.set_xticks(range(len(cols)), cols, fontsize=7)
-        ax.set_yticks(range(len(rows)), rows, fontsize=7)
+        ax.set_yticks(range(len(rows)), [] if rows == previous_rows else rows, fontsize=7)
+        previous_rows = rows
+        for x in range(group_size or len(cols), len(cols), group_size or len(cols)):
+            ax.axvline(x - 0.5, color="white", lw=3)
         ax.xaxis.tick_top()
         ax.set_title(name, fontsize=10)
     if image is not None:
