@@ -303,3 +303,19 @@ def test_plant_sets_prefer_the_full_map_over_the_slice():
         [R("conditions_slice", "a", 1), R("conditions_map_nominal", "a", 2), R("other", "a", 3)]
     )
     assert found == {"nominal": {"a": {"x": 2}}}
+
+
+def test_the_summary_entry_follows_the_schema():
+    import json
+
+    import jsonschema
+
+    from phantom_mmac.evaluate.report import SCHEMA_PATH
+
+    full = json.loads(SCHEMA_PATH.read_text())
+    schema = {**full["properties"]["conditions_map"], "$defs": full["$defs"]}
+    doc = conditions.map_json(conditions.map_rows(_synthetic_results()))
+    jsonschema.validate(doc, schema, cls=jsonschema.Draft202012Validator)
+    doc[0]["feedback"]["state"]["nominal"]["rms_error_norm"]["better"] = -1
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(doc, schema, cls=jsonschema.Draft202012Validator)
