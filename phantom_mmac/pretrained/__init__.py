@@ -20,7 +20,8 @@ PRETRAINED_DIR = Path(__file__).parent
 SHIPPED: dict[str, str] = {
     "residual_sac": "residual",  # SAC residual on mm_instant (Theorem 2)
     "residual_sac_ofb": "residual",  # SAC residual on mm_instant_ofb (Theorem 3)
-    "switching_dqn": "switching",  # DQN choosing Algorithm 2's resets
+    "switching_dqn": "switching",  # DQN choosing Algorithm 2's resets on mm_instant_ofb
+    "switching_dqn_sf": "switching",  # the same on mm_instant (state feedback)
 }
 
 
