@@ -300,6 +300,7 @@ OFB = "nominal plant, observer"
 RAND = "randomized plants"
 WELLPOSED = "gate=wellposed"
 IDENTIFIED = "gate=identified"
+FORGETTING = "forgetting 1/s"
 SETTINGS_LEGEND = (
     "Settings: *nominal plant* = the published PHANToM parameters with a 50 g tip (one "
     "episode: the plant and the reference are deterministic); *randomized plants* = "
@@ -307,9 +308,10 @@ SETTINGS_LEGEND = (
     "velocity, Γ = 500·I (mN·m units); *observer* = the high-gain observer (3), ε = 0.05, "
     "Γ = I; *gate=wellposed* = Algorithm 2 uses θ_LS as soon as ξ is invertible (the default, "
     "the paper's reading); *gate=identified* = only once ξ passes an excitation test (a "
-    "departure from the paper); *payload step* = +50 g at 12 s; *friction step* = viscous and "
-    "Coulomb friction ×3 at 12 s (friction is outside the 8-parameter model). \"a vs b\": the "
-    "claim is that a is smaller; a change is a's relative to b."
+    "departure from the paper); *forgetting 1/s* = ξ, β of the regression forget at a rate of "
+    "1/s (a departure: the paper's ξ has none); *payload step* = +50 g at 12 s; *friction "
+    "step* = viscous and Coulomb friction ×3 at 12 s (friction is outside the 8-parameter "
+    "model). \"a vs b\": the claim is that a is smaller; a change is a's relative to b."
 )
 # how the claims name a metric (per-joint metrics are compared by their worst joint)
 METRIC_WORDS = {
@@ -354,12 +356,13 @@ def _sudden_change_settings() -> tuple[Setting, ...]:
     paper's case: θ changes) and after a friction step (outside the 8-parameter model), with
     either gate, and Theorem 3 against CAOFB after both steps."""
     payload, friction = "payload step", "friction step"
-    identified = "mm_instant gate=identified"
+    identified, forgetting = "mm_instant gate=identified", "mm_instant forgetting=1/s"
     out = []
     for b in ("cac", "mm_prerouted"):
         out += [
             Setting("payload_step", "mm_instant", b, f"{SF}, {payload}, {WELLPOSED}", True),
             Setting("payload_step", identified, b, f"{SF}, {payload}, {IDENTIFIED}"),
+            Setting("payload_step", forgetting, b, f"{SF}, {payload}, {WELLPOSED}, {FORGETTING}"),
             Setting("friction_step", "mm_instant", b, f"{SF}, {friction}, {WELLPOSED}"),
         ]
     for scenario, step in (("payload_step", payload), ("friction_step", friction)):

@@ -120,19 +120,25 @@ def epsilon_figure(points: Mapping[str, list[tuple[float, float, bool]]]) -> byt
     return _png(fig)
 
 
-def payload_figure(traces: Mapping[str, Mapping[str, np.ndarray]], t_step: float) -> bytes:
-    """Norm of the tracking error against time around a payload step, episode 0."""
+def payload_figure(
+    traces: Mapping[str, Mapping[str, np.ndarray]],
+    t_step: float,
+    what: str = "payload step",
+    title: str = "Sudden tip payload",
+) -> bytes:
+    """Norm of the tracking error against time around a sudden change (``what``, at
+    ``t_step`` [s]: a payload or a friction step), episode 0."""
     fig, ax = plt.subplots(figsize=(11, 4.5), layout="constrained")
     for style, (label, tr) in zip(STYLES * 2, traces.items(), strict=False):
         ax.plot(tr["t"], np.linalg.norm(tr["error"][0], axis=-1), style, lw=1.0, label=label)
     ax.axvline(t_step, color="k", lw=0.8)
-    ax.text(t_step, ax.get_ylim()[1] * 0.95, " payload step", va="top")
+    ax.text(t_step, ax.get_ylim()[1] * 0.95, f" {what}", va="top")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("||q - q_d|| [rad]")
     ax.set_yscale("log")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=9, ncol=2)
-    ax.set_title("Sudden tip payload")
+    ax.set_title(title)
     return _png(fig)
 
 

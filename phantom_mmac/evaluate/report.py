@@ -31,7 +31,12 @@ from phantom_mmac.evaluate.claims import (
 )
 from phantom_mmac.evaluate.metrics import METRICS, aggregate
 from phantom_mmac.evaluate.runner import RunResult
-from phantom_mmac.evaluate.scenarios import PAYLOAD_STEP_TIME, Scenario
+from phantom_mmac.evaluate.scenarios import (
+    FRICTION_STEP_FACTOR,
+    FRICTION_STEP_TIME,
+    PAYLOAD_STEP_TIME,
+    Scenario,
+)
 
 SCHEMA_VERSION = 1
 _UMASK = os.umask(0)
@@ -282,6 +287,14 @@ def make_figures(results: Sequence[RunResult]) -> dict[str, bytes]:
     payload = {r.label: r.traces for r in results if r.scenario == "payload_step" and r.traces}
     if payload:
         out["payload_step.png"] = figures.payload_figure(payload, PAYLOAD_STEP_TIME)
+    friction = {r.label: r.traces for r in results if r.scenario == "friction_step" and r.traces}
+    if friction:
+        out["friction_step.png"] = figures.payload_figure(
+            friction,
+            FRICTION_STEP_TIME,
+            f"friction x{FRICTION_STEP_FACTOR:g}",
+            "Sudden friction change (outside the model)",
+        )
     mc = [r for r in results if r.scenario == "randomized"]
     if mc:
         values = {

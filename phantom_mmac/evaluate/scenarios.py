@@ -171,6 +171,8 @@ PAYLOAD_STEP = Scenario(
         Run("cac", "cac"),
         Run("mm_instant", "mm_instant"),
         Run("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),
+        # claim 9 with a regression that forgets pre-change data (a departure from the paper)
+        Run("mm_instant forgetting=1/s", "mm_instant", {"forgetting": 1.0}),
         Run("mm_prerouted", "mm_prerouted"),
         Run("cac_ofb", "cac_ofb"),
         Run("mm_instant_ofb", "mm_instant_ofb"),
