@@ -314,7 +314,14 @@ def make_figures(results: Sequence[RunResult]) -> dict[str, bytes]:
     return out
 
 
-COMPARED_WITH_AGENTS = ("cac", "cac_ofb", "mm_instant", "mm_instant_ofb")
+COMPARED_WITH_AGENTS = (
+    "cac",
+    "cac_ofb",
+    "mm_instant",
+    "mm_instant_ofb",
+    "mm_robust",
+    "mm_robust_ofb",
+)
 # compare_smaller's verdicts, said of an agent: better on every plant and by > 5 % on average
 AGENT_VERDICT_WORDS = {REPRODUCED: "yes", CONDITIONAL: "partly", NOT_REPRODUCED: "no"}
 BASELINE_FOR_AGENTS = "mm_instant"  # Algorithm 2: an agent without a named base is held to it
