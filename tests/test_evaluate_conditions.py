@@ -21,9 +21,12 @@ from phantom_mmac.evaluate.conditions import (
     pair_specs,
     paired_change,
 )
+from phantom_mmac.evaluate.metrics import EVENT_WINDOW
 from phantom_mmac.evaluate.scenarios import (
     DEFAULT_SCENARIOS,
     HELD_OUT_SEED_BASE,
+    PAYLOAD_STEP_KG,
+    PAYLOAD_STEP_TIME,
     SCENARIOS,
     Run,
 )
@@ -185,10 +188,12 @@ def test_randomized_plants_use_their_own_seeds():
     assert not held_out & set(seeds)
 
 
-def test_the_payload_step_starts_the_last_reference_period():
-    # "RMS ||e||, last period" is then the window after the step
+def test_the_payload_step_is_claim_9s_and_its_window_follows_it():
+    # on the nominal plant the step cell is the payload_step scenario's setting
+    assert (conditions.STEP_TIME, conditions.STEP_PAYLOAD) == (PAYLOAD_STEP_TIME, PAYLOAD_STEP_KG)
     for sc in (NOMINAL, RANDOMIZED, SLICE):
-        assert conditions.STEP_TIME == pytest.approx(sc.duration - sc.period)
+        assert sc.event_time == conditions.STEP_TIME  # the *_after_event window starts there
+        assert conditions.STEP_TIME + EVENT_WINDOW <= sc.duration
 
 
 def test_the_full_map_is_opt_in_and_the_slice_is_in_the_default_run():
@@ -211,7 +216,7 @@ def _metrics(rms, peak, last=None, diverged=None):
     return {
         "rms_error_norm": rms,
         "peak_error_transient": np.asarray(peak, dtype=float),
-        "rms_error_norm_last_period": np.asarray(rms if last is None else last, dtype=float),
+        "rms_error_norm_after_event": np.asarray(rms if last is None else last, dtype=float),
         "theta_ls_since": np.full(n, 0.3),
         "diverged": np.zeros(n) if diverged is None else np.asarray(diverged, dtype=float),
     }

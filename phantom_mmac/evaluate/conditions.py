@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
+from phantom_mmac.evaluate.metrics import EVENT_WINDOW
 from phantom_mmac.policies import presets
 
 #: feedback -> (Algorithm 2, its CAC): Theorem 2 against CAC, Theorem 3 against CAOFB
@@ -43,11 +44,16 @@ DEFAULT_GAMMA = {  # scalar Γ [θ-unit²/J] of each feedback's paper setting
     "state": float(presets.GAMMA_STATE_FEEDBACK[0, 0]),
     "output": float(presets.GAMMA_OUTPUT_FEEDBACK[0, 0]),
 }
-#: (metric, column title); per-joint metrics are reduced by their max over joints
+# The payload step of claim 9's payload_step scenario (+50 g at 12 s, tested equal): on the
+# nominal plant the map's step cell is that scenario's setting.
+STEP_TIME = 12.0  # s
+STEP_PAYLOAD = 0.05  # kg, from 0
+#: (metric, column title); per-joint metrics are reduced by their max over joints. The window
+#: after the event is claim 9's: in a cell without the step, the same window without it.
 COMPARED_METRICS: tuple[tuple[str, str], ...] = (
     ("rms_error_norm", "RMS ‖e‖"),
     ("peak_error_transient", "peak e, 1st period"),
-    ("rms_error_norm_last_period", "RMS ‖e‖, last period"),
+    ("rms_error_norm_after_event", f"RMS ‖e‖, {STEP_TIME:g}–{STEP_TIME + EVENT_WINDOW:g} s"),
 )
 #: plant set -> the scenarios that play it, the first present wins
 PLANT_SETS: dict[str, tuple[str, ...]] = {
@@ -56,10 +62,6 @@ PLANT_SETS: dict[str, tuple[str, ...]] = {
 }
 RANDOMIZED_SEED_BASE = 20_000  # the map's own plants: seeds 20000 … (never the held-out 10000 …)
 RANDOMIZED_PLANTS = 20
-# The payload step comes at the start of the last reference period (24 s − 8 s), so the metric
-# "RMS ‖e‖, last period" is the 8 s after the step. +50 g as in the payload_step scenario.
-STEP_TIME = 16.0  # s
-STEP_PAYLOAD = 0.05  # kg, from 0
 PAPER_LABEL = "paper"
 
 
@@ -396,8 +398,9 @@ def map_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         "\n## Conditions map: where Theorem 2 / Theorem 3 beat CAC / CAOFB\n",
         "Paired relative change a/b − 1 of Algorithm 2 (a) against CAC (b) on the same plants "
         "with the same settings, mean over plants (negative: Algorithm 2 better); (k/n): "
-        "better on k of n plants; †k: k plants diverged on one side. In the cells with a "
-        f"payload step (at {STEP_TIME:g} s) the last reference period is the one after the step. "
+        "better on k of n plants; †k: k plants diverged on one side. The window "
+        f"{STEP_TIME:g}–{STEP_TIME + EVENT_WINDOW:g} s is the {EVENT_WINDOW:g} s after the "
+        "payload step in the cells with one (claim 9), the same window without a step elsewhere. "
         "θ_LS: mean time it was first used.",
     ]
     for feedback, title in FEEDBACK_TITLES.items():

@@ -257,6 +257,7 @@ CONDITIONS_MAP_NOMINAL = Scenario(
     description=f"{_CONDITIONS_TEXT}; the nominal plant.",
     runs=_conditions_runs(conditions.MAP_CELLS),
     keep_traces=0,
+    event_time=conditions.STEP_TIME,
 )
 CONDITIONS_MAP_RANDOMIZED = Scenario(
     name="conditions_map_randomized",
@@ -270,6 +271,7 @@ CONDITIONS_MAP_RANDOMIZED = Scenario(
     n_seeds=conditions.RANDOMIZED_PLANTS,
     seed_base=conditions.RANDOMIZED_SEED_BASE,
     keep_traces=0,
+    event_time=conditions.STEP_TIME,
     runs=_conditions_runs(conditions.MAP_CELLS),
 )
 CONDITIONS_SLICE = Scenario(
@@ -281,6 +283,7 @@ CONDITIONS_SLICE = Scenario(
     ),
     runs=_conditions_runs(conditions.SLICE_CELLS),
     keep_traces=0,
+    event_time=conditions.STEP_TIME,
 )
 
 SCENARIOS: dict[str, Scenario] = {
