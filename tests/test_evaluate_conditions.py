@@ -324,3 +324,30 @@ def test_the_summary_entry_follows_the_schema():
     doc[0]["feedback"]["state"]["nominal"]["rms_error_norm"]["better"] = -1
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(doc, schema, cls=jsonschema.Draft202012Validator)
+
+
+def test_a_run_folder_of_the_slice_has_the_map_table_figure_and_summary_entry(tmp_path):
+    import json
+
+    from phantom_mmac.evaluate import report
+    from phantom_mmac.evaluate.metrics import METRICS
+    from phantom_mmac.evaluate.runner import RunResult
+
+    results = []
+    for label, metrics in _synthetic_results()["nominal"].items():
+        full = {
+            k: np.full((1, 3) if per_joint else 1, 0.01) for k, (per_joint, _, _) in METRICS.items()
+        }
+        full.update(metrics)
+        results.append(RunResult("conditions_slice", label, [0], full, {}, [""], 0.0))
+    config = {"command": "test", "scenarios": [], "seeds": {}, "workers": 1}
+    summary = report.write_run_folder(tmp_path, [SLICE], results, [], config, "test")
+    text = (tmp_path / "report.md").read_text()
+    assert "## Conditions map" in text and "| paper | 0.30 | −20% | −20% | −20% |" in text
+    assert "![conditions_map.png](figures/conditions_map.png)" in text
+    assert (tmp_path / "figures" / "conditions_map.png").read_bytes()[:4] == b"\x89PNG"
+    entry = json.loads((tmp_path / "summary.json").read_text())["conditions_map"]
+    assert entry == summary["conditions_map"]
+    assert entry[0]["feedback"]["output"]["nominal"]["rms_error_norm"]["change"] == pytest.approx(
+        0.25
+    )
