@@ -98,13 +98,13 @@ def test_recorded_command_resolves_to_recorded_config(kind, path):
     assert recorded == expected
 
 
-def test_state_feedback_overlay_changes_only_the_controller():
+def test_state_feedback_overlay_changes_only_the_controller_and_the_action_set():
     algo_class = cfg.algorithm_class("dqn")
     defaults = get_task("switching").env_defaults()
     shipped = cfg.resolve("switching", "dqn", algo_class, env_defaults=defaults)
     overlay = ROOT / "phantom_mmac" / "train" / "configs" / "switching_dqn_sf.yaml"
     sf = cfg.resolve("switching", "dqn", algo_class, overlay, env_defaults=defaults)
-    assert shipped["env"]["controller"] == "mm_instant_ofb"
-    assert sf["env"]["controller"] == "mm_instant"
-    sf["env"]["controller"] = "mm_instant_ofb"
+    assert (shipped["env"]["controller"], shipped["env"]["n_candidates"]) == ("mm_instant_ofb", 8)
+    assert (sf["env"]["controller"], sf["env"]["n_candidates"]) == ("mm_instant", 1)
+    sf["env"].update(controller="mm_instant_ofb", n_candidates=8)
     assert sf == shipped

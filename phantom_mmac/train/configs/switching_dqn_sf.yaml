@@ -5,3 +5,5 @@
 # Every other key is switching_dqn.yaml's.
 env:
   controller: mm_instant    # θ_LS from 0.3 s (gate "wellposed"): resets now help here too
+  n_candidates: 1           # keep or Algorithm 2's candidate: on tuning seeds the other 7
+                            # offered candidates add < 1 % to what an oracle choice gains
