@@ -210,13 +210,19 @@ def _measured_text(c: ClaimResult) -> str:
         if isinstance(value, Mapping) and "metrics" in value:
             parts.append(_setting_text(value))
         elif isinstance(value, Mapping):
-            nums = ", ".join(f"{k} {_number(v)}" for k, v in value.items())
+            nums = ", ".join(
+                f"{METRIC_WORDS.get(k, k)} {_number(v)}{_unit(k)}" for k, v in value.items()
+            )
             parts.append(f"{key}: {nums}")
         else:
             parts.append(f"{key}: {_number(value)}")
     if "metrics" not in next(iter(c.measured.values()), {}) and c.setting:
         parts.insert(0, f"*{c.setting}* (the paper's setting)")
     return "<br>".join(parts)
+
+
+def _unit(metric: str) -> str:
+    return f" {METRICS[metric][1]}" if metric in METRICS else ""
 
 
 def _number(v: Any) -> str:
