@@ -334,15 +334,16 @@ METRIC_WORDS = {
 }
 
 
-def _theorem2_settings(with_identified: bool = True) -> tuple[Setting, ...]:
-    """Theorem 2 (mm_instant) against CAC: the paper's experiment, the other gate, and the
-    randomized plants."""
-    out = [Setting("paper_state_feedback", "mm_instant", "cac", f"{SF}, {WELLPOSED}", True)]
-    if with_identified:
-        identified = "mm_instant gate=identified"
-        out.append(Setting("paper_state_feedback", identified, "cac", f"{SF}, {IDENTIFIED}"))
-    out.append(Setting("randomized", "mm_instant", "cac", f"{RAND}, state feedback, {WELLPOSED}"))
-    return tuple(out)
+def _theorem2_settings() -> tuple[Setting, ...]:
+    """Theorem 2 (mm_instant) against CAC: the paper's experiment, and the randomized plants,
+    each with either gate."""
+    identified = "mm_instant gate=identified"
+    return (
+        Setting("paper_state_feedback", "mm_instant", "cac", f"{SF}, {WELLPOSED}", True),
+        Setting("paper_state_feedback", identified, "cac", f"{SF}, {IDENTIFIED}"),
+        Setting("randomized", "mm_instant", "cac", f"{RAND}, state feedback, {WELLPOSED}"),
+        Setting("randomized", identified, "cac", f"{RAND}, state feedback, {IDENTIFIED}"),
+    )
 
 
 THEOREM3_SETTINGS = (

@@ -238,7 +238,9 @@ RANDOMIZED = Scenario(
     # held out from training: `train` seeds its envs 0..n_envs-1 and evaluates on 1e6+, 2e6+
     seed_base=HELD_OUT_SEED_BASE,
     keep_traces=0,
-    runs=tuple(default_run(name) for name in POLICY_NAMES),
+    # claim 1 under both gates here too
+    runs=tuple(default_run(name) for name in POLICY_NAMES)
+    + (Run("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),),
 )
 
 
