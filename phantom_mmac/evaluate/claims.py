@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from phantom_mmac.evaluate.metrics import CONVERGENCE_FRACTION, EVENT_WINDOW
+
 REPRODUCED = "reproduced"
 NOT_REPRODUCED = "not reproduced"
 CONDITIONAL = "reproduced only under stated conditions"
@@ -121,9 +123,12 @@ def compare_in_setting(
     if va.ndim == 2:
         joints = [compare_smaller(va[:, j], vb[:, j])[1] for j in range(va.shape[1])]
         entry["per_joint"] = [
-            {setting.a: n["a_mean"], setting.b: n["b_mean"], "relative_reduction": rel}
+            {
+                setting.a: n["a_mean"],
+                setting.b: n["b_mean"],
+                "relative_reduction": n["relative_reduction"],
+            }
             for n in joints
-            for rel in (n["relative_reduction"],)
         ]
         worse = [j + 1 for j, n in enumerate(joints) if n["relative_reduction"] < -MARGIN]
         better = [j + 1 for j, n in enumerate(joints) if n["relative_reduction"] > MARGIN]
@@ -311,7 +316,11 @@ SETTINGS_LEGEND = (
     "departure from the paper); *forgetting 1/s* = ξ, β of the regression forget at a rate of "
     "1/s (a departure: the paper's ξ has none); *payload step* = +50 g at 12 s; *friction "
     "step* = viscous and Coulomb friction ×3 at 12 s (friction is outside the 8-parameter "
-    "model). \"a vs b\": the claim is that a is smaller; a change is a's relative to b."
+    "model). \"a vs b\": the claim is that a is smaller; a change is a's relative to b. A "
+    f"metric holds in a setting when a's mean is more than {MARGIN:.0%} below b's and a is "
+    f"smaller on every seed, and (per-joint metrics) no joint of a is more than {MARGIN:.0%} "
+    "worse; reproduced = every metric holds in the paper's setting(s); reproduced only under "
+    "stated conditions = some metric holds in some setting."
 )
 # how the claims name a metric (per-joint metrics are compared by their worst joint)
 METRIC_WORDS = {
@@ -326,11 +335,11 @@ METRIC_WORDS = {
     "effort": "∫‖τ‖²dt",
     "effort_beyond_gravity": "∫‖τ−G‖²dt",
     "torque_variation": "TV(τ)/s, worst joint",
-    "theta_convergence_time": "time to ½‖θ̃‖²_Γ⁻¹ < 10 %",
+    "theta_convergence_time": f"time to ½‖θ̃‖²_Γ⁻¹ < {CONVERGENCE_FRACTION:.0%}",
     "gravity_convergence_time": "the same for θ7, θ8",
-    "rms_error_norm_after_event": "RMS ‖e‖ 4 s after",
-    "theta_error_after_event": "mean ½‖θ̃‖²_Γ⁻¹ 4 s after",
-    "effort_after_event": "∫‖τ‖²dt 4 s after",
+    "rms_error_norm_after_event": f"RMS ‖e‖ {EVENT_WINDOW:g} s after",
+    "theta_error_after_event": f"mean ½‖θ̃‖²_Γ⁻¹ {EVENT_WINDOW:g} s after",
+    "effort_after_event": f"∫‖τ‖²dt {EVENT_WINDOW:g} s after",
 }
 
 
@@ -425,7 +434,8 @@ CLAIM_CHECKS: tuple[Callable[[Metrics], ClaimResult], ...] = (
         (*_theorem2_settings(), *THEOREM3_SETTINGS),
         ("theta_convergence_time", "gravity_convergence_time"),
         "time until 1/2 ||theta_hat - theta||^2_(Gamma^-1) (all 8 parameters; and theta7, "
-        "theta8 alone) first falls below 10 % of its value after the first step, Gamma the "
+        f"theta8 alone) first falls below {CONVERGENCE_FRACTION:.0%} of its value after the "
+        "first step, Gamma the "
         "policy's own; an episode that never gets there counts with the episode's length (a "
         "lower bound); paired over seeds",
     ),
@@ -435,7 +445,8 @@ CLAIM_CHECKS: tuple[Callable[[Metrics], ClaimResult], ...] = (
         "smaller than CAC and than Algorithm 1",
         _sudden_change_settings(),
         ("rms_error_norm_after_event", "theta_error_after_event"),
-        "over the 4 s after the step (to the next reference edge): RMS ||e|| and mean "
+        f"over the {EVENT_WINDOW:g} s after the step (to the next reference edge): RMS ||e|| "
+        "and mean "
         "1/2 ||theta_hat - theta||^2_(Gamma^-1), Gamma the policy's own; paired over seeds",
     ),
 )
