@@ -278,3 +278,18 @@ def test_interrupted_checkpoint_write_keeps_the_last_one(finished_run, tmp_path)
     with pytest.raises(KeyboardInterrupt):
         checkpoints.save(Interrupted(), {}, {})
     assert checkpoints.latest() == before
+    assert not list((run / "checkpoints").glob(".tmp-*"))  # the half-written one is gone
+
+
+def test_leftovers_of_a_killed_process_are_removed_on_resume(finished_run, tmp_path):
+    # what SIGKILL during a checkpoint write and during an atomic file write leaves
+    run = tmp_path / "copy"
+    shutil.copytree(finished_run, run)
+    tmp_checkpoint = run / "checkpoints" / ".tmp-step_000000099999-12345"
+    tmp_checkpoint.mkdir()
+    (tmp_checkpoint / "replay_buffer.pkl").write_bytes(b"x" * 1000)
+    tmp_file = run / ".final_eval.json.tmp-12345"
+    tmp_file.write_text("{")
+    assert main(["--resume", str(run), "--timesteps", "256", "--quiet"]) == 0
+    assert not tmp_checkpoint.exists() and not tmp_file.exists()
+    assert json.loads((run / "final_eval.json").read_text())["num_timesteps"] == 256

@@ -98,8 +98,21 @@ class EpisodeSpec:
     noise_rng: np.random.Generator
 
 
+def _float_array(key: str, value: Any, expected: str) -> np.ndarray:
+    """``value`` as a float64 array, or ``ValueError`` naming the reset option ``key`` (numpy's
+    own TypeError/ValueError for a dict or a string would not say which option was wrong)."""
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"reset option {key!r} must be {expected}, got {value!r}") from None
+
+
+def _is_real(x: Any) -> bool:
+    return isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool)
+
+
 def _vector3(key: str, value: Any) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
+    arr = _float_array(key, value, "a finite scalar or shape (3,)")
     if arr.shape == ():
         arr = np.full(3, float(arr))
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
@@ -222,7 +235,10 @@ class EpisodeFactory:
             friction_steps = _schedule_option("friction_schedule", options["friction_schedule"], "")
 
         if "theta" in options:
-            base_theta = validate_theta(options["theta"], name="reset option 'theta'")
+            base_theta = validate_theta(
+                _float_array("theta", options["theta"], "8 finite numbers"),
+                name="reset option 'theta'",
+            )
             if base_theta.shape != (8,):
                 raise ValueError(
                     f"reset option 'theta' must have shape (8,), got {base_theta.shape}"
@@ -282,7 +298,20 @@ class EpisodeFactory:
             raise ValueError(
                 "reset option 'parameters' must be a PhantomParameters or a dict of its fields"
             )
-        return base.replace(**value)
+        for key, v in value.items():
+            default = getattr(base, str(key), None)
+            if isinstance(default, tuple):
+                ok = isinstance(v, list | tuple | np.ndarray) and len(v) == 3
+                ok = ok and all(_is_real(x) for x in v)
+            else:
+                ok = default is None or _is_real(v)  # an unknown name: replace() names it
+            if not ok:
+                kind = "3 numbers" if isinstance(default, tuple) else "a number"
+                raise ValueError(f"reset option 'parameters.{key}' must be {kind}, got {v!r}")
+        try:
+            return base.replace(**value)
+        except ValueError as exc:
+            raise ValueError(f"reset option 'parameters': {exc}") from None
 
     @staticmethod
     def _initial_state_option(value: Any, q0: np.ndarray, qd0: np.ndarray):

@@ -3,6 +3,11 @@ verdict on each of the paper's claims.
 
     phantom-mmac evaluate [--scenario NAME ...] [--policy NAME[:PATH] ...] [--seeds N]
                           [--workers K] [--out DIR] [--duration S] [--quiet]
+
+Every bad input (names, numbers, the output folder, a learned agent's files) is found before
+any episode runs and reported as one line with exit status 2. The run folder is created
+exclusively, so two evaluations never share one. SIGINT/SIGTERM stop with 130/143: the runs
+that finished are written, with the summary marked incomplete (``config.complete`` false).
 """
 
 from __future__ import annotations
@@ -13,11 +18,21 @@ import datetime as _dt
 import math
 import os
 import sys
+import zipfile
+import zlib
+from collections import Counter
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
+from phantom_mmac.cli import (
+    FolderError,
+    Interrupted,
+    ignore_stop_signals,
+    make_folder,
+    stop_on_signals,
+)
 from phantom_mmac.evaluate.claims import evaluate_claims
 from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult, run_scenario_run
 from phantom_mmac.evaluate.scenarios import (
@@ -33,6 +48,12 @@ from phantom_mmac.pretrained import rl_available, shipped_agents
 
 LEARNED_KINDS = ("residual", "switching")
 MIN_DURATION = 0.005  # s: one control period
+# Scenario seed ranges start 10000 apart (paper 0, held-out 10000, conditions 20000): with at
+# most this many, a scenario never plays the seeds of the next block.
+MAX_SEEDS = 10_000
+PROG = "phantom-mmac evaluate"
+# members every Stable-Baselines3 model zip has (SB3 save_to_zip_file)
+SB3_MEMBERS = ("data", "policy.pth")
 # where the shipped agents join a default run: the paper's experiment and the held-out plants
 LEARNED_SCENARIOS = ("paper_state_feedback", "randomized")
 
@@ -56,6 +77,22 @@ def positive_int(text: str) -> int:
     return value
 
 
+def seed_count(text: str) -> int:
+    value = positive_int(text)
+    if value > MAX_SEEDS:
+        raise argparse.ArgumentTypeError(
+            f"expected at most {MAX_SEEDS} seeds (one scenario's seed block), got {value}"
+        )
+    return value
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity), at least 1."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
+
+
 def episode_duration(text: str) -> float:
     try:
         value = float(text)
@@ -77,7 +114,8 @@ def build_parser(prog: str = "phantom-mmac evaluate") -> OneLineParser:
         "--scenario",
         action="append",
         metavar="NAME",
-        help=f"scenario to run (repeatable; default: {', '.join(DEFAULT_SCENARIOS)}); also "
+        help="scenario to run (repeatable, a name given twice runs once; default: "
+        f"{', '.join(DEFAULT_SCENARIOS)}); also "
         f"{', '.join(n for n in SCENARIOS if n not in DEFAULT_SCENARIOS)}, and "
         + ", ".join(f"{g} (= {' + '.join(m)})" for g, m in SCENARIO_GROUPS.items()),
     )
@@ -85,22 +123,24 @@ def build_parser(prog: str = "phantom-mmac evaluate") -> OneLineParser:
         "--policy",
         action="append",
         metavar="NAME[:PATH]",
-        help="policy to run (repeatable; default: each scenario's own): a fixed "
+        help="policy to run (repeatable, a policy given twice runs once; default: each "
+        "scenario's own): a fixed "
         f"controller ({', '.join(POLICY_NAMES)}) or a learned agent "
         "residual:PATH / switching:PATH",
     )
     p.add_argument(
         "--seeds",
-        type=positive_int,
+        type=seed_count,
         metavar="N",
-        help="episodes (seeds 0..N-1) per run (default: each scenario's own)",
+        help=f"episodes (seeds 0..N-1) per run, at most {MAX_SEEDS} (default: each scenario's "
+        "own)",
     )
     p.add_argument(
         "--workers",
         type=positive_int,
-        default=min(2, os.cpu_count() or 1),
+        default=min(2, usable_cores()),
         metavar="K",
-        help="worker processes (default: %(default)s)",
+        help="worker processes, capped at the usable cores (default: %(default)s)",
     )
     p.add_argument(
         "--out",
@@ -140,6 +180,32 @@ def parse_policies(specs: Sequence[str]) -> list[Run]:
                 f"or {'/'.join(LEARNED_KINDS)}:PATH"
             )
     return runs
+
+
+def check_agent(run: Run) -> None:
+    """CliError unless the learned agent of ``run`` can be loaded: its metadata names the
+    run's task and the current observation layout, and its zip is whole (table of contents,
+    SB3's members, every member's CRC). Nothing is unpickled here."""
+    from phantom_mmac.policies.learned import check_metadata, read_metadata
+    from phantom_mmac.train.tasks import get_task
+
+    what = f"--policy {run.policy}:{run.model_path}"
+    if not rl_available():
+        raise CliError(f"{what}: learned agents need the 'rl' extra (torch, stable_baselines3)")
+    model = Path(str(run.model_path))
+    try:
+        check_metadata(read_metadata(model), run.policy, get_task(run.policy).obs_layout, model)
+        with zipfile.ZipFile(model) as archive:
+            missing = [m for m in SB3_MEMBERS if m not in archive.namelist()]
+            broken = archive.testzip()
+    except ValueError as err:
+        raise CliError(f"{what}: {err}") from None
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as err:
+        raise CliError(f"{what}: {model} is not a readable zip ({err})") from None
+    if missing:
+        raise CliError(f"{what}: {model} is not a Stable-Baselines3 model (no {missing[0]})")
+    if broken is not None:
+        raise CliError(f"{what}: {model} is corrupt ({broken} fails its checksum)")
 
 
 def with_shipped_agents(sc: Scenario) -> Scenario:
@@ -191,7 +257,8 @@ def _tasks(scenarios: Sequence[Scenario], n_seeds: int | None):
                 yield sc, run, seeds[b : b + MAX_BATCH], b == 0
 
 
-def _run_task(sc: Scenario, run: Run, seeds: list[int], first: bool) -> RunResult:
+def _run_task(task: tuple[Scenario, Run, list[int], bool]) -> RunResult:
+    sc, run, seeds, first = task
     return run_scenario_run(sc, run, seeds, keep_traces=None if first else 0)
 
 
@@ -212,33 +279,57 @@ def _merge(parts: list[RunResult]) -> RunResult:
 def run_all(
     scenarios: Sequence[Scenario], n_seeds: int | None, workers: int, quiet: bool
 ) -> list[RunResult]:
-    """Play every run of every scenario; results in scenario and run order."""
+    """Play every run of every scenario; results in scenario and run order.
+
+    An :class:`~phantom_mmac.cli.Interrupted` raised meanwhile ends the workers and carries
+    the runs whose every batch finished as its ``finished`` attribute (same order)."""
     from tqdm import tqdm
 
     tasks = list(_tasks(scenarios, n_seeds))
-    bar = tqdm(total=len(tasks), desc="evaluate", unit="run", disable=quiet, file=sys.stderr)
-    parts: dict[tuple[str, str], list[RunResult]] = {}
+    expected = Counter((sc.name, r.label) for sc, r, _, _ in tasks)
     order = {(sc.name, r.label): i for i, (sc, r, _, _) in enumerate(tasks)}
-    if workers == 1:
-        for task in tasks:
-            res = _run_task(*task)
+    parts: dict[tuple[str, str], list[RunResult]] = {}
+
+    def finished() -> list[RunResult]:
+        merged = [
+            _merge(sorted(p, key=lambda r: r.seeds[0]))
+            for key, p in parts.items()
+            if len(p) == expected[key]
+        ]
+        return sorted(merged, key=lambda r: order[(r.scenario, r.label)])
+
+    bar = tqdm(total=len(tasks), desc="evaluate", unit="run", disable=quiet, file=sys.stderr)
+    pool = None
+    try:
+        if workers == 1:
+            results = map(_run_task, tasks)
+        else:
+            # multiprocessing's Pool (not concurrent.futures): it can end its workers at once
+            pool = get_context("spawn").Pool(
+                min(workers, len(tasks)), initializer=ignore_stop_signals
+            )
+            results = pool.imap_unordered(_run_task, tasks)
+        for res in results:
             parts.setdefault((res.scenario, res.label), []).append(res)
             bar.update()
-    else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(_run_task, *task) for task in tasks]
-            for fut in as_completed(futures):
-                res = fut.result()
-                parts.setdefault((res.scenario, res.label), []).append(res)
-                bar.update()
-    bar.close()
-    merged = [_merge(sorted(p, key=lambda r: r.seeds[0])) for p in parts.values()]
-    return sorted(merged, key=lambda r: order[(r.scenario, r.label)])
+    except Interrupted as stop:
+        stop.finished = finished()
+        raise
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+    return finished()
 
 
 def new_run_folder(parent: Path, started: _dt.datetime) -> Path:
-    """A fresh ``run-YYYYmmdd-HHMMSS[-k]`` folder: never one another evaluation is writing to."""
-    parent.mkdir(parents=True, exist_ok=True)
+    """A fresh ``run-YYYYmmdd-HHMMSS[-k]`` folder, created exclusively: never one another
+    evaluation is writing to. CliError naming ``--out`` if ``parent`` cannot hold it."""
+    try:
+        make_folder(parent, "--out")
+    except FolderError as err:
+        raise CliError(str(err)) from None
     stamp = f"run-{started:%Y%m%d-%H%M%S}"
     for k in range(1000):
         folder = parent / (stamp if k == 0 else f"{stamp}-{k}")
@@ -247,30 +338,60 @@ def new_run_folder(parent: Path, started: _dt.datetime) -> Path:
             return folder
         except FileExistsError:
             continue
+        except OSError as err:
+            raise CliError(f"--out {parent}: cannot create a run folder ({err.strerror})") from None
     raise CliError(f"--out {parent}: could not create a new run folder")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``phantom-mmac evaluate`` with ``argv`` (default ``sys.argv[1:]``); returns the exit
+    status: 0, 2 for bad input (one line on stderr), 130/143 on SIGINT/SIGTERM."""
     try:
-        args = build_parser().parse_args(argv)
-        scenarios = select_scenarios(args)
-        for sc in scenarios:
-            for run in sc.runs:
-                if run.model_path is None and run.policy not in POLICY_NAMES:
-                    raise CliError(f"unknown policy {run.policy!r} in scenario {sc.name}")
+        with stop_on_signals() as stopper:
+            return _evaluate(argv, stopper)
     except CliError as exc:
-        print(f"phantom-mmac evaluate: error: {exc}", file=sys.stderr)
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
+    except Interrupted as stop:
+        message = f"{PROG}: interrupted by {stop} before a run finished; nothing written"
+        print(message, file=sys.stderr)
+        return stop.status
 
-    from phantom_mmac.evaluate.report import claims_table, scenario_table, write_run_folder
 
-    started = _dt.datetime.now(_dt.timezone.utc)
-    results = run_all(scenarios, args.seeds, args.workers, args.quiet)
-    metrics = {}
+def checked_workers(requested: int) -> int:
+    """``requested`` capped at the usable cores (said on stderr: more processes than cores
+    only add memory, each worker holds its own compiled kernels)."""
+    cores = usable_cores()
+    if requested <= cores:
+        return requested
+    print(f"{PROG}: note: --workers {requested} capped at {cores} (usable cores)", file=sys.stderr)
+    return cores
+
+
+def _write(
+    out_dir: Path,
+    scenarios: list[Scenario],
+    results: list[RunResult],
+    args: argparse.Namespace,  # with ``workers`` as used
+    argv: Sequence[str] | None,
+    started: _dt.datetime,
+    interrupted: Interrupted | None,
+) -> tuple[list[Scenario], list]:
+    """Judge the claims and write the run folder; after an interruption only the finished runs
+    (and their scenarios), marked incomplete. Returns the scenarios written and the claims."""
+    from phantom_mmac.evaluate.report import write_run_folder
+
+    n_runs = sum(len(sc.runs) for sc in scenarios)
+    done = {(r.scenario, r.label) for r in results}
+    chosen, requested = scenarios, [sc.name for sc in scenarios]
+    kept = [sc.with_runs(tuple(r for r in sc.runs if (sc.name, r.label) in done)) for sc in chosen]
+    whole = {k.name for sc, k in zip(chosen, kept, strict=True) if k.runs == sc.runs}
+    scenarios = [k for k in kept if k.runs]
+    metrics: dict = {}
     for r in results:
-        metrics.setdefault(r.scenario, {})[r.label] = r.metrics
+        if r.scenario in whole:  # a claim is judged only on a scenario whose every run finished
+            metrics.setdefault(r.scenario, {})[r.label] = r.metrics
     claims = evaluate_claims(metrics)
-    out_dir = new_run_folder(args.out, started)
     command = "phantom-mmac evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
     config = {
         "command": command.strip(),
@@ -278,13 +399,69 @@ def main(argv: Sequence[str] | None = None) -> int:
         "scenarios": [sc.describe() for sc in scenarios],
         "seeds": {sc.name: sc.seeds(args.seeds) for sc in scenarios},
         "workers": args.workers,
+        "complete": interrupted is None,
     }
     header = (
         f"Made by `{config['command']}` on {started:%Y-%m-%d %H:%M} UTC. "
         "Numbers are means over the episodes of each run; every run of a scenario plays "
         "the same seeds."
     )
+    if interrupted is not None:
+        config["interrupted_by"] = str(interrupted)
+        config["requested_scenarios"] = requested
+        header = (
+            f"**Incomplete**: interrupted by {interrupted} after {len(results)} of {n_runs} "
+            "runs; only the finished runs are here, and a claim is judged only on scenarios "
+            "whose every run finished. " + header
+        )
     write_run_folder(out_dir, scenarios, results, claims, config, header)
+    return scenarios, claims
+
+
+def _evaluate(argv: Sequence[str] | None, stopper: Any) -> int:
+    args = build_parser().parse_args(argv)
+    scenarios = select_scenarios(args)
+    agents = {}
+    for sc in scenarios:
+        for run in sc.runs:
+            if run.model_path is None and run.policy not in POLICY_NAMES:
+                raise CliError(f"unknown policy {run.policy!r} in scenario {sc.name}")
+            if run.model_path is not None:
+                agents[(run.policy, run.model_path)] = run
+    for run in agents.values():
+        check_agent(run)
+    args.workers = checked_workers(args.workers)
+
+    from phantom_mmac.evaluate.report import claims_table, scenario_table
+
+    started = _dt.datetime.now(_dt.timezone.utc)
+    out_dir = new_run_folder(args.out, started)
+    status, interrupted = 0, None
+    try:
+        results = run_all(scenarios, args.seeds, args.workers, args.quiet)
+    except Interrupted as stop:
+        results = getattr(stop, "finished", [])
+        if not results:
+            out_dir.rmdir()  # ours and still empty
+            raise
+        status, interrupted = stop.status, stop
+    n_runs = sum(len(sc.runs) for sc in scenarios)
+    try:
+        with stopper.deferred():  # the files are written whole, then a signal takes effect
+            scenarios, claims = _write(
+                out_dir, scenarios, results, args, argv, started, interrupted
+            )
+    except Interrupted as stop:
+        status, interrupted = stop.status, interrupted or stop
+    if interrupted is not None:
+        complete = len(results) == n_runs
+        kept_runs = "all" if complete else f"the {len(results)} finished of"
+        print(
+            f"{PROG}: interrupted by {interrupted}; wrote {kept_runs} {n_runs} runs to {out_dir}"
+            + ("" if complete else " (summary marked incomplete)"),
+            file=sys.stderr,
+        )
+        return status
     if not args.quiet:
         for sc in scenarios:
             rs = [r for r in results if r.scenario == sc.name]

@@ -4,19 +4,24 @@
                        [--config FILE.yaml] [--out DIR] [--quiet]
     phantom-mmac train --resume RUN_DIR [--timesteps N] [--quiet]
 
-Bad input (unknown task, algorithm or config key, a wrong-typed value, a missing or corrupt
-checkpoint, a model of another task or layout) prints one line and exits with status 2;
-Ctrl-C exits with 130 and leaves the last checkpoint intact. See docs/training.md.
+Bad input (unknown task, algorithm or config key, a wrong-typed value or one SB3 rejects, a
+missing or corrupt checkpoint, a model of another task or layout, an output folder that is a
+file, unwritable, or in use by another run) prints one line and exits with status 2 before
+training starts. SIGINT/SIGTERM exit with 130/143, leave the last checkpoint intact and print
+the command that continues the run. See docs/training.md.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import shlex
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import NoReturn
 
+from phantom_mmac.cli import Interrupted, stop_on_signals
 from phantom_mmac.train.runner import Run
 from phantom_mmac.train.tasks import TASKS, TrainError
 
@@ -59,8 +64,34 @@ def _positive(name: str, value: int | None) -> None:
         raise TrainError(f"{name} must be >= 1, got {value}")
 
 
+def _stopped(run_folder: Path | None, signal_name: str) -> str:
+    """The line printed when training is interrupted: how to continue, if there is a run."""
+    if run_folder is None or not (run_folder / "config.yaml").is_file():
+        return f"{PROG}: interrupted by {signal_name} before the run folder was made; nothing saved"
+    resume = f"{PROG} --resume {shlex.quote(str(run_folder))}"
+    return f"{PROG}: interrupted by {signal_name}; continue with: {resume}"
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run the parsed ``train`` command; returns the exit status."""
+    """Run the parsed ``train`` command; returns the exit status (0, 2 for bad input, 130 on
+    SIGINT or KeyboardInterrupt, 143 on SIGTERM)."""
+    try:
+        with stop_on_signals():
+            return _run(args)
+    except TrainError as err:
+        print(f"{PROG}: error: {err}", file=sys.stderr)
+        return 2
+    except (Interrupted, KeyboardInterrupt) as stop:
+        given = args.resume or args.out
+        folder = getattr(stop, "run_folder", None) or (Path(given) if given else None)
+        if isinstance(stop, Interrupted):
+            print(_stopped(folder, str(stop)), file=sys.stderr)
+            return stop.status
+        print(_stopped(folder, "SIGINT"), file=sys.stderr)
+        return 130
+
+
+def _run(args: argparse.Namespace) -> int:
     run_folder = None
     try:
         missing = [m for m in ("torch", "stable_baselines3") if importlib.util.find_spec(m) is None]
@@ -102,12 +133,9 @@ def run(args: argparse.Namespace) -> int:
             training = Run.create(args.task, args.algo, args.config, overrides, args.out)
         run_folder = training.folder
         result = training.train(resume=bool(args.resume), quiet=args.quiet)
-    except TrainError as err:
-        print(f"{PROG}: error: {err}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; continue with: {PROG} --resume {run_folder}", file=sys.stderr)
-        return 130
+    except (Interrupted, KeyboardInterrupt) as stop:
+        stop.run_folder = run_folder  # type: ignore[attr-defined]
+        raise
     if not args.quiet:
         for name, stats in result["agents"].items():
             rms = ", ".join(f"{1e3 * x:.2f}" for x in stats["tracking_rms_rad"])

@@ -137,13 +137,46 @@ def shipped_config_path(task: str, algo: str) -> Path:
     return path
 
 
+# A complete shipped config is ~2 kB and 3 levels deep (policy_kwargs.net_arch.pi); these
+# limits are far above any real config and keep parsing, merging and checking cheap and flat
+# (PyYAML composes recursively: a few thousand levels exhaust Python's stack).
+MAX_CONFIG_BYTES = 1 << 20
+MAX_CONFIG_DEPTH = 16
+
+
+def _nesting_depth(text: str) -> int:
+    """Deepest nesting of mappings and sequences in ``text``, from PyYAML's event stream (its
+    parser keeps an explicit stack, so this never recurses)."""
+    depth = deepest = 0
+    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        if isinstance(event, yaml.MappingStartEvent | yaml.SequenceStartEvent):
+            depth += 1
+            deepest = max(deepest, depth)
+        elif isinstance(event, yaml.MappingEndEvent | yaml.SequenceEndEvent):
+            depth -= 1
+    return deepest
+
+
 def read_yaml(path: str | Path) -> dict[str, Any]:
-    """A YAML mapping from ``path`` (safe_load); TrainError if missing, unparsable or not a map."""
+    """A YAML mapping from ``path`` (safe_load); TrainError if missing, unparsable, not a map,
+    larger than :data:`MAX_CONFIG_BYTES` or nested deeper than :data:`MAX_CONFIG_DEPTH`."""
     try:
+        size = Path(path).stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise TrainError(
+                f"config {path} is {size} bytes; at most {MAX_CONFIG_BYTES} are read"
+            )
         text = Path(path).read_text()
     except OSError as err:
         raise TrainError(f"cannot read config {path}: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise TrainError(f"config {path} is not UTF-8 text: {err.reason}") from None
     try:
+        depth = _nesting_depth(text)
+        if depth > MAX_CONFIG_DEPTH:
+            raise TrainError(
+                f"config {path} nests {depth} levels deep; at most {MAX_CONFIG_DEPTH} are allowed"
+            )
         data = yaml.safe_load(text)
     except yaml.YAMLError as err:
         raise TrainError(f"config {path} is not valid YAML: {str(err).splitlines()[0]}") from None
@@ -270,10 +303,26 @@ def check_algo_kwargs(kwargs: Mapping[str, Any], algo_class: Any, algo: str) -> 
     return out
 
 
+def check_net_arch(name: str, value: Any) -> None:
+    """TrainError unless ``value`` is SB3's ``net_arch``: a list of layer widths (integers
+    >= 1), or a mapping of such lists (``pi``/``vf``/``qf``); torch would fail on it later."""
+    lists = value.items() if isinstance(value, Mapping) else [("", value)]
+    for part, widths in lists:
+        where = f"{name}.{part}" if part else name
+        if not isinstance(widths, list) or not all(
+            isinstance(w, int) and not isinstance(w, bool) and w >= 1 for w in widths
+        ):
+            raise TrainError(
+                f"config {where!r} must be a list of layer widths (integers >= 1), got {widths!r}"
+            )
+
+
 def _check_algo_value(name: str, key: str, value: Any, default: Any) -> Any:
     if key in _MAPPING_ARGS:
         if value is not None and not isinstance(value, Mapping):
             raise TrainError(f"config {name!r} must be a mapping, got {value!r}")
+        if key == "policy_kwargs" and value is not None and "net_arch" in value:
+            check_net_arch(f"{name}.net_arch", value["net_arch"])
         return None if value is None else dict(value)
     if key in _NUMBER_ARGS:
         return None if value is None else check_type(name, value, float)

@@ -17,7 +17,12 @@ VecEnv, mid-episode: plants, base-controller state, seed sequences, noise genera
 ``vecnormalize.pkl`` if used, ``replay_buffer.pkl`` for off-policy algorithms, and
 ``state.pkl`` (random generator states, evaluation bookkeeping). It is written into a
 temporary folder and renamed; then ``latest.json`` (with a SHA-256 per file) is replaced
-atomically. An interruption at any moment leaves the previous checkpoint valid.
+atomically. An interruption at any moment leaves the previous checkpoint valid; a temporary
+folder or file a killed process left behind is removed when the folder is next opened.
+
+A process owns its run folder while it works in it (:class:`~phantom_mmac.cli.FolderLock` on
+``RUN/.lock``): a second ``train`` into the same folder is refused before it writes anything.
+A run interrupted before its first checkpoint is resumed from step 0 with its saved config.
 """
 
 from __future__ import annotations
@@ -36,10 +41,12 @@ from typing import Any
 
 import numpy as np
 
+from phantom_mmac.cli import FolderError, FolderLock, check_folder, in_use, make_folder
 from phantom_mmac.train import config as cfg
 from phantom_mmac.train.tasks import TaskSpec, TrainError, get_task
 
 CHECKPOINT_FILES = ("model.zip", "model.json", "env.pkl", "state.pkl")
+TMP_CHECKPOINT_PREFIX = ".tmp-step_"
 _ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "silu", "gelu")
 
 
@@ -49,6 +56,9 @@ _ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "silu", "gelu")
 def _fsync(path: Path) -> None:
     with open(path, "rb") as f:
         os.fsync(f.fileno())
+
+
+TMP_FILE_PATTERN = ".*.tmp-*"  # atomic_write's temporary files
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
@@ -231,9 +241,20 @@ class Checkpoints:
         """Write a checkpoint of ``model`` (+ env, replay buffer, ``state``) and point to it."""
         steps = int(model.num_timesteps)
         self.root.mkdir(parents=True, exist_ok=True)
-        tmp = self.root / f".tmp-step_{steps}-{os.getpid()}"
+        tmp = self.root / f"{TMP_CHECKPOINT_PREFIX}{steps}-{os.getpid()}"
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
+        try:
+            final = self._write(tmp, steps, model, metadata, state)
+        except BaseException:  # an interruption or a full disk: no half checkpoint stays
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        self._prune(final)
+        return final
+
+    def _write(
+        self, tmp: Path, steps: int, model: Any, metadata: Mapping[str, Any], state: Any
+    ) -> Path:
         model.save(tmp / "model.zip")
         (tmp / "model.json").write_text(json.dumps(metadata, indent=2, default=_json_default))
         vecnorm = model.get_vec_normalize_env()
@@ -259,8 +280,17 @@ class Checkpoints:
                 "sha256": {name: _sha256(final / name) for name in files},
             },
         )
-        self._prune(final)
         return final
+
+    def remove_leftovers(self) -> None:
+        """Delete the temporary checkpoint folders of killed processes (call it owning the
+        run folder: a live writer's folder would go too)."""
+        for tmp in self.root.glob(f"{TMP_CHECKPOINT_PREFIX}*"):
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    def never_saved(self) -> bool:
+        """True if no checkpoint was ever committed here (no pointer, no ``step_*`` folder)."""
+        return not self.pointer.exists() and not any(self.root.glob("step_*"))
 
     def _prune(self, current: Path) -> None:
         folders = sorted(p for p in self.root.glob("step_*") if p.is_dir())
@@ -382,6 +412,25 @@ class Run:
         self.algo_class = cfg.algorithm_class(algo)
         self.checkpoints = Checkpoints(self.folder / "checkpoints", config["checkpoint"]["keep"])
         self._model: Any = None
+        self._lock: FolderLock | None = None
+
+    # ---- ownership -----------------------------------------------------------------------
+    def claim(self, flag: str) -> None:
+        """Own the run folder (TrainError naming ``flag`` if another process does), then
+        remove what killed processes left: temporary files and checkpoint folders."""
+        try:
+            self._lock = FolderLock(self.folder, flag)
+        except FolderError as err:
+            raise TrainError(str(err)) from None
+        self.checkpoints.remove_leftovers()
+        for tmp in self.folder.rglob(TMP_FILE_PATTERN):
+            tmp.unlink(missing_ok=True)
+
+    def release(self) -> None:
+        """Give the run folder up (:meth:`train` does when it ends, however it ends)."""
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
 
     # ---- creation ------------------------------------------------------------------------
     @classmethod
@@ -403,15 +452,29 @@ class Run:
             stamp = time.strftime("%Y%m%d-%H%M%S")
             out = Path("runs") / f"{task}-{algo}-seed{config['seed']}-{stamp}"
         folder = Path(out)
-        if folder.exists() and any(folder.iterdir()):
-            raise TrainError(f"run folder {folder} exists and is not empty (use --resume {folder})")
+        try:
+            check_folder(folder, "--out")
+        except FolderError as err:
+            raise TrainError(str(err)) from None
+        _check_unused(folder)
         run = cls(folder, task, algo, config)
-        # Built before anything is written, so a config the algorithm or the env rejects
-        # leaves no half-made run folder behind.
+        # Built before anything is written (a dry build: SB3 and torch check every argument),
+        # so a config the algorithm or the env rejects leaves no half-made run folder behind.
         run._model = run._new_model()
-        folder.mkdir(parents=True, exist_ok=True)
-        run.write_config()
-        write_json(folder / "versions.json", package_versions())
+        try:
+            created = make_folder(folder, "--out")
+        except FolderError as err:
+            raise TrainError(str(err)) from None
+        try:
+            run.claim("--out")
+            _check_unused(folder)  # again, owning it: another run may have been faster
+            run.write_config()
+            write_json(folder / "versions.json", package_versions())
+        except BaseException:
+            run.release()
+            if created:  # ours, with at most a config: nothing to resume
+                shutil.rmtree(folder, ignore_errors=True)
+            raise
         return run
 
     @classmethod
@@ -430,7 +493,9 @@ class Run:
         spec = get_task(task)
         check_algorithm(spec, algo)
         config = cfg.validate(data, cfg.algorithm_class(algo), algo, spec.env_defaults())
-        return cls(folder, task, algo, config)
+        run = cls(folder, task, algo, config)
+        run.claim("--resume")
+        return run
 
     def write_config(self) -> None:
         text = cfg.dump({"run": {"task": self.spec.name, "algo": self.algo}, **self.config})
@@ -442,7 +507,14 @@ class Run:
     ) -> dict[str, Any]:
         """Train to ``total_timesteps`` (from the latest checkpoint if ``resume``), save the
         final model, evaluate; returns the final evaluation. ``callbacks``: extra SB3 callbacks.
-        A ``KeyboardInterrupt`` propagates and leaves the last checkpoint as it was."""
+        A ``KeyboardInterrupt`` (or :class:`~phantom_mmac.cli.Interrupted`) propagates and
+        leaves the last checkpoint as it was; the run folder is released either way."""
+        try:
+            return self._train(resume, quiet, callbacks)
+        finally:
+            self.release()
+
+    def _train(self, resume: bool, quiet: bool, callbacks: Sequence[Any]) -> dict[str, Any]:
         from stable_baselines3.common.callbacks import CallbackList
 
         from phantom_mmac.train.callbacks import (
@@ -454,13 +526,19 @@ class Run:
         )
 
         c = self.config
+        if resume and self.checkpoints.never_saved() and not (self.folder / "model.zip").exists():
+            # interrupted before its first checkpoint: start again from step 0 (same config,
+            # same seed, so the same run), without what the first attempt's evaluations left
+            resume = False
+            for name in ("best", "eval"):
+                shutil.rmtree(self.folder / name, ignore_errors=True)
         if resume:
             model, state = self._restore()
         else:
             model, state = self._model or self._new_model(), None
         self._model = None
         total = c["total_timesteps"]
-        if model.num_timesteps >= total:
+        if model.num_timesteps >= total and self._evaluated_at() == model.num_timesteps:
             raise TrainError(
                 f"run {self.folder} already has {model.num_timesteps} of {total} timesteps; "
                 "pass --timesteps with a larger total to continue it"
@@ -489,12 +567,13 @@ class Run:
             evaluator.restore(state["eval"], model.num_timesteps, model.n_envs)
             # last, so nothing between here and the first rollout draws from the generators
             set_rng_state(model, state["rng"])
-        model.learn(
-            total - model.num_timesteps,
-            callback=CallbackList(chain),
-            reset_num_timesteps=not resume,
-            tb_log_name="run",
-        )
+        if model.num_timesteps < total:  # else: stopped after its last checkpoint, finish it
+            model.learn(
+                total - model.num_timesteps,
+                callback=CallbackList(chain),
+                reset_num_timesteps=not resume,
+                tb_log_name="run",
+            )
         if self.checkpoints.latest_steps() != model.num_timesteps:
             save(model)
         meta = agent_metadata(self.spec, self.algo, model, c["env"])
@@ -502,6 +581,13 @@ class Run:
         result = self._final_evaluation(model, meta)
         write_json(self.folder / "final_eval.json", result)
         return result
+
+    def _evaluated_at(self) -> int | None:
+        """Timesteps of the model ``final_eval.json`` evaluated (None without one)."""
+        try:
+            return int(json.loads((self.folder / "final_eval.json").read_text())["num_timesteps"])
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
 
     def _new_model(self) -> Any:
         c = self.config
@@ -518,7 +604,8 @@ class Run:
                 verbose=0,
                 **kwargs,
             )
-        except (TypeError, ValueError, AssertionError, KeyError) as err:
+        except (TypeError, ValueError, AssertionError, KeyError, RuntimeError) as err:
+            # RuntimeError: torch refusing a layer, e.g. a net_arch width < 1
             raise TrainError(f"config algo: {type(err).__name__}: {err}") from None
 
     def _save_checkpoint(self, model: Any, evaluator: Any) -> None:
@@ -603,6 +690,16 @@ class Run:
         for name, predict in agents.items():
             result["agents"][name] = evaluate(predict, venv, fe["seed"])
         return result
+
+
+def _check_unused(folder: Path) -> None:
+    """TrainError if ``folder`` holds anything but its lock file: another run's files, or a
+    run another process is working in."""
+    if folder.is_dir() and any(p.name != FolderLock.NAME for p in folder.iterdir()):
+        owner = FolderLock.owner(folder)
+        if owner is not None:
+            raise TrainError(in_use(folder, "--out", owner))
+        raise TrainError(f"run folder {folder} exists and is not empty (use --resume {folder})")
 
 
 def torch_threads(n: int) -> None:
