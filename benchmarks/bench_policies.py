@@ -5,8 +5,9 @@ a little initial-state noise so the envs differ) under CAC. Each policy is then 
 them: a warm-up part (long enough for Alg. 2's excitation gate to open, so its search runs in
 the timed part) and a timed part, replayed ``--repeats`` times from a copy of the warmed-up
 policy; the table shows medians. The mm_instant / cac ratio (the controllers issue's target:
-at most 2× on the paper's 11⁸ grid) is the median over pairs of timings taken back to back,
-which the load of other processes disturbs least. Printed, never asserted.
+at most 2× on the paper's 11⁸ grid) and the mm_robust / cac ratio (target: at most 2.5×) are
+medians over pairs of timings taken back to back, which the load of other processes disturbs
+least. Printed, never asserted.
 
     python benchmarks/bench_policies.py            # n = 1 and n = 1024
     python benchmarks/bench_policies.py --quick    # n = 1 and n = 256, shorter timed part
@@ -26,6 +27,7 @@ from phantom_mmac.policies import POLICY_NAMES, make_policy, presets
 from phantom_mmac.policies.candidates import CandidateList
 
 WARMUP_STEPS = 1000  # 5 s: the gate of mm_instant opens at ≈ 4.3 s on the nominal plant
+RATIO_TARGETS = {"mm_instant": 2.0, "mm_robust": 2.5}  # cost per step / cac's, at most
 
 
 def record(n: int, steps: int, seed: int = 0) -> np.ndarray:
@@ -100,7 +102,7 @@ def main() -> None:
     print(f"warm-up {WARMUP_STEPS} steps, timed {steps} steps, median of {repeats} repeats\n")
 
     cost: dict[tuple[str, int], float] = {}
-    warm_instant: dict[int, object] = {}
+    warm_mm: dict[tuple[str, int], object] = {}
     head = f"{'policy':18s}"
     head += "".join(f"{f'n={n} µs/step':>16s}{'µs/env-step':>13s}" for n in sizes)
     print(head)
@@ -109,20 +111,20 @@ def main() -> None:
         row = f"{name:18s}"
         for n, obs in sizes.items():
             warm = warm_up(build(name), obs)
-            if name == "mm_instant":
-                warm_instant[n] = warm
+            if name in RATIO_TARGETS:
+                warm_mm[name, n] = warm
             cost[name, n] = time_steps(warm, obs, steps, repeats)
             row += f"{cost[name, n]:16.1f}{cost[name, n] / n:13.3f}"
         print(row, flush=True)
 
     print()
     warm_cac = {n: warm_up(build("cac"), obs) for n, obs in sizes.items()}
-    for n, obs in sizes.items():
-        gate = np.isfinite(warm_instant[n].diagnostics()["theta_ls"][:, 0]).mean()
-        ratios = paired_ratios(warm_instant[n], warm_cac[n], obs, steps, max(repeats, 5))
+    for (name, n), warm in warm_mm.items():
+        gate = np.isfinite(warm.diagnostics()["theta_ls"][:, 0]).mean()
+        ratios = paired_ratios(warm, warm_cac[n], sizes[n], steps, max(repeats, 5))
         print(
-            f"n={n}: mm_instant / cac on the 11⁸ grid = {np.median(ratios):.2f}× "
-            f"(target ≤ 2×; median of {len(ratios)} interleaved pairs, "
+            f"n={n}: {name} / cac on the 11⁸ grid = {np.median(ratios):.2f}× "
+            f"(target ≤ {RATIO_TARGETS[name]:g}×; median of {len(ratios)} interleaved pairs, "
             f"range {min(ratios):.2f}–{max(ratios):.2f}); "
             f"θ_LS available in {100 * gate:.0f} % of the envs after the warm-up"
         )
@@ -133,7 +135,7 @@ def main() -> None:
     for n, obs in sizes.items():
         if args.quick and n != 1:
             continue
-        policy = copy.deepcopy(warm_instant[n])
+        policy = copy.deepcopy(warm_mm["mm_instant", n])
         policy.supervisor.candidates = candidates
         us = time_steps(policy, obs, bf_steps[n], 1 if n != 1 else min(repeats, 3))
         print(

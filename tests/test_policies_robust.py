@@ -54,7 +54,12 @@ class RobustReference(Reference):
                 if u[best] < 0:
                     self.theta_hat[i, j] = v[best]
                     reset = True
-                cells.append(int(np.argmin(np.abs(v - self.theta_hat[i, j]))))
+                # The candidate chosen: per parameter the value nearest the target shrunk by
+                # κσ_j towards θ̂_j (θ̂_j itself where the shrunk target passes it).
+                margin = self.kappa * self.sigma[i, j]
+                low, high = t[j] - margin, t[j] + margin
+                shrunk = low if low > h[j] else (high if high < h[j] else h[j])
+                cells.append(int(np.argmin(np.abs(v - shrunk))))
             if reset:
                 index = int(np.ravel_multi_index(cells, [len(v) for v in self.grid]))
                 self.count[i] += index != self.active[i]

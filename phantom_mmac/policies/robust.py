@@ -36,14 +36,24 @@ Algorithm 2's rule applied per coordinate; a large κ leaves CAC alone. Defaults
 (:data:`DEFAULT_CONFIDENCE`) were chosen by measurement on tuning seeds 40000–40099 of
 ``PhantomTrackingRandomized-v0`` (docs/controllers.md, "mm_robust").
 
-Bookkeeping: after a reset, the active candidate is the grid point nearest θ̂ (per coordinate);
-a change of it is a switch. The step is one compiled pass over the envs after Algorithm 2's
-(which runs in its external-decision mode, so it computes ξ, β and θ_LS and never resets):
-per env the residual integral, the Cholesky factor of ξ_s = B ξ B and the diagonal of its
-inverse, and the per-coordinate choice over the grid values.
+Bookkeeping: the candidate a reset chose is, per parameter, the grid value nearest the
+shrunk target m_j (below); it becomes the active candidate, and a change of it is a switch.
+Since U_j(v) = ½[(v − m_j)² − (θ̂_j − m_j)²]/γ_j on the side of θ̂_j towards θ_LS,j, with
+m_j = θ_LS,j ∓ κσ_j (θ_LS,j moved towards θ̂_j by κσ_j), and U_j > 0 on the other side, the best
+v is the grid value nearest m_j, and U_j(v) < 0 iff it is nearer m_j than θ̂_j is: Algorithm
+2's nearest-candidate search on the shrunk target (no reset of θ̂_j when θ_LS,j is within κσ_j
+of it).
+
+The step is one compiled pass over the envs after Algorithm 2's (which runs in its
+external-decision mode, so it computes ξ, β and θ_LS and never resets), in Algorithm 2's
+blocks of :data:`~phantom_mmac.policies.lane_layout.LANES` envs with the lanes innermost: the
+residual integral, the Cholesky factor of ξ_s = B ξ B and the diagonal of its inverse, σ, the
+shrunk targets, the grid search (``candidates.grid_nearest_lanes``) and the resets.
 """
 
 from __future__ import annotations
+
+import math
 
 import numba as nb
 import numpy as np
@@ -52,8 +62,12 @@ from phantom_mmac.envs.dynamics import _JIT
 from phantom_mmac.envs.integrator import PARALLEL_MIN_BATCH, variant
 from phantom_mmac.policies.adaptive import CACLaw
 from phantom_mmac.policies.base import TrackingSignals
-from phantom_mmac.policies.candidates import CandidateGrid
-from phantom_mmac.policies.lane_layout import BETA_AT, LANES, TAU_AT, VALID_AT, XI_AT
+from phantom_mmac.policies.candidates import (
+    CandidateGrid,
+    grid_nearest_into,
+    grid_nearest_lanes,
+)
+from phantom_mmac.policies.lane_layout import _P, _ROWS, BETA_AT, LANES, TAU_AT, VALID_AT, XI_AT
 from phantom_mmac.policies.switching import InstantaneousSupervisor
 
 # κ, the multiple of σ_j taken as the bound of θ_LS's error (docs/controllers.md, "mm_robust"):
@@ -62,106 +76,144 @@ from phantom_mmac.policies.switching import InstantaneousSupervisor
 # reset, so the risk-neutral rule (κ = 0: expected ΔW, per coordinate) measured best.
 DEFAULT_CONFIDENCE = 2.5
 DEFAULT_CONFIDENCE_OFB = 0.0
-_P = 8
-_ROWS = 3
 _CHUNKS_PER_THREAD = 4
+
+
+@nb.njit(inline="always", **_JIT)
+def _sigma_lanes(m, start, block, scale, theta_ls, ok, tau_sq, sigma, a, inv, acc):
+    """σ_j = B_j √((ξ_s⁻¹)_jj R̂) for lanes 0 … m−1 of one block (envs start …), into
+    ``sigma``; NaN where θ_LS is not available. Every step loops over the lanes innermost, so
+    the envs' dependent chains of square roots and divisions overlap. ``a``, ``inv`` (8, 8,
+    LANES), ``acc`` (LANES,) scratch."""
+    for i in range(_P):  # ξ_s = B ξ B (lower triangle)
+        for j in range(i + 1):
+            at = XI_AT + (i * (i + 1) // 2 + j) * LANES
+            f = scale[i] * scale[j]
+            for b in range(m):
+                a[i, j, b] = block[at + b] * f
+    for j in range(_P):  # Cholesky factor L of ξ_s, in place; its diagonal's inverse in inv
+        for k in range(j):
+            for b in range(m):
+                a[j, j, b] -= a[j, k, b] * a[j, k, b]
+        for b in range(m):
+            d = a[j, j, b]
+            a[j, j, b] = math.sqrt(d if d > 0.0 else 1.0)  # only lanes without θ_LS have d ≤ 0
+            inv[j, j, b] = 1.0 / a[j, j, b]
+        for i in range(j + 1, _P):
+            for k in range(j):
+                for b in range(m):
+                    a[i, j, b] -= a[i, k, b] * a[j, k, b]
+            for b in range(m):
+                a[i, j, b] *= inv[j, j, b]
+    for j in range(_P):  # L⁻¹ below the diagonal, column by column
+        for i in range(j + 1, _P):
+            for b in range(m):
+                acc[b] = 0.0
+            for k in range(j, i):
+                for b in range(m):
+                    acc[b] -= a[i, k, b] * inv[k, j, b]
+            for b in range(m):
+                inv[i, j, b] = acc[b] * inv[i, i, b]
+    for b in range(m):  # R̂ = ∫ τᵀτ dt − βᵀ θ_LS, ≥ 0 exactly (rounding can dip below)
+        acc[b] = tau_sq[start + b]
+    for i in range(_P):
+        at = BETA_AT + i * LANES
+        for b in range(m):
+            acc[b] -= block[at + b] * theta_ls[start + b, i]
+    for b in range(m):
+        acc[b] = max(acc[b], 0.0)
+    for j in range(_P):  # (ξ_s⁻¹)_jj = Σ_i (L⁻¹)_ij², the diagonal of inv afterwards
+        for b in range(m):
+            inv[j, j, b] *= inv[j, j, b]
+        for i in range(j + 1, _P):
+            for b in range(m):
+                inv[j, j, b] += inv[i, j, b] * inv[i, j, b]
+        for b in range(m):
+            e = start + b
+            sigma[e, j] = scale[j] * math.sqrt(inv[j, j, b] * acc[b]) if ok[e] else np.nan
+
+
+@nb.njit(inline="always", **_JIT)
+def _nearest_lanes(m, target, values, offsets, inv_step, cand, flat, exact, used, one):
+    """The grid point nearest each lane's lane-major ``target`` into ``cand`` and ``flat``:
+    SIMD over the lanes (``grid_nearest_lanes``), and for the lanes in ``used`` whose guess
+    missed, the binary search of ``grid_nearest_into``. ``one (16,)`` scratch."""
+    grid_nearest_lanes(m, target, values, offsets, inv_step, cand, flat, exact, _P)
+    for b in range(m):
+        if used[b] and not exact[b]:
+            for j in range(_P):
+                one[j] = target[j * LANES + b]
+            flat[b] = grid_nearest_into(values, offsets, inv_step, one[:_P], one[_P:], _P)
+            for j in range(_P):
+                cand[j * LANES + b] = one[_P + j]
 
 
 def _robust_py(
     n_chunks, reg_state, ok, theta_ls, theta_hat, tau_sq, sigma, bound, step, decay, dt, scale,
-    gamma_diag, values, offsets, kappa, dwell, last_step, active, count, switched,
+    gamma_diag, values, offsets, inv_step, kappa, dwell, last_step, active, count, switched,
 ):  # fmt: skip
     """One step of the robust rule for every env (see the module docstring); returns the
     number of switches. ``reg_state``: Algorithm 2's lane blocks after its step (ξ, β, and
     this step's τ_data and validity); ``tau_sq (n,)``: ∫ τ_dataᵀ τ_data dt, advanced here;
     ``sigma (n, 8)``, ``bound (n,)``: out, σ_j and Σ_j U_j of the reset made (0: none)."""
     n = theta_hat.shape[0]
+    blocks = reg_state.shape[0]
     total = 0
-    for c in nb.prange(n_chunks):
-        lo = c * n // n_chunks
-        hi = (c + 1) * n // n_chunks
-        a = np.empty((_P, _P))
-        inv = np.empty((_P, _P))
-        for e in range(lo, hi):
-            block = reg_state[e // LANES]
-            b = e % LANES
-            switched[e] = False
-            bound[e] = 0.0
-            if block[VALID_AT + b] > 0.0:  # the regression took this step's rows
-                t2 = 0.0
-                for r in range(_ROWS):
-                    t = block[TAU_AT + r * LANES + b]
-                    t2 += t * t
-                tau_sq[e] = decay * tau_sq[e] + dt * t2
+    for c in nb.prange(n_chunks):  # whole blocks of LANES envs per chunk
+        a, inv = np.empty((_P, _P, LANES)), np.empty((_P, _P, LANES))
+        acc, target, cand = np.empty(LANES), np.empty(_P * LANES), np.empty(_P * LANES)
+        one, flat = np.empty(2 * _P), np.empty(LANES, np.int64)
+        exact, due = np.empty(LANES, np.bool_), np.empty(LANES, np.bool_)
+        moved = np.empty(LANES, np.bool_)
+        for blk in range(c * blocks // n_chunks, (c + 1) * blocks // n_chunks):
+            block = reg_state[blk]
+            start = blk * LANES
+            m = min(LANES, n - start)
+            for b in range(m):
+                e = start + b
+                switched[e] = False
+                bound[e] = 0.0
+                if block[VALID_AT + b] > 0.0:  # the regression took this step's rows
+                    t2 = 0.0
+                    for r in range(_ROWS):
+                        t = block[TAU_AT + r * LANES + b]
+                        t2 += t * t
+                    tau_sq[e] = decay * tau_sq[e] + dt * t2
+            _sigma_lanes(m, start, block, scale, theta_ls, ok, tau_sq, sigma, a, inv, acc)
+            # U_j(v) = ½[(v − m_j)² − (θ̂_j − m_j)²]/γ_j on the side of θ̂_j towards θ_LS,j,
+            # with the shrunk target m_j = θ_LS,j ∓ κσ_j, and > 0 on the other side: the best v
+            # is the grid value nearest m_j, taken if it is nearer m_j than θ̂_j is (U_j < 0).
+            for b in range(m):
+                e = start + b
+                due[b] = ok[e] and (step[e] - last_step[e]) * dt >= dwell * (1.0 - 1e-12)
+                moved[b] = False
             for j in range(_P):
-                sigma[e, j] = np.nan
-            if not ok[e]:
-                continue
-            # ξ_s = B ξ B and its Cholesky factor L (in a); the gate has shown ξ_s > 0.
-            k = 0
-            for i in range(_P):
-                for j in range(i + 1):
-                    a[i, j] = scale[i] * block[XI_AT + k * LANES + b] * scale[j]
-                    k += 1
+                for b in range(m):
+                    e = start + b
+                    h, t, margin = theta_hat[e, j], theta_ls[e, j], kappa * sigma[e, j]
+                    up, down = t - margin > h, t + margin < h
+                    target[j * LANES + b] = t - margin if up else (t + margin if down else h)
+            _nearest_lanes(m, target, values, offsets, inv_step, cand, flat, exact, due, one)
             for j in range(_P):
-                d = a[j, j]
-                for m in range(j):
-                    d -= a[j, m] * a[j, m]
-                a[j, j] = np.sqrt(d)
-                for i in range(j + 1, _P):
-                    s = a[i, j]
-                    for m in range(j):
-                        s -= a[i, m] * a[j, m]
-                    a[i, j] = s / a[j, j]
-            # L⁻¹ (lower triangular, in inv): (ξ_s⁻¹)_jj = Σ_i (L⁻¹)_ij².
-            for j in range(_P):
-                inv[j, j] = 1.0 / a[j, j]
-                for i in range(j + 1, _P):
-                    s = 0.0
-                    for m in range(j, i):
-                        s -= a[i, m] * inv[m, j]
-                    inv[i, j] = s / a[i, i]
-            rss = tau_sq[e]
-            for i in range(_P):
-                rss -= block[BETA_AT + i * LANES + b] * theta_ls[e, i]
-            rss = max(rss, 0.0)  # ≥ 0 exactly; rounding of the difference can dip below
-            for j in range(_P):
-                dj = 0.0
-                for i in range(j, _P):
-                    dj += inv[i, j] * inv[i, j]
-                sigma[e, j] = scale[j] * np.sqrt(dj * rss)
-            if (step[e] - last_step[e]) * dt < dwell * (1.0 - 1e-12):
-                continue
-            reset = False
-            flat = 0
-            for j in range(_P):
-                h = theta_hat[e, j]
-                t = theta_ls[e, j]
                 g = gamma_diag[j]
-                margin = kappa * sigma[e, j]
-                keep = (h - t) * (h - t)
-                best, best_v, best_i = 0.0, h, -1
-                near_d, near_i = np.inf, 0
-                for q in range(offsets[j], offsets[j + 1]):
-                    v = values[q]
-                    u = 0.5 * ((v - t) * (v - t) - keep) / g + margin * abs(v - h) / g
-                    if u < best:
-                        best, best_v, best_i = u, v, q - offsets[j]
-                    if abs(v - h) < near_d:
-                        near_d, near_i = abs(v - h), q - offsets[j]
-                if best_i >= 0:
-                    theta_hat[e, j] = best_v
-                    bound[e] += best
-                    reset = True
-                    near_i = best_i
-                flat = flat * (offsets[j + 1] - offsets[j]) + near_i
-            if reset:
-                last_step[e] = step[e]
-                if flat != active[e]:
-                    active[e] = flat
-                    count[e] += 1
-                    switched[e] = True
-                    total += 1
+                for b in range(m):
+                    e = start + b
+                    h, v, mj = theta_hat[e, j], cand[j * LANES + b], target[j * LANES + b]
+                    if due[b] and abs(v - mj) < abs(h - mj):
+                        t = theta_ls[e, j]
+                        u = 0.5 * ((v - t) * (v - t) - (h - t) * (h - t))
+                        bound[e] += (u + kappa * sigma[e, j] * abs(v - h)) / g
+                        theta_hat[e, j] = v
+                        moved[b] = True
+            for b in range(m):
+                e = start + b
+                if moved[b]:
+                    last_step[e] = step[e]
+                    if flat[b] != active[e]:
+                        active[e] = flat[b]
+                        count[e] += 1
+                        switched[e] = True
+                        total += 1
     return total
 
 
@@ -201,7 +253,8 @@ class RobustSupervisor(InstantaneousSupervisor):
         self._sigma = np.full((n, self.theta_scale.size), np.nan)
         self._bound = np.zeros(n)
         parallel = n >= PARALLEL_MIN_BATCH
-        self._robust_chunks = _CHUNKS_PER_THREAD * nb.get_num_threads() if parallel else 1
+        chunks = _CHUNKS_PER_THREAD * nb.get_num_threads() if parallel else 1
+        self._robust_chunks = min(chunks, len(self._reg_state))
         self._robust_kernel = _robust_parallel if parallel else _robust_serial
 
     def reset(self, mask: np.ndarray) -> None:
@@ -218,8 +271,8 @@ class RobustSupervisor(InstantaneousSupervisor):
         switches = self._robust_kernel(
             self._robust_chunks, self._reg_state, self._ok, self._theta_ls, law.theta_hat,
             self._tau_sq, self._sigma, self._bound, sig.step, self._decay, self.dt,
-            self.theta_scale, self._gamma_diag, self._values, self._offsets, self.confidence,
-            self.dwell, log.last_step, log.active, log.count, self._switched,
+            self.theta_scale, self._gamma_diag, self._values, self._offsets, self._inv_step,
+            self.confidence, self.dwell, log.last_step, log.active, log.count, self._switched,
         )  # fmt: skip
         if switches:
             log.record(np.flatnonzero(self._switched), sig.step)
