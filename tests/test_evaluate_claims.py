@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -462,3 +464,22 @@ def test_gains_claim_missing_runs_not_evaluated():
     del metrics["gain_reduction"]["cac Gamma/10"]
     assert verdict_of(6, metrics).verdict == NOT_EVALUATED
     assert verdict_of(6, {}).verdict == NOT_EVALUATED
+
+
+def test_a_setting_whose_metrics_were_not_measurable_is_not_evaluated():
+    # an episode that ends before the payload step has no after-event numbers (NaN)
+    paper, names, _ = PAIR_CLAIMS[9]
+    metrics = pair_metrics(paper, names, np.nan, np.nan)
+    assert verdict_of(9, metrics).verdict == NOT_EVALUATED
+    metrics = pair_metrics(paper[:1], names, SMALL, LARGE, metrics)  # one setting measured
+    result = verdict_of(9, metrics)
+    assert list(result.measured) == [_key(paper[0])]
+    assert result.verdict == CONDITIONAL  # it holds there, the other paper setting is missing
+    assert result.conditions.endswith("1 of the paper's 2 settings not run")
+
+
+def test_claim_results_are_strict_json():
+    result = claims.ClaimResult(1, "c", REPRODUCED, {"s": {"a": float("nan"), "b": [np.inf]}}, "r")
+    doc = result.as_dict()
+    assert doc["measured"] == {"s": {"a": None, "b": [None]}}
+    json.dumps(doc, allow_nan=False)

@@ -10,7 +10,7 @@ Algorithm 2's gate, ...); one or more of them is the paper's own setting. In a s
 seed (paired), and — for per-joint metrics, compared by their worst joint — no joint of A is
 worse than B's by more than ``MARGIN``. The verdict:
 
-- ``reproduced``: every metric holds in every paper setting that was run;
+- ``reproduced``: every metric holds in every paper setting (all of them run);
 - ``reproduced only under stated conditions``: some metric holds in some setting (the
   conditions list where it holds and where it does not);
 - ``not reproduced``: no metric holds in any setting that was run.
@@ -53,7 +53,18 @@ class ClaimResult:
     setting: str = ""
 
     def as_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """JSON-ready: non-finite numbers become None (summary.json is strict JSON)."""
+        return _finite_or_none(dataclasses.asdict(self))
+
+
+def _finite_or_none(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _finite_or_none(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite_or_none(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,7 +165,9 @@ def pair_verdict(
     paper_ok = []
     for s in settings:
         runs = metrics.get(s.scenario, {})
-        if s.a not in runs or s.b not in runs:
+        if s.a not in runs or s.b not in runs or not all(
+            np.isfinite(_scalar(runs[label][n])).any() for label in (s.a, s.b) for n in names
+        ):  # not run, or not measurable (e.g. an episode that ends before the event)
             continue
         entries = {n: compare_in_setting(runs[s.a], runs[s.b], s, n) for n in names}
         ok = [n for n in names if entries[n]["holds"]]
@@ -174,7 +187,8 @@ def pair_verdict(
             paper_ok.append(len(ok) == len(names))
     if not measured:
         return NOT_EVALUATED, {}, ""
-    if paper_ok and all(paper_ok):
+    n_paper = sum(s.paper for s in settings)
+    if len(paper_ok) == n_paper and all(paper_ok):
         verdict = REPRODUCED
     elif held:
         verdict = CONDITIONAL
@@ -185,8 +199,8 @@ def pair_verdict(
         parts.append("holds in: " + "; ".join(held))
     if failed and held:
         parts.append("not in: " + "; ".join(failed))
-    if not paper_ok:
-        parts.append("the paper's setting was not run")
+    if len(paper_ok) < n_paper:
+        parts.append(f"{n_paper - len(paper_ok)} of the paper's {n_paper} settings not run")
     return verdict, measured, ". ".join(parts)
 
 
