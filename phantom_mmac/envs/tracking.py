@@ -46,8 +46,10 @@ the step), ``tracking_error`` (q − q_d), ``t`` [s], ``tracking_cost``, ``torqu
 
 ## Reset options
 ``theta`` (8,), ``parameters`` (dict of :class:`PhantomParameters` fields), ``payload`` [kg],
-``payload_schedule`` [(t, kg), …], ``initial_state`` {"q", "qd"}, ``reference`` (dict, name or
-:class:`Reference`), ``encoder_noise`` [counts], ``delay`` [samples], ``disturbance`` [N·m].
+``payload_schedule`` [(t, kg), …], ``friction_schedule`` [(t, factor), …] (from t on, the
+episode's viscous and Coulomb friction × factor), ``initial_state`` {"q", "qd"}, ``reference``
+(dict, name or :class:`Reference`), ``encoder_noise`` [counts], ``delay`` [samples],
+``disturbance`` [N·m].
 Unknown keys or impossible values raise ``ValueError`` naming the key.
 
 ## Version History
