@@ -122,6 +122,7 @@ PAPER_STATE_FEEDBACK = Scenario(
         Run("mm_instant", "mm_instant"),
         Run("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),
         Run("mm_prerouted", "mm_prerouted"),
+        Run("mm_robust", "mm_robust"),  # beyond the paper (docs/controllers.md)
     ),
 )
 
@@ -135,6 +136,7 @@ PAPER_OUTPUT_FEEDBACK = Scenario(
         Run("cac_ofb", "cac_ofb"),
         Run("mm_instant_ofb", "mm_instant_ofb"),
         Run("mm_prerouted_ofb", "mm_prerouted_ofb"),
+        Run("mm_robust_ofb", "mm_robust_ofb"),  # beyond the paper (docs/controllers.md)
     ),
 )
 
@@ -150,7 +152,8 @@ OBSERVER_EPSILON = Scenario(
         Run(
             f"cac_ofb eps={eps:g} {disc} delay={delay}",
             "cac_ofb",
-            {"epsilon": eps, "discretization": disc},
+            # the study includes Euler's unstable ε (< 0.03665 s, see HighGainObserver)
+            {"epsilon": eps, "discretization": disc, "allow_unstable": True},
             {"delay": delay},
         )
         for disc in ("euler", "exact")
