@@ -46,7 +46,7 @@ from phantom_mmac.evaluate.scenarios import (
 from phantom_mmac.policies.registry import POLICY_NAMES
 from phantom_mmac.pretrained import rl_available, shipped_agents
 
-LEARNED_KINDS = ("residual", "switching")
+LEARNED_KINDS = ("residual", "switching", "zoo")
 MIN_DURATION = 0.005  # s: one control period
 # Scenario seed ranges start 10000 apart (paper 0, held-out 10000, conditions 20000): with at
 # most this many, a scenario never plays the seeds of the next block.
@@ -126,7 +126,7 @@ def build_parser(prog: str = "phantom-mmac evaluate") -> OneLineParser:
         help="policy to run (repeatable, a policy given twice runs once; default: each "
         "scenario's own): a fixed "
         f"controller ({', '.join(POLICY_NAMES)}) or a learned agent "
-        "residual:PATH / switching:PATH",
+        "residual:PATH / switching:PATH / zoo:FOLDER (an rl-zoo3 run of a direct-torque agent)",
     )
     p.add_argument(
         "--seeds",
@@ -167,9 +167,16 @@ def parse_policies(specs: Sequence[str]) -> list[Run]:
             if name not in LEARNED_KINDS:
                 raise CliError(f"--policy {spec}: a model path goes with {LEARNED_KINDS}")
             model = Path(path)
-            if not model.is_file() or not os.access(model, os.R_OK):
-                raise CliError(f"--policy {spec}: cannot read model file {path}")
-            runs.append(Run(f"{name}:{model.stem}", name, model_path=str(model)))
+            is_zoo = name == "zoo"  # an rl-zoo3 run folder (train/zoo_agent.py), not a file
+            if not (model.is_dir() if is_zoo else model.is_file()) or not os.access(model, os.R_OK):
+                kind = "folder" if is_zoo else "file"
+                raise CliError(f"--policy {spec}: cannot read model {kind} {path}")
+            label = f"{name}:{model.stem}"
+            if is_zoo:
+                from phantom_mmac.train.zoo_agent import zoo_label
+
+                label = zoo_label(model)
+            runs.append(Run(label, name, model_path=str(model)))
         elif name in POLICY_NAMES:
             runs.append(default_run(name))
         elif name in LEARNED_KINDS:
@@ -194,7 +201,12 @@ def check_agent(run: Run) -> None:
         raise CliError(f"{what}: learned agents need the 'rl' extra (torch, stable_baselines3)")
     model = Path(str(run.model_path))
     try:
-        check_metadata(read_metadata(model), run.policy, get_task(run.policy).obs_layout, model)
+        if run.policy == "zoo":  # no metadata: the folder's files, then its zip as below
+            from phantom_mmac.train.zoo_agent import zoo_run
+
+            model = zoo_run(model).model
+        else:
+            check_metadata(read_metadata(model), run.policy, get_task(run.policy).obs_layout, model)
         with zipfile.ZipFile(model) as archive:
             missing = [m for m in SB3_MEMBERS if m not in archive.namelist()]
             broken = archive.testzip()

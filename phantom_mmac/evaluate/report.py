@@ -331,6 +331,9 @@ COMPARED_WITH_AGENTS = (
 # compare_smaller's verdicts, said of an agent: better on every plant and by > 5 % on average
 AGENT_VERDICT_WORDS = {REPRODUCED: "yes", CONDITIONAL: "partly", NOT_REPRODUCED: "no"}
 BASELINE_FOR_AGENTS = "mm_instant"  # Algorithm 2: an agent without a named base is held to it
+# an agent that learned the torques from scratch (zoo:FOLDER) builds on nothing: it is held to
+# the simplest controller, the adaptive one and Algorithm 2
+FROM_SCRATCH_REFERENCES = ("pd", "cac", "mm_instant")
 
 
 def agent_base(model_path: str) -> str:
@@ -345,9 +348,10 @@ def agent_base(model_path: str) -> str:
 def learned_comparison(scenarios: Sequence[Scenario], results: Sequence[RunResult]) -> dict:
     """Learned agents against Algorithm 2 on the held-out randomized plants (paired seeds):
     per run RMS ‖e‖, peak error, effort; per agent the paired verdict against the Algorithm 2
-    controller it runs on (its base, from its metadata)."""
+    controller it runs on (its base, from its metadata); an agent learned from scratch (no
+    base) against each of :data:`FROM_SCRATCH_REFERENCES` (``from_scratch``)."""
     learned = {
-        r.label: agent_base(r.model_path)
+        r.label: None if r.policy == "zoo" else agent_base(r.model_path)
         for sc in scenarios
         if sc.name == "randomized"
         for r in sc.runs
@@ -357,7 +361,8 @@ def learned_comparison(scenarios: Sequence[Scenario], results: Sequence[RunResul
     if not learned or BASELINE_FOR_AGENTS not in runs:
         return {}
     rows = {}
-    for label in (*COMPARED_WITH_AGENTS, *sorted(learned)):
+    references = ("pd",) if None in learned.values() else ()
+    for label in (*references, *COMPARED_WITH_AGENTS, *sorted(learned)):
         if label not in runs:
             continue
         m = runs[label].metrics
@@ -369,18 +374,27 @@ def learned_comparison(scenarios: Sequence[Scenario], results: Sequence[RunResul
             "effort_mean": float(np.nanmean(m["effort"])),
             "diverged": int(np.nansum(m["diverged"])),
         }
-    verdicts = {}
-    for label in sorted(set(learned) & set(runs)):
-        base = learned[label] if learned[label] in runs else BASELINE_FOR_AGENTS
+    def against(label: str, base: str) -> dict[str, Any]:
         verdict, numbers = compare_smaller(
             runs[label].metrics["rms_error_norm"], runs[base].metrics["rms_error_norm"]
         )
-        verdicts[label] = {"against": base, "beats_it": AGENT_VERDICT_WORDS[verdict], **numbers}
+        return {"against": base, "beats_it": AGENT_VERDICT_WORDS[verdict], **numbers}
+
+    verdicts, from_scratch = {}, {}
+    for label in sorted(set(learned) & set(runs)):
+        base = learned[label]
+        if base is None:
+            from_scratch[label] = {
+                ref: against(label, ref) for ref in FROM_SCRATCH_REFERENCES if ref in runs
+            }
+        else:
+            verdicts[label] = against(label, base if base in runs else BASELINE_FOR_AGENTS)
     return {
         "n_plants": len(runs[BASELINE_FOR_AGENTS].seeds),
         "seeds": runs[BASELINE_FOR_AGENTS].seeds,
         "runs": rows,
         "against_base": verdicts,
+        "from_scratch": from_scratch,
     }
 
 
@@ -406,6 +420,20 @@ def learned_markdown(comparison: Mapping[str, Any]) -> str:
             f"in RMS ‖e‖? **{v['beats_it']}** — "
             f"{v['relative_reduction']:+.1%} mean reduction, better on "
             f"{v['fraction_of_seeds']:.0%} of the plants."
+        )
+    for label, refs in comparison.get("from_scratch", {}).items():
+        verdicts = "; ".join(
+            f"{ref}: **{v['beats_it']}** (mean {v['a_mean'] / v['b_mean']:.3g}× {ref}'s, better "
+            f"on {v['fraction_of_seeds']:.0%} of the plants)"
+            for ref, v in refs.items()
+        )
+        lines.append(
+            f"- **{label}** learned the torques from scratch (no base controller). Does it beat "
+            f"the controllers in RMS ‖e‖? {verdicts}."
+        )
+    if any(row["diverged"] for row in comparison["runs"].values()):
+        lines.append(
+            "\nThe RMS ‖e‖ of a diverged episode is over its samples before the divergence."
         )
     return "\n".join(lines)
 

@@ -38,8 +38,11 @@ def build_policy(run: Run, dt: float) -> Any:
     if run.model_path is not None:
         from phantom_mmac.policies.learned import load_learned_policy
 
-        return load_learned_policy(run.policy, run.model_path)
-    return make_policy(run.policy, dt=dt, **dict(run.overrides))
+        policy = load_learned_policy(run.policy, run.model_path)
+    else:
+        policy = make_policy(run.policy, dt=dt, **dict(run.overrides))
+    policy.check_finite = False  # play() marks a non-finite torque as that env's divergence
+    return policy
 
 
 def adaptation_gain(policy: Any) -> np.ndarray:

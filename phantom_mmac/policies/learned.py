@@ -85,7 +85,8 @@ def check_metadata(meta: Mapping[str, Any], kind: str, obs_layout: str, source: 
 
 def load_learned_policy(kind: str, path: str | Path, device: str = "cpu") -> Policy:
     """The agent saved at ``path`` (``.zip``, suffix optional) as a Policy of task ``kind``
-    (``"residual"`` or ``"switching"``).
+    (``"residual"`` or ``"switching"``), or the rl-zoo3 run folder ``path`` of a direct-torque
+    agent (``"zoo"``, see :mod:`phantom_mmac.train.zoo_agent`).
 
     Raises ``FileNotFoundError`` if the model is missing and ``ValueError`` if its metadata is
     missing, of another task or of another observation layout. Unpickles the file: only load
@@ -94,6 +95,10 @@ def load_learned_policy(kind: str, path: str | Path, device: str = "cpu") -> Pol
     from phantom_mmac.train.config import algorithm_class
     from phantom_mmac.train.tasks import get_task
 
+    if kind == "zoo":  # no metadata: the zoo's own run folder
+        from phantom_mmac.train.zoo_agent import load_zoo_policy
+
+        return load_zoo_policy(path, device)
     spec = get_task(kind)
     path = model_file(path)
     if not path.is_file():
