@@ -427,3 +427,74 @@ def test_bad_reset_option_is_a_value_error_naming_the_key(key, value):
     with pytest.raises(ValueError) as info:
         env.reset(seed=0, options={key: value})
     assert f"'{key}" in str(info.value) or f"{key}." in str(info.value), str(info.value)
+
+
+# ------------------------------------------------------------------- numbers stay finite
+
+
+def _euler_bound_by_bisection(h1: float, h2: float) -> float:
+    """The ε where the Euler observer's largest |eigenvalue of I + dt·A| crosses 1, found
+    numerically (independent of the closed form in HighGainObserver.min_epsilon)."""
+
+    def modulus(eps: float) -> float:
+        a = np.array([[-h1 / eps, 1.0], [-h2 / eps**2, 0.0]])
+        return float(np.abs(np.linalg.eigvals(np.eye(2) + DT * a)).max())
+
+    lo, hi = 1e-6, 1.0  # unstable, stable
+    assert modulus(lo) > 1 > modulus(hi)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if modulus(mid) >= 1 else (lo, mid)
+    return hi
+
+
+@pytest.mark.parametrize("h1, h2", [(15.0, 5.0), (1.0, 5.0)], ids=["real poles", "complex"])
+def test_euler_observer_epsilon_bound_is_the_stability_boundary(h1, h2):
+    from phantom_mmac.policies.observer import HighGainObserver
+
+    bound = HighGainObserver(DT, h1=h1, h2=h2, epsilon=1.0).min_epsilon()
+    np.testing.assert_allclose(bound, _euler_bound_by_bisection(h1, h2), rtol=1e-9)
+    if h1 == 15.0:  # the paper's gains: ε must exceed 36.65 ms at 5 ms sampling
+        assert 0.0366 < bound < 0.0367
+    else:  # complex poles: dt/ε < H1/H2
+        np.testing.assert_allclose(bound, DT * h2 / h1, rtol=1e-12)
+    above = HighGainObserver(DT, h1=h1, h2=h2, epsilon=bound * (1 + 1e-6))
+    assert 1 - 1e-4 < np.abs(above.discrete_poles).max() < 1
+    with pytest.raises(ValueError, match=f"must be > {bound:.5g} s for the forward-Euler"):
+        HighGainObserver(DT, h1=h1, h2=h2, epsilon=bound * (1 - 1e-6))
+    studied = HighGainObserver(DT, h1=h1, h2=h2, epsilon=bound * 0.9, allow_unstable=True)
+    assert np.abs(studied.discrete_poles).max() > 1
+    # the exact discretisation is stable for every ε > 0: |z| = exp(Re(s)·dt) < 1
+    exact = HighGainObserver(DT, h1=h1, h2=h2, epsilon=1e-9, discretization="exact")
+    assert exact.min_epsilon() == 0.0 and np.abs(exact.discrete_poles).max() < 1
+
+
+def test_policies_refuse_an_unstable_epsilon_and_non_finite_torques():
+    from phantom_mmac.evaluate.runner import build_policy
+    from phantom_mmac.evaluate.scenarios import SCENARIOS, Run
+    from phantom_mmac.policies.base import AgentOnController
+    from phantom_mmac.policies.registry import make_policy
+
+    with pytest.raises(ValueError, match="epsilon = 1e-09 s must be > 0.036647 s"):
+        make_policy("cac_ofb", epsilon=1e-9)
+    with pytest.raises(ValueError, match="allow_unstable must be True or False"):
+        make_policy("cac_ofb", epsilon=0.03, allow_unstable="yes")
+    # the ε study keeps its unstable Euler runs on purpose
+    assert any(r.overrides["epsilon"] < 0.0366 for r in SCENARIOS["observer_epsilon"].runs)
+    for r in SCENARIOS["observer_epsilon"].runs:
+        make_policy(r.policy, **dict(r.overrides))
+
+    obs = np.zeros((2, 12))
+    obs[1] = 1e300  # finite, but the regressor's squared velocities overflow
+    policy = make_policy("cac")
+    with np.errstate(all="ignore"), pytest.raises(ValueError, match=r"env\(s\) \[1\] is not fin"):
+        policy.predict(obs, episode_start=[True, True])
+    policy.check_finite = False
+    with np.errstate(all="ignore"):
+        tau, _ = policy.predict(obs, episode_start=[True, True])
+    assert np.isfinite(tau[0]).all() and not np.isfinite(tau[1]).all()
+    # evaluation asks for the raw torque (it marks that env diverged), for agents too
+    assert build_policy(Run("cac", "cac"), DT).check_finite is False
+    agent = AgentOnController(model=None, controller=make_policy("cac"))
+    agent.check_finite = False
+    assert agent.controller.check_finite is False

@@ -88,7 +88,13 @@ class Policy:
 
     Args:
         dt: control period [s], > 0 (the env's step; the paper's 5 ms by default).
+
+    A torque that comes out non-finite (an observation far outside the robot's range, or a
+    diverged internal state) raises ``ValueError`` naming the envs; set ``check_finite`` to
+    False to get it returned instead (evaluation does, to mark just that env as diverged).
     """
+
+    check_finite: bool = True
 
     def __init__(self, dt: float = CONTROL_PERIOD) -> None:
         self._dt = _positive_scalar("dt", dt)
@@ -128,6 +134,15 @@ class Policy:
         """
         obs, batched = self._begin_step(observation, episode_start)
         action = self._step(obs)
+        if self.check_finite:
+            bad = ~np.isfinite(action).all(axis=1)
+            if bad.any():
+                rows = np.flatnonzero(bad)
+                raise ValueError(
+                    f"the torque of env(s) {rows.tolist()[:10]} is not finite; their "
+                    f"observations reach |obs| = {np.abs(obs[rows]).max():.3g} (angles in rad, "
+                    "velocities in rad/s): outside what the controller can compute with"
+                )
         return (action if batched else action[0]), state
 
     def reset(self) -> None:
@@ -470,6 +485,15 @@ class AgentOnController(Policy):
         self.controller = controller
         self._deterministic = True
         self._starts = np.zeros(0, dtype=bool)
+
+    @property
+    def check_finite(self) -> bool:  # type: ignore[override]
+        """One switch for the agent and its controller (the controller's torque is summed)."""
+        return self.controller.check_finite
+
+    @check_finite.setter
+    def check_finite(self, value: bool) -> None:
+        self.controller.check_finite = bool(value)
 
     def predict(
         self,

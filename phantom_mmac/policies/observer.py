@@ -174,6 +174,14 @@ class HighGainObserver(VelocitySource):
     * ``"exact"``: x_{k+1} = A_d x_k + B_d e1_k, A_d = expm(A dt), B_d = A⁻¹(A_d − I)B (the
       exact zero-order-hold solution).
 
+    Stability of the discretised error dynamics x̃_{k+1} = F x̃_k (x̃ = x − (e1, ė1)): with the
+    poles s of s² + (H1/ε)s + H2/ε², Euler's F = I + dt·A has eigenvalues 1 + dt·s, stable iff
+    every |1 + dt·s| < 1, i.e. (r = dt/ε) r < 4/(H1 + √(H1² − 4H2)) for real poles
+    (H1² ≥ 4H2) and r < H1/H2 for complex ones; with the paper's H1 = 15, H2 = 5 at dt = 5 ms
+    that is ε > 0.03665 s. The exact map's eigenvalues e^{s·dt} have modulus e^{Re(s)·dt} < 1
+    for every ε > 0. An unstable choice raises ``ValueError`` (:meth:`min_epsilon` gives the
+    bound) unless ``allow_unstable`` (for studies of the instability itself).
+
     One-step convention: ``update`` takes the current measurement e1_k and returns x_{k+1}, for
     use in the control law right away, so the estimate already contains the newest sample.
 
@@ -191,6 +199,7 @@ class HighGainObserver(VelocitySource):
         h2: float | ArrayLike = 5.0,
         epsilon: float = 0.05,
         discretization: str = "euler",
+        allow_unstable: bool = False,
     ) -> None:
         super().__init__(dt, n_joints)
         self._epsilon = _positive("epsilon", epsilon)
@@ -220,6 +229,36 @@ class HighGainObserver(VelocitySource):
             phi = np.stack([expm(m * self._dt) for m in aug])
             self._f = phi[:, :2, :2]
             self._g = phi[:, :2, 2]
+        if not allow_unstable:
+            self._check_stable()
+
+    def min_epsilon(self) -> float:
+        """The smallest ε [s] (exclusive) for which the discretised error dynamics are stable
+        at this dt, H1, H2 (the class docstring derives it); 0 for ``"exact"``."""
+        if self._discretization == "exact":
+            return 0.0
+        h1, h2 = self._h1, self._h2
+        disc = h1**2 - 4.0 * h2
+        r_max = np.where(disc >= 0, 4.0 / (h1 + np.sqrt(np.maximum(disc, 0.0))), h1 / h2)
+        return float(np.max(self._dt / r_max))
+
+    def _check_stable(self) -> None:
+        modulus = np.abs(self.discrete_poles).max()
+        if np.all(np.isfinite(self._f)) and np.all(np.isfinite(self._g)) and modulus < 1.0:
+            return
+        if self._discretization == "exact":  # stable in exact arithmetic: lost to rounding
+            raise ValueError(
+                f"epsilon = {self._epsilon:g} s: the exact observer map at dt = {self._dt:g} s "
+                f"is not representable in float64 (pole modulus {modulus:.3g})"
+            )
+        raise ValueError(
+            f"epsilon = {self._epsilon:g} s must be > {self.min_epsilon():.5g} s for the "
+            f"forward-Euler observer at dt = {self._dt:g} s with H1 = {self._h1.tolist()}, "
+            f"H2 = {self._h2.tolist()}: its error map I + dt*A is stable iff every pole s has "
+            "|1 + dt*s| < 1, i.e. dt/eps < 4/(H1 + sqrt(H1^2 - 4 H2)) (real poles) or "
+            f"dt/eps < H1/H2 (complex); here the largest |z| is {modulus:.4g}. Use a larger "
+            "epsilon or discretization='exact' (stable for every epsilon > 0)"
+        )
 
     def _gain(self, name: str, value: float | ArrayLike) -> np.ndarray:
         arr = np.asarray(value)

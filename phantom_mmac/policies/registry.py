@@ -75,7 +75,7 @@ POLICY_NAMES: tuple[str, ...] = (
 VELOCITY_SOURCES = ("backward_difference", "observer")
 DEFAULT_DECAY_RATE = 0.0  # Alg. 1 tests V̇ ≤ k_f as the paper's step C states (see docs)
 
-_VELOCITY_KEYS = ("velocity", "epsilon", "h1", "h2", "discretization")
+_VELOCITY_KEYS = ("velocity", "epsilon", "h1", "h2", "discretization", "allow_unstable")
 _CAC_KEYS = ("kp", "kd", "lambda0", "gamma", "theta0", "theta_bounds", *_VELOCITY_KEYS)
 _SUPERVISOR_KEYS = ("dwell", "candidates", "grid_count")
 ACCEPTED_OVERRIDES: dict[str, tuple[str, ...]] = {
@@ -209,7 +209,7 @@ class _Overrides:
 
 def _velocity_source(o: _Overrides, dt: float, ofb: bool) -> VelocitySource:
     kind = o.get("velocity", "observer" if ofb else "backward_difference", _vel_choice)
-    observer_keys = [k for k in ("epsilon", "h1", "h2", "discretization") if k in o.given]
+    observer_keys = [k for k in _VELOCITY_KEYS[1:] if k in o.given]
     if kind == "backward_difference":
         if observer_keys:
             raise ValueError(f"{observer_keys} apply only to velocity='observer'")
@@ -220,7 +220,14 @@ def _velocity_source(o: _Overrides, dt: float, ofb: bool) -> VelocitySource:
         h2=o.get("h2", presets.OBSERVER_H2, _positive_or_vector),
         epsilon=o.get("epsilon", presets.OBSERVER_EPSILON, _positive),
         discretization=o.get("discretization", "euler", _disc_choice),
+        allow_unstable=o.get("allow_unstable", False, _flag),
     )
+
+
+def _flag(k: str, v: Any) -> bool:
+    if not isinstance(v, bool | np.bool_):
+        raise ValueError(f"{k} must be True or False, got {v!r}")
+    return bool(v)
 
 
 def _vel_choice(k: str, v: Any) -> str:
