@@ -69,6 +69,18 @@ def test_rl_zoo3_trains_ppo_on_the_tracking_id(tmp_path):
     assert norm.norm_obs and norm.norm_reward
     assert norm.obs_rms.count == pytest.approx(2048 + 2 + 1e-4, abs=1e-6)
     assert norm.obs_rms.mean.shape == (12,)
+    # `evaluate --policy zoo:FOLDER` reads this very folder: the model's actions on SB3's own
+    # normalisation of observations around the run's statistics (seeds 40000…)
+    from stable_baselines3 import PPO
+
+    from phantom_mmac.policies.learned import load_learned_policy
+
+    rng = np.random.default_rng(40_002)
+    obs = norm.obs_rms.mean + np.sqrt(norm.obs_rms.var) * rng.normal(0.0, 3.0, (6, 12))
+    model = PPO.load(run / "PhantomTracking-v0.zip", device="cpu")
+    expected, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
+    action, _ = load_learned_policy("zoo", run).predict(obs)
+    np.testing.assert_array_equal(action, expected.astype(np.float64))
 
 
 def test_rl_zoo3_trains_sac_on_the_residual_id(tmp_path):
