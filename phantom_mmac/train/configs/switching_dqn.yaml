@@ -7,8 +7,9 @@ seed: 0                     # training env i uses root seed seed + i; also seeds
 torch_threads: 1
 device: cpu
 env:                        # keyword arguments of PhantomSwitching-v0
-  controller: mm_instant_ofb  # Algorithm 2 on the observer (Theorem 3): there resets matter;
-                            # with state feedback (mm_instant) CAC alone tracks best
+  controller: mm_instant_ofb  # Algorithm 2 on the observer (Theorem 3): there resets matter
+                            # most (4.5x smaller error than CAOFB); state feedback:
+                            # switching_dqn_sf.yaml
   controller_overrides: {}
   decision_steps: 10        # control steps per decision: 50 ms
   n_candidates: 8
