@@ -276,6 +276,44 @@ def test_interrupted_evaluate_keeps_the_finished_runs(tmp_path, workers, sig):
     assert not [p for p in folder.rglob("*") if ".tmp" in p.name]
 
 
+def test_a_signal_while_writing_takes_effect_once_the_folder_is_whole(tmp_path, monkeypatch,
+                                                                      capsys):
+    from phantom_mmac.evaluate import report
+
+    write = report.write_run_folder
+
+    def signalled_write(*args):
+        os.kill(os.getpid(), signal.SIGTERM)  # delivered before the first file is written
+        return write(*args)
+
+    monkeypatch.setattr(report, "write_run_folder", signalled_write)
+    argv = [*TINY_EVAL, "--duration", "0.05", "--workers", "1", "--quiet", "--out", str(tmp_path)]
+    assert evaluate_cli.main(argv) == 143
+    (folder,) = tmp_path.iterdir()
+    assert capsys.readouterr().err == (
+        f"phantom-mmac evaluate: interrupted by SIGTERM; wrote all 1 runs to {folder}\n"
+    )
+    names = {p.name for p in folder.iterdir()}
+    assert {"config.json", "summary.json", "summary.csv", "report.md", "traces"} <= names
+    assert json.loads((folder / "summary.json").read_text())["config"]["complete"] is True
+
+
+def test_evaluate_interrupted_before_a_run_finished_leaves_no_run_folder(tmp_path, monkeypatch,
+                                                                        capsys):
+    from phantom_mmac.cli import Interrupted
+
+    def interrupted(*args):
+        raise Interrupted(signal.SIGINT)
+
+    monkeypatch.setattr(evaluate_cli, "run_all", interrupted)
+    argv = [*TINY_EVAL, "--duration", "0.05", "--quiet", "--out", str(tmp_path / "out")]
+    assert evaluate_cli.main(argv) == 130
+    assert capsys.readouterr().err == (
+        "phantom-mmac evaluate: interrupted by SIGINT before a run finished; nothing written\n"
+    )
+    assert list((tmp_path / "out").iterdir()) == []  # its claimed run folder was removed
+
+
 # ------------------------------------------------------------------- train: folders, interrupts
 
 TINY_TRAIN = {
