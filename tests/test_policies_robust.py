@@ -17,7 +17,7 @@ from test_policies_reference import DT, Reference
 
 import phantom_mmac  # noqa: F401  (registers the env ids)
 from phantom_mmac.envs.integrator import PARALLEL_MIN_BATCH
-from phantom_mmac.policies import make_policy, presets
+from phantom_mmac.policies import _generate_robust_lanes, make_policy, presets
 from phantom_mmac.policies.robust import DEFAULT_CONFIDENCE, DEFAULT_CONFIDENCE_OFB
 
 
@@ -205,3 +205,10 @@ def test_confidence_is_only_for_the_robust_law_and_recorded():
     assert make_policy("mm_robust", confidence=0.5).supervisor.confidence == 0.5
     with pytest.raises(RuntimeError, match="own decisions"):
         make_policy("mm_robust").supervisor.request_reset(np.array([0]), np.array([0]))
+
+
+def test_the_sigma_lane_module_is_what_its_generator_writes():
+    """The generated σ code (``_robust_lanes.py``) equals its generator's output to the byte:
+    a hand edit, or a change of the generator or the layout without regenerating, shows here."""
+    on_disk = _generate_robust_lanes.TARGET.read_text(encoding="utf-8")
+    assert on_disk == _generate_robust_lanes.module_source()

@@ -53,13 +53,12 @@ shrunk targets, the grid search (``candidates.grid_nearest_lanes``) and the rese
 
 from __future__ import annotations
 
-import math
-
 import numba as nb
 import numpy as np
 
 from phantom_mmac.envs.dynamics import _JIT
 from phantom_mmac.envs.integrator import PARALLEL_MIN_BATCH, variant
+from phantom_mmac.policies._robust_lanes import _sigma_lanes_py
 from phantom_mmac.policies.adaptive import CACLaw
 from phantom_mmac.policies.base import TrackingSignals
 from phantom_mmac.policies.candidates import (
@@ -67,7 +66,7 @@ from phantom_mmac.policies.candidates import (
     grid_nearest_into,
     grid_nearest_lanes,
 )
-from phantom_mmac.policies.lane_layout import _P, _ROWS, BETA_AT, LANES, TAU_AT, VALID_AT, XI_AT
+from phantom_mmac.policies.lane_layout import _P, _ROWS, BETA_AT, LANES, TAU_AT, VALID_AT
 from phantom_mmac.policies.switching import InstantaneousSupervisor
 
 # κ, the multiple of σ_j taken as the bound of θ_LS's error (docs/controllers.md, "mm_robust"):
@@ -79,58 +78,28 @@ DEFAULT_CONFIDENCE_OFB = 0.0
 _CHUNKS_PER_THREAD = 4
 
 
+# sigma_lanes(m, block, scale, rss, sigma): σ of lanes 0 … m−1 of one block (generated code).
+sigma_lanes = nb.njit(error_model="numpy", **_JIT)(_sigma_lanes_py)
+
+
 @nb.njit(inline="always", **_JIT)
-def _sigma_lanes(m, start, block, scale, theta_ls, ok, tau_sq, sigma, a, inv, acc):
-    """σ_j = B_j √((ξ_s⁻¹)_jj R̂) for lanes 0 … m−1 of one block (envs start …), into
-    ``sigma``; NaN where θ_LS is not available. Every step loops over the lanes innermost, so
-    the envs' dependent chains of square roots and divisions overlap. ``a``, ``inv`` (8, 8,
-    LANES), ``acc`` (LANES,) scratch."""
-    for i in range(_P):  # ξ_s = B ξ B (lower triangle)
-        for j in range(i + 1):
-            at = XI_AT + (i * (i + 1) // 2 + j) * LANES
-            f = scale[i] * scale[j]
-            for b in range(m):
-                a[i, j, b] = block[at + b] * f
-    for j in range(_P):  # Cholesky factor L of ξ_s, in place; its diagonal's inverse in inv
-        for k in range(j):
-            for b in range(m):
-                a[j, j, b] -= a[j, k, b] * a[j, k, b]
-        for b in range(m):
-            d = a[j, j, b]
-            a[j, j, b] = math.sqrt(d if d > 0.0 else 1.0)  # only lanes without θ_LS have d ≤ 0
-            inv[j, j, b] = 1.0 / a[j, j, b]
-        for i in range(j + 1, _P):
-            for k in range(j):
-                for b in range(m):
-                    a[i, j, b] -= a[i, k, b] * a[j, k, b]
-            for b in range(m):
-                a[i, j, b] *= inv[j, j, b]
-    for j in range(_P):  # L⁻¹ below the diagonal, column by column
-        for i in range(j + 1, _P):
-            for b in range(m):
-                acc[b] = 0.0
-            for k in range(j, i):
-                for b in range(m):
-                    acc[b] -= a[i, k, b] * inv[k, j, b]
-            for b in range(m):
-                inv[i, j, b] = acc[b] * inv[i, i, b]
+def _sigma_block(m, start, block, scale, theta_ls, ok, tau_sq, sigma, rss, out):
+    """σ_j = B_j √((ξ_s⁻¹)_jj R̂) of the envs start … start + m − 1 (one block) into
+    ``sigma``, NaN where θ_LS is not available. ``rss (LANES,)``, ``out (8 · LANES,)``
+    scratch."""
     for b in range(m):  # R̂ = ∫ τᵀτ dt − βᵀ θ_LS, ≥ 0 exactly (rounding can dip below)
-        acc[b] = tau_sq[start + b]
+        rss[b] = tau_sq[start + b]
     for i in range(_P):
         at = BETA_AT + i * LANES
         for b in range(m):
-            acc[b] -= block[at + b] * theta_ls[start + b, i]
+            rss[b] -= block[at + b] * theta_ls[start + b, i]
     for b in range(m):
-        acc[b] = max(acc[b], 0.0)
-    for j in range(_P):  # (ξ_s⁻¹)_jj = Σ_i (L⁻¹)_ij², the diagonal of inv afterwards
-        for b in range(m):
-            inv[j, j, b] *= inv[j, j, b]
-        for i in range(j + 1, _P):
-            for b in range(m):
-                inv[j, j, b] += inv[i, j, b] * inv[i, j, b]
-        for b in range(m):
-            e = start + b
-            sigma[e, j] = scale[j] * math.sqrt(inv[j, j, b] * acc[b]) if ok[e] else np.nan
+        rss[b] = max(rss[b], 0.0)
+    sigma_lanes(m, block, scale, rss, out)
+    for b in range(m):
+        e = start + b
+        for j in range(_P):
+            sigma[e, j] = out[j * LANES + b] if ok[e] else np.nan
 
 
 @nb.njit(inline="always", **_JIT)
@@ -160,8 +129,8 @@ def _robust_py(
     blocks = reg_state.shape[0]
     total = 0
     for c in nb.prange(n_chunks):  # whole blocks of LANES envs per chunk
-        a, inv = np.empty((_P, _P, LANES)), np.empty((_P, _P, LANES))
-        acc, target, cand = np.empty(LANES), np.empty(_P * LANES), np.empty(_P * LANES)
+        acc, out = np.empty(LANES), np.empty(_P * LANES)
+        target, cand = np.empty(_P * LANES), np.empty(_P * LANES)
         one, flat = np.empty(2 * _P), np.empty(LANES, np.int64)
         exact, due = np.empty(LANES, np.bool_), np.empty(LANES, np.bool_)
         moved = np.empty(LANES, np.bool_)
@@ -179,7 +148,7 @@ def _robust_py(
                         t = block[TAU_AT + r * LANES + b]
                         t2 += t * t
                     tau_sq[e] = decay * tau_sq[e] + dt * t2
-            _sigma_lanes(m, start, block, scale, theta_ls, ok, tau_sq, sigma, a, inv, acc)
+            _sigma_block(m, start, block, scale, theta_ls, ok, tau_sq, sigma, acc, out)
             # U_j(v) = ½[(v − m_j)² − (θ̂_j − m_j)²]/γ_j on the side of θ̂_j towards θ_LS,j,
             # with the shrunk target m_j = θ_LS,j ∓ κσ_j, and > 0 on the other side: the best v
             # is the grid value nearest m_j, taken if it is nearer m_j than θ̂_j is (U_j < 0).
