@@ -179,7 +179,7 @@ def pair_verdict(
             "metrics": entries,
         }
         if ok:
-            only = f" (only {', '.join(METRIC_WORDS.get(n, n) for n in ok)})"
+            only = f" (only {' / '.join(METRIC_WORDS.get(n, n) for n in ok)})"
             held.append(s.label + (only if len(ok) < len(names) else ""))
         else:
             failed.append(s.label)
