@@ -165,6 +165,8 @@ def finished_run(tmp_path_factory):
         (["--task", "residual", "--algo", "ppo", "--timesteps", "0"], ["--timesteps"]),
         (["--task", "residual", "--algo", "ppo", "--config", "/no/such.yaml"], ["cannot read"]),
         (["--resume", "/no/such/run"], ["not a run folder"]),
+        # 10^12 plants need ~64 TB for θ alone: refused by the dry build, not a MemoryError
+        (["--task", "residual", "--algo", "ppo", "--n-envs", str(10**12)], ["not enough memory"]),
     ],
 )
 def test_bad_arguments_exit_2(argv, words, capsys):
@@ -279,6 +281,18 @@ def test_interrupted_checkpoint_write_keeps_the_last_one(finished_run, tmp_path)
         checkpoints.save(Interrupted(), {}, {})
     assert checkpoints.latest() == before
     assert not list((run / "checkpoints").glob(".tmp-*"))  # the half-written one is gone
+
+
+def test_resume_after_an_interrupted_final_evaluation_finishes_the_run(finished_run, tmp_path):
+    # stopped after its last checkpoint, before the final model and evaluation were written
+    run = tmp_path / "copy"
+    shutil.copytree(finished_run, run)
+    expected = json.loads((run / "final_eval.json").read_text())
+    for name in ("model.zip", "model.json", "final_eval.json"):
+        (run / name).unlink()
+    assert main(["--resume", str(run), "--quiet"]) == 0
+    assert json.loads((run / "final_eval.json").read_text()) == expected  # same model, seeds
+    assert json.loads((run / "model.json").read_text())["num_timesteps"] == 128
 
 
 def test_leftovers_of_a_killed_process_are_removed_on_resume(finished_run, tmp_path):

@@ -141,6 +141,8 @@ def make_vec_env(spec: TaskSpec, n_envs: int, env_kwargs: Mapping[str, Any]) -> 
         task = spec.make_task(n_envs, **env_kwargs)
     except (TypeError, ValueError) as err:
         raise TrainError(f"config env: {err}") from None
+    except MemoryError:
+        raise TrainError(f"not enough memory for {n_envs} simulated plants (n_envs)") from None
     return VecMonitor(TaskVecEnv(task))
 
 
@@ -607,6 +609,9 @@ class Run:
         except (TypeError, ValueError, AssertionError, KeyError, RuntimeError) as err:
             # RuntimeError: torch refusing a layer, e.g. a net_arch width < 1
             raise TrainError(f"config algo: {type(err).__name__}: {err}") from None
+        except MemoryError:  # e.g. a replay buffer_size SB3 allocates at once
+            message = "config algo: not enough memory for the model and its buffers"
+            raise TrainError(message) from None
 
     def _save_checkpoint(self, model: Any, evaluator: Any) -> None:
         from phantom_mmac.train.callbacks import rng_state
