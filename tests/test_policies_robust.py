@@ -78,7 +78,7 @@ def closed_loop(name: str, seeds: list[int], steps: int, **overrides) -> dict[st
     obs, info = env.reset(seed=seeds)
     theta = info["theta"].copy()
     policy = make_policy(name, **overrides)
-    keys = ("obs", "tau", "before", "after", "ls", "sigma", "count")
+    keys = ("obs", "tau", "before", "after", "ls", "sigma", "bound", "count")
     rec: dict[str, list] = {k: [] for k in keys}
     for k in range(steps):
         before = policy.law.theta_hat.copy() if k else np.zeros((len(seeds), 8))
@@ -88,6 +88,7 @@ def closed_loop(name: str, seeds: list[int], steps: int, **overrides) -> dict[st
         rec["after"].append(policy.law.theta_hat.copy())
         rec["ls"].append(sup.theta_ls.copy())
         rec["sigma"].append(sup.sigma_ls.copy())
+        rec["bound"].append(sup.reset_bound.copy())
         tau = policy.act()
         rec["obs"].append(obs)
         rec["tau"].append(tau)
@@ -137,6 +138,9 @@ def test_resets_move_theta_hat_closer_to_the_plant_where_the_bound_holds():
         assert np.any(grid[jj] == v[kk, ee, jj])
     u = (0.5 * ((v - t) ** 2 - (h - t) ** 2) + kappa * sig * np.abs(v - h)) / gamma
     assert np.all(u[moved] < 1e-15)  # < 0 in the kernel; this sum rounds differently
+    # reset_bound: Σ_j U_j over the parameters reset at the step, ≤ 0 (0 without a reset)
+    np.testing.assert_allclose(run["bound"], np.where(moved, u, 0.0).sum(axis=2), atol=1e-15)
+    assert np.all(run["bound"] <= 0.0) and np.all(run["bound"][~moved.any(axis=2)] == 0.0)
     theta = run["theta"][None]
     holds = moved & (np.abs(t - theta) <= kappa * sig)
     assert np.all(np.abs(v - theta)[holds] < np.abs(h - theta)[holds])

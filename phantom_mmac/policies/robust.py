@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
+from numpy.typing import ArrayLike
 
 from phantom_mmac.envs.dynamics import _JIT
 from phantom_mmac.envs.integrator import PARALLEL_MIN_BATCH, variant
@@ -246,7 +247,7 @@ class RobustSupervisor(InstantaneousSupervisor):
         if switches:
             log.record(np.flatnonzero(self._switched), sig.step)
 
-    def request_reset(self, envs, index) -> None:  # noqa: ANN001  (signature of the base)
+    def request_reset(self, envs: ArrayLike, index: ArrayLike) -> None:
         """Not available: the robust law makes its own decisions."""
         raise RuntimeError("the robust law makes its own decisions; request_reset is not used")
 
