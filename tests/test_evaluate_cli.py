@@ -35,9 +35,10 @@ LABELS = {
         "mm_instant",
         "mm_instant gate=identified",
         "mm_prerouted",
+        "mm_robust",
     ]
     + SHIPPED,
-    "paper_output_feedback": ["cac_ofb", "mm_instant_ofb", "mm_prerouted_ofb"],
+    "paper_output_feedback": ["cac_ofb", "mm_instant_ofb", "mm_prerouted_ofb", "mm_robust_ofb"],
 }
 STEPS = 200  # 1 s at 5 ms
 
