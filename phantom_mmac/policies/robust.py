@@ -157,12 +157,16 @@ def _robust_py(
                 e = start + b
                 due[b] = ok[e] and (step[e] - last_step[e]) * dt >= dwell * (1.0 - 1e-12)
                 moved[b] = False
+            movable = False  # a parameter of a due env whose target is off θ̂ (else no reset)
             for j in range(_P):
                 for b in range(m):
                     e = start + b
                     h, t, margin = theta_hat[e, j], theta_ls[e, j], kappa * sigma[e, j]
                     up, down = t - margin > h, t + margin < h
                     target[j * LANES + b] = t - margin if up else (t + margin if down else h)
+                    movable |= due[b] and (up or down)
+            if not movable:  # the search could not find a reset: skip it
+                continue
             _nearest_lanes(m, target, values, offsets, inv_step, cand, flat, exact, due, one)
             for j in range(_P):
                 g = gamma_diag[j]
