@@ -1,11 +1,19 @@
 """Throughput of PhantomTracking-v0 against Gymnasium reference envs, in one process.
 
-Measures steps/s of ``gym.make("PhantomTracking-v0")`` with pre-sampled actions, of the native
-vector env at N = 1, 64, 1024, 4096 (instance-steps/s), and of ``Reacher-v5`` (MuJoCo) and
-``Pendulum-v1`` as references, then prints the ratios. Medians over repeats, since the machines
-are noisy: only ratios measured in one run mean anything.
+Rows, each printed with its ratio to MuJoCo's ``Reacher-v5`` and the target of the speed issue:
+
+- ``reset()`` of ``gym.make("PhantomTracking-v0")`` [µs] (target: at most 3× Reacher-v5's);
+- steps/s under uniformly random torques of ±0.02 N·m, resetting when an episode ends (the arm
+  falls within ≈ 56 steps, as under an untrained agent; target ≥ 1.0× Reacher-v5 under its own
+  random actions, 50-step episodes);
+- steps/s replaying recorded PD torques (a bounded trajectory: stepping only; keep ≥ 1.19×);
+- the native vector env at N = 1, 64, 1024, 4096 [instance-steps/s] (target ≥ 2.5 M at 4096).
+
+The machines are shared and noisy: every ratio is the median of ratios of timings taken back to
+back (A, then B, then A …), never of absolute timings measured apart.
 
     python benchmarks/bench_env.py [--quick]
+    NUMBA_NUM_THREADS=2 python benchmarks/bench_env.py   # the vector env's parallel path
 """
 
 from __future__ import annotations
@@ -13,11 +21,19 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
 
 import phantom_mmac  # noqa: F401  (registers the ids)
+
+REFERENCE = "Reacher-v5"
+RESET_TARGET = 3.0  # reset time / Reacher-v5's, at most
+RANDOM_TARGET = 1.0  # steps/s under random torques with resets / Reacher-v5's, at least
+PD_TARGET = 1.19  # steps/s replaying PD torques / Reacher-v5's, at least (kept from before)
+VECTOR_TARGET = 2.5e6  # instance-steps/s at N = 4096, at least
+RANDOM_TORQUE = 0.02  # N·m: uniform random torques of an untrained agent
 
 
 def recorded_pd_torques(steps: int) -> np.ndarray:
@@ -39,9 +55,9 @@ def recorded_pd_torques(steps: int) -> np.ndarray:
     return torques
 
 
-def single_env_rate(env_id: str, steps: int, repeats: int, actions: np.ndarray | None) -> float:
-    """Median steps/s of one wrapped env (as gym.make returns it) under pre-sampled actions
-    (random ones from the action space when ``actions`` is None)."""
+def stepping(env_id: str, actions: np.ndarray | None, steps: int) -> Callable[[], float]:
+    """A timer: steps/s of one wrapped env (as gym.make returns it) under pre-sampled actions
+    (random ones from the action space when ``actions`` is None), resetting ended episodes."""
     env = gym.make(env_id)
     if actions is None:
         rng = np.random.default_rng(0)
@@ -50,18 +66,48 @@ def single_env_rate(env_id: str, steps: int, repeats: int, actions: np.ndarray |
     actions = actions.astype(env.action_space.dtype)
     env.reset(seed=0)
     for a in actions[:200]:  # warm-up: JIT, caches
-        env.step(a)
-    rates = []
-    for _ in range(repeats):
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+
+    def run() -> float:
         env.reset(seed=0)
         start = time.perf_counter()
         for a in actions:
             _, _, term, trunc, _ = env.step(a)
             if term or trunc:
                 env.reset()
-        rates.append(steps / (time.perf_counter() - start))
-    env.close()
-    return statistics.median(rates)
+        return steps / (time.perf_counter() - start)
+
+    return run
+
+
+def resetting(env_id: str, resets: int) -> Callable[[], float]:
+    """A timer: mean time [µs] of ``env.reset()`` (no seed, no options) of a wrapped env."""
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    for _ in range(20):  # warm-up
+        env.reset()
+
+    def run() -> float:
+        start = time.perf_counter()
+        for _ in range(resets):
+            env.reset()
+        return (time.perf_counter() - start) / resets * 1e6
+
+    return run
+
+
+def interleaved(a: Callable[[], float], b: Callable[[], float], pairs: int):
+    """Timings of ``a`` and ``b`` taken back to back ``pairs`` times: (median of a, median of
+    b, median of the ratios a/b of each pair)."""
+    ta, tb, ratios = [], [], []
+    for _ in range(pairs):
+        x, y = a(), b()
+        ta.append(x)
+        tb.append(y)
+        ratios.append(x / y)
+    return statistics.median(ta), statistics.median(tb), statistics.median(ratios)
 
 
 def vector_env_rate(n: int, steps: int, repeats: int, torques: np.ndarray) -> float:
@@ -87,32 +133,41 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="fewer steps and repeats")
     args = parser.parse_args()
     steps, repeats = (2000, 3) if args.quick else (10000, 5)
+    pairs = 2 * repeats + 1
 
+    try:
+        reacher_steps = stepping(REFERENCE, None, steps)
+    except (gym.error.Error, ImportError) as exc:
+        print(f"{REFERENCE} unavailable ({exc}): no ratios")
+        return
+    rng = np.random.default_rng(0)
+    random_torques = rng.uniform(-RANDOM_TORQUE, RANDOM_TORQUE, size=(steps, 3))
     torques = recorded_pd_torques(steps)
-    rows = []
-    phantom = single_env_rate("PhantomTracking-v0", steps, repeats, torques)
-    rows.append(("PhantomTracking-v0 (gym.make)", phantom, "steps/s"))
-    references = {}
-    for env_id in ("Reacher-v5", "Pendulum-v1"):
-        try:
-            references[env_id] = single_env_rate(env_id, steps, repeats, None)
-            rows.append((env_id, references[env_id], "steps/s"))
-        except (gym.error.Error, ImportError) as exc:
-            rows.append((env_id, float("nan"), f"unavailable: {exc}"))
+    rows = [
+        ("reset()", resetting("PhantomTracking-v0", 500), resetting(REFERENCE, 500), "µs",
+         f"<= {RESET_TARGET:g}"),
+        (f"random ±{RANDOM_TORQUE} N·m, with resets",
+         stepping("PhantomTracking-v0", random_torques, steps), reacher_steps, "steps/s",
+         f">= {RANDOM_TARGET:g}"),
+        ("recorded PD torques", stepping("PhantomTracking-v0", torques, steps), reacher_steps,
+         "steps/s", f">= {PD_TARGET:g}"),
+    ]  # fmt: skip
+    print(f"{'PhantomTracking-v0 (gym.make)':34s} {'phantom':>11s} {REFERENCE:>11s}  unit"
+          f"      ratio  target")  # fmt: skip
+    for name, phantom, reference, unit, target in rows:
+        p, r, ratio = interleaved(phantom, reference, pairs)
+        print(f"{name:34s} {p:11,.1f} {r:11,.1f}  {unit:8s} {ratio:6.2f}×  {target}", flush=True)
+    print(f"(medians of {pairs} interleaved pairs)\n")
+
     vector = {}
     for n in (1, 64, 1024, 4096):
         vec_steps = max(20, min(2000, 400_000 // n) // (5 if args.quick else 1))
         vector[n] = vector_env_rate(n, vec_steps, repeats, torques)
-        rows.append((f"vector env N={n}", vector[n], "instance-steps/s"))
-
-    print(f"{'benchmark':36s} {'rate':>14s}  unit")
-    for name, rate, unit in rows:
-        print(f"{name:36s} {rate:14,.0f}  {unit}")
-    print()
-    for env_id, rate in references.items():
-        print(f"ratio PhantomTracking-v0 / {env_id}: {phantom / rate:.2f}")
-    print(f"ratio vector N=4096 / single env: {vector[4096] / phantom:.1f}")
-    print(f"vector N=4096: {vector[4096] / 1e6:.2f} M instance-steps/s (target >= 1.00)")
+        print(f"vector env N={n:<5d} {vector[n]:14,.0f} instance-steps/s", flush=True)
+    print(
+        f"vector N=4096: {vector[4096] / 1e6:.2f} M instance-steps/s "
+        f"(target >= {VECTOR_TARGET / 1e6:.1f} M)"
+    )
 
 
 if __name__ == "__main__":

@@ -95,7 +95,7 @@ class EpisodeSpec:
     delay: int  # actuation delay [samples]
     encoder_noise: float  # std [counts]
     reference: Reference
-    noise_rng: np.random.Generator
+    noise_rng: np.random.Generator | None  # None when encoder_noise is 0 (nothing is drawn)
 
 
 def _float_array(key: str, value: Any, expected: str) -> np.ndarray:
@@ -165,6 +165,21 @@ def _value_at(schedule: list[tuple[float, float]], t: float, initial: float) -> 
     return held[-1] if held else initial
 
 
+# The schedule arrays of an episode without schedules (shared: they are only ever read).
+_NO_THETAS = np.zeros((0, 8))
+_NO_COEFS = np.zeros((0, 3))
+for _empty in (_NO_THETAS, _NO_COEFS):
+    _empty.setflags(write=False)
+
+
+def _child(seed: np.random.SeedSequence, i: int) -> np.random.SeedSequence:
+    """Child ``i`` of ``seed``, the one ``seed.spawn`` makes i-th (numpy's own definition),
+    without making the others."""
+    return np.random.SeedSequence(
+        seed.entropy, spawn_key=(*seed.spawn_key, i), pool_size=seed.pool_size
+    )
+
+
 class EpisodeFactory:
     """Builds :class:`EpisodeSpec` from the env's defaults and per-reset ``options``.
 
@@ -193,6 +208,16 @@ class EpisodeFactory:
         self.disturbance = _vector3("disturbance", disturbance)
         self.initial_state_noise = _nonneg_float("initial_state_noise", initial_state_noise)
         self.randomization = randomization
+        # What every episode without plant options shares, computed (and validated) once: an
+        # episode then costs only what depends on its options and seed.
+        on = 1.0 if plant_config.friction else 0.0
+        self._viscous = on * np.asarray(plant_config.viscous, dtype=np.float64)
+        self._coulomb = on * np.asarray(plant_config.coulomb, dtype=np.float64)
+        self._base_theta = self._payload_free_theta(parameters)
+        self._theta0 = None
+        if randomization is None:
+            theta0 = self._theta_with(self._base_theta, parameters, self.payload)
+            self._theta0 = validate_theta(theta0, name="plant theta")
 
     def _check_delay(self, value: Any) -> int:
         max_delay = self.plant_config.max_delay
@@ -204,24 +229,37 @@ class EpisodeFactory:
             )
         return int(value)
 
+    @staticmethod
+    def _payload_free_theta(parameters: PhantomParameters) -> np.ndarray:
+        """θ (8,) of ``parameters`` without their payload (it is added with the episode's)."""
+        if parameters.payload == 0.0:
+            return parameters.theta()
+        return parameters.replace(payload=0.0).theta()
+
+    @staticmethod
+    def _theta_with(base_theta: np.ndarray, parameters: PhantomParameters, mass: float):
+        """θ (8,) of the plant ``base_theta`` carrying ``mass`` + ``parameters.payload`` [kg]."""
+        total = mass + parameters.payload
+        return base_theta + point_mass_theta(total, parameters.l1, parameters.l2, parameters.g)
+
     def build(self, options: Mapping[str, Any] | None, seed: np.random.SeedSequence) -> EpisodeSpec:
-        """One episode's spec; raises ``ValueError`` naming any unknown or invalid option."""
-        options = dict(options or {})
+        """One episode's spec; raises ``ValueError`` naming any unknown or invalid option.
+
+        The streams are the children 0 (plant), 1 (initial state) and 2 (sensor noise) of
+        ``seed``, as ``seed.spawn(3)`` makes them; each is made only if the episode draws from
+        it (a stream that is never drawn from changes no number)."""
+        options = options or {}
         unknown = sorted(set(options) - set(RESET_OPTION_KEYS))
         if unknown:
             raise ValueError(
                 f"unknown reset option(s) {unknown}; accepted: {list(RESET_OPTION_KEYS)}"
             )
-        plant_seed, init_seed, noise_seed = seed.spawn(3)
-        plant_rng = np.random.default_rng(plant_seed)
-        cfg = self.plant_config
-
         parameters = self.parameters
         payload = self.payload  # the env's payload; PhantomParameters.payload adds to it
-        friction_scale = np.ones(2)
+        friction_scale = None
         schedule: list[tuple[float, float]] = []
         if self.randomization is not None:
-            drawn = self.randomization.draw(parameters, plant_rng)
+            drawn = self.randomization.draw(parameters, np.random.default_rng(_child(seed, 0)))
             parameters, payload = drawn["parameters"], drawn["payload"]
             friction_scale, schedule = drawn["friction_scale"], drawn["payload_schedule"]
         if "parameters" in options:
@@ -243,34 +281,52 @@ class EpisodeFactory:
                 raise ValueError(
                     f"reset option 'theta' must have shape (8,), got {base_theta.shape}"
                 )
+        elif parameters is self.parameters:
+            base_theta = self._base_theta
         else:
-            base_theta = parameters.replace(payload=0.0).theta()
+            base_theta = self._payload_free_theta(parameters)
 
-        def theta_with(mass: float) -> np.ndarray:
-            total = mass + parameters.payload
-            return base_theta + point_mass_theta(total, parameters.l1, parameters.l2, parameters.g)
-
-        theta0 = validate_theta(theta_with(payload), name="plant theta")
+        if self._theta0 is not None and not {"parameters", "theta", "payload"} & options.keys():
+            theta0 = self._theta0  # the constructor's plant, validated once
+        else:
+            theta0 = validate_theta(
+                self._theta_with(base_theta, parameters, payload), name="plant theta"
+            )
+        if friction_scale is None:
+            viscous, coulomb = self._viscous, self._coulomb
+        else:
+            on = 1.0 if self.plant_config.friction else 0.0
+            viscous = on * friction_scale[0] * np.asarray(self.plant_config.viscous)
+            coulomb = on * friction_scale[1] * np.asarray(self.plant_config.coulomb)
         # one timeline for both schedules: at each change time, the whole (θ, friction) state
         times = sorted({t for t, _ in schedule} | {t for t, _ in friction_steps})
-        masses = [_value_at(schedule, t, payload) for t in times]
-        factors = np.array([_value_at(friction_steps, t, 1.0) for t in times])[:, None]
-        schedule_theta = np.array([theta_with(m) for m in masses]).reshape(-1, 8)
-        validate_theta(schedule_theta, name="reset option 'payload_schedule' theta")
+        if times:
+            masses = [_value_at(schedule, t, payload) for t in times]
+            factors = np.array([_value_at(friction_steps, t, 1.0) for t in times])[:, None]
+            schedule_theta = np.array([self._theta_with(base_theta, parameters, m) for m in masses])
+            validate_theta(schedule_theta, name="reset option 'payload_schedule' theta")
+            schedule_viscous, schedule_coulomb = factors * viscous, factors * coulomb
+        else:
+            schedule_theta, schedule_viscous, schedule_coulomb = _NO_THETAS, _NO_COEFS, _NO_COEFS
 
         reference = self.reference
         if "reference" in options:
             reference = reference_option(options["reference"])
-        q_d0, qd_d0, _ = reference(0.0)
+        q_d0, qd_d0 = reference.initial_state()
         q0, qd0 = q_d0.copy(), qd_d0.copy()
         if self.initial_state_noise > 0:
-            q0 = q0 + self.initial_state_noise * np.random.default_rng(init_seed).standard_normal(3)
+            init_rng = np.random.default_rng(_child(seed, 1))
+            q0 = q0 + self.initial_state_noise * init_rng.standard_normal(3)
         if "initial_state" in options:
             q0, qd0 = self._initial_state_option(options["initial_state"], q0, qd0)
 
-        on = 1.0 if cfg.friction else 0.0
-        viscous = on * friction_scale[0] * np.asarray(cfg.viscous, dtype=np.float64)
-        coulomb = on * friction_scale[1] * np.asarray(cfg.coulomb, dtype=np.float64)
+        disturbance = self.disturbance
+        if "disturbance" in options:
+            disturbance = _vector3("disturbance", options["disturbance"])
+        delay = self._check_delay(options["delay"]) if "delay" in options else self.delay
+        encoder_noise = self.encoder_noise
+        if "encoder_noise" in options:
+            encoder_noise = _nonneg_float("encoder_noise", options["encoder_noise"])
         return EpisodeSpec(
             theta=theta0,
             schedule_t=np.array(times, dtype=np.float64),
@@ -279,15 +335,13 @@ class EpisodeFactory:
             qd0=qd0,
             viscous=viscous,
             coulomb=coulomb,
-            schedule_viscous=(factors * viscous).reshape(-1, 3),
-            schedule_coulomb=(factors * coulomb).reshape(-1, 3),
-            disturbance=_vector3("disturbance", options.get("disturbance", self.disturbance)),
-            delay=self._check_delay(options.get("delay", self.delay)),
-            encoder_noise=_nonneg_float(
-                "encoder_noise", options.get("encoder_noise", self.encoder_noise)
-            ),
+            schedule_viscous=schedule_viscous,
+            schedule_coulomb=schedule_coulomb,
+            disturbance=disturbance,
+            delay=delay,
+            encoder_noise=encoder_noise,
             reference=reference,
-            noise_rng=np.random.default_rng(noise_seed),
+            noise_rng=np.random.default_rng(_child(seed, 2)) if encoder_noise > 0 else None,
         )
 
     @staticmethod

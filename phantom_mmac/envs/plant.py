@@ -216,7 +216,7 @@ class PlantBatch:
         disturbance: np.ndarray,
         delay: np.ndarray,
         noise_counts: np.ndarray,
-        noise_rngs: list[np.random.Generator],
+        noise_rngs: list[np.random.Generator | None],
         schedule_t: np.ndarray,
         schedule_theta: np.ndarray,
         schedule_viscous: np.ndarray,

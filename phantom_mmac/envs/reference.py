@@ -99,6 +99,17 @@ class Reference(ABC):
     def _params(self) -> dict[str, Any]:
         """Constructor keyword arguments that rebuild this reference exactly."""
 
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(q_d(0) [rad], qd_d(0) [rad/s])``, each ``(3,)`` read-only: the start of every
+        episode, computed once per reference (a reference is not changed after it is made)."""
+        cached = self.__dict__.get("_initial_state")
+        if cached is None:
+            q_d0, qd_d0, _ = self(0.0)
+            for a in (q_d0, qd_d0):
+                a.setflags(write=False)
+            cached = self.__dict__["_initial_state"] = (q_d0, qd_d0)
+        return cached
+
     def describe(self) -> dict[str, Any]:
         """JSON-serialisable ``{"kind": ..., **params}``; ``make_reference(**d)`` rebuilds it."""
         params = {

@@ -1,0 +1,74 @@
+"""The shortcuts of a reset give the numbers of the long way: cached defaults, lazily made
+random streams and the cached start of a reference (see docs/architecture.md, "Where the time
+goes")."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from phantom_mmac.envs.dynamics import PhantomParameters, point_mass_theta
+from phantom_mmac.envs.episode import EpisodeFactory, _child
+from phantom_mmac.envs.plant import PlantConfig
+from phantom_mmac.envs.reference import (
+    FilteredSquareWave,
+    QuinticMove,
+    SetPoint,
+    Sinusoid,
+)
+
+REFERENCES = [
+    FilteredSquareWave(),
+    FilteredSquareWave(amplitude=[0.3, 0.0, -0.2], period=3.0, home=[0.1, -0.2, 0.6]),
+    Sinusoid(amplitude=[0.3, 0.2, 0.1], frequency_hz=[1.5, 0.5, 0.25], phase=0.4),
+    QuinticMove(start=[0.0, 0.1, 0.5], goal=[0.4, -0.3, 0.9], duration=2.0),
+    SetPoint([0.2, -0.1, 0.7]),
+]
+
+
+@pytest.mark.parametrize("root", [np.random.SeedSequence(7), np.random.SeedSequence(7).spawn(4)[3]])
+def test_child_is_the_stream_spawn_makes(root: np.random.SeedSequence) -> None:
+    # spawn() on a copy: _child must not depend on (or change) the parent's spawn counter
+    spawned = np.random.SeedSequence(
+        root.entropy, spawn_key=root.spawn_key, pool_size=root.pool_size
+    ).spawn(3)
+    for i, expected in enumerate(spawned):
+        child = _child(root, i)
+        assert child.spawn_key == expected.spawn_key
+        np.testing.assert_array_equal(child.generate_state(8), expected.generate_state(8))
+    assert root.n_children_spawned == 0
+
+
+@pytest.mark.parametrize("ref", REFERENCES, ids=lambda r: r.kind)
+def test_initial_state_is_the_reference_at_zero_and_read_only(ref) -> None:
+    q_d, qd_d, _ = ref(0.0)
+    q0, qd0 = ref.initial_state()
+    np.testing.assert_array_equal(q0, q_d)
+    np.testing.assert_array_equal(qd0, qd_d)
+    assert ref.initial_state()[0] is q0  # computed once
+    with pytest.raises(ValueError):
+        q0[0] = 1.0  # shared by every episode: nobody may change it
+
+
+@pytest.mark.parametrize("payload", [0.0, 0.03])
+def test_default_episode_equals_the_explicit_one(payload: float) -> None:
+    """The constructor's θ, validated once, is the θ the option path computes each reset, and
+    the θ of the point-mass formula."""
+    params = PhantomParameters(tip_mass=0.045)
+    factory = EpisodeFactory(PlantConfig(), params, payload=payload)
+    seed = np.random.SeedSequence(70100)
+    cached = factory.build(None, seed)
+    explicit = factory.build({"payload": payload, "parameters": {"tip_mass": 0.045}}, seed)
+    np.testing.assert_array_equal(cached.theta, explicit.theta)
+    by_formula = (
+        PhantomParameters(tip_mass=0.0).theta()
+        + point_mass_theta(0.045 + payload, params.l1, params.l2, params.g)
+    )
+    np.testing.assert_allclose(cached.theta, by_formula, rtol=1e-14)
+    for name in ("viscous", "coulomb", "q0", "qd0", "disturbance"):
+        np.testing.assert_array_equal(getattr(cached, name), getattr(explicit, name))
+    # no encoder noise: no noise stream is made (none would be drawn from)
+    assert cached.noise_rng is None
+    noisy = factory.build({"encoder_noise": 0.5}, seed)
+    expected = np.random.default_rng(np.random.SeedSequence(70100).spawn(3)[2])
+    np.testing.assert_array_equal(noisy.noise_rng.standard_normal(5), expected.standard_normal(5))
