@@ -47,8 +47,10 @@ of it).
 The step is one compiled pass over the envs after Algorithm 2's (which runs in its
 external-decision mode, so it computes ξ, β and θ_LS and never resets), in Algorithm 2's
 blocks of :data:`~phantom_mmac.policies.lane_layout.LANES` envs with the lanes innermost: the
-residual integral, the Cholesky factor of ξ_s = B ξ B and the diagonal of its inverse, σ, the
-shrunk targets, the grid search (``candidates.grid_nearest_lanes``) and the resets.
+residual integral, the Cholesky factor of ξ_s = B ξ B and the diagonal of its inverse, σ
+(generated lane code, :mod:`._generate_robust_lanes`), the shrunk targets, the grid search
+(``candidates.grid_nearest_lanes``) and the resets. A block in which no due env has a target
+off θ̂ is not searched: its search could find no reset.
 """
 
 from __future__ import annotations
