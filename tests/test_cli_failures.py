@@ -206,6 +206,33 @@ def test_absurd_seed_count_is_refused_with_the_limit(tmp_path):
         parser.parse_args(["--seeds", str(MAX_SEEDS + 1)])
 
 
+def test_a_duration_whose_traces_exceed_the_memory_is_refused(tmp_path, monkeypatch, capsys):
+    def no_episodes(*args, **kwargs):
+        raise AssertionError("an episode ran")
+
+    monkeypatch.setattr(evaluate_cli, "run_all", no_episodes)
+    total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    # one episode of this many seconds holds 241 bytes per 5 ms step: twice the memory
+    duration = 2 * total / evaluate_cli.TRACE_BYTES_PER_STEP * DT
+    argv = [*TINY_EVAL, "--duration", f"{duration:.6g}", "--workers", "1"]
+    assert evaluate_cli.main([*argv, "--out", str(tmp_path / "out")]) == 2
+    err = one_line(capsys.readouterr().err, EVALUATE + "--duration ")
+    assert f"more than this machine's {total / 1e9:.3g} GB" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_trace_bytes_per_step_is_what_the_runner_holds():
+    import dataclasses
+
+    from phantom_mmac.evaluate import runner
+    from phantom_mmac.evaluate.scenarios import SCENARIOS, Run
+
+    sc = dataclasses.replace(SCENARIOS["paper_state_feedback"], duration=0.05)
+    tr, _ = runner.play(sc, Run("pd", "pd"), [0, 1])
+    per_step = [v for v in tr.values() if v.ndim >= 2 and v.shape[:2] == (2, 10)]
+    assert sum(v.nbytes for v in per_step) / (2 * 10) == evaluate_cli.TRACE_BYTES_PER_STEP
+
+
 def test_workers_are_capped_at_the_usable_cores(tmp_path):
     cores = len(os.sched_getaffinity(0))
     assert usable_cores() == cores

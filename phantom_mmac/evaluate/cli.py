@@ -52,6 +52,10 @@ MIN_DURATION = 0.005  # s: one control period
 # most this many, a scenario never plays the seeds of the next block.
 MAX_SEEDS = 10_000
 PROG = "phantom-mmac evaluate"
+# Bytes per episode and control step of the traces runner.play holds for a batch: 28 float64
+# (error, q, q_d, tau: 3 each; theta, theta_hat: 8 each), 2 int64 (active_candidate,
+# switch_count) and 1 bool (valid).
+TRACE_BYTES_PER_STEP = 28 * 8 + 2 * 8 + 1
 # members every Stable-Baselines3 model zip has (SB3 save_to_zip_file)
 SB3_MEMBERS = ("data", "policy.pth")
 # where the shipped agents join a default run: the paper's experiment and the held-out plants
@@ -430,6 +434,22 @@ def _write(
     return scenarios, claims
 
 
+def check_memory(scenarios: Sequence[Scenario], n_seeds: int | None, workers: int) -> None:
+    """CliError if the traces of the batches played at once (one per worker) would not fit in
+    the machine's physical memory: refused before any episode instead of failing in one."""
+    total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    for sc in scenarios:
+        batch = min(len(sc.seeds(n_seeds)), MAX_BATCH)
+        steps = math.ceil(sc.duration / MIN_DURATION)
+        need = min(workers, len(sc.runs)) * batch * steps * TRACE_BYTES_PER_STEP
+        if need > total:
+            raise CliError(
+                f"--duration {sc.duration:g} s: scenario {sc.name} would hold {need / 1e9:.3g} GB "
+                f"of traces ({batch} episodes of {steps} steps per worker), more than this "
+                f"machine's {total / 1e9:.3g} GB; use a shorter --duration or fewer --seeds"
+            )
+
+
 def _evaluate(argv: Sequence[str] | None, stopper: Any) -> int:
     args = build_parser().parse_args(argv)
     scenarios = select_scenarios(args)
@@ -443,6 +463,7 @@ def _evaluate(argv: Sequence[str] | None, stopper: Any) -> int:
     for run in agents.values():
         check_agent(run)
     args.workers = checked_workers(args.workers)
+    check_memory(scenarios, args.seeds, args.workers)
 
     from phantom_mmac.evaluate.report import claims_table, scenario_table
 
