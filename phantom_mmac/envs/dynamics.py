@@ -154,26 +154,35 @@ def _kinetic_gradient_into(q, v, out, unit, zero, y_c):
 
 
 @nb.njit(inline="always", **_JIT)
-def _accel_into(q, qd, tau, th, visc, coul, v_eps, out):
-    """q̈ = M⁻¹(τ − C q̇ − G − friction); M is block diagonal (1) ⊕ (2×2), solved in closed form."""
-    s2, c2 = math.sin(q[1]), math.cos(q[1])
-    s3, c3 = math.sin(q[2]), math.cos(q[2])
+def _accel(x1, x2, v0, v1, v2, t0, t1, t2, th, visc, coul, v_eps):
+    """q̈ = M⁻¹(τ − C q̇ − G − friction) as three floats, at the angles ``x1, x2`` = q[1], q[2]
+    (q̈ does not depend on q[0]), velocities ``v0 … v2`` and torques ``t0 … t2``; M is block
+    diagonal (1) ⊕ (2×2), solved in closed form. Scalars in and out, so an integrator keeps its
+    whole state in registers."""
+    s2, c2 = math.sin(x1), math.cos(x1)
+    s3, c3 = math.sin(x2), math.cos(x2)
     a = s2 * (th[1] * c2 + th[5] * s3)
     b = c3 * (th[5] * c2 + (th[2] + th[4]) * s3)
-    c23 = th[5] * math.cos(q[1] - q[2])
+    c23 = th[5] * math.cos(x1 - x2)
     m11 = th[0] + th[1] * c2 * c2 + (th[2] + th[4]) * s3 * s3 + 2.0 * th[5] * c2 * s3
-    m23 = th[5] * math.sin(q[2] - q[1])
+    m23 = th[5] * math.sin(x2 - x1)
     # C q̇ with the Christoffel C of _coriolis_into, expanded.
-    h0 = -2.0 * qd[0] * qd[1] * a + 2.0 * qd[0] * qd[2] * b
-    h1 = qd[0] * qd[0] * a + c23 * qd[2] * qd[2]
-    h2 = -qd[0] * qd[0] * b - c23 * qd[1] * qd[1]
-    r0 = tau[0] - h0 - visc[0] * qd[0] - coul[0] * math.tanh(qd[0] / v_eps)
-    r1 = tau[1] - h1 - th[6] * c2 - visc[1] * qd[1] - coul[1] * math.tanh(qd[1] / v_eps)
-    r2 = tau[2] - h2 - th[7] * s3 - visc[2] * qd[2] - coul[2] * math.tanh(qd[2] / v_eps)
+    h0 = -2.0 * v0 * v1 * a + 2.0 * v0 * v2 * b
+    h1 = v0 * v0 * a + c23 * v2 * v2
+    h2 = -v0 * v0 * b - c23 * v1 * v1
+    r0 = t0 - h0 - visc[0] * v0 - coul[0] * math.tanh(v0 / v_eps)
+    r1 = t1 - h1 - th[6] * c2 - visc[1] * v1 - coul[1] * math.tanh(v1 / v_eps)
+    r2 = t2 - h2 - th[7] * s3 - visc[2] * v2 - coul[2] * math.tanh(v2 / v_eps)
     det = th[3] * th[4] - m23 * m23
-    out[0] = r0 / m11
-    out[1] = (th[4] * r1 - m23 * r2) / det
-    out[2] = (th[3] * r2 - m23 * r1) / det
+    return r0 / m11, (th[4] * r1 - m23 * r2) / det, (th[3] * r2 - m23 * r1) / det
+
+
+@nb.njit(inline="always", **_JIT)
+def _accel_into(q, qd, tau, th, visc, coul, v_eps, out):
+    """:func:`_accel` of one env's arrays ``q, qd, tau (3,)`` into ``out (3,)``."""
+    out[0], out[1], out[2] = _accel(
+        q[1], q[2], qd[0], qd[1], qd[2], tau[0], tau[1], tau[2], th, visc, coul, v_eps
+    )
 
 
 # --------------------------------------------------------------------------------------

@@ -3,6 +3,12 @@
 One source, compiled twice: serially (one env, small batches: no thread start-up cost) and
 with ``prange`` over the batch (thousands of envs on all cores). Both call the same inlined
 acceleration kernel as :func:`phantom_mmac.envs.dynamics.forward_dynamics`.
+
+Why one env per iteration and not SIMD lanes of envs (as Algorithm 2's regression): 9 of the
+acceleration's operations are libm calls (sin, cos of q2, q3 and q3 − q2, tanh of the three
+speeds), 180 per control step, and they take most of its time (docs/architecture.md, "Where the
+time goes"). A loop containing them does not vectorize, and vector versions of them (SVML,
+glibc's libmvec) round differently from the scalar ones, so SIMD would change every trajectory.
 """
 
 from __future__ import annotations
@@ -12,59 +18,51 @@ import types
 import numba as nb
 import numpy as np
 
-from phantom_mmac.envs.dynamics import _JIT, _accel_into, _flatten
+from phantom_mmac.envs.dynamics import _JIT, _accel, _flatten
 
 PARALLEL_MIN_BATCH = 256  # below this, thread hand-off costs more than it saves
 
 
 @nb.njit(inline="always", **_JIT)
-def rk4_env_inplace(x, v, tau, th, visc, coul, v_eps, dt, n_sub, buf):
-    """Advance one env's ``x`` (angles) and ``v`` (velocities), both (3,), by ``dt`` with
-    ``n_sub`` RK4 steps under constant ``tau``; ``buf`` is (4, 3) scratch space."""
+def rk4_env(x0, x1, x2, v0, v1, v2, t0, t1, t2, th, visc, coul, v_eps, dt, n_sub):
+    """One env's angles ``x0 … x2`` [rad] and velocities ``v0 … v2`` [rad/s] after ``dt`` [s]
+    of ``n_sub`` RK4 steps under the constant torque ``t0 … t2`` [N·m], as a 6-tuple.
+
+    The state lives in scalars (registers) and the stages are written out per joint: no
+    scratch array, no allocation. The arithmetic is the array form's, operation for operation
+    (k2 and k3 from the half-step states, x advanced by the weighted stage velocities), so the
+    numbers are the same to the bit."""
     h = dt / n_sub
-    xs, vs, acc, acc_sum = buf[0], buf[1], buf[2], buf[3]
     for _ in range(n_sub):
-        _accel_into(x, v, tau, th, visc, coul, v_eps, acc)  # k1
-        for j in range(3):
-            acc_sum[j] = acc[j]
-            xs[j] = x[j] + 0.5 * h * v[j]
-            vs[j] = v[j] + 0.5 * h * acc[j]
-        p0, p1, p2 = v[0], v[1], v[2]
-        _accel_into(xs, vs, tau, th, visc, coul, v_eps, acc)  # k2
-        p0 += 2.0 * vs[0]
-        p1 += 2.0 * vs[1]
-        p2 += 2.0 * vs[2]
-        for j in range(3):
-            acc_sum[j] += 2.0 * acc[j]
-            xs[j] = x[j] + 0.5 * h * vs[j]
-            vs[j] = v[j] + 0.5 * h * acc[j]
-        _accel_into(xs, vs, tau, th, visc, coul, v_eps, acc)  # k3
-        p0 += 2.0 * vs[0]
-        p1 += 2.0 * vs[1]
-        p2 += 2.0 * vs[2]
-        for j in range(3):
-            acc_sum[j] += 2.0 * acc[j]
-            xs[j] = x[j] + h * vs[j]
-            vs[j] = v[j] + h * acc[j]
-        _accel_into(xs, vs, tau, th, visc, coul, v_eps, acc)  # k4
-        x[0] += h / 6.0 * (p0 + vs[0])
-        x[1] += h / 6.0 * (p1 + vs[1])
-        x[2] += h / 6.0 * (p2 + vs[2])
-        for j in range(3):
-            v[j] += h / 6.0 * (acc_sum[j] + acc[j])
+        a0, a1, a2 = _accel(x1, x2, v0, v1, v2, t0, t1, t2, th, visc, coul, v_eps)  # k1
+        s0, s1, s2 = a0, a1, a2  # Σ of the stage accelerations, weights 1 2 2 1
+        p0, p1, p2 = v0, v1, v2  # Σ of the stage velocities
+        y1, y2 = x1 + 0.5 * h * v1, x2 + 0.5 * h * v2  # q̈ needs no q[0]
+        w0, w1, w2 = v0 + 0.5 * h * a0, v1 + 0.5 * h * a1, v2 + 0.5 * h * a2
+        a0, a1, a2 = _accel(y1, y2, w0, w1, w2, t0, t1, t2, th, visc, coul, v_eps)  # k2
+        p0, p1, p2 = p0 + 2.0 * w0, p1 + 2.0 * w1, p2 + 2.0 * w2
+        s0, s1, s2 = s0 + 2.0 * a0, s1 + 2.0 * a1, s2 + 2.0 * a2
+        y1, y2 = x1 + 0.5 * h * w1, x2 + 0.5 * h * w2
+        w0, w1, w2 = v0 + 0.5 * h * a0, v1 + 0.5 * h * a1, v2 + 0.5 * h * a2
+        a0, a1, a2 = _accel(y1, y2, w0, w1, w2, t0, t1, t2, th, visc, coul, v_eps)  # k3
+        p0, p1, p2 = p0 + 2.0 * w0, p1 + 2.0 * w1, p2 + 2.0 * w2
+        s0, s1, s2 = s0 + 2.0 * a0, s1 + 2.0 * a1, s2 + 2.0 * a2
+        y1, y2 = x1 + h * w1, x2 + h * w2
+        w0, w1, w2 = v0 + h * a0, v1 + h * a1, v2 + h * a2
+        a0, a1, a2 = _accel(y1, y2, w0, w1, w2, t0, t1, t2, th, visc, coul, v_eps)  # k4
+        x0, x1, x2 = x0 + h / 6.0 * (p0 + w0), x1 + h / 6.0 * (p1 + w1), x2 + h / 6.0 * (p2 + w2)
+        v0, v1, v2 = v0 + h / 6.0 * (s0 + a0), v1 + h / 6.0 * (s1 + a1), v2 + h / 6.0 * (s2 + a2)
+    return x0, x1, x2, v0, v1, v2
 
 
 def _rk4_period_py(q, qd, tau, th, visc, coul, v_eps, dt, n_sub, q_out, qd_out):
     for n in nb.prange(q.shape[0]):
-        buf = np.empty((6, 3))
-        x, v = buf[4], buf[5]
-        for j in range(3):
-            x[j] = q[n, j]
-            v[j] = qd[n, j]
-        rk4_env_inplace(x, v, tau[n], th[n], visc[n], coul[n], v_eps, dt, n_sub, buf[:4])
-        for j in range(3):
-            q_out[n, j] = x[j]
-            qd_out[n, j] = v[j]
+        x0, x1, x2, v0, v1, v2 = rk4_env(
+            q[n, 0], q[n, 1], q[n, 2], qd[n, 0], qd[n, 1], qd[n, 2],
+            tau[n, 0], tau[n, 1], tau[n, 2], th[n], visc[n], coul[n], v_eps, dt, n_sub,
+        )  # fmt: skip
+        q_out[n, 0], q_out[n, 1], q_out[n, 2] = x0, x1, x2
+        qd_out[n, 0], qd_out[n, 1], qd_out[n, 2] = v0, v1, v2
 
 
 def variant(func, suffix: str):

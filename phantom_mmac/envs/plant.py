@@ -16,7 +16,7 @@ import numba as nb
 import numpy as np
 
 from phantom_mmac.envs.dynamics import _JIT
-from phantom_mmac.envs.integrator import PARALLEL_MIN_BATCH, rk4_env_inplace, variant
+from phantom_mmac.envs.integrator import PARALLEL_MIN_BATCH, rk4_env, variant
 from phantom_mmac.envs.kinematics import (
     COUPLING_MAX_Q2_MINUS_Q3,
     COUPLING_MAX_Q3_MINUS_Q2,
@@ -122,8 +122,6 @@ def _plant_step_py(
     n_slots = delay_buf.shape[1]
     n_sched = sched_t.shape[1]
     for n in nb.prange(q.shape[0]):
-        buf = np.empty((7, 3))
-        x, v, tau = buf[4], buf[5], buf[6]
         for j in range(3):
             tau_sat = min(max(tau_cmd[n, j], -tau_max[j]), tau_max[j])  # saturation is physics
             if delay[n] > 0:
@@ -133,32 +131,33 @@ def _plant_step_py(
                 else:
                     tau_sat = 0.0  # nothing has reached the motors yet
             tau_out[n, j] = tau_sat
-            tau[j] = tau_sat + disturbance[n, j]
-            x[j] = q[n, j]
-            v[j] = qd[n, j]
         # parameter changes take effect at the first control period starting at/after t_switch
         while sched_next[n] < n_sched and t[n] + 1e-12 >= sched_t[n, sched_next[n]]:
             theta[n, :] = sched_theta[n, sched_next[n], :]
             visc[n, :] = sched_visc[n, sched_next[n], :]
             coul[n, :] = sched_coul[n, sched_next[n], :]
             sched_next[n] += 1
-        rk4_env_inplace(x, v, tau, theta[n], visc[n], coul[n], v_eps, dt, n_sub, buf[:4])
+        x0, x1, x2, v0, v1, v2 = rk4_env(
+            q[n, 0], q[n, 1], q[n, 2], qd[n, 0], qd[n, 1], qd[n, 2],
+            tau_out[n, 0] + disturbance[n, 0], tau_out[n, 1] + disturbance[n, 1],
+            tau_out[n, 2] + disturbance[n, 2], theta[n], visc[n], coul[n], v_eps, dt, n_sub,
+        )  # fmt: skip
         steps[n] += 1
         t[n] = steps[n] * dt  # not a running sum: no drift over long episodes
-        finite = True
-        for j in range(3):
-            finite = finite and math.isfinite(x[j]) and math.isfinite(v[j])
-        if not finite:
+        finite = math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2)
+        if not (finite and math.isfinite(v0) and math.isfinite(v1) and math.isfinite(v2)):
             code_out[n] = NON_FINITE  # rejected: the state keeps its last finite value
             continue
-        speed = 0.0
-        excess = 0.0
-        for j in range(3):
-            q[n, j] = x[j]
-            qd[n, j] = v[j]
-            speed = max(speed, abs(v[j]))
-            excess = max(excess, limits[j] - x[j], x[j] - limits[3 + j])
-        excess += max(x[1] - x[2] - limits[6], 0.0) + max(x[2] - x[1] - limits[7], 0.0)
+        q[n, 0], q[n, 1], q[n, 2] = x0, x1, x2
+        qd[n, 0], qd[n, 1], qd[n, 2] = v0, v1, v2
+        speed = max(abs(v0), abs(v1), abs(v2))
+        excess = max(
+            0.0,
+            max(limits[0] - x0, x0 - limits[3]),
+            max(limits[1] - x1, x1 - limits[4]),
+            max(limits[2] - x2, x2 - limits[5]),
+        )
+        excess += max(x1 - x2 - limits[6], 0.0) + max(x2 - x1 - limits[7], 0.0)
         if speed > max_speed:
             code_out[n] = RUNAWAY_SPEED
         elif excess > max_excess:

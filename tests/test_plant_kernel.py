@@ -1,0 +1,164 @@
+"""The plant's compiled step, rewritten to keep each env's state in registers, gives the numbers
+of the kernel it replaced to the bit: against a frozen copy of that kernel (array form, one
+scratch buffer per env) on random states and torques, including states that diverge, and the
+vector env's parallel path against single envs."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numba as nb
+import numpy as np
+import pytest
+
+import phantom_mmac  # noqa: F401  (registers the ids)
+from phantom_mmac.envs import integrator
+from phantom_mmac.envs.dynamics import NOMINAL_THETA
+from phantom_mmac.envs.kinematics import JOINT_LOWER, JOINT_UPPER
+from phantom_mmac.envs.plant import PlantBatch, PlantConfig
+
+
+# ---- frozen: the acceleration and RK4 kernels as they were before the rewrite ----------
+@nb.njit(inline="always")
+def _old_accel_into(q, qd, tau, th, visc, coul, v_eps, out):
+    s2, c2 = math.sin(q[1]), math.cos(q[1])
+    s3, c3 = math.sin(q[2]), math.cos(q[2])
+    a = s2 * (th[1] * c2 + th[5] * s3)
+    b = c3 * (th[5] * c2 + (th[2] + th[4]) * s3)
+    c23 = th[5] * math.cos(q[1] - q[2])
+    m11 = th[0] + th[1] * c2 * c2 + (th[2] + th[4]) * s3 * s3 + 2.0 * th[5] * c2 * s3
+    m23 = th[5] * math.sin(q[2] - q[1])
+    h0 = -2.0 * qd[0] * qd[1] * a + 2.0 * qd[0] * qd[2] * b
+    h1 = qd[0] * qd[0] * a + c23 * qd[2] * qd[2]
+    h2 = -qd[0] * qd[0] * b - c23 * qd[1] * qd[1]
+    r0 = tau[0] - h0 - visc[0] * qd[0] - coul[0] * math.tanh(qd[0] / v_eps)
+    r1 = tau[1] - h1 - th[6] * c2 - visc[1] * qd[1] - coul[1] * math.tanh(qd[1] / v_eps)
+    r2 = tau[2] - h2 - th[7] * s3 - visc[2] * qd[2] - coul[2] * math.tanh(qd[2] / v_eps)
+    det = th[3] * th[4] - m23 * m23
+    out[0] = r0 / m11
+    out[1] = (th[4] * r1 - m23 * r2) / det
+    out[2] = (th[3] * r2 - m23 * r1) / det
+
+
+@nb.njit
+def _old_rk4_period(q, qd, tau, th, visc, coul, v_eps, dt, n_sub, q_out, qd_out):
+    h = dt / n_sub
+    for n in range(q.shape[0]):
+        buf = np.empty((6, 3))
+        xs, vs, acc, acc_sum, x, v = buf[0], buf[1], buf[2], buf[3], buf[4], buf[5]
+        for j in range(3):
+            x[j] = q[n, j]
+            v[j] = qd[n, j]
+        for _ in range(n_sub):
+            _old_accel_into(x, v, tau[n], th[n], visc[n], coul[n], v_eps, acc)
+            for j in range(3):
+                acc_sum[j] = acc[j]
+                xs[j] = x[j] + 0.5 * h * v[j]
+                vs[j] = v[j] + 0.5 * h * acc[j]
+            p0, p1, p2 = v[0], v[1], v[2]
+            _old_accel_into(xs, vs, tau[n], th[n], visc[n], coul[n], v_eps, acc)
+            p0 += 2.0 * vs[0]
+            p1 += 2.0 * vs[1]
+            p2 += 2.0 * vs[2]
+            for j in range(3):
+                acc_sum[j] += 2.0 * acc[j]
+                xs[j] = x[j] + 0.5 * h * vs[j]
+                vs[j] = v[j] + 0.5 * h * acc[j]
+            _old_accel_into(xs, vs, tau[n], th[n], visc[n], coul[n], v_eps, acc)
+            p0 += 2.0 * vs[0]
+            p1 += 2.0 * vs[1]
+            p2 += 2.0 * vs[2]
+            for j in range(3):
+                acc_sum[j] += 2.0 * acc[j]
+                xs[j] = x[j] + h * vs[j]
+                vs[j] = v[j] + h * acc[j]
+            _old_accel_into(xs, vs, tau[n], th[n], visc[n], coul[n], v_eps, acc)
+            x[0] += h / 6.0 * (p0 + vs[0])
+            x[1] += h / 6.0 * (p1 + vs[1])
+            x[2] += h / 6.0 * (p2 + vs[2])
+            for j in range(3):
+                v[j] += h / 6.0 * (acc_sum[j] + acc[j])
+        for j in range(3):
+            q_out[n, j] = x[j]
+            qd_out[n, j] = v[j]
+
+
+# ----------------------------------------------------------------------------------------
+def _random_batch(seed: int, n: int, max_speed: float):
+    """Angles in the joint ranges, speeds up to about ``max_speed`` [rad/s] (log-uniform
+    scales from 1 rad/s), torques, θ, friction: ``(q, qd, tau, theta, visc, coul)``."""
+    rng = np.random.default_rng(seed)
+    scale = 10.0 ** rng.uniform(0.0, np.log10(max_speed), size=(n, 1))
+    return (
+        rng.uniform(JOINT_LOWER, JOINT_UPPER, size=(n, 3)),
+        rng.normal(size=(n, 3)) * scale,
+        rng.uniform(-2.0, 2.0, size=(n, 3)),  # beyond the limits: the kernel does not saturate
+        NOMINAL_THETA * rng.uniform(0.5, 1.5, size=(n, 8)),
+        rng.uniform(0.0, 1e-3, size=(n, 3)),
+        rng.uniform(0.0, 0.02, size=(n, 3)),
+    )
+
+
+# up to 1e6 rad/s over 5 sub-steps: some states leave the floats (inf, NaN), some do not
+@pytest.mark.parametrize(("n_sub", "speed"), [(1, 1.0), (5, 1.0), (5, 1e6)])
+def test_rk4_kernels_equal_the_previous_kernel_bit_for_bit(n_sub: int, speed: float) -> None:
+    n = 512
+    args = _random_batch(70300 + n_sub, n, speed)
+    expected = np.empty((n, 3)), np.empty((n, 3))
+    _old_rk4_period(*args, 0.05, 0.005, n_sub, *expected)
+    if speed > 100:  # the comparison covers non-finite results too
+        assert 0 < np.count_nonzero(~np.isfinite(expected[1]).all(axis=1)) < n
+    for kernel in (integrator._rk4_period_serial, integrator._rk4_period_parallel):
+        got = np.empty((n, 3)), np.empty((n, 3))
+        kernel(*args, 0.05, 0.005, n_sub, *got)
+        np.testing.assert_array_equal(got[0], expected[0])
+        np.testing.assert_array_equal(got[1], expected[1])
+
+
+def test_plant_step_equals_the_previous_kernel_on_the_saturated_torque() -> None:
+    """PlantBatch.step = saturation, then the frozen RK4; non-finite results are rejected
+    (state kept, code NON_FINITE) and the others classified by speed and joint limits."""
+    n = 300
+    q, qd, tau, theta, visc, coul = _random_batch(70310, n, 30.0)
+    cfg = PlantConfig()
+    plant = PlantBatch(n, cfg)
+    empty = np.zeros((n, 0))
+    plant.load(
+        np.arange(n), theta=theta, q0=q, qd0=qd, viscous=visc, coulomb=coul,
+        disturbance=np.zeros((n, 3)), delay=np.zeros(n, dtype=np.int64),
+        noise_counts=np.zeros(n), noise_rngs=[None] * n, schedule_t=empty,
+        schedule_theta=np.zeros((n, 0, 8)), schedule_viscous=np.zeros((n, 0, 3)),
+        schedule_coulomb=np.zeros((n, 0, 3)),
+    )  # fmt: skip
+    applied, _, code = plant.step(tau)
+    np.testing.assert_array_equal(applied, np.clip(tau, -plant.tau_max, plant.tau_max))
+    q1, qd1 = np.empty((n, 3)), np.empty((n, 3))
+    _old_rk4_period(q, qd, applied, theta, visc, coul, cfg.coulomb_velocity, cfg.dt,
+                    cfg.n_substeps, q1, qd1)  # fmt: skip
+    finite = np.isfinite(q1).all(axis=1) & np.isfinite(qd1).all(axis=1)
+    np.testing.assert_array_equal(plant.q, np.where(finite[:, None], q1, q))
+    np.testing.assert_array_equal(plant.qd, np.where(finite[:, None], qd1, qd))
+    runaway = finite & (np.abs(qd1).max(axis=1) > cfg.max_speed)
+    np.testing.assert_array_equal(code == 1, ~finite)
+    np.testing.assert_array_equal(code == 2, runaway)
+    assert {0, 2, 3} <= set(code.tolist())  # every branch of the classification is taken
+
+
+def test_parallel_vector_env_equals_single_envs() -> None:
+    n = integrator.PARALLEL_MIN_BATCH + 4  # the parallel kernel
+    vec = gym.make_vec("PhantomTrackingRandomized-v0", num_envs=n,
+                       vectorization_mode="vector_entry_point", encoder_noise=1.0)  # fmt: skip
+    # small torques for 40 steps: no arm falls yet (≈ 56 steps), so no env is reset
+    actions = np.random.default_rng(70320).uniform(-0.01, 0.01, size=(40, n, 3))
+    obs, _ = vec.reset(seed=70320)
+    trace = [obs]
+    for a in actions:
+        obs, _, terminated, truncated, _ = vec.step(a)
+        assert not (terminated | truncated).any()
+        trace.append(obs)
+    for i in (0, n // 2, n - 1):
+        env = gym.make("PhantomTrackingRandomized-v0", encoder_noise=1.0)
+        o, _ = env.reset(seed=70320 + i)
+        single = [o] + [env.step(a[i])[0] for a in actions]
+        np.testing.assert_array_equal(np.array(single), np.array(trace)[:, i])
