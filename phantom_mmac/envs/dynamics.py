@@ -442,7 +442,7 @@ class PhantomParameters:
     rotor inertia ``rotor_inertia · gear_ratio²`` (Maxon RE 25, 1.03e-6 kg·m²; cable ratios
     13.3 / 11.2 / 11.2), plus a point mass ``tip_mass`` at the end of the forearm standing for
     the standard gimbal and stylus. The tip mass is an assumption: the paper's robot carried the
-    gimbal, and without ≥ 32 g there, joint 3 is not stable at 200 Hz with the paper's K_D
+    gimbal, and with less than 33 g there, joint 3 is not stable at 200 Hz with the paper's K_D
     (docs/model.md §7.4). ``payload`` is extra mass at the same point (a carried load).
     """
 
