@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from phantom_mmac.envs.dynamics import PhantomParameters, point_mass_theta
-from phantom_mmac.envs.episode import EpisodeFactory, _child
+from phantom_mmac.envs.episode import EpisodeFactory, PlantRandomization, _child
 from phantom_mmac.envs.plant import PlantConfig
 from phantom_mmac.envs.reference import (
     FilteredSquareWave,
@@ -72,3 +72,16 @@ def test_default_episode_equals_the_explicit_one(payload: float) -> None:
     noisy = factory.build({"encoder_noise": 0.5}, seed)
     expected = np.random.default_rng(np.random.SeedSequence(70100).spawn(3)[2])
     np.testing.assert_array_equal(noisy.noise_rng.standard_normal(5), expected.standard_normal(5))
+
+
+def test_build_many_equals_build_per_seed() -> None:
+    """Randomized plants with payload steps: the batch (θ checked in one call) is the episodes
+    built one by one (θ checked each)."""
+    factory = EpisodeFactory(PlantConfig(), PhantomParameters(), randomization=PlantRandomization())
+    seeds = [np.random.SeedSequence(70200 + i) for i in range(6)]
+    batch = factory.build_many(None, seeds)
+    assert any(len(s.schedule_t) for s in batch)  # the schedule check is exercised
+    for spec, seed in zip(batch, seeds, strict=True):
+        one = factory.build(None, seed)
+        for name in ("theta", "schedule_t", "schedule_theta", "viscous", "coulomb", "q0"):
+            np.testing.assert_array_equal(getattr(spec, name), getattr(one, name))

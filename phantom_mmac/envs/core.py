@@ -144,7 +144,7 @@ class TrackingCore:
         if options and "reference" in options:
             # one object for all these envs, so they share one reference table
             options = {**options, "reference": reference_option(options["reference"])}
-        specs: list[EpisodeSpec] = [self.factory.build(options, s) for s in seeds]
+        specs: list[EpisodeSpec] = self.factory.build_many(options, seeds)
         k_max = max(len(s.schedule_t) for s in specs)
         sched_t = np.full((len(specs), k_max), np.inf)
         sched_theta = np.zeros((len(specs), k_max, 8))

@@ -237,17 +237,42 @@ class EpisodeFactory:
         return parameters.replace(payload=0.0).theta()
 
     @staticmethod
-    def _theta_with(base_theta: np.ndarray, parameters: PhantomParameters, mass: float):
+    def _theta_with(
+        base_theta: np.ndarray, parameters: PhantomParameters, mass: float
+    ) -> np.ndarray:
         """θ (8,) of the plant ``base_theta`` carrying ``mass`` + ``parameters.payload`` [kg]."""
         total = mass + parameters.payload
         return base_theta + point_mass_theta(total, parameters.l1, parameters.l2, parameters.g)
 
-    def build(self, options: Mapping[str, Any] | None, seed: np.random.SeedSequence) -> EpisodeSpec:
+    def build_many(
+        self, options: Mapping[str, Any] | None, seeds: list[np.random.SeedSequence]
+    ) -> list[EpisodeSpec]:
+        """:meth:`build` for each of ``seeds``, their plants' θ checked in one vectorized call
+        (the check costs as much for one θ as for hundreds)."""
+        specs = [self.build(options, s, check=False) for s in seeds]
+        fresh = [s.theta for s in specs if s.theta is not self._theta0]
+        if fresh:
+            validate_theta(np.array(fresh), name="plant theta")
+        scheduled = [s.schedule_theta for s in specs if len(s.schedule_theta)]
+        if scheduled:
+            validate_theta(
+                np.concatenate(scheduled), name="reset option 'payload_schedule' theta"
+            )
+        return specs
+
+    def build(
+        self,
+        options: Mapping[str, Any] | None,
+        seed: np.random.SeedSequence,
+        *,
+        check: bool = True,
+    ) -> EpisodeSpec:
         """One episode's spec; raises ``ValueError`` naming any unknown or invalid option.
 
         The streams are the children 0 (plant), 1 (initial state) and 2 (sensor noise) of
         ``seed``, as ``seed.spawn(3)`` makes them; each is made only if the episode draws from
-        it (a stream that is never drawn from changes no number)."""
+        it (a stream that is never drawn from changes no number). ``check=False`` leaves the
+        check of the plant's θ (M(q) > 0) to the caller (:meth:`build_many`)."""
         options = options or {}
         unknown = sorted(set(options) - set(RESET_OPTION_KEYS))
         if unknown:
@@ -289,9 +314,9 @@ class EpisodeFactory:
         if self._theta0 is not None and not {"parameters", "theta", "payload"} & options.keys():
             theta0 = self._theta0  # the constructor's plant, validated once
         else:
-            theta0 = validate_theta(
-                self._theta_with(base_theta, parameters, payload), name="plant theta"
-            )
+            theta0 = self._theta_with(base_theta, parameters, payload)
+            if check:
+                validate_theta(theta0, name="plant theta")
         if friction_scale is None:
             viscous, coulomb = self._viscous, self._coulomb
         else:
@@ -304,7 +329,8 @@ class EpisodeFactory:
             masses = [_value_at(schedule, t, payload) for t in times]
             factors = np.array([_value_at(friction_steps, t, 1.0) for t in times])[:, None]
             schedule_theta = np.array([self._theta_with(base_theta, parameters, m) for m in masses])
-            validate_theta(schedule_theta, name="reset option 'payload_schedule' theta")
+            if check:
+                validate_theta(schedule_theta, name="reset option 'payload_schedule' theta")
             schedule_viscous, schedule_coulomb = factors * viscous, factors * coulomb
         else:
             schedule_theta, schedule_viscous, schedule_coulomb = _NO_THETAS, _NO_COEFS, _NO_COEFS
