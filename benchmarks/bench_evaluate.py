@@ -1,8 +1,11 @@
 """Wall time of the evaluate command's work, against its targets and a reference run.
 
-Targets (issue "evaluate"): the default evaluate without ``randomized`` in under 60 s, and
-``randomized`` with 1,000 plants per policy in under 5 minutes, on this 2-core machine. The
-reference run, in the same process, steps the same number of env-steps with zero torque
+Targets: the default evaluate without ``randomized`` in under 60 s, ``randomized`` with 1,000
+plants per policy in under 5 minutes, on this 2-core machine; and the Monte-Carlo throughput
+(closed-loop env-steps/s of ``randomized``, all its policies) at least 28× the steps/s of one
+MuJoCo ``Reacher-v5`` under random actions, measured in the same process before and after the
+evaluation (the median of both, so that a change of the machine's load shows as their spread).
+The reference run, in the same process, steps the same number of env-steps with zero torque
 through the same vector env, so the printed overhead ratio says how much the controllers,
 recording and metrics cost on top of the plant.
 
@@ -12,6 +15,7 @@ recording and metrics cost on top of the plant.
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 
 import gymnasium as gym
@@ -40,6 +44,29 @@ def env_only_seconds(n_envs: int, n_steps: int, repeats: int) -> float:
     return time.perf_counter() - start
 
 
+MC_TARGET = 28.0  # randomized closed-loop env-steps/s / Reacher-v5's single-env steps/s
+
+
+def reacher_rates(repeats: int, steps: int = 5000) -> list[float]:
+    """Steps/s of one ``Reacher-v5`` (MuJoCo) under random actions, resetting ended episodes;
+    empty if MuJoCo is not installed."""
+    try:
+        env = gym.make("Reacher-v5")
+    except (gym.error.Error, ImportError):
+        return []
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, size=(steps, 2)).astype(np.float32)
+    env.reset(seed=0)
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for a in actions:
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                env.reset()
+        rates.append(steps / (time.perf_counter() - start))
+    return rates
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="100 randomized plants, not 1000")
@@ -53,9 +80,11 @@ def main() -> None:
     steps_default = sum(len(r.seeds) * 4800 for r in results)
 
     n_plants = 100 if args.quick else 1000
+    reacher = reacher_rates(3)
     start = time.perf_counter()
     mc = run_all([SCENARIOS["randomized"]], n_plants, args.workers, quiet=True)
     t_random = time.perf_counter() - start
+    reacher += reacher_rates(3)
     steps_random = sum(len(r.seeds) * 4800 for r in mc)
     target_random = 300.0 * n_plants / 1000
 
@@ -73,6 +102,14 @@ def main() -> None:
         f"{steps_random:,} env-steps; target {target_random:.0f} s -> ratio "
         f"{t_random / target_random:.2f}"
     )
+    if reacher:
+        ratio = steps_random / t_random / statistics.median(reacher)
+        print(
+            f"  {steps_random / t_random:,.0f} closed-loop env-steps/s = {ratio:.1f}× one "
+            f"Reacher-v5's {statistics.median(reacher):,.0f} steps/s (range "
+            f"{min(reacher):,.0f}–{max(reacher):,.0f}); target >= {MC_TARGET:g}× "
+            f"({args.workers} workers)"
+        )
 
 
 if __name__ == "__main__":

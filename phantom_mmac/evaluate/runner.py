@@ -93,12 +93,14 @@ def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.n
         action, _ = policy.predict(obs, episode_start=episode_start, deterministic=True)
         episode_start[:] = False
         action = np.array(action, dtype=np.float64, copy=True).reshape(n, 3)
-        bad = alive & ~np.isfinite(action).all(axis=1)
-        for i in np.flatnonzero(bad):
-            reasons[i] = "controller_non_finite"
-            tr["diverged"][i] = True
-        alive &= ~bad
-        action[~np.isfinite(action)] = 0.0
+        finite = np.isfinite(action)
+        if not finite.all():  # rare: the common step pays one check
+            bad = alive & ~finite.all(axis=1)
+            for i in np.flatnonzero(bad):
+                reasons[i] = "controller_non_finite"
+                tr["diverged"][i] = True
+            alive &= ~bad
+            action[~finite] = 0.0
         obs, _, terminated, _, info = env.step(action)
         tr["valid"][:, k] = alive
         tr["error"][:, k] = info["tracking_error"]
@@ -115,10 +117,11 @@ def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.n
             tr["switch_count"][:, k] = diag["switch_count"]
         if "theta_ls_since" in diag:
             tr["theta_ls_since"][alive] = diag["theta_ls_since"][alive]
-        for i in np.flatnonzero(alive & terminated):
-            reasons[i] = str(info["termination_reason"][i])
-            tr["diverged"][i] = True
-        alive &= ~terminated
+        if terminated.any():
+            for i in np.flatnonzero(alive & terminated):
+                reasons[i] = str(info["termination_reason"][i])
+                tr["diverged"][i] = True
+            alive &= ~terminated
         if not alive.any():
             break
     env.close()
