@@ -537,8 +537,8 @@ def test_euler_observer_epsilon_bound_is_the_stability_boundary(h1, h2):
 def test_policies_refuse_an_unstable_epsilon_and_non_finite_torques():
     from phantom_mmac.evaluate.runner import build_policy
     from phantom_mmac.evaluate.scenarios import SCENARIOS, Run
-    from phantom_mmac.policies.base import AgentOnController
     from phantom_mmac.policies.registry import make_policy
+    from phantom_mmac.train.agents import AgentOnController
 
     with pytest.raises(ValueError, match="epsilon = 1e-09 s must be > 0.036647 s"):
         make_policy("cac_ofb", epsilon=1e-9)

@@ -73,7 +73,7 @@ def test_rl_zoo3_trains_ppo_on_the_tracking_id(tmp_path):
     # normalisation of observations around the run's statistics (seeds 40000…)
     from stable_baselines3 import PPO
 
-    from phantom_mmac.policies.learned import load_learned_policy
+    from phantom_mmac.train.agents import load_learned_policy
 
     rng = np.random.default_rng(40_002)
     obs = norm.obs_rms.mean + np.sqrt(norm.obs_rms.var) * rng.normal(0.0, 3.0, (6, 12))

@@ -15,7 +15,7 @@ pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 
-from phantom_mmac.policies.learned import load_learned_policy  # noqa: E402
+from phantom_mmac.train.agents import load_learned_policy  # noqa: E402
 from phantom_mmac.train.cli import main  # noqa: E402
 from phantom_mmac.train.config import algorithm_class  # noqa: E402
 from phantom_mmac.train.runner import Checkpoints, Run  # noqa: E402

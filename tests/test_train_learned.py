@@ -12,11 +12,8 @@ pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
 from stable_baselines3 import PPO  # noqa: E402
 
-from phantom_mmac.policies.learned import (  # noqa: E402
-    LearnedResidualPolicy,
-    load_learned_policy,
-    metadata_path,
-)
+from phantom_mmac.train.agents import LearnedResidualPolicy, load_learned_policy  # noqa: E402
+from phantom_mmac.train.metadata import metadata_path  # noqa: E402
 from phantom_mmac.train.runner import agent_metadata, save_agent  # noqa: E402
 from phantom_mmac.train.task import TrackingTask  # noqa: E402
 from phantom_mmac.train.tasks import RESIDUAL_TASK  # noqa: E402
@@ -98,7 +95,7 @@ def test_refuses_files_without_metadata(saved_agent, tmp_path):
         load_learned_policy("residual", bare)
     with pytest.raises(FileNotFoundError):
         load_learned_policy("residual", tmp_path / "absent.zip")
-    with pytest.raises(ValueError, match="not available yet|not 'switching'"):
+    with pytest.raises(ValueError, match="not 'switching'"):
         load_learned_policy("switching", saved_agent[0])
 
 
@@ -107,7 +104,7 @@ def test_observation_normalisation_matches_vec_normalize(tmp_path):
     VecNormalize does (through the JSON round trip)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from phantom_mmac.policies.learned import normalize_observation, read_metadata
+    from phantom_mmac.train.metadata import normalize_observation, read_metadata
 
     venv = VecNormalize(residual_vec_env(2, seed=0, **ENV), norm_obs=True, clip_obs=3.0)
     venv.reset()

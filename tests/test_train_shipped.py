@@ -14,9 +14,10 @@ from phantom_mmac.pretrained import SHIPPED, shipped_agents, training_record
 pytest.importorskip("stable_baselines3")
 
 from phantom_mmac.evaluate.report import agent_base  # noqa: E402
-from phantom_mmac.policies.learned import load_learned_policy, read_metadata  # noqa: E402
 from phantom_mmac.train import config as cfg  # noqa: E402
+from phantom_mmac.train.agents import load_learned_policy  # noqa: E402
 from phantom_mmac.train.cli import add_train_arguments  # noqa: E402
+from phantom_mmac.train.metadata import read_metadata  # noqa: E402
 from phantom_mmac.train.tasks import get_task  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]  # the recorded commands run from the repository root

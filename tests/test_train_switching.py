@@ -238,9 +238,8 @@ def test_train_smoke_run_and_evaluate(tmp_path, algo):
     import json
 
     from phantom_mmac.evaluate.cli import main as evaluate_main
-    from phantom_mmac.policies.learned import load_learned_policy
+    from phantom_mmac.train.agents import SwitchingAgentPolicy, load_learned_policy
     from phantom_mmac.train.cli import main as train_main
-    from phantom_mmac.train.switching import SwitchingAgentPolicy
 
     config = tmp_path / f"tiny_{algo}.yaml"
     config.write_text(yaml.safe_dump({**TINY, "algo": TINY_ALGO[algo]}))
@@ -274,9 +273,9 @@ def test_saved_agent_acts_as_in_its_env(tmp_path):
     import torch
     from stable_baselines3 import PPO
 
-    from phantom_mmac.policies.learned import load_learned_policy
+    from phantom_mmac.train.agents import load_learned_policy
     from phantom_mmac.train.runner import agent_metadata, save_agent
-    from phantom_mmac.train.switching import SWITCHING_TASK
+    from phantom_mmac.train.tasks import SWITCHING_TASK
 
     torch.set_num_threads(1)
     env_kwargs = {"duration": 3.0, "decision_steps": 10, "controller_overrides": FAST_GATE}

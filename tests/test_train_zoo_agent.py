@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: 
 import phantom_mmac  # noqa: F401, E402  (registers the ids)
 from phantom_mmac.evaluate import cli  # noqa: E402
 from phantom_mmac.evaluate.claims import compare_smaller  # noqa: E402
-from phantom_mmac.policies.learned import load_learned_policy  # noqa: E402
+from phantom_mmac.train.agents import load_learned_policy  # noqa: E402
 from phantom_mmac.train.zoo_agent import ZooPolicy, zoo_label, zoo_run  # noqa: E402
 
 ENV_ID = "PhantomTrackingRandomized-v0"

@@ -197,7 +197,7 @@ def check_agent(run: Run) -> None:
     """CliError unless the learned agent of ``run`` can be loaded: its metadata names the
     run's task and the current observation layout, and its zip is whole (table of contents,
     SB3's members, every member's CRC). Nothing is unpickled here."""
-    from phantom_mmac.policies.learned import check_metadata, read_metadata
+    from phantom_mmac.train.metadata import check_metadata, read_metadata
     from phantom_mmac.train.tasks import get_task
 
     what = f"--policy {run.policy}:{run.model_path}"

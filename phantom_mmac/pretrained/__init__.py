@@ -2,7 +2,7 @@
 shipped so that ``phantom-mmac evaluate`` compares learned and fixed policies out of the box.
 
 Each agent ``NAME`` is three files here: ``NAME.zip`` (the Stable-Baselines3 model),
-``NAME.json`` (the metadata :func:`phantom_mmac.policies.learned.load_learned_policy` checks)
+``NAME.json`` (the metadata :func:`phantom_mmac.train.agents.load_learned_policy` checks)
 and ``NAME.training.json`` (how it was made: command, seed, wall time, machine, versions, and
 its learning curve on held-out plants). Loading a model unpickles data; these files are part
 of the package, which is what makes loading them acceptable.

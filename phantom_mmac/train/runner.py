@@ -43,6 +43,13 @@ import numpy as np
 
 from phantom_mmac.cli import FolderError, FolderLock, check_folder, in_use, make_folder
 from phantom_mmac.train import config as cfg
+from phantom_mmac.train.metadata import (
+    METADATA_FORMAT,
+    METADATA_VERSION,
+    check_metadata,
+    metadata_path,
+    normalize_observation,
+)
 from phantom_mmac.train.tasks import TaskSpec, TrainError, get_task
 
 CHECKPOINT_FILES = ("model.zip", "model.json", "env.pkl", "state.pkl")
@@ -194,9 +201,7 @@ def algo_kwargs(config: Mapping[str, Any], action_dim: int) -> tuple[str, dict[s
 def agent_metadata(
     spec: TaskSpec, algo: str, model: Any, env_kwargs: Mapping[str, Any]
 ) -> dict[str, Any]:
-    """The ``model.json`` of a saved agent (see :mod:`phantom_mmac.policies.learned`)."""
-    from phantom_mmac.policies.learned import METADATA_FORMAT, METADATA_VERSION
-
+    """The ``model.json`` of a saved agent (see :mod:`phantom_mmac.train.metadata`)."""
     venv = model.get_env()
     vecnorm = model.get_vec_normalize_env()
     normalization = None
@@ -222,8 +227,6 @@ def agent_metadata(
 
 def save_agent(path: Path, model: Any, metadata: Mapping[str, Any]) -> None:
     """``path`` (a ``.zip``) and its ``.json`` metadata, each written atomically."""
-    from phantom_mmac.policies.learned import metadata_path
-
     atomic_write(path, lambda p: model.save(p))
     write_json(metadata_path(path), dict(metadata))
 
@@ -390,8 +393,6 @@ def evaluate(predict: Callable[[np.ndarray], np.ndarray], venv: Any, seed: int) 
 
 
 def _model_predict(model: Any, metadata: Mapping[str, Any]) -> Callable:
-    from phantom_mmac.policies.learned import normalize_observation
-
     normalization = metadata.get("obs_normalization")
 
     def predict(obs: np.ndarray) -> np.ndarray:
@@ -635,8 +636,6 @@ class Run:
 
     def _restore(self) -> tuple[Any, dict[str, Any]]:
         from stable_baselines3.common.vec_env import VecNormalize
-
-        from phantom_mmac.policies.learned import check_metadata
 
         torch_threads(self.config["torch_threads"])
         folder = self.checkpoints.latest()

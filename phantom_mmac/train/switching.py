@@ -67,10 +67,7 @@ import gymnasium as gym
 import numpy as np
 
 from phantom_mmac.envs.core import ERROR_SCALE
-from phantom_mmac.envs.plant import PlantConfig
-from phantom_mmac.envs.tracking import build_core
 from phantom_mmac.policies import ControllerPolicy, make_policy
-from phantom_mmac.policies.base import AgentOnController
 from phantom_mmac.policies.presets import THETA_BOUND
 from phantom_mmac.policies.switching import InstantaneousSupervisor
 from phantom_mmac.train.residual import VELOCITY_ERROR_SCALE
@@ -79,9 +76,7 @@ from phantom_mmac.train.task import (
     TaskEnv,
     TaskStep,
     TrackingTask,
-    argument_defaults,
 )
-from phantom_mmac.train.tasks import TaskSpec
 
 ENV_ID = "PhantomSwitching-v0"  # registered by phantom_mmac.train (its ENV_IDS)
 OBS_LAYOUT = "switching-v1"
@@ -358,97 +353,3 @@ def switching_vec_env(num_envs: int, seed: int | None = None, **env_kwargs: Any)
     if seed is not None:
         venv.seed(seed)
     return venv
-
-
-# --------------------------------------------------------------------------------------------
-# A saved agent as a controller policy.
-# --------------------------------------------------------------------------------------------
-class SwitchingAgentPolicy(AgentOnController):
-    """A switching agent with its Algorithm 2 controller, used like the fixed controllers.
-
-    Per control step the controller takes in the measurement (``prepare``); at the decision
-    steps of each env's episode (k = 0, k_d, 2·k_d, … with k_d = ``decision_steps``) the agent
-    gets the observation of ``PhantomSwitching-v0`` and its choice is applied exactly as in the
-    env; then the controller acts. So the agent acts as it did in training.
-
-    Args:
-        model: the SB3 model (anything with SB3's ``predict``).
-        controller: Algorithm 2 in external-decision mode (:func:`make_controller`).
-        decision_steps: k_d.
-        n_candidates: K.
-        obs_normalization: the run's VecNormalize statistics or None.
-        dt: control period [s].
-    """
-
-    def __init__(
-        self,
-        model: Any,
-        controller: ControllerPolicy,
-        decision_steps: int,
-        n_candidates: int,
-        obs_normalization: Mapping[str, Any] | None = None,
-        dt: float | None = None,
-    ) -> None:
-        super().__init__(model, controller, dt)
-        self.decision_steps = _positive_int("decision_steps", decision_steps)
-        self.n_candidates = _positive_int("n_candidates", n_candidates)
-        self.obs_normalization = obs_normalization
-
-    @classmethod
-    def from_metadata(cls, model: Any, meta: Mapping[str, Any]) -> SwitchingAgentPolicy:
-        """Rebuild from a saved agent's metadata (controller, k_d, K, dt, normalisation)."""
-        controller = make_controller(
-            meta["controller"], meta["dt"], meta.get("controller_overrides")
-        )
-        return cls(
-            model,
-            controller,
-            meta["decision_steps"],
-            meta["n_candidates"],
-            meta.get("obs_normalization"),
-            meta["dt"],
-        )
-
-    def _step(self, obs: np.ndarray) -> np.ndarray:
-        from phantom_mmac.policies.learned import normalize_observation
-
-        self.controller.prepare(obs, episode_start=self._starts)
-        self._starts[:] = False
-        deciding = self.step_index() % self.decision_steps == 0
-        if deciding.any():
-            state = decision_state(self.controller, self.n_candidates)
-            action, _ = self.model.predict(
-                normalize_observation(state["obs"], self.obs_normalization),
-                deterministic=self._deterministic,
-            )
-            a = validate_switching_action(action, obs.shape[0], self.n_candidates)
-            rows = np.flatnonzero(deciding & (a > 0) & state["theta_ls_available"])
-            if rows.size:
-                index = state["candidate_index"][rows, a[rows] - 1]
-                self.controller.supervisor.request_reset(rows, index)
-        return self.controller.act()
-
-    def diagnostics(self) -> dict[str, np.ndarray]:
-        """The controller's diagnostics (θ̂, θ_LS, ΔW, switches, …)."""
-        self._require_state()
-        return self.controller.diagnostics()
-
-    def switch_times(self, i: int) -> list[float]:
-        return self.controller.switch_times(i)
-
-
-def _learned_policy(model: Any, metadata: Mapping[str, Any]) -> SwitchingAgentPolicy:
-    return SwitchingAgentPolicy.from_metadata(model, metadata)
-
-
-SWITCHING_TASK = TaskSpec(
-    name="switching",
-    env_id=ENV_ID,
-    obs_layout=OBS_LAYOUT,
-    discrete=True,
-    make_task=SwitchingTask,
-    learned_policy=_learned_policy,
-    baseline_name="CAC (keep at every decision)",
-    baseline_action=lambda n: np.zeros(n, dtype=np.int64),
-    env_defaults=lambda: argument_defaults(PlantConfig, build_core, SwitchingTask),
-)

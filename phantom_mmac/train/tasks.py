@@ -1,9 +1,7 @@
 """The trainable tasks, by name: what ``phantom-mmac train --task NAME`` builds.
 
-A task is one :class:`TaskSpec` entry of :data:`TASKS`. An entry may be the spec itself or a
-``"module:attribute"`` string resolved on first use, so a task whose module is not written yet
-gives a clear "not available yet" error instead of breaking the command (``switching``: its
-module ``phantom_mmac.train.switching`` defines ``SWITCHING_TASK``, a :class:`TaskSpec`).
+A task is one :class:`TaskSpec` entry of :data:`TASKS`; a saved agent of a task is rebuilt as
+a policy by :mod:`phantom_mmac.train.agents`.
 
 Torch-free: Stable-Baselines3 is imported only inside the functions that need it.
 """
@@ -11,7 +9,6 @@ Torch-free: Stable-Baselines3 is imported only inside the functions that need it
 from __future__ import annotations
 
 import dataclasses
-import importlib
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -22,6 +19,9 @@ from phantom_mmac.envs.tracking import build_core
 from phantom_mmac.train import RESIDUAL_ENV_ID
 from phantom_mmac.train.residual import OBS_LAYOUT as RESIDUAL_OBS_LAYOUT
 from phantom_mmac.train.residual import ResidualTask
+from phantom_mmac.train.switching import ENV_ID as SWITCHING_ENV_ID
+from phantom_mmac.train.switching import OBS_LAYOUT as SWITCHING_OBS_LAYOUT
+from phantom_mmac.train.switching import SwitchingTask
 from phantom_mmac.train.task import BatchedTask, argument_defaults
 
 
@@ -40,9 +40,8 @@ class TaskSpec:
         obs_layout: version tag of its observation layout (stored with every saved agent).
         discrete: whether its action space is discrete (which algorithms apply).
         make_task: ``(num_envs, **env_kwargs) -> BatchedTask``; the task's ``metadata()``
-            is stored with every saved agent, for ``learned_policy`` to rebuild it.
-        learned_policy: ``(model, metadata) -> Policy``: a saved agent as a controller policy
-            (``metadata`` as written next to the model, see :mod:`phantom_mmac.policies.learned`).
+            is stored with every saved agent, for :mod:`phantom_mmac.train.agents` to rebuild
+            it.
         baseline_name: what the zero-information agent of :meth:`baseline_action` is, for the
             final evaluation's comparison (e.g. "base controller").
         baseline_action: ``(n_envs) -> actions (n_envs, …)``: the action that leaves the base
@@ -56,16 +55,9 @@ class TaskSpec:
     obs_layout: str
     discrete: bool
     make_task: Callable[..., BatchedTask]
-    learned_policy: Callable[[Any, Mapping[str, Any]], Any]
     baseline_name: str | None = None
     baseline_action: Callable[[int], np.ndarray] | None = None
     env_defaults: Callable[[], Mapping[str, Any]] = dict
-
-
-def _residual_learned_policy(model: Any, metadata: Mapping[str, Any]) -> Any:
-    from phantom_mmac.policies.learned import LearnedResidualPolicy
-
-    return LearnedResidualPolicy.from_metadata(model, metadata)
 
 
 RESIDUAL_TASK = TaskSpec(
@@ -74,34 +66,27 @@ RESIDUAL_TASK = TaskSpec(
     obs_layout=RESIDUAL_OBS_LAYOUT,
     discrete=False,
     make_task=ResidualTask,
-    learned_policy=_residual_learned_policy,
     baseline_name="base controller (zero residual)",
     baseline_action=lambda n: np.zeros((n, 3), dtype=np.float32),
     env_defaults=lambda: argument_defaults(PlantConfig, build_core, ResidualTask),
 )
 
-TASKS: dict[str, TaskSpec | str] = {
-    "residual": RESIDUAL_TASK,
-    "switching": "phantom_mmac.train.switching:SWITCHING_TASK",
-}
+SWITCHING_TASK = TaskSpec(
+    name="switching",
+    env_id=SWITCHING_ENV_ID,
+    obs_layout=SWITCHING_OBS_LAYOUT,
+    discrete=True,
+    make_task=SwitchingTask,
+    baseline_name="CAC (keep at every decision)",
+    baseline_action=lambda n: np.zeros(n, dtype=np.int64),
+    env_defaults=lambda: argument_defaults(PlantConfig, build_core, SwitchingTask),
+)
+
+TASKS: dict[str, TaskSpec] = {"residual": RESIDUAL_TASK, "switching": SWITCHING_TASK}
 
 
 def get_task(name: str) -> TaskSpec:
-    """The :class:`TaskSpec` of ``name``; :class:`TrainError` if unknown or not available."""
+    """The :class:`TaskSpec` of ``name``; :class:`TrainError` if unknown."""
     if name not in TASKS:
         raise TrainError(f"unknown task {name!r}; known: {', '.join(TASKS)}")
-    entry = TASKS[name]
-    if isinstance(entry, TaskSpec):
-        return entry
-    module_name, attribute = entry.split(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as err:
-        if err.name != module_name:
-            raise
-        raise TrainError(
-            f"task {name!r} is not available yet (its module {module_name} does not exist)"
-        ) from None
-    spec = getattr(module, attribute)
-    TASKS[name] = spec
-    return spec
+    return TASKS[name]

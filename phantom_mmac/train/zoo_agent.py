@@ -11,7 +11,7 @@ torques, batched over envs like every controller::
 
 At test time the observation statistics are frozen (the policy never updates them) and no
 reward is normalised (a policy sees none). Loading unpickles the zip and ``vecnormalize.pkl``:
-load only run folders you made or trust (see :mod:`phantom_mmac.policies.learned`).
+load only run folders you made or trust (see :mod:`phantom_mmac.train.agents`).
 Stable-Baselines3 is imported only by :func:`load_zoo_policy`.
 """
 
@@ -27,8 +27,8 @@ from numpy.typing import ArrayLike
 
 from phantom_mmac.envs.observation import OBS_DIM
 from phantom_mmac.policies.base import N_JOINTS, Policy
-from phantom_mmac.policies.learned import normalize_observation
 from phantom_mmac.policies.presets import CONTROL_PERIOD
+from phantom_mmac.train.metadata import PolicyPredictor, normalize_observation
 
 #: the ids whose action is the joint torque itself [N·m]
 TORQUE_ENV_IDS = ("PhantomTracking-v0", "PhantomTrackingRandomized-v0")
@@ -139,7 +139,7 @@ class ZooPolicy(Policy):
 
     def __init__(
         self,
-        model: Any,
+        model: PolicyPredictor,
         obs_normalization: dict[str, Any] | None,
         dt: float = CONTROL_PERIOD,
         name: str = "zoo",

@@ -1,0 +1,131 @@
+"""The package's layers import one way: envs ← policies ← train ← evaluate.
+
+Every module's source is parsed with ``ast`` and all its imports are collected, including the
+ones inside functions (a lazy import is still a dependency) and ``importlib.import_module`` /
+``__import__`` calls on a literal name. Nothing is imported to check this.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+import phantom_mmac
+
+PACKAGE = Path(phantom_mmac.__file__).parent
+
+#: layer → the top-level names none of its modules may import
+FORBIDDEN = {
+    "envs": ("phantom_mmac.policies", "phantom_mmac.train", "phantom_mmac.evaluate"),
+    "policies": ("phantom_mmac.train", "phantom_mmac.evaluate", "stable_baselines3", "torch"),
+    "train": ("phantom_mmac.evaluate",),
+}
+
+#: the one allowed exception: the old import path of ``load_learned_policy``, a re-export
+#: kept for code outside the package (its shape is checked below)
+SHIM = PACKAGE / "policies" / "learned.py"
+
+
+def imported_modules(source: str) -> set[str]:
+    """Every absolute module name ``source`` imports, anywhere in it (``from a.b import c``
+    gives ``a.b`` and ``a.b.c``: ``c`` may be a submodule)."""
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module)
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+        elif (
+            isinstance(node, ast.Call)
+            and getattr(node.func, "attr", getattr(node.func, "id", None))
+            in ("import_module", "__import__")
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+        ):
+            names.add(node.args[0].value)
+    return names
+
+
+def _within(name: str, package: str) -> bool:
+    return name == package or name.startswith(package + ".")
+
+
+def _modules(layer: str) -> list[Path]:
+    return sorted((PACKAGE / layer).rglob("*.py"))
+
+
+def test_the_collector_finds_imports_at_every_depth():
+    """The check is only as good as the collector: module level, inside a function, inside
+    a method, ``import a.b`` and a literal ``importlib.import_module``."""
+    source = (
+        "import numpy as np\n"
+        "from phantom_mmac.envs import dynamics\n"
+        "def f():\n"
+        "    from phantom_mmac.train.agents import load_learned_policy\n"
+        "class C:\n"
+        "    def m(self):\n"
+        "        import torch.nn\n"
+        "        return importlib.import_module('stable_baselines3.common')\n"
+        "from . import sibling\n"  # relative: names no absolute module
+    )
+    assert imported_modules(source) == {
+        "numpy",
+        "phantom_mmac.envs",
+        "phantom_mmac.envs.dynamics",
+        "phantom_mmac.train.agents",
+        "phantom_mmac.train.agents.load_learned_policy",
+        "torch.nn",
+        "stable_baselines3.common",
+    }
+
+
+@pytest.mark.parametrize("layer", sorted(FORBIDDEN))
+def test_layers_import_one_way(layer):
+    modules = _modules(layer)
+    assert len(modules) > 5  # the layer's folder was found
+    wrong = {}
+    for path in modules:
+        if path == SHIM:
+            continue
+        names = imported_modules(path.read_text(encoding="utf-8"))
+        bad = sorted(n for n in names if any(_within(n, f) for f in FORBIDDEN[layer]))
+        if bad:
+            wrong[str(path.relative_to(PACKAGE))] = bad
+    assert wrong == {}
+
+
+def test_the_old_learned_path_is_only_a_re_export():
+    """``phantom_mmac.policies.learned`` holds nothing but ``load_learned_policy`` from
+    ``phantom_mmac.train.agents``, and is the very same function."""
+    tree = ast.parse(SHIM.read_text(encoding="utf-8"))
+    body = [n for n in tree.body if not isinstance(n, ast.Expr)]  # less the docstring
+    assert [type(n) for n in body] == [ast.ImportFrom, ast.Assign]
+    assert body[0].module == "phantom_mmac.train.agents"
+    assert [a.name for a in body[0].names] == ["load_learned_policy"]
+    assert imported_modules(SHIM.read_text(encoding="utf-8")) == {
+        "phantom_mmac.train.agents",
+        "phantom_mmac.train.agents.load_learned_policy",
+    }
+    assert not any(  # and no module of policies loads it
+        _within(name, "phantom_mmac.policies.learned")
+        for path in _modules("policies")
+        if path != SHIM
+        for name in imported_modules(path.read_text(encoding="utf-8"))
+    )
+
+    from phantom_mmac.policies.learned import load_learned_policy as old
+    from phantom_mmac.train.agents import load_learned_policy as new
+
+    assert old is new
+
+
+def test_every_task_has_an_agent_policy():
+    """A task added to ``tasks.TASKS`` needs its saved agents' policy class in
+    ``agents.AGENT_POLICIES`` (and nothing else is there)."""
+    from phantom_mmac.train.agents import AGENT_POLICIES
+    from phantom_mmac.train.tasks import TASKS
+
+    assert set(AGENT_POLICIES) == set(TASKS)
