@@ -414,7 +414,7 @@ def test_train_interrupted_while_making_the_folder_leaves_nothing(tmp_path, monk
     def interrupted():
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(runner, "package_versions", interrupted)  # after config.yaml is written
+    monkeypatch.setattr(runner, "provenance", interrupted)  # after config.yaml is written
     out = tmp_path / "run"
     assert main(_train_argv(tmp_path, out)[1:]) == 130
     err = one_line(capsys.readouterr().err, "phantom-mmac train: interrupted by SIGINT before")

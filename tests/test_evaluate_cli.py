@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import phantom_mmac.cli as top_cli
+from phantom_mmac._io import TMP_FILE_PATTERN
 from phantom_mmac.evaluate import cli
 from phantom_mmac.evaluate.metrics import METRICS, episode_metrics
 from phantom_mmac.evaluate.report import SCHEMA_PATH
@@ -71,7 +72,7 @@ def summary(run_folder):
 def test_run_folder_has_every_output(run_folder):
     names = {p.name for p in run_folder.iterdir()}
     assert names == {"config.json", "summary.json", "summary.csv", "report.md", "traces", "figures"}
-    leftovers = [p for p in run_folder.rglob("*") if p.name.endswith(".tmp")]
+    leftovers = list(run_folder.rglob(TMP_FILE_PATTERN))
     assert leftovers == []
 
 

@@ -1,11 +1,10 @@
-"""report.py on hand-made results: atomic writes, summary.csv, summary.json, the claims table."""
+"""report.py on hand-made results: summary.csv, summary.json, the claims table."""
 
 from __future__ import annotations
 
 import csv
 import io
 import json
-import os
 
 import jsonschema
 import numpy as np
@@ -16,65 +15,6 @@ from phantom_mmac.evaluate.claims import SETTINGS_LEGEND, evaluate_claims
 from phantom_mmac.evaluate.metrics import METRICS
 from phantom_mmac.evaluate.runner import RunResult
 from phantom_mmac.evaluate.scenarios import PAPER_STATE_FEEDBACK
-
-# ---------------------------------------------------------------- atomic_write
-
-
-def _leftovers(folder):
-    return sorted(p.name for p in folder.iterdir() if p.name.endswith(".tmp"))
-
-
-def test_atomic_write_creates_and_replaces(tmp_path):
-    target = tmp_path / "sub" / "file.json"
-    report.atomic_write(target, "first")
-    assert target.read_text() == "first"
-    report.atomic_write(target, b"\x00second\xff")
-    assert target.read_bytes() == b"\x00second\xff"
-    report.atomic_write(target, "é")
-    assert target.read_bytes() == "é".encode()
-    assert sorted(p.name for p in target.parent.iterdir()) == ["file.json"]
-
-
-def test_atomic_write_failure_keeps_the_old_file(tmp_path, monkeypatch):
-    target = tmp_path / "summary.json"
-    target.write_text("old content")
-
-    def broken_replace(src, dst):
-        raise OSError("disk full")
-
-    monkeypatch.setattr(report.os, "replace", broken_replace)
-    with pytest.raises(OSError, match="disk full"):
-        report.atomic_write(target, "new content " * 1000)
-    assert target.read_text() == "old content"
-    assert _leftovers(tmp_path) == []
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.json"]
-
-
-def test_atomic_write_failure_while_writing_keeps_the_old_file(tmp_path, monkeypatch):
-    target = tmp_path / "report.md"
-    target.write_text("old")
-    real_fdopen = os.fdopen
-
-    class Exploding:
-        def __init__(self, fd):
-            self.f = real_fdopen(fd, "wb")
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            self.f.close()
-
-        def write(self, raw):
-            self.f.write(raw[:3])
-            raise KeyboardInterrupt  # interrupted half-way
-
-    monkeypatch.setattr(report.os, "fdopen", lambda fd, mode: Exploding(fd))
-    with pytest.raises(KeyboardInterrupt):
-        report.atomic_write(target, "brand new")
-    assert target.read_text() == "old"
-    assert _leftovers(tmp_path) == []
-
 
 # ---------------------------------------------------------------- hand-made results
 
@@ -205,3 +145,31 @@ def test_scenario_table_means_use_the_max_joint(results):
     columns = [c[0] for c in report.TABLE_COLUMNS]
     assert cells[1 + columns.index("rms_error_norm")] == "0.1"
     assert cells[1 + columns.index("rms_error_transient")] == "0.1"
+
+
+def test_epsilon_figure_points_come_from_the_runs_overrides(monkeypatch):
+    """Each study run of observer_epsilon is one point (ε, peak error, unstable) of the curve
+    of its (discretization, delay), read from its overrides and env options; a run the user
+    added to the scenario is not part of the study."""
+    from dataclasses import replace
+
+    from phantom_mmac.evaluate.scenarios import EPSILONS, OBSERVER_EPSILON
+
+    captured = {}
+    monkeypatch.setattr(
+        report.figures, "epsilon_figure", lambda points: captured.update(points) or b""
+    )
+    results = []
+    for i, run in enumerate(OBSERVER_EPSILON.runs):
+        r = replace(_result(run.label, [0], 0.001 * (i + 1)), scenario="observer_epsilon")
+        r.metrics["diverged"][:] = i == 0  # the first run diverged: unstable
+        results.append(r)
+    results.append(replace(_result("my cac_ofb", [0], 9.0), scenario="observer_epsilon"))
+    assert "observer_epsilon.png" in report.make_figures(results)
+    settings = [f"{d}, delay={k}" for d in ("euler", "exact") for k in (0, 1)]
+    assert list(captured) == settings
+    for s, setting in enumerate(settings):
+        first = s * len(EPSILONS)  # the study's order: discretization, delay, ε
+        assert captured[setting] == [
+            (eps, 0.001 * (first + j + 1), first + j == 0) for j, eps in enumerate(EPSILONS)
+        ]

@@ -7,18 +7,13 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import platform
-import re
-import subprocess
-import tempfile
 from collections.abc import Mapping, Sequence
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from phantom_mmac._io import atomic_write, provenance, to_json, write_json
 from phantom_mmac.evaluate import conditions, figures
 from phantom_mmac.evaluate.claims import (
     CONDITIONAL,
@@ -34,14 +29,12 @@ from phantom_mmac.evaluate.runner import RunResult
 from phantom_mmac.evaluate.scenarios import (
     FRICTION_STEP_FACTOR,
     FRICTION_STEP_TIME,
+    OBSERVER_EPSILON,
     PAYLOAD_STEP_TIME,
     Scenario,
 )
 
 SCHEMA_VERSION = 1
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-EPSILON_LABEL = re.compile(r"cac_ofb eps=([0-9.]+) (\w+) delay=(\d+)")
 SCHEMA_PATH = Path(__file__).with_name("summary.schema.json")
 FIGURE_PAIRS = {
     "paper_state_feedback": ("cac", "mm_instant", "CAC (solid) and Theorem 2 (dashed)"),
@@ -59,54 +52,6 @@ TABLE_COLUMNS = (
     ("switch_count", "switches", False),
     ("diverged", "diverged", False),
 )
-
-
-def atomic_write(path: Path, data: bytes | str) -> None:
-    """Write ``data`` to ``path`` so that a reader sees the old file or the new one, never half."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    raw = data.encode() if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(raw)
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are for reading
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def versions() -> dict[str, str | None]:
-    """Versions of Python and of the packages that shape the numbers, and the git revision."""
-    out: dict[str, str | None] = {"python": platform.python_version()}
-    for pkg in (
-        "phantom-mmac",
-        "numpy",
-        "scipy",
-        "numba",
-        "gymnasium",
-        "matplotlib",
-        "stable-baselines3",
-        "torch",
-    ):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = None
-    try:
-        rev = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).parent,
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=False,
-        )
-        out["git_revision"] = rev.stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        out["git_revision"] = None
-    return out
 
 
 def _mean_scalar(values: np.ndarray, per_joint_max: bool) -> float:
@@ -127,7 +72,7 @@ def build_summary(
     by_name = {s.name: s for s in scenarios}
     doc: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
-        "versions": versions(),
+        "versions": provenance(),
         "config": dict(config),
         "metrics": {
             k: {"per_joint": pj, "unit": u, "description": d} for k, (pj, u, d) in METRICS.items()
@@ -148,15 +93,7 @@ def build_summary(
             "termination_reasons": r.termination_reasons,
             "metrics": {k: aggregate(v) for k, v in r.metrics.items()},
         }
-    return json.loads(json.dumps(doc, default=_json_default))
-
-
-def _json_default(x: Any) -> Any:
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, (np.floating, np.integer, np.bool_)):
-        return x.item()
-    return repr(x)
+    return json.loads(to_json(doc, indent=None))
 
 
 def summary_csv(results: Sequence[RunResult]) -> str:
@@ -278,15 +215,16 @@ def make_figures(results: Sequence[RunResult]) -> dict[str, bytes]:
     if eps_runs:
         from phantom_mmac.evaluate.claims import is_unstable
 
+        study = {run.label: run for run in OBSERVER_EPSILON.runs}
         points: dict[str, list[tuple[float, float, bool]]] = {}
         for r in eps_runs:
-            match = EPSILON_LABEL.fullmatch(r.label)
-            if match is None:  # a run the user added to the scenario, not part of the study
+            run = study.get(r.label)
+            if run is None:  # a run the user added to the scenario, not part of the study
                 continue
-            eps_text, disc, delay = match.groups()
+            disc, delay = run.overrides["discretization"], run.env_options["delay"]
             peak = float(np.nanmax(np.asarray(r.metrics["peak_error"]).max(axis=-1)))
             points.setdefault(f"{disc}, delay={delay}", []).append(
-                (float(eps_text), peak, bool(is_unstable(r.metrics).any()))
+                (float(run.overrides["epsilon"]), peak, bool(is_unstable(r.metrics).any()))
             )
         if points:
             out["observer_epsilon.png"] = figures.epsilon_figure(points)
@@ -505,8 +443,8 @@ def write_run_folder(
     rows = conditions.rows_of(results)
     if rows:
         summary["conditions_map"] = conditions.map_json(rows)
-    atomic_write(out_dir / "config.json", json.dumps(summary["config"], indent=2))
-    atomic_write(out_dir / "summary.json", json.dumps(summary, indent=1))
+    write_json(out_dir / "config.json", summary["config"])
+    write_json(out_dir / "summary.json", summary, indent=1)
     atomic_write(out_dir / "summary.csv", summary_csv(results))
     for r in results:
         if r.traces:

@@ -10,11 +10,10 @@ like any other). ``tests/test_policies_switching.py`` regenerates it and compare
 
 from __future__ import annotations
 
-import os
 import sys
-import tempfile
 from pathlib import Path
 
+from phantom_mmac._io import atomic_write
 from phantom_mmac.policies.lane_layout import _AT, _P, _ROWS, LANES, tri
 
 TARGET = Path(__file__).with_name("_regression_lanes.py")
@@ -97,12 +96,8 @@ def module_source() -> str:
 
 
 def main() -> int:
-    """Write :data:`TARGET` atomically (temporary file, then rename)."""
-    fd, tmp = tempfile.mkstemp(dir=TARGET.parent, suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as f:
-        f.write(module_source())
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, TARGET)
+    """Write :data:`TARGET` atomically (source code: readable by everyone)."""
+    atomic_write(TARGET, module_source(), mode=0o644)
     print(f"wrote {TARGET}")
     return 0
 

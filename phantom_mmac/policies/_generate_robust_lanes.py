@@ -15,6 +15,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from phantom_mmac._io import atomic_write
 from phantom_mmac.policies.lane_layout import _P, LANES, XI_AT, tri
 
 TARGET = Path(__file__).with_name("_robust_lanes.py")
@@ -68,8 +69,8 @@ def module_source() -> str:
 
 
 def main() -> int:
-    """Write :data:`TARGET`."""
-    TARGET.write_text(module_source(), encoding="utf-8")
+    """Write :data:`TARGET` atomically (source code: readable by everyone)."""
+    atomic_write(TARGET, module_source(), mode=0o644)
     print(f"wrote {TARGET}")
     return 0
 

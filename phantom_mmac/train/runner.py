@@ -3,7 +3,7 @@
 ```
 RUN/
   config.yaml           the resolved configuration (task, algo and every key)
-  versions.json         python, numpy, torch, stable_baselines3, gymnasium, phantom_mmac, git
+  versions.json         python, platform, package versions, git revision (phantom_mmac._io)
   tensorboard/run_1/    TensorBoard logs (a resumed run continues the same folder)
   checkpoints/          step_<timesteps>/ folders and latest.json, the pointer to the last one
   eval/evaluations.npz  EvalCallback history (held-out seeds)
@@ -31,9 +31,7 @@ import hashlib
 import json
 import os
 import pickle
-import platform
 import shutil
-import subprocess
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -41,6 +39,14 @@ from typing import Any
 
 import numpy as np
 
+from phantom_mmac._io import (
+    TMP_FILE_PATTERN,
+    atomic_write,
+    fsync,
+    provenance,
+    to_json,
+    write_json,
+)
 from phantom_mmac.cli import FolderError, FolderLock, check_folder, in_use, make_folder
 from phantom_mmac.train import config as cfg
 from phantom_mmac.train.metadata import (
@@ -60,79 +66,12 @@ _ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "silu", "gelu")
 # --------------------------------------------------------------------------------------------
 # Files.
 # --------------------------------------------------------------------------------------------
-def _fsync(path: Path) -> None:
-    with open(path, "rb") as f:
-        os.fsync(f.fileno())
-
-
-TMP_FILE_PATTERN = ".*.tmp-*"  # atomic_write's temporary files
-
-
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """``write(tmp)`` to a temporary file next to ``path``, flush it to disk, rename it onto
-    ``path``: readers see the old file or the new one, never half of one."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        write(tmp)
-        _fsync(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _json_default(x: Any) -> Any:
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, tuple):
-        return list(x)
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
-
-
-def write_json(path: Path, data: Any) -> None:
-    text = json.dumps(data, indent=2, default=_json_default) + "\n"
-    atomic_write(path, lambda p: p.write_text(text))
-
-
 def _sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
-
-
-def package_versions() -> dict[str, Any]:
-    """Versions of what a run depends on, and the git revision of the source if available."""
-    import gymnasium
-    import stable_baselines3
-    import torch
-
-    import phantom_mmac
-
-    source = Path(phantom_mmac.__file__).resolve().parent.parent
-    git: dict[str, Any] | None
-
-    def run(*args: str) -> str:
-        command = ["git", "-C", str(source), *args]
-        done = subprocess.run(command, capture_output=True, text=True, timeout=10, check=True)
-        return done.stdout.strip()
-
-    try:
-        git = {"revision": run("rev-parse", "HEAD"), "dirty": bool(run("status", "--porcelain"))}
-    except (OSError, subprocess.SubprocessError):
-        git = None
-    return {
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "torch": torch.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "gymnasium": gymnasium.__version__,
-        "phantom_mmac": phantom_mmac.__version__,
-        "git": git,
-        "platform": platform.platform(),
-    }
 
 
 # --------------------------------------------------------------------------------------------
@@ -261,7 +200,7 @@ class Checkpoints:
         self, tmp: Path, steps: int, model: Any, metadata: Mapping[str, Any], state: Any
     ) -> Path:
         model.save(tmp / "model.zip")
-        (tmp / "model.json").write_text(json.dumps(metadata, indent=2, default=_json_default))
+        (tmp / "model.json").write_text(to_json(metadata))
         vecnorm = model.get_vec_normalize_env()
         with open(tmp / "env.pkl", "wb") as f:
             pickle.dump(_monitored_env_state(vecnorm.venv if vecnorm else model.get_env()), f)
@@ -273,7 +212,7 @@ class Checkpoints:
             pickle.dump(dict(state), f)
         files = sorted(p.name for p in tmp.iterdir())
         for name in files:
-            _fsync(tmp / name)
+            fsync(tmp / name)
         final = self.root / f"step_{steps:012d}"
         shutil.rmtree(final, ignore_errors=True)
         os.replace(tmp, final)
@@ -472,7 +411,7 @@ class Run:
             run.claim("--out")
             _check_unused(folder)  # again, owning it: another run may have been faster
             run.write_config()
-            write_json(folder / "versions.json", package_versions())
+            write_json(folder / "versions.json", provenance())
         except BaseException:
             run.release()
             if created:  # ours, with at most a config: nothing to resume
@@ -502,7 +441,7 @@ class Run:
 
     def write_config(self) -> None:
         text = cfg.dump({"run": {"task": self.spec.name, "algo": self.algo}, **self.config})
-        atomic_write(self.folder / "config.yaml", lambda p: p.write_text(text))
+        atomic_write(self.folder / "config.yaml", text)
 
     # ---- training ------------------------------------------------------------------------
     def train(

@@ -17,7 +17,6 @@ import json
 import os
 import platform
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -25,15 +24,10 @@ from typing import Any
 import numpy as np
 import yaml
 
+from phantom_mmac._io import atomic_write, to_json
 from phantom_mmac.pretrained import PRETRAINED_DIR
 
-
-def _write_atomic(dst: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=dst.parent, prefix=f".{dst.name}.", suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        f.write(data)
-    os.chmod(tmp, 0o644)  # package data: readable by everyone who installs it
-    os.replace(tmp, dst)
+PACKAGE_DATA_MODE = 0o644  # package data: readable by everyone who installs it
 
 
 def training_record(run_dir: Path, command: str, wall_time: float) -> dict[str, Any]:
@@ -72,11 +66,10 @@ def ship(
     """Copy the best model of ``run_dir`` to ``dest/NAME.*``; returns the model path."""
     best = run_dir / "best" / "model.zip"
     model = best if best.is_file() else run_dir / "model.zip"
-    dest.mkdir(parents=True, exist_ok=True)
-    _write_atomic(dest / f"{name}.zip", model.read_bytes())
-    _write_atomic(dest / f"{name}.json", model.with_suffix(".json").read_bytes())
-    record = json.dumps(training_record(run_dir, command, wall_time), indent=1)
-    _write_atomic(dest / f"{name}.training.json", record.encode())
+    atomic_write(dest / f"{name}.zip", model.read_bytes(), PACKAGE_DATA_MODE)
+    atomic_write(dest / f"{name}.json", model.with_suffix(".json").read_bytes(), PACKAGE_DATA_MODE)
+    record = to_json(training_record(run_dir, command, wall_time), indent=1)
+    atomic_write(dest / f"{name}.training.json", record, PACKAGE_DATA_MODE)
     return dest / f"{name}.zip"
 
 
