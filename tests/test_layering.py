@@ -97,6 +97,14 @@ def test_layers_import_one_way(layer):
     assert wrong == {}
 
 
+@pytest.mark.parametrize("module", ["_io.py", "_validate.py"])
+def test_the_shared_helpers_sit_below_every_layer(module):
+    """``_io`` and ``_validate`` are used from envs up, so they import no module of the
+    package."""
+    names = imported_modules((PACKAGE / module).read_text(encoding="utf-8"))
+    assert names and not any(_within(n, "phantom_mmac") for n in names)
+
+
 def test_the_old_learned_path_is_only_a_re_export():
     """``phantom_mmac.policies.learned`` holds nothing but ``load_learned_policy`` from
     ``phantom_mmac.train.agents``, and is the very same function."""

@@ -24,6 +24,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike
 
+from phantom_mmac._validate import integer, real_scalar
 from phantom_mmac.envs.dynamics import regressor_and_trig
 from phantom_mmac.envs.observation import OBS_DIM, split_observation
 from phantom_mmac.policies.observer import VelocitySource
@@ -37,14 +38,6 @@ TAU_LIMITS: np.ndarray = np.array([0.38, 0.32, 0.32])
 ratio (docs/model.md §6.1), the limits the env saturates at. A policy may know them (they are
 on the data sheet); it uses them to know the torque that actually acted, never the env's info."""
 TAU_LIMITS.setflags(write=False)
-
-
-def _positive_scalar(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ValueError(f"{name} must be a real number > 0, got {value!r}")
-    if not (np.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-    return float(value)
 
 
 class SymmetricGain:
@@ -97,7 +90,7 @@ class Policy:
     check_finite: bool = True
 
     def __init__(self, dt: float = CONTROL_PERIOD) -> None:
-        self._dt = _positive_scalar("dt", dt)
+        self._dt = real_scalar("dt", dt, positive=True)
         self._n_envs: int | None = None
         self._steps = np.zeros(0, dtype=np.int64)
 
@@ -211,10 +204,7 @@ class Policy:
         return self._n_envs
 
     def _check_env_index(self, i: int) -> int:
-        n = self._require_state()
-        if isinstance(i, bool) or not isinstance(i, int | np.integer) or not 0 <= i < n:
-            raise ValueError(f"env index i must be an integer in [0, {n - 1}], got {i!r}")
-        return int(i)
+        return integer("env index i", i, 0, self._require_state() - 1)
 
     @staticmethod
     def _validate_observation(observation: ArrayLike) -> tuple[np.ndarray, bool]:
@@ -353,7 +343,7 @@ class ControllerPolicy(Policy):
         self.velocity = velocity
         self.law = law
         self.supervisor = supervisor
-        self.lambda0 = _positive_scalar("lambda0", lambda0)
+        self.lambda0 = real_scalar("lambda0", lambda0, positive=True)
         self.name = name
         self.config = dict(config or {})
         self._needs_regressor = law.needs_regressor or supervisor is not None

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import solve_triangular
 
+from phantom_mmac._validate import integer
 from phantom_mmac.envs.dynamics import _JIT
 
 BRUTE_FORCE_LIMIT = 2_000_000
@@ -133,12 +134,6 @@ def _as_targets(target: ArrayLike, p: int) -> tuple[np.ndarray, bool]:
     if not np.all(np.isfinite(t)):
         raise ValueError("target must be finite")
     return np.atleast_2d(t.astype(np.float64)), t.ndim == 2
-
-
-def _check_k(k: int, n_candidates: int) -> int:
-    if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= k <= n_candidates:
-        raise ValueError(f"k must be an integer in [1, {n_candidates}], got {k!r}")
-    return int(k)
 
 
 def _blocks(n: int, size: int) -> Iterator[slice]:
@@ -284,7 +279,7 @@ class CandidateSet(ABC):
         """
         t, batched = _as_targets(target, self.n_params)
         metric = Metric.of(gamma, self.n_params)
-        k = _check_k(k, self.n_candidates)
+        k = integer("k", k, 1, self.n_candidates)
         index = self._k_nearest_index(t, metric, k)
         # Distances are recomputed in one way for every search path, so callers comparing them
         # with weighted_sq_distance see identical numbers.

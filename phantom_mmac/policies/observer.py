@@ -20,6 +20,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import expm
 
+from phantom_mmac._validate import integer, real_scalar
+
 DISCRETIZATIONS = ("euler", "exact")
 
 
@@ -33,14 +35,6 @@ def _as_batch(name: str, x: ArrayLike, n_envs: int, n_joints: int) -> np.ndarray
     return arr.astype(np.float64, copy=False)
 
 
-def _positive(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ValueError(f"{name} must be a real number > 0, got {value!r}")
-    if not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-    return float(value)
-
-
 class VelocitySource(ABC):
     """Per-env batched state, its ``reset`` bookkeeping and the ``update`` interface.
 
@@ -48,10 +42,8 @@ class VelocitySource(ABC):
     """
 
     def __init__(self, dt: float, n_joints: int = 3) -> None:
-        self._dt = _positive("dt", dt)
-        if isinstance(n_joints, bool) or not isinstance(n_joints, int | np.integer) or n_joints < 1:
-            raise ValueError(f"n_joints must be an integer >= 1, got {n_joints!r}")
-        self._n_joints = int(n_joints)
+        self._dt = real_scalar("dt", dt, positive=True)
+        self._n_joints = integer("n_joints", n_joints)
         self._n_envs: int | None = None
 
     @property
@@ -83,9 +75,7 @@ class VelocitySource(ABC):
         ``q_meas`` and ``q_d`` go together. What a source does with them is described by the
         subclass; ``qd_d`` is checked but needed by neither (both start from q̇ estimate = q̇_d).
         """
-        if isinstance(n_envs, bool) or not isinstance(n_envs, int | np.integer) or n_envs < 1:
-            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
-        n_envs = int(n_envs)
+        n_envs = integer("n_envs", n_envs)
         if mask is None:
             rows = np.ones(n_envs, dtype=bool)
         else:
@@ -202,7 +192,7 @@ class HighGainObserver(VelocitySource):
         allow_unstable: bool = False,
     ) -> None:
         super().__init__(dt, n_joints)
-        self._epsilon = _positive("epsilon", epsilon)
+        self._epsilon = real_scalar("epsilon", epsilon, positive=True)
         self._h1 = self._gain("h1", h1)
         self._h2 = self._gain("h2", h2)
         if discretization not in DISCRETIZATIONS:

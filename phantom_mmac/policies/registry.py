@@ -25,10 +25,11 @@ from typing import Any
 
 import numpy as np
 
+from phantom_mmac._validate import integer, real_array, real_scalar
 from phantom_mmac.envs.dynamics import validate_theta
 from phantom_mmac.policies import presets
 from phantom_mmac.policies.adaptive import CACLaw
-from phantom_mmac.policies.base import ControllerPolicy, Policy, _positive_scalar
+from phantom_mmac.policies.base import ControllerPolicy, Policy
 from phantom_mmac.policies.baselines import CT_KD, CT_KP, ComputedTorqueLaw, PDLaw
 from phantom_mmac.policies.candidates import (
     BRUTE_FORCE_LIMIT,
@@ -102,34 +103,10 @@ for _base in ("cac", "mm_prerouted", "mm_instant", "mm_robust"):
 # --------------------------------------------------------------------------------------------
 # Validation of override values.
 # --------------------------------------------------------------------------------------------
-def _real_array(name: str, value: Any) -> np.ndarray:
-    arr = np.asarray(value)
-    if arr.dtype.kind not in "iuf":
-        raise ValueError(f"{name} must be real numbers, got {value!r}")
-    arr = arr.astype(np.float64)
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return arr
-
-
-def _scalar(name: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    arr = _real_array(name, value)
-    if arr.shape != ():
-        raise ValueError(f"{name} must be a scalar, got shape {arr.shape}")
-    x = float(arr)
-    if positive and not x > 0:
-        raise ValueError(f"{name} must be > 0, got {x}")
-    if nonneg and not x >= 0:
-        raise ValueError(f"{name} must be >= 0, got {x}")
-    return x
-
-
 def _spd_matrix(name: str, value: Any, size: int) -> np.ndarray:
     """A symmetric positive definite ``(size, size)`` matrix from a scalar, its ``(size,)``
     diagonal or the matrix itself."""
-    arr = _real_array(name, value)
+    arr = real_array(name, value)
     if arr.shape in ((), (size,)):
         arr = np.diag(np.broadcast_to(arr, (size,)))
     if arr.shape != (size, size):
@@ -146,10 +123,7 @@ def _spd_matrix(name: str, value: Any, size: int) -> np.ndarray:
 
 
 def _vector(name: str, value: Any, size: int) -> np.ndarray:
-    arr = _real_array(name, value)
-    if arr.shape != (size,):
-        raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
-    return arr
+    return real_array(name, value, [(size,)])
 
 
 def _choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
@@ -239,18 +213,15 @@ def _disc_choice(k: str, v: Any) -> str:
 
 
 def _positive(k: str, v: Any) -> float:
-    return _scalar(k, v, positive=True)
+    return real_scalar(k, v, positive=True)
 
 
 def _nonneg(k: str, v: Any) -> float:
-    return _scalar(k, v, nonneg=True)
+    return real_scalar(k, v, nonneg=True)
 
 
 def _positive_or_vector(k: str, v: Any) -> np.ndarray:
-    arr = _real_array(k, v)
-    if arr.shape not in ((), (3,)) or not np.all(arr > 0):
-        raise ValueError(f"{k} must be > 0, a scalar or (3,), got {v!r}")
-    return arr
+    return real_array(k, v, [(), (3,)], positive=True)
 
 
 def _kp3(k: str, v: Any) -> np.ndarray:
@@ -262,14 +233,12 @@ def _gamma8(k: str, v: Any) -> np.ndarray:
 
 
 def _grid_count(k: str, v: Any) -> int:
-    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 2:
-        raise ValueError(f"{k} must be an integer >= 2, got {v!r}")
-    return int(v)
+    return integer(k, v, 2)
 
 
 def _excitation_threshold(k: str, v: Any) -> float:
     # λ_min ≤ trace/8 always, so a threshold above 1/8 could never pass.
-    x = _scalar(k, v)
+    x = real_scalar(k, v)
     if not 0 < x <= 1 / 8:
         raise ValueError(f"{k} must be in (0, 1/8] (λ_min/trace of an 8×8 matrix), got {x}")
     return x
@@ -408,7 +377,7 @@ def make_policy(name: str, dt: float = presets.CONTROL_PERIOD, **overrides: Any)
     """
     if name not in POLICY_NAMES:
         raise ValueError(f"unknown policy name {name!r}; known: {list(POLICY_NAMES)}")
-    dt = _positive_scalar("dt", dt)
+    dt = real_scalar("dt", dt, positive=True)
     o = _Overrides(name, overrides)
     ofb = name.endswith("_ofb")
     velocity = _velocity_source(o, dt, ofb)

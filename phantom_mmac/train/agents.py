@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from phantom_mmac._validate import integer
 from phantom_mmac.policies import ControllerPolicy, Policy
 from phantom_mmac.train.config import algorithm_class
 from phantom_mmac.train.metadata import (
@@ -43,7 +44,6 @@ from phantom_mmac.train.residual import (
     validate_residual_action,
 )
 from phantom_mmac.train.switching import (
-    _positive_int,
     decision_state,
     make_controller,
     validate_switching_action,
@@ -188,8 +188,8 @@ class SwitchingAgentPolicy(AgentOnController):
         dt: float | None = None,
     ) -> None:
         super().__init__(model, controller, dt)
-        self.decision_steps = _positive_int("decision_steps", decision_steps)
-        self.n_candidates = _positive_int("n_candidates", n_candidates)
+        self.decision_steps = integer("decision_steps", decision_steps)
+        self.n_candidates = integer("n_candidates", n_candidates)
         self.obs_normalization = obs_normalization
 
     @classmethod

@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
+from phantom_mmac._validate import integer
 from phantom_mmac.cli import Interrupted, stop_on_signals
 from phantom_mmac.train.runner import Run
 from phantom_mmac.train.tasks import TASKS, TrainError
@@ -60,8 +61,11 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _positive(name: str, value: int | None) -> None:
-    if value is not None and value < 1:
-        raise TrainError(f"{name} must be >= 1, got {value}")
+    if value is not None:
+        try:
+            integer(name, value)
+        except ValueError as err:
+            raise TrainError(str(err)) from None
 
 
 def _stopped(run_folder: Path | None, signal_name: str) -> str:

@@ -55,6 +55,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from phantom_mmac._validate import real_array, real_scalar
 from phantom_mmac.envs.core import ERROR_SCALE
 from phantom_mmac.envs.observation import Q_D, Q_ENC, QD_D, QDD_D
 from phantom_mmac.policies import TAU_LIMITS, Policy, make_policy
@@ -104,13 +105,8 @@ def residual_observation(
 
 def as_residual_bound(value: Any) -> np.ndarray:
     """The residual bound as ``(3,)`` float64 [N·m] from a scalar or 3 numbers, all > 0."""
-    arr = np.asarray(value)
-    if arr.dtype.kind not in "iuf" or arr.shape not in ((), (3,)):
-        raise ValueError(f"residual_bound must be a number or 3 numbers [N·m], got {value!r}")
-    arr = np.broadcast_to(arr.astype(np.float64), (3,)).copy()
-    if not np.all(np.isfinite(arr) & (arr > 0)):
-        raise ValueError(f"residual_bound must be finite and > 0 N·m, got {value!r}")
-    return arr
+    arr = real_array("residual_bound", value, [(), (3,)], positive=True)
+    return np.broadcast_to(arr, (3,)).copy()
 
 
 def validate_residual_action(action: Any, n: int) -> np.ndarray:
@@ -163,13 +159,7 @@ class ResidualTask(BatchedTask):
         self.base_overrides = dict(base_overrides or {})
         self.base = make_base_policy(base, self.dt, base_overrides)
         self.bound = as_residual_bound(residual_bound)
-        if isinstance(residual_weight, bool) or not (
-            isinstance(residual_weight, int | float) and 0 <= residual_weight < np.inf
-        ):
-            raise ValueError(
-                f"residual_weight must be a finite number >= 0, got {residual_weight!r}"
-            )
-        self.residual_weight = float(residual_weight)
+        self.residual_weight = real_scalar("residual_weight", residual_weight, nonneg=True)
         self.observation_space = gym.spaces.Box(-OBS_CLIP, OBS_CLIP, (OBS_DIM,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
         self._tau_base = np.zeros((self.num_envs, 3))

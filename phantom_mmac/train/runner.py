@@ -35,7 +35,7 @@ import shutil
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -52,11 +52,15 @@ from phantom_mmac.train import config as cfg
 from phantom_mmac.train.metadata import (
     METADATA_FORMAT,
     METADATA_VERSION,
+    PolicyPredictor,
     check_metadata,
     metadata_path,
     normalize_observation,
 )
 from phantom_mmac.train.tasks import TaskSpec, TrainError, get_task
+
+if TYPE_CHECKING:  # torch and SB3 load only when training starts
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
 CHECKPOINT_FILES = ("model.zip", "model.json", "env.pkl", "state.pkl")
 TMP_CHECKPOINT_PREFIX = ".tmp-step_"
@@ -138,7 +142,7 @@ def algo_kwargs(config: Mapping[str, Any], action_dim: int) -> tuple[str, dict[s
 
 
 def agent_metadata(
-    spec: TaskSpec, algo: str, model: Any, env_kwargs: Mapping[str, Any]
+    spec: TaskSpec, algo: str, model: BaseAlgorithm, env_kwargs: Mapping[str, Any]
 ) -> dict[str, Any]:
     """The ``model.json`` of a saved agent (see :mod:`phantom_mmac.train.metadata`)."""
     venv = model.get_env()
@@ -164,7 +168,7 @@ def agent_metadata(
     }
 
 
-def save_agent(path: Path, model: Any, metadata: Mapping[str, Any]) -> None:
+def save_agent(path: Path, model: BaseAlgorithm, metadata: Mapping[str, Any]) -> None:
     """``path`` (a ``.zip``) and its ``.json`` metadata, each written atomically."""
     atomic_write(path, lambda p: model.save(p))
     write_json(metadata_path(path), dict(metadata))
@@ -181,7 +185,9 @@ class Checkpoints:
         self.keep = keep
         self.pointer = root / "latest.json"
 
-    def save(self, model: Any, metadata: Mapping[str, Any], state: Mapping[str, Any]) -> Path:
+    def save(
+        self, model: BaseAlgorithm, metadata: Mapping[str, Any], state: Mapping[str, Any]
+    ) -> Path:
         """Write a checkpoint of ``model`` (+ env, replay buffer, ``state``) and point to it."""
         steps = int(model.num_timesteps)
         self.root.mkdir(parents=True, exist_ok=True)
@@ -197,7 +203,7 @@ class Checkpoints:
         return final
 
     def _write(
-        self, tmp: Path, steps: int, model: Any, metadata: Mapping[str, Any], state: Any
+        self, tmp: Path, steps: int, model: BaseAlgorithm, metadata: Mapping[str, Any], state: Any
     ) -> Path:
         model.save(tmp / "model.zip")
         (tmp / "model.json").write_text(to_json(metadata))
@@ -331,7 +337,9 @@ def evaluate(predict: Callable[[np.ndarray], np.ndarray], venv: Any, seed: int) 
     }
 
 
-def _model_predict(model: Any, metadata: Mapping[str, Any]) -> Callable:
+def _model_predict(
+    model: PolicyPredictor, metadata: Mapping[str, Any]
+) -> Callable[[np.ndarray], np.ndarray]:
     normalization = metadata.get("obs_normalization")
 
     def predict(obs: np.ndarray) -> np.ndarray:
@@ -353,7 +361,7 @@ class Run:
         self.config = dict(config)
         self.algo_class = cfg.algorithm_class(algo)
         self.checkpoints = Checkpoints(self.folder / "checkpoints", config["checkpoint"]["keep"])
-        self._model: Any = None
+        self._model: BaseAlgorithm | None = None
         self._lock: FolderLock | None = None
 
     # ---- ownership -----------------------------------------------------------------------
@@ -553,7 +561,7 @@ class Run:
             message = "config algo: not enough memory for the model and its buffers"
             raise TrainError(message) from None
 
-    def _save_checkpoint(self, model: Any, evaluator: Any) -> None:
+    def _save_checkpoint(self, model: BaseAlgorithm, evaluator: Any) -> None:
         from phantom_mmac.train.callbacks import rng_state
 
         vecnorm = model.get_vec_normalize_env()
@@ -567,7 +575,7 @@ class Run:
         meta = agent_metadata(self.spec, self.algo, model, self.config["env"])
         self.checkpoints.save(model, meta, state)
 
-    def _save_best(self, model: Any, mean_reward: float) -> None:
+    def _save_best(self, model: BaseAlgorithm, mean_reward: float) -> None:
         meta = agent_metadata(self.spec, self.algo, model, self.config["env"])
         meta["eval_mean_reward"] = mean_reward
         (self.folder / "best").mkdir(exist_ok=True)
@@ -607,7 +615,7 @@ class Run:
         venv.unwrapped._reset_seeds()
         return model, state
 
-    def _final_evaluation(self, model: Any, meta: Mapping[str, Any]) -> dict[str, Any]:
+    def _final_evaluation(self, model: BaseAlgorithm, meta: Mapping[str, Any]) -> dict[str, Any]:
         c = self.config
         fe = c["final_eval"]
         result: dict[str, Any] = {

@@ -66,6 +66,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from phantom_mmac._validate import integer
 from phantom_mmac.envs.core import ERROR_SCALE
 from phantom_mmac.policies import ControllerPolicy, make_policy
 from phantom_mmac.policies.presets import THETA_BOUND
@@ -147,12 +148,6 @@ def make_controller(
     return policy
 
 
-def _positive_int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    return int(value)
-
-
 def validate_switching_action(action: Any, n: int, n_candidates: int) -> np.ndarray:
     """The actions as ``(n,)`` int64 in [0, K]; ``ValueError`` if malformed or out of range."""
     a = np.asarray(action)
@@ -193,8 +188,8 @@ class SwitchingTask(BatchedTask):
         **env_kwargs: Any,
     ) -> None:
         super().__init__(num_envs)
-        self.decision_steps = _positive_int("decision_steps", decision_steps)
-        self.n_candidates = _positive_int("n_candidates", n_candidates)
+        self.decision_steps = integer("decision_steps", decision_steps)
+        self.n_candidates = integer("n_candidates", n_candidates)
         self.tracking = TrackingTask(self.num_envs, randomize=randomize, **env_kwargs)
         self.dt = self.tracking.dt
         self.controller_name = controller

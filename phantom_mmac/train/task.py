@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.envs.registration import EnvSpec
 
+from phantom_mmac._validate import integer
 from phantom_mmac.envs.core import TrackingCore
 from phantom_mmac.envs.tracking import (
     ArmFrames,
@@ -61,11 +62,7 @@ class BatchedTask(ABC):
     render_mode: str | None = None  # tasks do not render (SB3 asks every VecEnv)
 
     def __init__(self, num_envs: int) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer):
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        self.num_envs = int(num_envs)
+        self.num_envs = integer("num_envs", num_envs)
 
     @abstractmethod
     def seed(self, seeds: Sequence[int | None]) -> None:
