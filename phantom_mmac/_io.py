@@ -13,7 +13,7 @@ import os
 import platform
 import subprocess
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -77,9 +77,12 @@ def atomic_write(
 
 
 def json_default(x: Any) -> Any:
-    """``json.dumps``'s ``default``: NumPy arrays and scalars as lists and numbers, paths as
-    strings; anything else is a ``TypeError`` (a value that cannot be read back is a bug, not
-    something to write as its repr)."""
+    """``json.dumps``'s ``default``: NumPy arrays and scalars as lists and numbers, other
+    mappings (a read-only view) as objects, paths as strings; anything else is a
+    ``TypeError`` (a value that cannot be read back is a bug, not something to write as its
+    repr)."""
+    if isinstance(x, Mapping):
+        return dict(x)
     if isinstance(x, np.ndarray):
         return x.tolist()
     if isinstance(x, np.generic):
@@ -92,6 +95,11 @@ def json_default(x: Any) -> Any:
 def to_json(data: Any, indent: int | None = 2) -> str:
     """``data`` as JSON text (:func:`json_default` for NumPy values), ending in a newline."""
     return json.dumps(data, indent=indent, default=json_default) + "\n"
+
+
+def jsonable(data: Any) -> Any:
+    """``data`` as what reading its JSON gives back (lists for tuples and arrays, str keys)."""
+    return json.loads(to_json(data, indent=None))
 
 
 def write_json(path: str | Path, data: Any, indent: int | None = 2) -> None:

@@ -6,6 +6,7 @@ import json
 import os
 import stat
 from pathlib import Path
+from types import MappingProxyType
 
 import jsonschema
 import numpy as np
@@ -104,6 +105,8 @@ def test_json_converts_numpy_and_refuses_the_rest():
     with pytest.raises(TypeError, match="not JSON serialisable: object"):
         _io.to_json({"x": object()})
     assert _io.to_json([1]).endswith("\n")
+    view = MappingProxyType({"k": (np.int64(1), 2.5)})  # a frozen scenario's options
+    assert _io.jsonable({"v": view, 3: np.array([0.25])}) == {"v": {"k": [1, 2.5]}, "3": [0.25]}
 
 
 def test_provenance_has_one_key_set_that_summary_json_accepts():

@@ -6,14 +6,13 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from phantom_mmac._io import atomic_write, provenance, to_json, write_json
+from phantom_mmac._io import atomic_write, jsonable, provenance, write_json
 from phantom_mmac.evaluate import conditions, figures
 from phantom_mmac.evaluate.claims import (
     CONDITIONAL,
@@ -93,7 +92,7 @@ def build_summary(
             "termination_reasons": r.termination_reasons,
             "metrics": {k: aggregate(v) for k, v in r.metrics.items()},
         }
-    return json.loads(to_json(doc, indent=None))
+    return jsonable(doc)
 
 
 def summary_csv(results: Sequence[RunResult]) -> str:

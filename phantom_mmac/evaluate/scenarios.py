@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from phantom_mmac._io import jsonable
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.evaluate import conditions
 from phantom_mmac.policies import presets
@@ -36,8 +37,8 @@ class Run:
         return {
             "label": self.label,
             "policy": self.policy,
-            "overrides": _jsonable(self.overrides),
-            "env_options": _jsonable(self.env_options),
+            "overrides": jsonable(self.overrides),
+            "env_options": jsonable(self.env_options),
             "model_path": self.model_path,
         }
 
@@ -68,27 +69,13 @@ class Scenario:
             "name": self.name,
             "description": self.description,
             "env_id": self.env_id,
-            "env_kwargs": _jsonable(self.env_kwargs),
-            "reset_options": _jsonable(self.reset_options),
+            "env_kwargs": jsonable(self.env_kwargs),
+            "reset_options": jsonable(self.reset_options),
             "duration": self.duration,
             "period": self.period,
             "event_time": self.event_time,
             "runs": [r.describe() for r in self.runs],
         }
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, Mapping):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, (str, int, float, bool)) or x is None:
-        return x
-    return repr(x)
 
 
 _NOMINAL = tuple(float(v) for v in NOMINAL_THETA)
