@@ -219,8 +219,9 @@ class TrackingCore:
         torque_cost = np.einsum("ij,ij,j->i", tau, tau, self._torque_weights)
         reward = -(tracking_cost + torque_cost)
         terminated = code != OK
+        any_terminated = bool(terminated.any())
         terminal_cost = np.zeros(self.n)
-        if terminated.any():
+        if any_terminated:
             length = self.max_steps if self.max_steps is not None else UNBOUNDED_EPISODE_STEPS
             left = np.maximum(length - self.plant.steps[terminated], 0)
             terminal_cost[terminated] = left * self.max_step_cost
@@ -234,7 +235,7 @@ class TrackingCore:
         info["tracking_cost"] = tracking_cost
         info["torque_cost"] = torque_cost
         info["terminal_cost"] = terminal_cost
-        if terminated.any():
+        if any_terminated:
             info["termination_reason"] = np.array(
                 [TERMINATION_REASONS.get(int(c), "") for c in code], dtype=object
             )
