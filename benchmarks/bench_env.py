@@ -1,6 +1,6 @@
 """Throughput of PhantomTracking-v0 against Gymnasium reference envs, in one process.
 
-Rows, each printed with its ratio to MuJoCo's ``Reacher-v5`` and the target of the speed issue:
+Rows, each printed with its ratio to MuJoCo's ``Reacher-v5`` and its target:
 
 - ``reset()`` of ``gym.make("PhantomTracking-v0")`` [µs] (target: at most 3× Reacher-v5's);
 - steps/s under uniformly random torques of ±0.02 N·m, resetting when an episode ends (the arm
