@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from phantom_mmac.envs.core import ERROR_SCALE, TORQUE_WEIGHT, _step_costs
 from phantom_mmac.envs.dynamics import PhantomParameters, point_mass_theta
 from phantom_mmac.envs.episode import EpisodeFactory, PlantRandomization, _child
 from phantom_mmac.envs.plant import PlantConfig
@@ -85,3 +86,27 @@ def test_build_many_equals_build_per_seed() -> None:
         one = factory.build(None, seed)
         for name in ("theta", "schedule_t", "schedule_theta", "viscous", "coulomb", "q0"):
             np.testing.assert_array_equal(getattr(spec, name), getattr(one, name))
+
+
+def test_step_costs_equal_the_numpy_formulas_bit_for_bit() -> None:
+    """The fused reward pass gives what np.einsum gave (the previous code), errors of every
+    size from 1e-9 rad to past the cap included."""
+    rng = np.random.default_rng(70400)
+    n = 20000
+    q = rng.uniform(-1.0, 1.0, size=(n, 3))
+    ref = q[:, [0, 1, 2, 0, 1, 2, 0, 1, 2]] + rng.normal(size=(n, 9)) * 10.0 ** rng.uniform(
+        -9, 0, size=(n, 1)
+    )
+    tau = rng.uniform(-0.4, 0.4, size=(n, 3))
+    weights = TORQUE_WEIGHT / np.array([0.38, 0.32, 0.32]) ** 2
+    cap = 3 * (0.25 / ERROR_SCALE) ** 2
+    out = np.empty((n, 3)), np.empty(n), np.empty(n), np.empty(n)
+    _step_costs(q, ref, tau, weights, ERROR_SCALE**2, cap, *out)
+    error = q - ref[:, :3]
+    tracking = np.minimum(np.einsum("ij,ij->i", error, error) / ERROR_SCALE**2, cap)
+    torque = np.einsum("ij,ij,j->i", tau, tau, weights)
+    assert 0 < np.count_nonzero(tracking == cap) < n
+    np.testing.assert_array_equal(out[0], error)
+    np.testing.assert_array_equal(out[1], tracking)
+    np.testing.assert_array_equal(out[2], torque)
+    np.testing.assert_array_equal(out[3], -(tracking + torque))

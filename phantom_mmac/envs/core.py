@@ -20,8 +20,10 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+import numba as nb
 import numpy as np
 
+from phantom_mmac.envs.dynamics import _JIT
 from phantom_mmac.envs.episode import EpisodeFactory, EpisodeSpec, reference_option
 from phantom_mmac.envs.observation import OBS_DIM
 from phantom_mmac.envs.plant import OK, TERMINATION_REASONS, PlantBatch
@@ -33,6 +35,29 @@ FAILURE_ERROR = 0.25  # rad: half the reference amplitude; beyond it tracking ha
 # Remaining steps charged after a divergence when the episode has no length (duration=None):
 # the default episode's (24 s at 5 ms).
 UNBOUNDED_EPISODE_STEPS = 4800
+
+
+@nb.njit(**_JIT)
+def _step_costs(q, ref, tau, torque_weights, scale2, cap, error, tracking, torque, reward):
+    """Per env i: ``error[i] = q[i] − ref[i, :3]``, the capped tracking cost Σ e² / ``scale2``
+    (at most ``cap``), the torque cost Σ ``torque_weights`` τ² and the reward −(sum of both),
+    in one compiled pass instead of ten NumPy calls (a third of a single env's step).
+
+    The sums are ordered as ``np.einsum`` orders them, which computed these terms before (so
+    the rewards are the same to the bit; tests/test_env_fast_paths.py compares): the squared
+    error as (e0² + e2²) + e1² (its two-lane SIMD loop with the third term in the first lane),
+    the torque cost left to right."""
+    for i in range(q.shape[0]):
+        e0, e1, e2 = q[i, 0] - ref[i, 0], q[i, 1] - ref[i, 1], q[i, 2] - ref[i, 2]
+        error[i, 0], error[i, 1], error[i, 2] = e0, e1, e2
+        cost = ((e0 * e0 + e2 * e2) + e1 * e1) / scale2
+        cost = cost if cost < cap else cap
+        t0, t1, t2 = tau[i, 0], tau[i, 1], tau[i, 2]
+        effort = t0 * t0 * torque_weights[0] + t1 * t1 * torque_weights[1]
+        effort = effort + t2 * t2 * torque_weights[2]
+        tracking[i] = cost
+        torque[i] = effort
+        reward[i] = -(cost + effort)
 
 
 class ReferenceTables:
@@ -213,11 +238,12 @@ class TrackingCore:
         """One control period for all envs: ``(obs, reward, terminated, truncated, info)``."""
         tau, theta, code = self.plant.step(action)
         obs, ref = self.observe()
-        error = self.plant.q - ref[:, :3]
-        tracking_cost = np.einsum("ij,ij->i", error, error) / self.error_scale**2
-        np.minimum(tracking_cost, self.error_cost_cap, out=tracking_cost)
-        torque_cost = np.einsum("ij,ij,j->i", tau, tau, self._torque_weights)
-        reward = -(tracking_cost + torque_cost)
+        error = np.empty((self.n, 3))
+        tracking_cost, torque_cost, reward = np.empty(self.n), np.empty(self.n), np.empty(self.n)
+        _step_costs(
+            self.plant.q, ref, tau, self._torque_weights, self.error_scale**2,
+            self.error_cost_cap, error, tracking_cost, torque_cost, reward,
+        )  # fmt: skip
         terminated = code != OK
         any_terminated = bool(terminated.any())
         terminal_cost = np.zeros(self.n)
