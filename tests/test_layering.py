@@ -23,10 +23,6 @@ FORBIDDEN = {
     "train": ("phantom_mmac.evaluate",),
 }
 
-#: the one allowed exception: the old import path of ``load_learned_policy``, a re-export
-#: kept for code outside the package (its shape is checked below)
-SHIM = PACKAGE / "policies" / "learned.py"
-
 
 def imported_modules(source: str) -> set[str]:
     """Every absolute module name ``source`` imports, anywhere in it (``from a.b import c``
@@ -88,8 +84,6 @@ def test_layers_import_one_way(layer):
     assert len(modules) > 5  # the layer's folder was found
     wrong = {}
     for path in modules:
-        if path == SHIM:
-            continue
         names = imported_modules(path.read_text(encoding="utf-8"))
         bad = sorted(n for n in names if any(_within(n, f) for f in FORBIDDEN[layer]))
         if bad:
@@ -103,31 +97,6 @@ def test_the_shared_helpers_sit_below_every_layer(module):
     package."""
     names = imported_modules((PACKAGE / module).read_text(encoding="utf-8"))
     assert names and not any(_within(n, "phantom_mmac") for n in names)
-
-
-def test_the_old_learned_path_is_only_a_re_export():
-    """``phantom_mmac.policies.learned`` holds nothing but ``load_learned_policy`` from
-    ``phantom_mmac.train.agents``, and is the very same function."""
-    tree = ast.parse(SHIM.read_text(encoding="utf-8"))
-    body = [n for n in tree.body if not isinstance(n, ast.Expr)]  # less the docstring
-    assert [type(n) for n in body] == [ast.ImportFrom, ast.Assign]
-    assert body[0].module == "phantom_mmac.train.agents"
-    assert [a.name for a in body[0].names] == ["load_learned_policy"]
-    assert imported_modules(SHIM.read_text(encoding="utf-8")) == {
-        "phantom_mmac.train.agents",
-        "phantom_mmac.train.agents.load_learned_policy",
-    }
-    assert not any(  # and no module of policies loads it
-        _within(name, "phantom_mmac.policies.learned")
-        for path in _modules("policies")
-        if path != SHIM
-        for name in imported_modules(path.read_text(encoding="utf-8"))
-    )
-
-    from phantom_mmac.policies.learned import load_learned_policy as old
-    from phantom_mmac.train.agents import load_learned_policy as new
-
-    assert old is new
 
 
 def test_every_task_has_an_agent_policy():

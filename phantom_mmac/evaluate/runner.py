@@ -36,7 +36,7 @@ class RunResult:
 def build_policy(run: Run, dt: float) -> Any:
     """The policy of a run: a fixed controller by name, or a learned agent from its path."""
     if run.model_path is not None:
-        from phantom_mmac.policies.learned import load_learned_policy
+        from phantom_mmac.train.agents import load_learned_policy
 
         policy = load_learned_policy(run.policy, run.model_path)
     else:
