@@ -23,7 +23,7 @@ import numpy as np
 
 import phantom_mmac  # noqa: F401
 from phantom_mmac.evaluate.cli import run_all
-from phantom_mmac.evaluate.scenarios import SCENARIOS
+from phantom_mmac.evaluate.scenarios import DEFAULT_SCENARIOS, SCENARIOS
 
 
 def env_only_seconds(n_envs: int, n_steps: int, repeats: int) -> float:
@@ -73,7 +73,8 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
 
-    default = [s for name, s in SCENARIOS.items() if name != "randomized"]
+    # what `phantom-mmac evaluate` runs by default (the opt-in conditions map is not in it)
+    default = [SCENARIOS[name] for name in DEFAULT_SCENARIOS if name != "randomized"]
     start = time.perf_counter()
     results = run_all(default, None, args.workers, quiet=True)
     t_default = time.perf_counter() - start
