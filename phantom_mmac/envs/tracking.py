@@ -234,7 +234,25 @@ def episode_seed(seed: int | None, fallback: np.random.Generator) -> np.random.S
     return np.random.SeedSequence(seed)
 
 
-class PhantomTrackingEnv(gym.Env):
+class EpisodeLengthSpec:
+    """Mixin of the envs: ``spec`` is the registration spec with the episode length the env
+    itself enforces (:func:`spec_with_length`), which a subclass gives by ``_episode_steps``."""
+
+    _spec: EnvSpec | None = None
+
+    def _episode_steps(self) -> int | None:
+        raise NotImplementedError
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        return self._spec
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        self._spec = spec_with_length(value, self._episode_steps())
+
+
+class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
     """The single-env form of the task (see the module docstring for spaces, reward, options)."""
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 200}
@@ -248,16 +266,9 @@ class PhantomTrackingEnv(gym.Env):
         self.metadata = {**type(self).metadata, "render_fps": frame_rate(self.dt)}
         self._seed_seq: np.random.SeedSequence | None = None
         self._renderer = None
-        self._spec: EnvSpec | None = None
 
-    @property
-    def spec(self) -> EnvSpec | None:  # type: ignore[override]
-        """The registration spec, with the episode length this env enforces."""
-        return self._spec
-
-    @spec.setter
-    def spec(self, value: EnvSpec | None) -> None:
-        self._spec = spec_with_length(value, self._core.max_steps)
+    def _episode_steps(self) -> int | None:
+        return self._core.max_steps
 
     @property
     def core(self) -> TrackingCore:

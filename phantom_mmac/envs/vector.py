@@ -27,12 +27,12 @@ from gymnasium.vector.utils import batch_space
 
 from phantom_mmac.envs.tracking import (
     ArmFrames,
+    EpisodeLengthSpec,
     build_core,
     check_render_mode,
     episode_seed,
     frame_rate,
     spaces_for,
-    spec_with_length,
 )
 
 AUTORESET_MODES = {
@@ -42,7 +42,7 @@ AUTORESET_MODES = {
 }
 
 
-class PhantomTrackingVectorEnv(VectorEnv):
+class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
     """The tracking task over ``num_envs`` plants; keyword arguments are those of the single env."""
 
     def __init__(
@@ -79,21 +79,14 @@ class PhantomTrackingVectorEnv(VectorEnv):
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._options: dict[str, Any] | None = None
         self._started = False
-        self._spec = None
 
     @property
     def autoreset_mode(self) -> AutoresetMode:
         """How ended episodes restart (see the module docstring)."""
         return self.metadata["autoreset_mode"]
 
-    @property
-    def spec(self):  # type: ignore[override]
-        """The registration spec, with the episode length these envs enforce."""
-        return self._spec
-
-    @spec.setter
-    def spec(self, value) -> None:
-        self._spec = spec_with_length(value, self._core.max_steps)
+    def _episode_steps(self) -> int | None:
+        return self._core.max_steps
 
     @property
     def core(self):

@@ -95,11 +95,16 @@ def module_source() -> str:
     return HEADER + lane_source()
 
 
-def main() -> int:
-    """Write :data:`TARGET` atomically (source code: readable by everyone)."""
-    atomic_write(TARGET, module_source(), mode=0o644)
-    print(f"wrote {TARGET}")
+def write_module(target: Path, source: str) -> int:
+    """Write a generated module atomically (source code: readable by everyone); exit status 0."""
+    atomic_write(target, source, mode=0o644)
+    print(f"wrote {target}")
     return 0
+
+
+def main() -> int:
+    """Write :data:`TARGET`."""
+    return write_module(TARGET, module_source())
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from phantom_mmac._io import atomic_write
+from phantom_mmac.policies._generate_lanes import write_module
 from phantom_mmac.policies.lane_layout import _P, LANES, XI_AT, tri
 
 TARGET = Path(__file__).with_name("_robust_lanes.py")
@@ -69,10 +69,8 @@ def module_source() -> str:
 
 
 def main() -> int:
-    """Write :data:`TARGET` atomically (source code: readable by everyone)."""
-    atomic_write(TARGET, module_source(), mode=0o644)
-    print(f"wrote {TARGET}")
-    return 0
+    """Write :data:`TARGET`."""
+    return write_module(TARGET, module_source())
 
 
 if __name__ == "__main__":

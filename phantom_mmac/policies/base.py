@@ -123,8 +123,10 @@ class Policy:
         the plant's). ``state`` is returned as given (the state is internal). ``episode_start``:
         ``None``, a bool, or bool ``(n,)``; env i starts a new episode where it is true (and
         every env does on the first call or when n changes). ``deterministic`` is accepted for
-        SB3 compatibility; fixed controllers are deterministic either way.
+        SB3 compatibility; fixed controllers are deterministic either way, a learned policy's
+        ``_step`` reads it as ``self._deterministic``.
         """
+        self._deterministic = bool(deterministic)
         obs, batched = self._begin_step(observation, episode_start)
         action = self._step(obs)
         if self.check_finite:

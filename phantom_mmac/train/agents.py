@@ -76,16 +76,6 @@ class AgentOnController(Policy):
     def check_finite(self, value: bool) -> None:
         self.controller.check_finite = bool(value)
 
-    def predict(
-        self,
-        observation: ArrayLike,
-        state: Any = None,
-        episode_start: ArrayLike | None = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        self._deterministic = bool(deterministic)
-        return super().predict(observation, state, episode_start, deterministic)
-
     def reset(self) -> None:
         super().reset()
         self.controller.reset()

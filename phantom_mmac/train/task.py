@@ -20,17 +20,16 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.envs.registration import EnvSpec
 
 from phantom_mmac._validate import integer
 from phantom_mmac.envs.core import TrackingCore
 from phantom_mmac.envs.tracking import (
     ArmFrames,
+    EpisodeLengthSpec,
     build_core,
     check_render_mode,
     frame_rate,
     spaces_for,
-    spec_with_length,
 )
 
 
@@ -168,7 +167,7 @@ def info_rows(info: Mapping[str, np.ndarray]) -> list[dict[str, Any]]:
     return rows
 
 
-class TaskEnv(gym.Env):
+class TaskEnv(EpisodeLengthSpec, gym.Env):
     """A single Gymnasium env over a :class:`BatchedTask` of one env (subclasses set
     ``task_class``; keyword arguments go to it). Seeding as ``PhantomTrackingEnv``; renders the
     arm as it does (``render_mode="rgb_array"``)."""
@@ -187,16 +186,9 @@ class TaskEnv(gym.Env):
         self._seeded = False
         self._started = False
         self._frames = ArmFrames(self.task.tracking_core) if render_mode else None
-        self._spec: EnvSpec | None = None
 
-    @property
-    def spec(self) -> EnvSpec | None:  # type: ignore[override]
-        """The registration spec, with the episode length this env enforces."""
-        return self._spec
-
-    @spec.setter
-    def spec(self, value: EnvSpec | None) -> None:
-        self._spec = spec_with_length(value, self.task.episode_steps)
+    def _episode_steps(self) -> int | None:
+        return self.task.episode_steps
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 from phantom_mmac.envs.observation import OBS_DIM
 from phantom_mmac.policies.base import N_JOINTS, Policy
@@ -149,16 +148,6 @@ class ZooPolicy(Policy):
         self.obs_normalization = obs_normalization
         self.name = name
         self._deterministic = True
-
-    def predict(
-        self,
-        observation: ArrayLike,
-        state: Any = None,
-        episode_start: ArrayLike | None = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        self._deterministic = bool(deterministic)
-        return super().predict(observation, state, episode_start, deterministic)
 
     def _allocate(self, n: int) -> None:
         pass  # no per-env state
