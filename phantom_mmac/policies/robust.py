@@ -123,11 +123,14 @@ def _nearest_lanes(m, target, values, offsets, inv_step, cand, flat, exact, used
 def _robust_py(
     n_chunks, reg_state, ok, theta_ls, theta_hat, tau_sq, sigma, bound, step, decay, dt, scale,
     gamma_diag, values, offsets, inv_step, kappa, dwell, last_step, active, count, switched,
+    best, best_index,
 ):  # fmt: skip
     """One step of the robust rule for every env (see the module docstring); returns the
     number of switches. ``reg_state``: Algorithm 2's lane blocks after its step (ξ, β, and
     this step's τ_data and validity); ``tau_sq (n,)``: ∫ τ_dataᵀ τ_data dt, advanced here;
-    ``sigma (n, 8)``, ``bound (n,)``: out, σ_j and Σ_j U_j of the reset made (0: none)."""
+    ``sigma (n, 8)``, ``bound (n,)``: out, σ_j and Σ_j U_j of the reset made (0: none);
+    ``best (n, 8)``, ``best_index (n,)``: Algorithm 2's nearest candidate to θ_LS this step,
+    which is the search's answer when κ = 0 (the target is θ_LS itself), so it is reused."""
     n = theta_hat.shape[0]
     blocks = reg_state.shape[0]
     total = 0
@@ -169,7 +172,14 @@ def _robust_py(
                     movable |= due[b] and (up or down)
             if not movable:  # the search could not find a reset: skip it
                 continue
-            _nearest_lanes(m, target, values, offsets, inv_step, cand, flat, exact, due, one)
+            if kappa == 0.0:  # target = θ_LS: Algorithm 2's pass has searched it already
+                for b in range(m):
+                    e = start + b
+                    flat[b] = best_index[e]
+                    for j in range(_P):
+                        cand[j * LANES + b] = best[e, j]
+            else:
+                _nearest_lanes(m, target, values, offsets, inv_step, cand, flat, exact, due, one)
             for j in range(_P):
                 g = gamma_diag[j]
                 for b in range(m):
@@ -249,6 +259,7 @@ class RobustSupervisor(InstantaneousSupervisor):
             self._tau_sq, self._sigma, self._bound, sig.step, self._decay, self.dt,
             self.theta_scale, self._gamma_diag, self._values, self._offsets, self._inv_step,
             self.confidence, self.dwell, log.last_step, log.active, log.count, self._switched,
+            self._best, self._best_index,
         )  # fmt: skip
         if switches:
             log.record(np.flatnonzero(self._switched), sig.step)
