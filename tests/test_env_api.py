@@ -88,16 +88,20 @@ def _fresh_returns(n_episodes: int, seeds: list[int]) -> np.ndarray:
         env = gym.make("PhantomTrackingRandomized-v0", duration=EPISODE)
         env.reset(seed=seed)
         for k in range(n_episodes):  # the env's k-th episode, each played by a new policy
-            policy = make_policy("cac")
             obs, _ = env.reset() if k else env.reset(seed=seed)
-            done, total = False, 0.0
-            while not done:
-                action, _ = policy.predict(obs)
-                obs, r, term, trunc, _ = env.step(action)
-                total += r
-                done = term or trunc
-            out[i, k] = total
+            out[i, k] = _play(env, make_policy("cac"), obs)
     return out
+
+
+def _play(env: gym.Env, policy, obs: np.ndarray) -> float:
+    """The return of the episode ``env`` has just been reset into (first observation ``obs``)."""
+    done, total = False, 0.0
+    while not done:
+        action, _ = policy.predict(obs)
+        obs, r, term, trunc, _ = env.step(action)
+        total += r
+        done = term or trunc
+    return total
 
 
 def test_one_policy_object_over_episodes_of_a_single_env():
@@ -110,13 +114,7 @@ def test_one_policy_object_over_episodes_of_a_single_env():
     for k in range(2):
         obs, _ = env.reset(seed=SEED) if k == 0 else env.reset()
         policy.reset()
-        done, total = False, 0.0
-        while not done:
-            action, _ = policy.predict(obs)
-            obs, r, term, trunc, _ = env.step(action)
-            total += r
-            done = term or trunc
-        returns.append(total)
+        returns.append(_play(env, policy, obs))
     np.testing.assert_allclose(returns, fresh, rtol=1e-12)
     assert abs(fresh[1] - fresh[0]) > 1e-6 * abs(fresh[0])  # two plants: a weak test otherwise
 
