@@ -5,7 +5,7 @@
 The loop body over the lanes must have no inner loops for the compiler to vectorize it, so the
 8 × 8 factorizations are written out entry by entry from the textbook algorithm here, and the
 result is a real file of the package (readable, in tracebacks and profilers, cached by numba
-like any other). ``tests/test_policies_switching.py`` regenerates it and compares.
+like any other). ``tests/test_generated_code.py`` regenerates it and compares.
 """
 
 from __future__ import annotations
