@@ -16,7 +16,7 @@ pytest.importorskip("stable_baselines3")
 from phantom_mmac.evaluate.report import agent_base  # noqa: E402
 from phantom_mmac.train import config as cfg  # noqa: E402
 from phantom_mmac.train.agents import load_learned_policy  # noqa: E402
-from phantom_mmac.train.cli import add_train_arguments  # noqa: E402
+from phantom_mmac.train.cli import add_train_arguments, config_overrides  # noqa: E402
 from phantom_mmac.train.metadata import read_metadata  # noqa: E402
 from phantom_mmac.train.tasks import get_task  # noqa: E402
 
@@ -46,15 +46,7 @@ def resolved_command_config(command: str) -> dict:
     add_train_arguments(parser)
     args = parser.parse_args(words[2:])
     spec = get_task(args.task)
-    overrides = {
-        key: value
-        for key, value in (
-            ("total_timesteps", args.timesteps),
-            ("n_envs", args.n_envs),
-            ("seed", args.seed),
-        )
-        if value is not None
-    }
+    overrides = config_overrides(args)
     user = None if args.config is None else ROOT / args.config
     config = cfg.resolve(
         args.task, args.algo, cfg.algorithm_class(args.algo), user, overrides, spec.env_defaults()

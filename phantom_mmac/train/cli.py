@@ -37,6 +37,12 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+def config_overrides(args: argparse.Namespace) -> dict[str, int]:
+    """The config keys the command line sets (``--timesteps``, ``--n-envs``, ``--seed``)."""
+    given = (("total_timesteps", args.timesteps), ("n_envs", args.n_envs), ("seed", args.seed))
+    return {key: value for key, value in given if value is not None}
+
+
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``train`` options, on ``parser``."""
     parser.add_argument("--task", metavar="TASK", help=f"task to learn: {', '.join(TASKS)}")
@@ -125,16 +131,9 @@ def _run(args: argparse.Namespace) -> int:
         else:
             if args.task is None or args.algo is None:
                 raise TrainError("--task and --algo are required (or --resume RUN_DIR)")
-            overrides = {
-                key: value
-                for key, value in (
-                    ("total_timesteps", args.timesteps),
-                    ("n_envs", args.n_envs),
-                    ("seed", args.seed),
-                )
-                if value is not None
-            }
-            training = Run.create(args.task, args.algo, args.config, overrides, args.out)
+            training = Run.create(
+                args.task, args.algo, args.config, config_overrides(args), args.out
+            )
         run_folder = training.folder
         result = training.train(resume=bool(args.resume), quiet=args.quiet)
     except (Interrupted, KeyboardInterrupt) as stop:
