@@ -23,6 +23,17 @@ REFERENCE_PERIOD = 8.0  # s, the paper's square wave
 HELD_OUT_SEED_BASE = 10_000
 
 
+def canonical(value: Any) -> Any:
+    """``value`` with every list and tuple as a tuple and every mapping as a dict, recursively
+    (anything else as given): the one form of a scenario's options, so that a scenario read
+    from a study file (lists) equals the one written here (tuples)."""
+    if isinstance(value, Mapping):
+        return {k: canonical(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return tuple(canonical(v) for v in value)
+    return value
+
+
 @dataclasses.dataclass(frozen=True)
 class Run:
     """One policy configuration inside a scenario."""
@@ -32,6 +43,10 @@ class Run:
     overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     env_options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     model_path: str | None = None  # learned policies: the saved model the user named
+
+    def __post_init__(self) -> None:
+        for name in ("overrides", "env_options"):
+            object.__setattr__(self, name, canonical(getattr(self, name)))
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -57,6 +72,11 @@ class Scenario:
     keep_traces: int = 1  # episodes per run whose full traces are saved
     seed_base: int = 0  # episode seeds are seed_base, seed_base + 1, ...
     event_time: float | None = None  # s: a sudden plant change (the *_after_event metrics)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "runs", tuple(self.runs))
+        for name in ("env_kwargs", "reset_options"):
+            object.__setattr__(self, name, canonical(getattr(self, name)))
 
     def seeds(self, n_seeds: int | None = None) -> list[int]:
         return [self.seed_base + i for i in range(n_seeds or self.n_seeds)]
