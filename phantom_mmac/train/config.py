@@ -157,33 +157,32 @@ def _nesting_depth(text: str) -> int:
     return deepest
 
 
-def read_yaml(path: str | Path) -> dict[str, Any]:
+def read_yaml(path: str | Path, what: str = "config") -> dict[str, Any]:
     """A YAML mapping from ``path`` (safe_load); TrainError if missing, unparsable, not a map,
-    larger than :data:`MAX_CONFIG_BYTES` or nested deeper than :data:`MAX_CONFIG_DEPTH`."""
+    larger than :data:`MAX_CONFIG_BYTES` or nested deeper than :data:`MAX_CONFIG_DEPTH`, its
+    message calling the file ``what`` ("config", "study")."""
     try:
         size = Path(path).stat().st_size
         if size > MAX_CONFIG_BYTES:
-            raise TrainError(
-                f"config {path} is {size} bytes; at most {MAX_CONFIG_BYTES} are read"
-            )
+            raise TrainError(f"{what} {path} is {size} bytes; at most {MAX_CONFIG_BYTES} are read")
         text = Path(path).read_text()
     except OSError as err:
-        raise TrainError(f"cannot read config {path}: {err.strerror}") from None
+        raise TrainError(f"cannot read {what} {path}: {err.strerror}") from None
     except UnicodeDecodeError as err:
-        raise TrainError(f"config {path} is not UTF-8 text: {err.reason}") from None
+        raise TrainError(f"{what} {path} is not UTF-8 text: {err.reason}") from None
     try:
         depth = _nesting_depth(text)
         if depth > MAX_CONFIG_DEPTH:
             raise TrainError(
-                f"config {path} nests {depth} levels deep; at most {MAX_CONFIG_DEPTH} are allowed"
+                f"{what} {path} nests {depth} levels deep; at most {MAX_CONFIG_DEPTH} are allowed"
             )
         data = yaml.safe_load(text)
     except yaml.YAMLError as err:
-        raise TrainError(f"config {path} is not valid YAML: {str(err).splitlines()[0]}") from None
+        raise TrainError(f"{what} {path} is not valid YAML: {str(err).splitlines()[0]}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise TrainError(f"config {path} must be a mapping of keys, got {type(data).__name__}")
+        raise TrainError(f"{what} {path} must be a mapping of keys, got {type(data).__name__}")
     return data
 
 
