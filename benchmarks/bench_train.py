@@ -27,7 +27,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
 import phantom_mmac.train  # noqa: F401  (registers PhantomResidual-v0)
 from phantom_mmac.train import config as cfg
-from phantom_mmac.train.runner import algo_kwargs, make_vec_env, normalized
+from phantom_mmac.train.sb3_setup import algo_kwargs, make_vec_env, normalized
 from phantom_mmac.train.tasks import RESIDUAL_TASK
 
 N_ENVS = 8

@@ -16,9 +16,10 @@ import torch  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 
 from phantom_mmac.train.agents import load_learned_policy  # noqa: E402
+from phantom_mmac.train.checkpoints import Checkpoints  # noqa: E402
 from phantom_mmac.train.cli import main  # noqa: E402
 from phantom_mmac.train.config import algorithm_class  # noqa: E402
-from phantom_mmac.train.runner import Checkpoints, Run  # noqa: E402
+from phantom_mmac.train.runner import Run  # noqa: E402
 
 # Small and fast: 2 envs, 50-step episodes, frequent evaluations and checkpoints.
 TINY = {

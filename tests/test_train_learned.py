@@ -12,9 +12,9 @@ pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
 from stable_baselines3 import PPO  # noqa: E402
 
+from phantom_mmac.train.agent_files import agent_metadata, save_agent  # noqa: E402
 from phantom_mmac.train.agents import LearnedResidualPolicy, load_learned_policy  # noqa: E402
 from phantom_mmac.train.metadata import metadata_path  # noqa: E402
-from phantom_mmac.train.runner import agent_metadata, save_agent  # noqa: E402
 from phantom_mmac.train.task import TrackingTask  # noqa: E402
 from phantom_mmac.train.tasks import RESIDUAL_TASK  # noqa: E402
 from phantom_mmac.train.vec_env import residual_vec_env  # noqa: E402

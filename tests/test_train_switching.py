@@ -273,8 +273,8 @@ def test_saved_agent_acts_as_in_its_env(tmp_path):
     import torch
     from stable_baselines3 import PPO
 
+    from phantom_mmac.train.agent_files import agent_metadata, save_agent
     from phantom_mmac.train.agents import load_learned_policy
-    from phantom_mmac.train.runner import agent_metadata, save_agent
     from phantom_mmac.train.tasks import SWITCHING_TASK
 
     torch.set_num_threads(1)
