@@ -157,6 +157,15 @@ def _nesting_depth(text: str) -> int:
     return deepest
 
 
+def _yaml_problem(err: yaml.YAMLError) -> str:
+    """PyYAML's error as one line: what is wrong and where (its own text spans four lines)."""
+    problem = getattr(err, "problem", None)
+    mark = getattr(err, "problem_mark", None)
+    if problem is None or mark is None:
+        return str(err).splitlines()[0]
+    return f"{problem} at line {mark.line + 1}, column {mark.column + 1}"
+
+
 def read_yaml(path: str | Path, what: str = "config") -> dict[str, Any]:
     """A YAML mapping from ``path`` (safe_load); TrainError if missing, unparsable, not a map,
     larger than :data:`MAX_CONFIG_BYTES` or nested deeper than :data:`MAX_CONFIG_DEPTH`, its
@@ -178,7 +187,7 @@ def read_yaml(path: str | Path, what: str = "config") -> dict[str, Any]:
             )
         data = yaml.safe_load(text)
     except yaml.YAMLError as err:
-        raise TrainError(f"{what} {path} is not valid YAML: {str(err).splitlines()[0]}") from None
+        raise TrainError(f"{what} {path} is not valid YAML: {_yaml_problem(err)}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
