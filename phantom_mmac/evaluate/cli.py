@@ -1,8 +1,12 @@
 """``phantom-mmac evaluate``: play policies on identical episodes, write tables, figures and the
 verdict on each of the paper's claims.
 
-    phantom-mmac evaluate [--scenario NAME ...] [--policy NAME[:PATH] ...] [--seeds N]
-                          [--workers K] [--out DIR] [--duration S] [--quiet]
+    phantom-mmac evaluate [--scenario NAME ...] [--study FILE.yaml] [--policy NAME[:PATH] ...]
+                          [--seeds N] [--workers K] [--out DIR] [--duration S] [--quiet]
+
+``--study FILE.yaml`` plays the scenarios of a study file (docs/studies.md) instead of the
+built-in ones; ``--scenario`` then picks among the study's scenarios by name, and
+``--policy``, ``--seeds`` and ``--duration`` apply to them as to built-in scenarios.
 
 Every bad input (names, numbers, the output folder, a learned agent's files) is found before
 any episode runs and reported as one line with exit status 2. The run folder is created
@@ -53,7 +57,7 @@ MIN_DURATION = 0.005  # s: one control period
 MAX_SEEDS = 10_000
 PROG = "phantom-mmac evaluate"
 # Bytes per episode and control step of the traces runner.play holds for a batch: 28 float64
-# (error, q, q_d, tau: 3 each; theta, theta_hat: 8 each), 2 int64 (active_candidate,
+# (error, q, q_des, tau: 3 each; theta, theta_hat: 8 each), 2 int64 (active_candidate,
 # switch_count) and 1 bool (valid).
 TRACE_BYTES_PER_STEP = 28 * 8 + 2 * 8 + 1
 # members every Stable-Baselines3 model zip has (SB3 save_to_zip_file)
@@ -121,7 +125,16 @@ def build_parser(prog: str = "phantom-mmac evaluate") -> OneLineParser:
         help="scenario to run (repeatable, a name given twice runs once; default: "
         f"{', '.join(DEFAULT_SCENARIOS)}); also "
         f"{', '.join(n for n in SCENARIOS if n not in DEFAULT_SCENARIOS)}, and "
-        + ", ".join(f"{g} (= {' + '.join(m)})" for g, m in SCENARIO_GROUPS.items()),
+        + ", ".join(f"{g} (= {' + '.join(m)})" for g, m in SCENARIO_GROUPS.items())
+        + "; with --study, the study's scenario of that name",
+    )
+    p.add_argument(
+        "--study",
+        type=Path,
+        metavar="FILE.yaml",
+        help="play the scenarios of this study file instead of the built-in ones (schema: "
+        "docs/studies.md; the built-in ones as files: examples/studies/); checked whole before "
+        "any episode",
     )
     p.add_argument(
         "--policy",
@@ -233,7 +246,9 @@ def with_shipped_agents(sc: Scenario) -> Scenario:
     return sc.with_runs(sc.runs + shipped)
 
 
-def select_scenarios(args: argparse.Namespace) -> list[Scenario]:
+def builtin_scenarios(args: argparse.Namespace) -> list[Scenario]:
+    """The built-in scenarios of ``--scenario`` (default: DEFAULT_SCENARIOS), with the shipped
+    agents where they belong unless ``--policy`` names the policies."""
     names = [m for n in args.scenario or DEFAULT_SCENARIOS for m in SCENARIO_GROUPS.get(n, (n,))]
     names = list(dict.fromkeys(names))  # a scenario named twice (or in a group) runs once
     unknown = [n for n in names if n not in SCENARIOS]
@@ -243,6 +258,21 @@ def select_scenarios(args: argparse.Namespace) -> list[Scenario]:
     chosen = [SCENARIOS[n] for n in names]
     if not args.policy:
         chosen = [with_shipped_agents(sc) for sc in chosen]
+    return chosen
+
+
+def select_scenarios(args: argparse.Namespace) -> list[Scenario]:
+    """The scenarios to play, built-in or of ``--study`` (its runs as written: no shipped
+    agents added), with ``--duration`` and ``--policy`` applied."""
+    if args.study is None:
+        chosen = builtin_scenarios(args)
+    else:
+        from phantom_mmac.evaluate.study import StudyError, load_study, select
+
+        try:
+            chosen = select(load_study(args.study), args.scenario, args.study)
+        except StudyError as err:
+            raise CliError(str(err)) from None
     if args.duration is not None:
         chosen = [dataclasses.replace(s, duration=args.duration) for s in chosen]
     if args.policy:

@@ -1,0 +1,304 @@
+"""Study files (``phantom-mmac evaluate --study FILE.yaml``): the shipped files are the built-in
+scenarios, a scenario survives the trip to a file and back, every kind of bad study is exit 2
+with one line naming the key's path before any episode, and a study plays the numbers of the
+built-in scenario it writes down."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from phantom_mmac.envs.dynamics import NOMINAL_THETA
+from phantom_mmac.evaluate import cli
+from phantom_mmac.evaluate.scenarios import SCENARIOS, Run, Scenario
+from phantom_mmac.evaluate.study import (
+    BUILTIN_FILES,
+    SCENARIO_KEYS,
+    StudyError,
+    dump_study,
+    load_study,
+    parse_study,
+    scenario_dict,
+    write_builtin_studies,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+EXAMPLES = REPO / "examples" / "studies"
+
+
+# ------------------------------------------------------------------ the shipped files
+
+
+@pytest.mark.parametrize("stem", list(BUILTIN_FILES))
+def test_each_shipped_file_reads_as_the_builtin_scenarios(stem):
+    assert load_study(EXAMPLES / f"{stem}.yaml") == [SCENARIOS[n] for n in BUILTIN_FILES[stem]]
+
+
+def test_the_shipped_files_hold_every_builtin_scenario_once():
+    held = [name for names in BUILTIN_FILES.values() for name in names]
+    assert sorted(held) == sorted(SCENARIOS)
+    assert BUILTIN_FILES["conditions_map"] == (
+        "conditions_map_nominal",
+        "conditions_map_randomized",
+    )
+
+
+def test_the_shipped_files_are_what_the_generator_writes(tmp_path):
+    """``python -m phantom_mmac.evaluate.study examples/studies`` regenerates them: after a
+    change to a built-in scenario this test fails until the files are rewritten."""
+    written = write_builtin_studies(tmp_path)
+    assert sorted(p.name for p in written) == sorted(p.name for p in EXAMPLES.glob("*.yaml"))
+    for path in written:
+        assert path.read_bytes() == (EXAMPLES / path.name).read_bytes(), path.name
+        assert path.read_text().startswith("# The built-in scenario")
+
+
+def test_the_keys_are_the_scenario_fields():
+    assert sorted(SCENARIO_KEYS) == sorted(f.name for f in dataclasses.fields(Scenario))
+
+
+# ------------------------------------------------------------------ to a file and back
+
+
+def test_a_minimal_study_takes_the_scenario_defaults():
+    (sc,) = parse_study({"scenarios": [{"name": "s", "runs": [{"policy": "cac"}]}]})
+    assert sc == Scenario("s", "", (Run("cac", "cac"),))
+    assert (sc.env_id, sc.duration, sc.n_seeds, sc.seed_base) == ("PhantomTracking-v0", 24.0, 1, 0)
+
+
+def test_every_key_survives_the_trip_to_yaml_and_back(tmp_path):
+    model = tmp_path / "agent.zip"
+    model.write_bytes(b"")  # the loader checks the path; evaluate checks the agent's content
+    sc = Scenario(
+        name="all_keys",
+        description="every key away from its default",
+        env_id="PhantomTrackingRandomized-v0",
+        env_kwargs={"encoder_noise": 1e-5, "tau_max": [0.3, 0.3, 0.3]},
+        reset_options={"payload_schedule": [(2.0, 0.01), (3.0, 0.02)]},
+        duration=4.5,
+        n_seeds=3,
+        seed_base=123,
+        period=4.0,
+        event_time=2.0,
+        keep_traces=2,
+        runs=(
+            Run("cac Γ/10", "cac", {"gamma": 0.1 / 3, "kp": [1.0, 2.0, 3.0]}, {"delay": 1}),
+            Run("ct", "computed_torque", {"theta": tuple(1.5 * float(v) for v in NOMINAL_THETA)}),
+            Run("agent", "residual", env_options={"encoder_noise": 0.0}, model_path=str(model)),
+        ),
+    )
+    d = scenario_dict(sc)
+    assert list(d) == list(SCENARIO_KEYS)
+    assert d["runs"][2] == {
+        "label": "agent",
+        "policy": f"residual:{model}",
+        "env_options": {"encoder_noise": 0.0},
+    }
+    text = dump_study([sc], "a header\nof two lines")
+    assert text.startswith("# a header\n# of two lines\n\nscenarios:\n")
+    path = tmp_path / "s.yaml"
+    path.write_text(text)
+    assert load_study(path) == [sc]
+    assert yaml.safe_load(text) == {"scenarios": [json.loads(json.dumps(d))]}
+
+
+def test_a_learned_agent_gets_the_label_the_command_line_gives_it(tmp_path):
+    model = tmp_path / "best.zip"
+    model.write_bytes(b"")
+    (sc,) = parse_study({"scenarios": [{"name": "s", "runs": [{"policy": f"switching:{model}"}]}]})
+    (from_cli,) = cli.parse_policies([f"switching:{model}"])
+    assert sc.runs == (from_cli,) and from_cli.label == "switching:best"
+
+
+# ------------------------------------------------------------------ bad studies: exit 2
+
+
+def _study(*runs: str, scenario: str = "") -> str:
+    body = "".join(f"      - {r}\n" for r in runs)
+    return f"scenarios:\n  - name: s\n{scenario}    runs:\n{body}"
+
+
+GOOD_RUNS = ("{policy: cac}", "{policy: pd}")
+BAD_STUDIES = {
+    "missing file": (None, "cannot read study {path}: No such file or directory"),
+    "YAML syntax": (
+        "scenarios:\n  - name: s\n    runs: [{policy: cac\n",
+        "study {path} is not valid YAML: expected ',' or '}}', but got '<stream end>' at line 4",
+    ),
+    "not a mapping": ("- name: s\n", "study {path} must be a mapping of keys, got list"),
+    "unknown top key": (
+        "scenario: []\n",
+        "study {path}: scenario: unknown key; accepted: scenarios",
+    ),
+    "no scenarios": ("scenarios: []\n", "study {path}: scenarios: must be a non-empty list"),
+    "unknown scenario key": (
+        _study(*GOOD_RUNS, scenario="    seeds: 3\n"),
+        "study {path}: scenarios[0].seeds: unknown key; accepted: name, description, env_id, ",
+    ),
+    "unknown run key": (
+        _study(*GOOD_RUNS, "{policy: cac, label: x, override: {gamma: 1.0}}"),
+        "study {path}: scenarios[0].runs[2].override: unknown key; accepted: label, policy, "
+        "overrides, env_options",
+    ),
+    "bad override value": (
+        _study(*GOOD_RUNS, "{policy: cac, label: x, overrides: {gamma: -1.0}}"),
+        "study {path}: scenarios[0].runs[2].overrides.gamma: must be positive definite, got ",
+    ),
+    "bad override type": (
+        _study(
+            *GOOD_RUNS,
+            "{policy: mm_instant, overrides: {gate: identified, excitation_threshold: 3e-6}}",
+        ),
+        "study {path}: scenarios[0].runs[2].overrides.excitation_threshold: must be a real "
+        "number, got '3e-6'",  # YAML 1.1: 3e-6 without a point is a string
+    ),
+    "override of another setting": (
+        _study("{policy: mm_instant, overrides: {excitation_threshold: 3.0e-6}}"),
+        "study {path}: scenarios[0].runs[0].overrides.excitation_threshold: apply only to "
+        "gate='identified' (gate is 'wellposed')",
+    ),
+    "unknown override": (
+        _study("{policy: cac, overrides: {gama: 1.0}}"),
+        "study {path}: scenarios[0].runs[0].overrides.gama: unknown override for policy 'cac'; "
+        "accepted: allow_unstable, discretization, epsilon, gamma, ",
+    ),
+    "unknown policy": (
+        _study("{policy: cak}"),
+        "study {path}: scenarios[0].runs[0].policy: cak: unknown policy; accepted: pd, ",
+    ),
+    "agent file missing": (
+        _study("{policy: 'residual:no/such.zip'}"),
+        "study {path}: scenarios[0].runs[0].policy: residual:no/such.zip: cannot read model "
+        "file no/such.zip",
+    ),
+    "computed torque without theta": (
+        _study("{policy: computed_torque}"),
+        "study {path}: scenarios[0].runs[0].overrides: computed_torque needs theta=",
+    ),
+    "duplicate label": (
+        _study(*GOOD_RUNS, "{policy: cac}"),
+        "study {path}: scenarios[0].runs[2].label: 'cac' is also runs[0]'s label",
+    ),
+    "bad run env option": (
+        _study(*GOOD_RUNS, "{policy: pd, label: late, env_options: {delay: 99}}"),
+        "study {path}: scenarios[0].runs[2].env_options.delay: must be in [0, 8] samples, got 99",
+    ),
+    "bad reset option": (
+        _study(*GOOD_RUNS, scenario="    reset_options: {payload_schedule: [[1.0, -0.1]]}\n"),
+        "study {path}: scenarios[0].reset_options.payload_schedule: values must be finite and >= 0",
+    ),
+    "unknown reset option": (
+        _study(*GOOD_RUNS, scenario="    reset_options: {payloads: 0.1}\n"),
+        "study {path}: scenarios[0].reset_options.payloads: unknown key; accepted: theta, ",
+    ),
+    "bad env kwarg": (
+        _study(*GOOD_RUNS, scenario="    env_kwargs: {tau_max: [1.0, 2.0]}\n"),
+        "study {path}: scenarios[0].env_kwargs.tau_max: must be 3 finite numbers > 0, got ",
+    ),
+    "unknown env kwarg": (
+        _study(*GOOD_RUNS, scenario="    env_kwargs: {tau: 1.0}\n"),
+        "study {path}: scenarios[0].env_kwargs.tau: unknown key; accepted: coulomb, ",
+    ),
+    "env kwarg evaluate sets": (
+        _study(*GOOD_RUNS, scenario="    env_kwargs: {duration: 3.0}\n"),
+        "study {path}: scenarios[0].env_kwargs.duration: not an env argument here; use "
+        "scenarios[0].duration",
+    ),
+    "unknown env": (
+        _study(*GOOD_RUNS, scenario="    env_id: CartPole-v1\n"),
+        "study {path}: scenarios[0].env_id: unknown env 'CartPole-v1'; accepted: "
+        "PhantomTracking-v0, PhantomTrackingRandomized-v0",
+    ),
+    "too many seeds": (
+        _study(*GOOD_RUNS, scenario="    n_seeds: 10001\n"),
+        "study {path}: scenarios[0].n_seeds: must be an integer in [1, 10000], got 10001",
+    ),
+    "duration below a step": (
+        _study(*GOOD_RUNS, scenario="    duration: 0.001\n"),
+        "study {path}: scenarios[0].duration: must be >= one control period 0.005 s",
+    ),
+    "bad name": (
+        "scenarios:\n  - {name: a/b, runs: [{policy: cac}]}\n",
+        "study {path}: scenarios[0].name: must match [A-Za-z0-9_][A-Za-z0-9_.-]* (it names "
+        "files), got 'a/b'",
+    ),
+    "duplicate scenario": (
+        "scenarios:\n  - {name: a, runs: [{policy: cac}]}\n  - {name: a, runs: [{policy: pd}]}\n",
+        "study {path}: scenarios[1].name: 'a' is also scenarios[0]'s",
+    ),
+}
+
+
+@pytest.mark.parametrize("kind", list(BAD_STUDIES))
+def test_a_bad_study_is_exit_2_with_one_line_naming_the_key(tmp_path, capsys, kind):
+    text, expected = BAD_STUDIES[kind]
+    path = tmp_path / "study.yaml"
+    if text is not None:
+        path.write_text(text)
+    out = tmp_path / "results"
+    assert cli.main(["--study", str(path), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("\n") == 1, err
+    assert err.startswith("phantom-mmac evaluate: error: " + expected.format(path=path)), err
+    assert not out.exists()  # refused before the run folder, so before any episode
+
+
+def test_scenario_picks_among_the_study_s_scenarios(tmp_path, capsys):
+    path = tmp_path / "two.yaml"
+    path.write_text(
+        "scenarios:\n  - {name: a, runs: [{policy: cac}]}\n  - {name: b, runs: [{policy: pd}]}\n"
+    )
+    args = cli.build_parser().parse_args(["--study", str(path), "--scenario", "b"])
+    assert [sc.name for sc in cli.select_scenarios(args)] == ["b"]
+    args = cli.build_parser().parse_args(["--study", str(path), "--duration", "2"])
+    assert [(sc.name, sc.duration) for sc in cli.select_scenarios(args)] == [("a", 2.0), ("b", 2.0)]
+    assert cli.main(["--study", str(path), "--scenario", "payload_step", "--quiet"]) == 2
+    assert capsys.readouterr().err == (
+        f"phantom-mmac evaluate: error: --scenario payload_step: not in study {path}; its "
+        "scenarios: a, b\n"
+    )
+
+
+def test_a_study_error_is_a_value_error_for_library_callers(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(_study("{policy: cac, overrides: {lambda0: 0}}"))
+    with pytest.raises(StudyError, match=r"scenarios\[0\]\.runs\[0\]\.overrides\.lambda0: must "):
+        load_study(path)
+    assert issubclass(StudyError, ValueError)
+
+
+# ------------------------------------------------------------------ end to end
+
+
+def _run_folder(out: Path, *argv: str) -> Path:
+    common = ["--policy", "cac", "--policy", "mm_instant", "--seeds", "3", "--duration", "0.5"]
+    assert cli.main([*argv, *common, "--workers", "1", "--quiet", "--out", str(out)]) == 0
+    (folder,) = out.iterdir()
+    return folder
+
+
+def _without_timings(summary: dict) -> dict:
+    for sc in summary["scenarios"].values():
+        for run in sc["runs"].values():
+            del run["wall_time_s"]
+    return {k: summary[k] for k in ("scenarios", "claims")} | {
+        k: summary["config"][k] for k in ("scenarios", "seeds")
+    }
+
+
+def test_the_shipped_study_plays_the_numbers_of_the_builtin_scenario(tmp_path):
+    """The Monte-Carlo scenario (its own env id and held-out seed block 10000...) played from
+    its file and by name: the same rows to the byte and the same summary less the timings."""
+    by_file = _run_folder(tmp_path / "file", "--study", str(EXAMPLES / "randomized.yaml"))
+    by_name = _run_folder(tmp_path / "name", "--scenario", "randomized")
+    csv_text = (by_file / "summary.csv").read_text()
+    assert csv_text == (by_name / "summary.csv").read_text()
+    rows = csv_text.splitlines()[1:]
+    # cac, mm_instant and its gate=identified variant (--policy keeps a policy's variants)
+    assert [r.split(",")[2] for r in rows] == ["10000", "10001", "10002"] * 3
+    summaries = [json.loads((f / "summary.json").read_text()) for f in (by_file, by_name)]
+    assert _without_timings(summaries[0]) == _without_timings(summaries[1])
