@@ -480,7 +480,7 @@ BAD_RESET_OPTIONS = [
     ("friction_schedule", [[0.0, "x"]]),
     ("reference", "abc"),
     ("initial_state", {"q": {}}),
-    ("initial_state", {"qd": "abc"}),
+    ("initial_state", {"dq": "abc"}),
     ("initial_state", 5),
 ]
 

@@ -89,13 +89,13 @@ def ref_dmass(q: np.ndarray, th: np.ndarray, h: float = 1e-6) -> np.ndarray:
     return np.stack(cols, axis=-1)
 
 
-def ref_coriolis(q: np.ndarray, qd: np.ndarray, th: np.ndarray) -> np.ndarray:
+def ref_coriolis(q: np.ndarray, dq: np.ndarray, th: np.ndarray) -> np.ndarray:
     """C_ij = Σ_k c_ijk q̇_k with c_ijk = ½(∂M_ij/∂q_k + ∂M_ik/∂q_j − ∂M_jk/∂q_i)."""
     dm = ref_dmass(q, th)  # dm[..., i, j, k] = ∂M_ij/∂q_k
     christoffel = 0.5 * (
         dm + np.swapaxes(dm, -1, -2) - np.moveaxis(dm, -1, -3)  # ∂M_ik/∂q_j, ∂M_jk/∂q_i
     )
-    return np.einsum("...ijk,...k->...ij", christoffel, qd)
+    return np.einsum("...ijk,...k->...ij", christoffel, dq)
 
 
 def test_reference_christoffel_index_convention() -> None:
@@ -103,11 +103,11 @@ def test_reference_christoffel_index_convention() -> None:
     # §5.1: C12 = −q̇1 s2 (θ2 c2 + θ6 s3). Central differences with h = 1e-6 are accurate to
     # ~h² |M'''| + eps|M|/h ≈ 1e-12·|θ|, hence the 1e-9·max|θ| bound.
     rng = _rng(1)
-    q, qd, th = _random_q(rng, ()), rng.normal(size=3), _random_theta(rng, ())
+    q, dq, th = _random_q(rng, ()), rng.normal(size=3), _random_theta(rng, ())
     s2, c2, s3 = np.sin(q[1]), np.cos(q[1]), np.sin(q[2])
-    c12 = -qd[0] * s2 * (th[1] * c2 + th[5] * s3)
-    c32 = -th[5] * np.cos(q[1] - q[2]) * qd[1]
-    c = ref_coriolis(q, qd, th)
+    c12 = -dq[0] * s2 * (th[1] * c2 + th[5] * s3)
+    c32 = -th[5] * np.cos(q[1] - q[2]) * dq[1]
+    c = ref_coriolis(q, dq, th)
     assert c[0, 1] == pytest.approx(c12, abs=1e-9 * np.abs(th).max())
     assert c[2, 1] == pytest.approx(c32, abs=1e-9 * np.abs(th).max())
 
@@ -170,15 +170,15 @@ def test_regressor_does_not_depend_on_theta_and_is_linear_in_a() -> None:
 def test_mass_gravity_coriolis_match_independent_model() -> None:
     rng = _rng(4)
     q = _random_q(rng, (200,))
-    qd = rng.normal(scale=3.0, size=(200, 3))
+    dq = rng.normal(scale=3.0, size=(200, 3))
     th = _random_theta(rng, (200,))
     np.testing.assert_allclose(mass_matrix(q, th), ref_mass(q, th), rtol=1e-13, atol=1e-18)
     np.testing.assert_allclose(gravity(q, th), ref_gravity(q, th), rtol=1e-13, atol=1e-18)
     # The Christoffel C from central differences of the test's own M (h = 1e-6): truncation
     # h²|M'''| ≈ 1e-12|θ| plus rounding eps·|M|/h ≈ 1e-10|θ|, times |q̇| ≲ 10.
-    c_ref = ref_coriolis(q, qd, th)
+    c_ref = ref_coriolis(q, dq, th)
     tol = 1e-8 * np.abs(th).max()
-    np.testing.assert_allclose(coriolis_matrix(q, qd, th), c_ref, atol=tol)
+    np.testing.assert_allclose(coriolis_matrix(q, dq, th), c_ref, atol=tol)
     # the non-trivial C entries really are non-zero here (the comparison is not vacuous)
     assert np.abs(c_ref).max() > 1e4 * tol
 
@@ -215,11 +215,11 @@ def test_mass_matrix_symmetric_positive_definite_in_joint_range() -> None:
 def test_mdot_minus_2c_is_skew_symmetric() -> None:
     rng = _rng(6)
     q = _random_q(rng, (300,))
-    qd = rng.normal(scale=2.0, size=(300, 3))
+    dq = rng.normal(scale=2.0, size=(300, 3))
     th = _random_theta(rng, (300,))
     h = 1e-6
-    mdot = (mass_matrix(q + h * qd, th) - mass_matrix(q - h * qd, th)) / (2 * h)
-    n = mdot - 2 * coriolis_matrix(q, qd, th)
+    mdot = (mass_matrix(q + h * dq, th) - mass_matrix(q - h * dq, th)) / (2 * h)
+    n = mdot - 2 * coriolis_matrix(q, dq, th)
     # FD error of Ṁ ≈ h²|q̇|³|M'''| + eps|M|/h ≈ 1e-10·|θ|·|q̇|³
     np.testing.assert_allclose(n + np.swapaxes(n, -1, -2), 0.0, atol=1e-7 * np.abs(th).max())
     assert np.abs(n).max() > 1e-4 * np.abs(th).max()  # not trivially zero
@@ -287,17 +287,17 @@ def test_potential_energy_gradient_is_gravity() -> None:
 def test_forward_dynamics_inverts_the_model(coulomb_velocity: float) -> None:
     rng = _rng(10)
     q = _random_q(rng, (6, 50))
-    qd = rng.normal(scale=0.5, size=(6, 50, 3))
+    dq = rng.normal(scale=0.5, size=(6, 50, 3))
     tau = rng.uniform(-0.4, 0.4, size=(6, 50, 3))
     th = _random_theta(rng, (50,))
     visc = np.array([5e-4, 1e-3, 2e-3])
     coul = np.array([0.01, 0.02, 0.005])
-    qdd = forward_dynamics(q, qd, tau, th, visc, coul, coulomb_velocity)
-    assert qdd.shape == (6, 50, 3)
-    friction = visc * qd + coul * np.tanh(qd / coulomb_velocity)
+    ddq = forward_dynamics(q, dq, tau, th, visc, coul, coulomb_velocity)
+    assert ddq.shape == (6, 50, 3)
+    friction = visc * dq + coul * np.tanh(dq / coulomb_velocity)
     residual = (
-        np.einsum("...ij,...j->...i", ref_mass(q, th), qdd)
-        + np.einsum("...ij,...j->...i", ref_coriolis(q, qd, th), qd)
+        np.einsum("...ij,...j->...i", ref_mass(q, th), ddq)
+        + np.einsum("...ij,...j->...i", ref_coriolis(q, dq, th), dq)
         + ref_gravity(q, th)
         + friction
     )
@@ -305,7 +305,7 @@ def test_forward_dynamics_inverts_the_model(coulomb_velocity: float) -> None:
     np.testing.assert_allclose(residual, tau, atol=1e-10)
     # friction_torque is the same law
     np.testing.assert_allclose(
-        dyn.friction_torque(qd, visc, coul, coulomb_velocity), friction, rtol=1e-15
+        dyn.friction_torque(dq, visc, coul, coulomb_velocity), friction, rtol=1e-15
     )
 
 
@@ -317,13 +317,13 @@ def test_forward_dynamics_rejects_bad_coulomb_velocity() -> None:
 # --------------------------------------------------------------------------------------
 # Integration: energy, convergence, kernels
 # --------------------------------------------------------------------------------------
-def _roll(q, qd, n_periods, tau=None, n_sub=5, dt=0.005, **friction):
+def _roll(q, dq, n_periods, tau=None, n_sub=5, dt=0.005, **friction):
     qs, vs = [], []
     for k in range(n_periods):
         t = np.zeros(3) if tau is None else tau[k]
-        q, qd = integrator.rk4_period(q, qd, t, NOMINAL_THETA, dt, n_sub, **friction)
+        q, dq = integrator.rk4_period(q, dq, t, NOMINAL_THETA, dt, n_sub, **friction)
         qs.append(q)
-        vs.append(qd)
+        vs.append(dq)
     return np.array(qs), np.array(vs)
 
 
@@ -389,20 +389,20 @@ def test_parallel_and_serial_kernels_bit_identical() -> None:
     rng = _rng(12)
     n = 300
     q = _random_q(rng, (n,))
-    qd = rng.normal(size=(n, 3))
+    dq = rng.normal(size=(n, 3))
     tau = rng.uniform(-0.3, 0.3, size=(n, 3))
     th = _random_theta(rng, (n,))
     visc = rng.uniform(0, 1e-3, size=(n, 3))
     coul = rng.uniform(0, 0.02, size=(n, 3))
     outs = []
     for kernel in (integrator._rk4_period_serial, integrator._rk4_period_parallel):
-        q_out, qd_out = np.empty_like(q), np.empty_like(q)
-        kernel(q, qd, tau, th, visc, coul, 0.01, 0.005, 5, q_out, qd_out)
-        outs.append((q_out, qd_out))
+        q_out, dq_out = np.empty_like(q), np.empty_like(q)
+        kernel(q, dq, tau, th, visc, coul, 0.01, 0.005, 5, q_out, dq_out)
+        outs.append((q_out, dq_out))
     np.testing.assert_array_equal(outs[0][0], outs[1][0])
     np.testing.assert_array_equal(outs[0][1], outs[1][1])
     # and the public front end (which picks the parallel kernel at n >= 256) agrees too
-    q1, v1 = integrator.rk4_period(q, qd, tau, th, 0.005, 5, viscous=visc, coulomb=coul)
+    q1, v1 = integrator.rk4_period(q, dq, tau, th, 0.005, 5, viscous=visc, coulomb=coul)
     np.testing.assert_array_equal(q1, outs[0][0])
     np.testing.assert_array_equal(v1, outs[0][1])
     assert not np.array_equal(q1, q)  # something moved
@@ -542,8 +542,8 @@ def test_min_m11_part_against_dense_grid() -> None:
     )
     # grid min ≥ true min; it exceeds it by at most ½|∂²M11/∂q²|(Δq/2)² per axis, and
     # |∂²M11/∂q²| ≤ 2(|θ2| + |θ3+θ5| + 2|θ6|).
-    dq = np.pi / 720
-    slack = 2 * (np.abs(t2) + np.abs(t35) + 2 * np.abs(t6)) * (dq / 2) ** 2
+    grid_step = np.pi / 720
+    slack = 2 * (np.abs(t2) + np.abs(t35) + 2 * np.abs(t6)) * (grid_step / 2) ** 2
     assert np.all(bound <= grid_min + 1e-12)
     assert np.all(grid_min - bound <= slack + 1e-12)
     # the sample exercises both signs of the bound

@@ -42,8 +42,8 @@ def _actions(seed: int, n: int, scale: float = 0.3) -> np.ndarray:
 
 def _gravity_hold(info: dict, kp: float = 1.0, kd: float = 0.05) -> np.ndarray:
     """PD + gravity compensation on the true state (keeps the arm inside its limits)."""
-    q_d = info["q"] - info["tracking_error"]
-    return gravity(info["q"], info["theta"]) + kp * (q_d - info["q"]) - kd * info["qd"]
+    q_des = info["q"] - info["tracking_error"]
+    return gravity(info["q"], info["theta"]) + kp * (q_des - info["q"]) - kd * info["dq"]
 
 
 # --------------------------------------------------------------------------------------
@@ -85,18 +85,18 @@ def _check_encoder(obs: np.ndarray, q_true: np.ndarray) -> None:
 def test_reset_observation_layout(seed: int) -> None:
     env = _env()
     obs, info = env.reset(seed=seed)
-    q_d, qd_d, qdd_d = FilteredSquareWave()(0.0)
+    q_des, dq_des, ddq_des = FilteredSquareWave()(0.0)
     assert info["t"] == 0.0
     # the robot starts at rest on the reference
-    np.testing.assert_array_equal(info["q"], q_d)
-    np.testing.assert_array_equal(info["qd"], qd_d)
+    np.testing.assert_array_equal(info["q"], q_des)
+    np.testing.assert_array_equal(info["dq"], dq_des)
     np.testing.assert_array_equal(info["tracking_error"], 0.0)
     np.testing.assert_array_equal(info["tau"], 0.0)
     _check_encoder(obs, info["q"])
-    np.testing.assert_array_equal(obs[3:6], q_d)
-    np.testing.assert_array_equal(obs[6:9], qd_d)
-    np.testing.assert_array_equal(obs[9:12], qdd_d)
-    # the reference starts at q_d = home, q̇_d = 0 and accelerates: q̈_d(0) = A ω_n² = 2 rad/s²
+    np.testing.assert_array_equal(obs[3:6], q_des)
+    np.testing.assert_array_equal(obs[6:9], dq_des)
+    np.testing.assert_array_equal(obs[9:12], ddq_des)
+    # the reference starts at q_des = home, q̇_d = 0 and accelerates: q̈_d(0) = A ω_n² = 2 rad/s²
     np.testing.assert_allclose(obs[9:12], 0.5 * 2.0**2)
 
 
@@ -109,10 +109,10 @@ def test_observation_while_moving_is_encoder_and_reference() -> None:
         assert not terminated
         assert info["t"] == pytest.approx(k * DT, abs=1e-12)
         _check_encoder(obs, info["q"])
-        q_d, qd_d, qdd_d = ref(k * DT)
-        np.testing.assert_allclose(obs[3:], np.concatenate([q_d, qd_d, qdd_d]), rtol=1e-13)
-        np.testing.assert_allclose(info["tracking_error"], info["q"] - q_d, rtol=1e-13)
-    assert np.abs(info["qd"]).max() > 0.01  # the arm did move, so quantization was exercised
+        q_des, dq_des, ddq_des = ref(k * DT)
+        np.testing.assert_allclose(obs[3:], np.concatenate([q_des, dq_des, ddq_des]), rtol=1e-13)
+        np.testing.assert_allclose(info["tracking_error"], info["q"] - q_des, rtol=1e-13)
+    assert np.abs(info["dq"]).max() > 0.01  # the arm did move, so quantization was exercised
 
 
 def test_reference_through_a_switch_instant() -> None:
@@ -144,12 +144,12 @@ def test_saturation_applies_exactly_tau_max() -> None:
     _, _, _, _, info = env.step(np.array([1e6, -1e6, 50.0]))
     np.testing.assert_array_equal(info["tau"], [TAU_MAX[0], -TAU_MAX[1], TAU_MAX[2]])
     # and the plant felt exactly that torque
-    q1, qd1 = rk4_period(
-        info0["q"], info0["qd"], info["tau"], info0["theta"], DT, 5,
+    q1, dq1 = rk4_period(
+        info0["q"], info0["dq"], info["tau"], info0["theta"], DT, 5,
         viscous=VISCOUS, coulomb=COULOMB, coulomb_velocity=COULOMB_VELOCITY,
     )  # fmt: skip
     np.testing.assert_allclose(info["q"], q1, rtol=1e-13, atol=1e-15)
-    np.testing.assert_allclose(info["qd"], qd1, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(info["dq"], dq1, rtol=1e-13, atol=1e-15)
 
 
 @pytest.mark.parametrize(
@@ -173,27 +173,27 @@ TAUS = [np.array([0.05, -0.1, 0.08]), np.array([0.3, 0.25, -0.3])]
 def test_step_equals_rk4_period_with_env_friction(tau: np.ndarray) -> None:
     env = _env()
     _, info0 = env.reset(seed=3)
-    q, qd = info0["q"], info0["qd"]
+    q, dq = info0["q"], info0["dq"]
     for k in range(3):
         _, _, _, _, info = env.step(tau * (k + 1) / 3)
-        q, qd = rk4_period(
-            q, qd, tau * (k + 1) / 3, info0["theta"], DT, 5,
+        q, dq = rk4_period(
+            q, dq, tau * (k + 1) / 3, info0["theta"], DT, 5,
             viscous=VISCOUS, coulomb=COULOMB, coulomb_velocity=COULOMB_VELOCITY,
         )  # fmt: skip
         # same arithmetic, possibly in another kernel: agreement to rounding
         np.testing.assert_allclose(info["q"], q, rtol=1e-13, atol=1e-15)
-        np.testing.assert_allclose(info["qd"], qd, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(info["dq"], dq, rtol=1e-13, atol=1e-15)
         np.testing.assert_array_equal(info["theta"], info0["theta"])
 
 
-def _ivp_step(q, qd, tau, theta, visc, coul, v_eps=COULOMB_VELOCITY, dt=DT):
+def _ivp_step(q, dq, tau, theta, visc, coul, v_eps=COULOMB_VELOCITY, dt=DT):
     def rhs(_t, x):
         return np.concatenate(
             [x[3:], forward_dynamics(x[:3], x[3:], tau, theta, visc, coul, v_eps)]
         )
 
     sol = solve_ivp(
-        rhs, (0.0, dt), np.concatenate([q, qd]), method="DOP853", rtol=1e-13, atol=1e-14
+        rhs, (0.0, dt), np.concatenate([q, dq]), method="DOP853", rtol=1e-13, atol=1e-14
     )
     return sol.y[:3, -1], sol.y[3:, -1]
 
@@ -204,9 +204,9 @@ def test_step_matches_solve_ivp_without_friction(tau: np.ndarray) -> None:
     env = _env(friction=False)
     _, info0 = env.reset(seed=3)
     _, _, _, _, info = env.step(tau)
-    q, qd = _ivp_step(info0["q"], info0["qd"], tau, info0["theta"], 0.0, 0.0)
+    q, dq = _ivp_step(info0["q"], info0["dq"], tau, info0["theta"], 0.0, 0.0)
     np.testing.assert_allclose(info["q"], q, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(info["qd"], qd, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(info["dq"], dq, rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("tau", TAUS)
@@ -218,10 +218,10 @@ def test_step_matches_solve_ivp_with_friction(tau: np.ndarray) -> None:
     env = _env(n_substeps=320)
     _, info0 = env.reset(seed=3)
     _, _, _, _, info = env.step(tau)
-    q, qd = _ivp_step(info0["q"], info0["qd"], tau, info0["theta"], VISCOUS, COULOMB)
+    q, dq = _ivp_step(info0["q"], info0["dq"], tau, info0["theta"], VISCOUS, COULOMB)
     np.testing.assert_allclose(info["q"], q, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(info["qd"], qd, rtol=0, atol=1e-9)
-    assert np.abs(qd).min() > 1e-3  # all joints moved, so friction was active
+    np.testing.assert_allclose(info["dq"], dq, rtol=0, atol=1e-9)
+    assert np.abs(dq).min() > 1e-3  # all joints moved, so friction was active
 
 
 def test_reward_formula() -> None:
@@ -346,7 +346,7 @@ def test_divergence_terminates_with_reason(joint: int) -> None:
     action[joint] = TAU_MAX[joint]
     for _ in range(100):
         _, reward, terminated, truncated, info = env.step(action)
-        assert np.all(np.isfinite(info["q"])) and np.all(np.isfinite(info["qd"]))
+        assert np.all(np.isfinite(info["q"])) and np.all(np.isfinite(info["dq"]))
         assert np.isfinite(reward)
         if terminated:
             break
@@ -354,7 +354,7 @@ def test_divergence_terminates_with_reason(joint: int) -> None:
     assert info["termination_reason"] in {"runaway_speed", "joint_limit_exceeded"}
     # the reason is true: speed above 50 rad/s or a limit exceeded by more than 0.5 rad
     if info["termination_reason"] == "runaway_speed":
-        assert np.abs(info["qd"]).max() > 50.0
+        assert np.abs(info["dq"]).max() > 50.0
 
 
 @pytest.mark.parametrize(
@@ -432,46 +432,46 @@ def test_payload_schedule_switches_theta() -> None:
             if switched_at is None:
                 switched_at = info["t"]
                 # and that θ is what moved the plant during this period (gravity appears)
-                q1, qd1 = rk4_period(
-                    prev["q"], prev["qd"], np.zeros(3), after, DT, 5,
+                q1, dq1 = rk4_period(
+                    prev["q"], prev["dq"], np.zeros(3), after, DT, 5,
                     viscous=VISCOUS, coulomb=COULOMB, coulomb_velocity=COULOMB_VELOCITY,
                 )  # fmt: skip
-                np.testing.assert_allclose(info["qd"], qd1, rtol=1e-12, atol=1e-15)
-                assert np.abs(info["qd"]).max() > 0
-                np.testing.assert_array_equal(prev["qd"], 0.0)  # at rest before the switch
+                np.testing.assert_allclose(info["dq"], dq1, rtol=1e-12, atol=1e-15)
+                assert np.abs(info["dq"]).max() > 0
+                np.testing.assert_array_equal(prev["dq"], 0.0)  # at rest before the switch
         prev = info
     assert switched_at == pytest.approx(0.505, abs=1e-9)  # first period starting at t ≥ 0.5 s
 
 
 def test_initial_state_option() -> None:
     env = _env()
-    q0, qd0 = np.array([0.3, -0.2, 0.9]), np.array([0.1, 0.0, -0.2])
-    obs, info = env.reset(seed=0, options={"initial_state": {"q": q0, "qd": qd0}})
+    q0, dq0 = np.array([0.3, -0.2, 0.9]), np.array([0.1, 0.0, -0.2])
+    obs, info = env.reset(seed=0, options={"initial_state": {"q": q0, "dq": dq0}})
     np.testing.assert_array_equal(info["q"], q0)
-    np.testing.assert_array_equal(info["qd"], qd0)
+    np.testing.assert_array_equal(info["dq"], dq0)
     _check_encoder(obs, q0)
     np.testing.assert_allclose(info["tracking_error"], q0 - FilteredSquareWave()(0.0)[0])
     _, info = env.reset(seed=0, options={"initial_state": {"q": q0}})
-    np.testing.assert_array_equal(info["qd"], 0.0)  # q̇ from the reference (at rest)
+    np.testing.assert_array_equal(info["dq"], 0.0)  # q̇ from the reference (at rest)
 
 
 def test_delay_option_delays_torque_by_whole_steps() -> None:
     env = _env()
     _, info0 = env.reset(seed=0, options={"delay": 2, "theta": NO_GRAVITY_THETA})
     actions = _actions(3, 6)
-    q, qd = info0["q"], info0["qd"]
+    q, dq = info0["q"], info0["dq"]
     for k, a in enumerate(actions):
         _, _, _, _, info = env.step(a)
         expected = np.zeros(3) if k < 2 else actions[k - 2]
         np.testing.assert_array_equal(info["tau"], expected)
-        q, qd = rk4_period(
-            q, qd, expected, NO_GRAVITY_THETA, DT, 5,
+        q, dq = rk4_period(
+            q, dq, expected, NO_GRAVITY_THETA, DT, 5,
             viscous=VISCOUS, coulomb=COULOMB, coulomb_velocity=COULOMB_VELOCITY,
         )  # fmt: skip
         np.testing.assert_allclose(info["q"], q, rtol=1e-13, atol=1e-15)
-        np.testing.assert_allclose(info["qd"], qd, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(info["dq"], dq, rtol=1e-13, atol=1e-15)
         if k < 2:
-            np.testing.assert_array_equal(info["qd"], 0.0)  # nothing reached the motors yet
+            np.testing.assert_array_equal(info["dq"], 0.0)  # nothing reached the motors yet
     # a fresh episode without the option has no delay again
     env.reset(seed=0)
     _, _, _, _, info = env.step(actions[0])
@@ -485,16 +485,16 @@ def test_disturbance_option_adds_to_dynamics() -> None:
     tau = np.array([0.02, 0.05, -0.04])
     _, _, _, _, info = env.step(tau)
     np.testing.assert_array_equal(info["tau"], tau)  # the applied motor torque, without d
-    q1, qd1 = rk4_period(
-        info0["q"], info0["qd"], tau + d, info0["theta"], DT, 5,
+    q1, dq1 = rk4_period(
+        info0["q"], info0["dq"], tau + d, info0["theta"], DT, 5,
         viscous=VISCOUS, coulomb=COULOMB, coulomb_velocity=COULOMB_VELOCITY,
     )  # fmt: skip
     np.testing.assert_allclose(info["q"], q1, rtol=1e-13, atol=1e-15)
-    np.testing.assert_allclose(info["qd"], qd1, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(info["dq"], dq1, rtol=1e-13, atol=1e-15)
     # ... and it made a difference
     env.reset(seed=0)
     _, _, _, _, plain = env.step(tau)
-    assert np.abs(plain["qd"] - info["qd"]).min() > 1e-3
+    assert np.abs(plain["dq"] - info["dq"]).min() > 1e-3
 
 
 def test_setpoint_reference_option() -> None:

@@ -42,10 +42,10 @@ def test_child_is_the_stream_spawn_makes(root: np.random.SeedSequence) -> None:
 
 @pytest.mark.parametrize("ref", REFERENCES, ids=lambda r: r.kind)
 def test_initial_state_is_the_reference_at_zero_and_read_only(ref) -> None:
-    q_d, qd_d, _ = ref(0.0)
-    q0, qd0 = ref.initial_state()
-    np.testing.assert_array_equal(q0, q_d)
-    np.testing.assert_array_equal(qd0, qd_d)
+    q_des, dq_des, _ = ref(0.0)
+    q0, dq0 = ref.initial_state()
+    np.testing.assert_array_equal(q0, q_des)
+    np.testing.assert_array_equal(dq0, dq_des)
     assert ref.initial_state()[0] is q0  # computed once
     with pytest.raises(ValueError):
         q0[0] = 1.0  # shared by every episode: nobody may change it
@@ -66,7 +66,7 @@ def test_default_episode_equals_the_explicit_one(payload: float) -> None:
         + point_mass_theta(0.045 + payload, params.l1, params.l2, params.g)
     )
     np.testing.assert_allclose(cached.theta, by_formula, rtol=1e-14)
-    for name in ("viscous", "coulomb", "q0", "qd0", "disturbance"):
+    for name in ("viscous", "coulomb", "q0", "dq0", "disturbance"):
         np.testing.assert_array_equal(getattr(cached, name), getattr(explicit, name))
     # no encoder noise: no noise stream is made (none would be drawn from)
     assert cached.noise_rng is None

@@ -17,7 +17,7 @@ VISCOUS, COULOMB, COULOMB_VELOCITY = 5e-4, 0.01, 0.05  # the env's default frict
 TAU = np.array([0.03, 0.12, -0.04])  # N·m: every joint moves (friction acts on all)
 
 
-def _ivp_period(q, qd, theta, factor):
+def _ivp_period(q, dq, theta, factor):
     """One 5 ms zero-order-hold period of the true dynamics with friction × ``factor``."""
 
     def rhs(_t, x):
@@ -26,7 +26,7 @@ def _ivp_period(q, qd, theta, factor):
         )
         return np.concatenate([x[3:], acc])
 
-    sol = solve_ivp(rhs, (0.0, DT), np.concatenate([q, qd]), method="DOP853", rtol=1e-13,
+    sol = solve_ivp(rhs, (0.0, DT), np.concatenate([q, dq]), method="DOP853", rtol=1e-13,
                     atol=1e-14)  # fmt: skip
     return sol.y[:3, -1], sol.y[3:, -1]
 
@@ -52,15 +52,15 @@ def test_friction_and_payload_schedules_match_an_independent_integration() -> No
         t_start = k * DT
         theta = base + point_mass_theta(_held(payload, t_start, 0.0))
         factor = _held(friction, t_start, 1.0)
-        q, qd = _ivp_period(info["q"], info["qd"], theta, factor)
+        q, dq = _ivp_period(info["q"], info["dq"], theta, factor)
         _, _, terminated, _, nxt = env.step(TAU)
         assert not terminated
         np.testing.assert_allclose(nxt["theta"], theta, rtol=1e-15, atol=0)
         np.testing.assert_allclose(nxt["q"], q, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(nxt["qd"], qd, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(nxt["dq"], dq, rtol=0, atol=1e-9)
         if factor != 1.0:
-            _, qd_unchanged = _ivp_period(info["q"], info["qd"], theta, 1.0)
-            sensitivity = max(sensitivity, float(np.abs(qd_unchanged - qd).min()))
+            _, dq_unchanged = _ivp_period(info["q"], info["dq"], theta, 1.0)
+            sensitivity = max(sensitivity, float(np.abs(dq_unchanged - dq).min()))
         info = nxt
     assert sensitivity > 1e-4  # the friction change was visible on every joint
 
@@ -71,14 +71,14 @@ def test_friction_schedule_scales_the_episodes_own_friction() -> None:
     runs = []
     for options in (None, {"friction_schedule": [(0.0, 1.0)]}):
         env.reset(seed=4, options=options)
-        runs.append(np.array([env.step(TAU)[4]["qd"] for _ in range(20)]))
+        runs.append(np.array([env.step(TAU)[4]["dq"] for _ in range(20)]))
     np.testing.assert_array_equal(runs[0], runs[1])
     # and the next reset without the option has the default friction again
     env.reset(seed=4, options={"friction_schedule": [(0.0, 3.0)]})
-    changed = np.array([env.step(TAU)[4]["qd"] for _ in range(20)])
+    changed = np.array([env.step(TAU)[4]["dq"] for _ in range(20)])
     assert np.abs(changed - runs[0]).max() > 1e-3
     env.reset(seed=4)
-    np.testing.assert_array_equal(np.array([env.step(TAU)[4]["qd"] for _ in range(20)]), runs[0])
+    np.testing.assert_array_equal(np.array([env.step(TAU)[4]["dq"] for _ in range(20)]), runs[0])
 
 
 def test_vector_env_with_a_friction_schedule_equals_single_envs() -> None:

@@ -159,7 +159,7 @@ def test_traces_are_loadable_with_the_documented_shapes(run_folder, summary):
             tr = {k: npz[k] for k in npz.files}
         assert tr["t"].shape == (STEPS,)
         assert tr["tau_max"].shape == (3,)
-        for key in ("error", "q", "q_d", "tau"):
+        for key in ("error", "q", "q_des", "tau"):
             assert tr[key].shape == (1, STEPS, 3), (path.name, key)
         for key in ("theta", "theta_hat"):
             assert tr[key].shape == (1, STEPS, 8), (path.name, key)

@@ -53,7 +53,7 @@ def test_trace_shapes_follow_the_documented_format(randomized_plays):
     assert reasons == ["", "", ""] and tr["valid"].all()
     assert np.isfinite(tr["theta_hat"]).all()  # an adaptive policy reports its estimate
     assert (np.abs(tr["tau"]) <= tr["tau_max"] + 1e-12).all()
-    np.testing.assert_allclose(tr["error"], tr["q"] - tr["q_d"], atol=1e-12)
+    np.testing.assert_allclose(tr["error"], tr["q"] - tr["q_des"], atol=1e-12)
     assert (np.diff(tr["switch_count"], axis=1) >= 0).all()  # cumulative
 
 
@@ -109,7 +109,7 @@ def _runaway(duration: float):
     return dataclasses.replace(
         PAPER_STATE_FEEDBACK,
         duration=duration,
-        reset_options={"initial_state": {"q": [0.0, 0.0, 0.0], "qd": [60.0, 0.0, 0.0]}},
+        reset_options={"initial_state": {"q": [0.0, 0.0, 0.0], "dq": [60.0, 0.0, 0.0]}},
     )
 
 

@@ -23,19 +23,21 @@ def held_input_rhs(_t: float, x: np.ndarray, a: np.ndarray, b: np.ndarray, u: fl
     return a @ x + b * u
 
 
-def run(source, q_meas: np.ndarray, q_d: np.ndarray, qd_d: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Feed ``(steps, n, 3)`` inputs; returns the stacked ``(q_hat, qd_hat)``."""
-    out = [source.update(q, a, b) for q, a, b in zip(q_meas, q_d, qd_d, strict=True)]
+def run(
+    source, q_meas: np.ndarray, q_des: np.ndarray, dq_des: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """Feed ``(steps, n, 3)`` inputs; returns the stacked ``(q_hat, dq_hat)``."""
+    out = [source.update(q, a, b) for q, a, b in zip(q_meas, q_des, dq_des, strict=True)]
     return np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
 
 
 def sine_inputs(n_steps: int, dt: float, n_envs: int = 1, phase: float = 0.0):
     """e1 = 0.1 sin(3t + phase) sampled exactly around a moving reference."""
     t = np.arange(n_steps)[:, None, None] * dt + np.zeros((1, n_envs, 3))
-    q_d = 0.2 * np.cos(t) + np.arange(3) * 0.1
-    qd_d = -0.2 * np.sin(t)
+    q_des = 0.2 * np.cos(t) + np.arange(3) * 0.1
+    dq_des = -0.2 * np.sin(t)
     e1 = 0.1 * np.sin(3.0 * t + phase + np.arange(n_envs)[None, :, None])
-    return q_d + e1, q_d, qd_d, e1
+    return q_des + e1, q_des, dq_des, e1
 
 
 # --- backward difference -------------------------------------------------------------------
@@ -46,25 +48,25 @@ def test_backward_difference_exact_on_linear_motion() -> None:
     a, b = rng.normal(size=(4, 3)), rng.normal(size=(4, 3))
     t = np.arange(20)[:, None, None] * DT
     q = a + b * t
-    qd_d = np.broadcast_to(rng.normal(size=(4, 3)), q.shape)
+    dq_des = np.broadcast_to(rng.normal(size=(4, 3)), q.shape)
     source = BackwardDifference(DT)
     source.reset(4)
-    q_hat, qd_hat = run(source, q, np.zeros_like(q), qd_d)
+    q_hat, dq_hat = run(source, q, np.zeros_like(q), dq_des)
     np.testing.assert_array_equal(q_hat, q)
-    np.testing.assert_array_equal(qd_hat[0], qd_d[0])  # no previous sample: the reference
-    np.testing.assert_allclose(qd_hat[1:], np.broadcast_to(b, qd_hat[1:].shape), atol=1e-10)
+    np.testing.assert_array_equal(dq_hat[0], dq_des[0])  # no previous sample: the reference
+    np.testing.assert_allclose(dq_hat[1:], np.broadcast_to(b, dq_hat[1:].shape), atol=1e-10)
 
 
 def test_backward_difference_masked_reset() -> None:
     q = np.arange(12.0).reshape(4, 3)
-    qd_d = np.full((4, 3), 7.0)
+    dq_des = np.full((4, 3), 7.0)
     source = BackwardDifference(0.5)
     source.reset(4)
-    source.update(q, q, qd_d)
+    source.update(q, q, dq_des)
     source.reset(4, np.array([False, True, False, False]))
-    _, qd_hat = source.update(q + 1.0, q, qd_d)
-    np.testing.assert_array_equal(qd_hat[[0, 2, 3]], 2.0)
-    np.testing.assert_array_equal(qd_hat[1], 7.0)
+    _, dq_hat = source.update(q + 1.0, q, dq_des)
+    np.testing.assert_array_equal(dq_hat[[0, 2, 3]], 2.0)
+    np.testing.assert_array_equal(dq_hat[1], 7.0)
 
 
 # --- high-gain observer --------------------------------------------------------------------
@@ -86,12 +88,12 @@ def test_error_decays_at_the_slow_pole_rate(disc: str) -> None:
     obs = HighGainObserver(DT, n_joints=3, discretization=disc)
     z_slow = abs(obs.discrete_poles[0, 0])
     n = 2
-    obs.reset(n, q_meas=np.zeros((n, 3)), q_d=np.zeros((n, 3)))  # ê1 = 0, ê2 = 0
+    obs.reset(n, q_meas=np.zeros((n, 3)), q_des=np.zeros((n, 3)))  # ê1 = 0, ê2 = 0
     offset = np.array([[0.05, -0.02, 0.01], [0.1, 0.2, -0.3]])  # then e1 jumps and stays
     steps = 200
-    q_hat, qd_hat = run(obs, np.broadcast_to(offset, (steps, n, 3)), *np.zeros((2, steps, n, 3)))
+    q_hat, dq_hat = run(obs, np.broadcast_to(offset, (steps, n, 3)), *np.zeros((2, steps, n, 3)))
     k0 = 40  # the fast mode is gone: |z_fast|^40 < 1e-13
-    ratio = np.abs(qd_hat[k0 + 100]) / np.abs(qd_hat[k0])
+    ratio = np.abs(dq_hat[k0 + 100]) / np.abs(dq_hat[k0])
     np.testing.assert_allclose(ratio, z_slow**100, rtol=0.05)
     np.testing.assert_allclose(q_hat[-1], offset, rtol=1e-2)
 
@@ -109,14 +111,14 @@ def test_sine_tracking_matches_the_predicted_response(disc: str) -> None:
     else:
         f = expm(a_c * DT)
         g = np.linalg.solve(a_c, (f - np.eye(2)) @ b_c)
-    q_meas, q_d, qd_d, e1 = sine_inputs(steps, DT)
-    obs.reset(1, q_meas=q_meas[0], q_d=q_d[0])
-    _, qd_hat = run(obs, q_meas, q_d, qd_d)
+    q_meas, q_des, dq_des, e1 = sine_inputs(steps, DT)
+    obs.reset(1, q_meas=q_meas[0], q_des=q_des[0])
+    _, dq_hat = run(obs, q_meas, q_des, dq_des)
     z = np.exp(1j * omega * DT)
     k = np.arange(1, steps + 1)
     x_ss = np.linalg.solve(z * np.eye(2) - f, g * 0.1)[:, None] * z ** k[None, :]
     e2_ss = x_ss[1].imag
-    deviation = np.abs(qd_hat[:, 0, 0] - qd_d[:, 0, 0] - e2_ss)
+    deviation = np.abs(dq_hat[:, 0, 0] - dq_des[:, 0, 0] - e2_ss)
     z_slow = abs(obs.discrete_poles[0, 0])
     np.testing.assert_allclose(deviation[140] / deviation[40], z_slow**100, rtol=0.05)
     assert deviation[-1] < 1e-4 * np.abs(e2_ss).max()
@@ -126,9 +128,9 @@ def test_exact_discretisation_equals_the_continuous_solution() -> None:
     h1, h2, eps = np.array([15.0, 10.0, 20.0]), np.array([5.0, 3.0, 8.0]), 0.05
     steps = 60
     obs = HighGainObserver(DT, h1=h1, h2=h2, epsilon=eps, discretization="exact")
-    q_meas, q_d, qd_d, e1 = sine_inputs(steps, DT)
-    obs.reset(1, q_meas=q_meas[0], q_d=q_d[0])
-    q_hat, qd_hat = run(obs, q_meas, q_d, qd_d)
+    q_meas, q_des, dq_des, e1 = sine_inputs(steps, DT)
+    obs.reset(1, q_meas=q_meas[0], q_des=q_des[0])
+    q_hat, dq_hat = run(obs, q_meas, q_des, dq_des)
     for j in range(3):
         a_c, b_c = continuous_model(h1[j], h2[j], eps)
         x = np.array([e1[0, 0, j], 0.0])
@@ -143,19 +145,19 @@ def test_exact_discretisation_equals_the_continuous_solution() -> None:
                 atol=1e-14,
             )
             x = sol.y[:, -1]
-            assert q_hat[k, 0, j] - q_d[k, 0, j] == pytest.approx(x[0], abs=1e-9)
-            assert qd_hat[k, 0, j] - qd_d[k, 0, j] == pytest.approx(x[1], abs=1e-9)
+            assert q_hat[k, 0, j] - q_des[k, 0, j] == pytest.approx(x[0], abs=1e-9)
+            assert dq_hat[k, 0, j] - dq_des[k, 0, j] == pytest.approx(x[1], abs=1e-9)
 
 
 def test_euler_differs_from_exact_at_first_order() -> None:
     def gap(dt: float) -> float:
         steps = round(0.3 / dt)
-        q_meas, q_d, qd_d, _ = sine_inputs(steps, dt)
+        q_meas, q_des, dq_des, _ = sine_inputs(steps, dt)
         estimates = []
         for disc in ("euler", "exact"):
             obs = HighGainObserver(dt, discretization=disc)
             obs.reset(1)
-            estimates.append(run(obs, q_meas, q_d, qd_d)[1])
+            estimates.append(run(obs, q_meas, q_des, dq_des)[1])
         return float(np.max(np.abs(estimates[0] - estimates[1])))
 
     gaps = [gap(dt) for dt in (1e-3, 5e-4, 2.5e-4)]
@@ -167,50 +169,51 @@ def test_euler_differs_from_exact_at_first_order() -> None:
 @pytest.mark.parametrize("cls", [HighGainObserver, BackwardDifference])
 def test_batched_update_equals_per_env_updates(cls) -> None:
     n, steps = 5, 30
-    q_meas, q_d, qd_d, _ = sine_inputs(steps, DT, n_envs=n)
+    q_meas, q_des, dq_des, _ = sine_inputs(steps, DT, n_envs=n)
     batch = cls(DT)
-    batch.reset(n, q_meas=q_meas[0], q_d=q_d[0], qd_d=qd_d[0])
-    q_b, qd_b = run(batch, q_meas, q_d, qd_d)
+    batch.reset(n, q_meas=q_meas[0], q_des=q_des[0], dq_des=dq_des[0])
+    q_b, dq_b = run(batch, q_meas, q_des, dq_des)
     for i in range(n):
         single = cls(DT)
         one = slice(i, i + 1)
-        single.reset(1, q_meas=q_meas[0, one], q_d=q_d[0, one], qd_d=qd_d[0, one])
-        q_s, qd_s = run(single, q_meas[:, one], q_d[:, one], qd_d[:, one])
+        single.reset(1, q_meas=q_meas[0, one], q_des=q_des[0, one], dq_des=dq_des[0, one])
+        q_s, dq_s = run(single, q_meas[:, one], q_des[:, one], dq_des[:, one])
         np.testing.assert_array_equal(q_b[:, one], q_s)
-        np.testing.assert_array_equal(qd_b[:, one], qd_s)
+        np.testing.assert_array_equal(dq_b[:, one], dq_s)
 
 
 @pytest.mark.parametrize("with_measurement", [True, False])
 def test_masked_reset_reinitialises_exactly_one_env(with_measurement: bool) -> None:
     n, steps, k_reset = 4, 40, 20
-    q_meas, q_d, qd_d, _ = sine_inputs(steps, DT, n_envs=n)
+    q_meas, q_des, dq_des, _ = sine_inputs(steps, DT, n_envs=n)
     reset_obs, untouched = HighGainObserver(DT), HighGainObserver(DT)
     for obs in (reset_obs, untouched):
-        obs.reset(n, q_meas=q_meas[0], q_d=q_d[0])
-        run(obs, q_meas[:k_reset], q_d[:k_reset], qd_d[:k_reset])
+        obs.reset(n, q_meas=q_meas[0], q_des=q_des[0])
+        run(obs, q_meas[:k_reset], q_des[:k_reset], dq_des[:k_reset])
     mask = np.array([False, False, True, False])
-    given = {"q_meas": q_meas[k_reset], "q_d": q_d[k_reset]} if with_measurement else {}
+    given = {"q_meas": q_meas[k_reset], "q_des": q_des[k_reset]} if with_measurement else {}
     reset_obs.reset(n, mask, **given)
     fresh = HighGainObserver(DT)
-    fresh.reset(1, q_meas=q_meas[k_reset, 2:3], q_d=q_d[k_reset, 2:3])
+    fresh.reset(1, q_meas=q_meas[k_reset, 2:3], q_des=q_des[k_reset, 2:3])
     rest = slice(k_reset, None)
-    q_r, qd_r = run(reset_obs, q_meas[rest], q_d[rest], qd_d[rest])
-    q_u, qd_u = run(untouched, q_meas[rest], q_d[rest], qd_d[rest])
-    q_f, qd_f = run(fresh, q_meas[rest, 2:3], q_d[rest, 2:3], qd_d[rest, 2:3])
+    q_r, dq_r = run(reset_obs, q_meas[rest], q_des[rest], dq_des[rest])
+    q_u, dq_u = run(untouched, q_meas[rest], q_des[rest], dq_des[rest])
+    q_f, dq_f = run(fresh, q_meas[rest, 2:3], q_des[rest, 2:3], dq_des[rest, 2:3])
     others = [0, 1, 3]
     np.testing.assert_array_equal(q_r[:, others], q_u[:, others])
-    np.testing.assert_array_equal(qd_r[:, others], qd_u[:, others])
+    np.testing.assert_array_equal(dq_r[:, others], dq_u[:, others])
     np.testing.assert_array_equal(q_r[:, 2:3], q_f)
-    np.testing.assert_array_equal(qd_r[:, 2:3], qd_f)
-    assert np.abs(qd_r[0, 2] - qd_u[0, 2]).max() > 1e-6  # env 2 really was re-initialised
+    np.testing.assert_array_equal(dq_r[:, 2:3], dq_f)
+    assert np.abs(dq_r[0, 2] - dq_u[0, 2]).max() > 1e-6  # env 2 really was re-initialised
 
 
 def test_reset_without_measurement_initialises_from_the_first_update() -> None:
-    q_meas, q_d, qd_d, _ = sine_inputs(10, DT, n_envs=3, phase=1.0)
+    q_meas, q_des, dq_des, _ = sine_inputs(10, DT, n_envs=3, phase=1.0)
     late, early = HighGainObserver(DT), HighGainObserver(DT)
     late.reset(3)
-    early.reset(3, q_meas=q_meas[0], q_d=q_d[0])
-    for a, b in zip(run(late, q_meas, q_d, qd_d), run(early, q_meas, q_d, qd_d), strict=True):
+    early.reset(3, q_meas=q_meas[0], q_des=q_des[0])
+    late_run, early_run = run(late, q_meas, q_des, dq_des), run(early, q_meas, q_des, dq_des)
+    for a, b in zip(late_run, early_run, strict=True):
         np.testing.assert_array_equal(a, b)
 
 
@@ -247,11 +250,11 @@ Z2 = np.zeros((2, 3))
         (lambda: _allocated(HighGainObserver).reset(3, np.ones(3, dtype=bool)), "n_envs"),
         (lambda: _allocated(HighGainObserver).reset(2, np.ones(3, dtype=bool)), "mask"),
         (lambda: _allocated(BackwardDifference).reset(2, np.ones(2)), "mask"),
-        (lambda: HighGainObserver(DT).reset(2, q_meas=Z2), "q_meas and q_d"),
-        (lambda: HighGainObserver(DT).reset(2, q_meas=np.zeros((3, 3)), q_d=Z2), "q_meas"),
+        (lambda: HighGainObserver(DT).reset(2, q_meas=Z2), "q_meas and q_des"),
+        (lambda: HighGainObserver(DT).reset(2, q_meas=np.zeros((3, 3)), q_des=Z2), "q_meas"),
         (lambda: _allocated(HighGainObserver).update(np.zeros((2, 2)), Z2, Z2), "q_meas"),
-        (lambda: _allocated(HighGainObserver).update(Z2, np.zeros(3), Z2), "q_d"),
-        (lambda: _allocated(BackwardDifference).update(Z2, Z2, np.zeros((1, 3))), "qd_d"),
+        (lambda: _allocated(HighGainObserver).update(Z2, np.zeros(3), Z2), "q_des"),
+        (lambda: _allocated(BackwardDifference).update(Z2, Z2, np.zeros((1, 3))), "dq_des"),
     ],
 )
 def test_invalid_arguments_raise_value_error_naming_them(call, name: str) -> None:
@@ -267,9 +270,9 @@ def test_update_before_reset_is_an_error(cls) -> None:
 
 def test_failed_reset_leaves_the_state_unchanged() -> None:
     obs = HighGainObserver(DT)
-    obs.reset(2, q_meas=np.ones((2, 3)), q_d=Z2)
-    with pytest.raises(ValueError, match="q_d"):
-        obs.reset(5, q_meas=np.ones((5, 3)), q_d=Z2)
+    obs.reset(2, q_meas=np.ones((2, 3)), q_des=Z2)
+    with pytest.raises(ValueError, match="q_des"):
+        obs.reset(5, q_meas=np.ones((5, 3)), q_des=Z2)
     assert obs.n_envs == 2
     q_hat, _ = obs.update(np.ones((2, 3)), Z2, Z2)
     np.testing.assert_allclose(q_hat, 1.0)

@@ -21,7 +21,7 @@ from phantom_mmac.envs.plant import PlantBatch, PlantConfig
 
 # ---- frozen: the acceleration and RK4 kernels as they were before the rewrite ----------
 @nb.njit(inline="always")
-def _old_accel_into(q, qd, tau, th, visc, coul, v_eps, out):
+def _old_accel_into(q, dq, tau, th, visc, coul, v_eps, out):
     s2, c2 = math.sin(q[1]), math.cos(q[1])
     s3, c3 = math.sin(q[2]), math.cos(q[2])
     a = s2 * (th[1] * c2 + th[5] * s3)
@@ -29,12 +29,12 @@ def _old_accel_into(q, qd, tau, th, visc, coul, v_eps, out):
     c23 = th[5] * math.cos(q[1] - q[2])
     m11 = th[0] + th[1] * c2 * c2 + (th[2] + th[4]) * s3 * s3 + 2.0 * th[5] * c2 * s3
     m23 = th[5] * math.sin(q[2] - q[1])
-    h0 = -2.0 * qd[0] * qd[1] * a + 2.0 * qd[0] * qd[2] * b
-    h1 = qd[0] * qd[0] * a + c23 * qd[2] * qd[2]
-    h2 = -qd[0] * qd[0] * b - c23 * qd[1] * qd[1]
-    r0 = tau[0] - h0 - visc[0] * qd[0] - coul[0] * math.tanh(qd[0] / v_eps)
-    r1 = tau[1] - h1 - th[6] * c2 - visc[1] * qd[1] - coul[1] * math.tanh(qd[1] / v_eps)
-    r2 = tau[2] - h2 - th[7] * s3 - visc[2] * qd[2] - coul[2] * math.tanh(qd[2] / v_eps)
+    h0 = -2.0 * dq[0] * dq[1] * a + 2.0 * dq[0] * dq[2] * b
+    h1 = dq[0] * dq[0] * a + c23 * dq[2] * dq[2]
+    h2 = -dq[0] * dq[0] * b - c23 * dq[1] * dq[1]
+    r0 = tau[0] - h0 - visc[0] * dq[0] - coul[0] * math.tanh(dq[0] / v_eps)
+    r1 = tau[1] - h1 - th[6] * c2 - visc[1] * dq[1] - coul[1] * math.tanh(dq[1] / v_eps)
+    r2 = tau[2] - h2 - th[7] * s3 - visc[2] * dq[2] - coul[2] * math.tanh(dq[2] / v_eps)
     det = th[3] * th[4] - m23 * m23
     out[0] = r0 / m11
     out[1] = (th[4] * r1 - m23 * r2) / det
@@ -42,14 +42,14 @@ def _old_accel_into(q, qd, tau, th, visc, coul, v_eps, out):
 
 
 @nb.njit
-def _old_rk4_period(q, qd, tau, th, visc, coul, v_eps, dt, n_sub, q_out, qd_out):
+def _old_rk4_period(q, dq, tau, th, visc, coul, v_eps, dt, n_sub, q_out, dq_out):
     h = dt / n_sub
     for n in range(q.shape[0]):
         buf = np.empty((6, 3))
         xs, vs, acc, acc_sum, x, v = buf[0], buf[1], buf[2], buf[3], buf[4], buf[5]
         for j in range(3):
             x[j] = q[n, j]
-            v[j] = qd[n, j]
+            v[j] = dq[n, j]
         for _ in range(n_sub):
             _old_accel_into(x, v, tau[n], th[n], visc[n], coul[n], v_eps, acc)
             for j in range(3):
@@ -81,13 +81,13 @@ def _old_rk4_period(q, qd, tau, th, visc, coul, v_eps, dt, n_sub, q_out, qd_out)
                 v[j] += h / 6.0 * (acc_sum[j] + acc[j])
         for j in range(3):
             q_out[n, j] = x[j]
-            qd_out[n, j] = v[j]
+            dq_out[n, j] = v[j]
 
 
 # ----------------------------------------------------------------------------------------
 def _random_batch(seed: int, n: int, max_speed: float):
     """Angles in the joint ranges, speeds up to about ``max_speed`` [rad/s] (log-uniform
-    scales from 1 rad/s), torques, θ, friction: ``(q, qd, tau, theta, visc, coul)``."""
+    scales from 1 rad/s), torques, θ, friction: ``(q, dq, tau, theta, visc, coul)``."""
     rng = np.random.default_rng(seed)
     scale = 10.0 ** rng.uniform(0.0, np.log10(max_speed), size=(n, 1))
     return (
@@ -120,12 +120,12 @@ def test_plant_step_equals_the_previous_kernel_on_the_saturated_torque() -> None
     """PlantBatch.step = saturation, then the frozen RK4; non-finite results are rejected
     (state kept, code NON_FINITE) and the others classified by speed and joint limits."""
     n = 300
-    q, qd, tau, theta, visc, coul = _random_batch(70310, n, 30.0)
+    q, dq, tau, theta, visc, coul = _random_batch(70310, n, 30.0)
     cfg = PlantConfig()
     plant = PlantBatch(n, cfg)
     empty = np.zeros((n, 0))
     plant.load(
-        np.arange(n), theta=theta, q0=q, qd0=qd, viscous=visc, coulomb=coul,
+        np.arange(n), theta=theta, q0=q, dq0=dq, viscous=visc, coulomb=coul,
         disturbance=np.zeros((n, 3)), delay=np.zeros(n, dtype=np.int64),
         noise_counts=np.zeros(n), noise_rngs=[None] * n, schedule_t=empty,
         schedule_theta=np.zeros((n, 0, 8)), schedule_viscous=np.zeros((n, 0, 3)),
@@ -133,13 +133,13 @@ def test_plant_step_equals_the_previous_kernel_on_the_saturated_torque() -> None
     )  # fmt: skip
     applied, _, code = plant.step(tau)
     np.testing.assert_array_equal(applied, np.clip(tau, -plant.tau_max, plant.tau_max))
-    q1, qd1 = np.empty((n, 3)), np.empty((n, 3))
-    _old_rk4_period(q, qd, applied, theta, visc, coul, cfg.coulomb_velocity, cfg.dt,
-                    cfg.n_substeps, q1, qd1)  # fmt: skip
-    finite = np.isfinite(q1).all(axis=1) & np.isfinite(qd1).all(axis=1)
+    q1, dq1 = np.empty((n, 3)), np.empty((n, 3))
+    _old_rk4_period(q, dq, applied, theta, visc, coul, cfg.coulomb_velocity, cfg.dt,
+                    cfg.n_substeps, q1, dq1)  # fmt: skip
+    finite = np.isfinite(q1).all(axis=1) & np.isfinite(dq1).all(axis=1)
     np.testing.assert_array_equal(plant.q, np.where(finite[:, None], q1, q))
-    np.testing.assert_array_equal(plant.qd, np.where(finite[:, None], qd1, qd))
-    runaway = finite & (np.abs(qd1).max(axis=1) > cfg.max_speed)
+    np.testing.assert_array_equal(plant.dq, np.where(finite[:, None], dq1, dq))
+    runaway = finite & (np.abs(dq1).max(axis=1) > cfg.max_speed)
     np.testing.assert_array_equal(code == 1, ~finite)
     np.testing.assert_array_equal(code == 2, runaway)
     assert {0, 2, 3} <= set(code.tolist())  # every branch of the classification is taken

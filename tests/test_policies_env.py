@@ -79,8 +79,8 @@ def test_computed_torque_tracks_to_the_encoder_scale():
     env = gym.make("PhantomTracking-v0")
     coulomb = np.asarray(env.unwrapped.core.plant.config.coulomb)
     env.close()
-    q_d, _, _ = make_reference()(np.arange(PER_PERIOD) * DT)
-    m_min = np.diagonal(mass_matrix(q_d, NOMINAL_THETA), axis1=1, axis2=2).min(axis=0)
+    q_des, _, _ = make_reference()(np.arange(PER_PERIOD) * DT)
+    m_min = np.diagonal(mass_matrix(q_des, NOMINAL_THETA), axis1=1, axis2=2).min(axis=0)
     bound = coulomb / (m_min * np.diagonal(CT_KP)) + 8 * res
     rough = play(build("computed_torque"), duration=PERIOD)["error"]
     assert np.all(np.abs(rough).max(axis=0) < bound)

@@ -20,7 +20,7 @@ DIAGNOSTIC_SHAPES = {
     "theta_ls": (8,),
     "delta_w": (),
     "theta_ls_since": (),
-    "qd_hat": (3,),
+    "dq_hat": (3,),
 }
 
 
@@ -41,12 +41,12 @@ def observation_sequences(n: int, steps: int, seed: int) -> np.ndarray:
     t = np.arange(steps)[:, None, None] * DT
     amp, omega, phase = (rng.uniform(lo, hi, (1, n, 3)) for lo, hi in ((0.1, 0.5), (1, 6), (0, 6)))
     home = np.array([0.0, 0.0, 0.5])
-    q_d = home + amp * np.sin(omega * t + phase)
-    qd_d = amp * omega * np.cos(omega * t + phase)
-    qdd_d = -amp * omega**2 * np.sin(omega * t + phase)
+    q_des = home + amp * np.sin(omega * t + phase)
+    dq_des = amp * omega * np.cos(omega * t + phase)
+    ddq_des = -amp * omega**2 * np.sin(omega * t + phase)
     off = rng.uniform(0.005, 0.05, (1, n, 3)) * np.sin(0.5 * omega * t + 2 * phase)
-    q_enc = np.round((q_d + off) / 1.37e-4) * 1.37e-4
-    return np.concatenate([q_enc, q_d, qd_d, qdd_d], axis=-1)
+    q_enc = np.round((q_des + off) / 1.37e-4) * 1.37e-4
+    return np.concatenate([q_enc, q_des, dq_des, ddq_des], axis=-1)
 
 
 @pytest.mark.parametrize("name", POLICY_NAMES)

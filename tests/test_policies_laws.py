@@ -24,11 +24,11 @@ def linear_motion(steps: int) -> tuple[np.ndarray, np.ndarray]:
     k = np.arange(steps)[:, None]
     v = np.array([0.2, -0.1, 0.3])
     t = k * DT
-    q_d = np.array([0.0, 0.0, 0.5]) + 0.3 * np.sin(t)
-    qd_d = 0.3 * np.cos(t) * np.ones(3)
-    qdd_d = -0.3 * np.sin(t) * np.ones(3)
+    q_des = np.array([0.0, 0.0, 0.5]) + 0.3 * np.sin(t)
+    dq_des = 0.3 * np.cos(t) * np.ones(3)
+    ddq_des = -0.3 * np.sin(t) * np.ones(3)
     q = np.array([0.05, -0.02, 0.53]) + v * t
-    return make_observation(q, q_d, qd_d, qdd_d), v
+    return make_observation(q, q_des, dq_des, ddq_des), v
 
 
 def test_backward_difference_cac_matches_the_law_step_by_step():
@@ -46,14 +46,14 @@ def test_backward_difference_cac_matches_the_law_step_by_step():
     bounds = np.array(presets.THETA_BOUND)
     policy = make_policy("cac", kp=kp, kd=kd, gamma=gamma, theta0=theta_hat, lambda0=3.0)
     for k in range(len(obs)):
-        q, q_d, qd_d, qdd_d = obs[k, :3], obs[k, 3:6], obs[k, 6:9], obs[k, 9:]
-        qd = qd_d if k == 0 else v
+        q, q_des, dq_des, ddq_des = obs[k, :3], obs[k, 3:6], obs[k, 6:9], obs[k, 9:]
+        dq = dq_des if k == 0 else v
         action, _ = policy.predict(obs[k])
-        np.testing.assert_allclose(policy.diagnostics()["qd_hat"][0], qd, rtol=1e-9)
-        e1, e2 = q - q_d, qd - qd_d
+        np.testing.assert_allclose(policy.diagnostics()["dq_hat"][0], dq, rtol=1e-9)
+        e1, e2 = q - q_des, dq - dq_des
         lam = 3.0 / (1.0 + np.linalg.norm(e1))
         s = e2 + lam * e1
-        y = regressor(q, qd_d - lam * e1, qd_d, qdd_d)
+        y = regressor(q, dq_des - lam * e1, dq_des, ddq_des)
         expected = y @ theta_hat - kp @ e1 - kd @ e2
         np.testing.assert_allclose(action, expected, rtol=1e-9, atol=1e-15)
         np.testing.assert_allclose(policy.diagnostics()["theta_hat"][0], theta_hat, rtol=1e-12)
@@ -67,9 +67,9 @@ def test_cac_torque_is_linear_in_theta_hat():
     theta_a, theta_b = 0.3 * NOMINAL_THETA, -0.7 * NOMINAL_THETA
     tau_a, _ = make_policy("cac", theta0=theta_a).predict(obs[0])
     tau_b, _ = make_policy("cac", theta0=theta_b).predict(obs[0])
-    q, q_d, qd_d, qdd_d = obs[0, :3], obs[0, 3:6], obs[0, 6:9], obs[0, 9:]
-    lam = presets.LAMBDA0 / (1.0 + np.linalg.norm(q - q_d))
-    y = regressor(q, qd_d - lam * (q - q_d), qd_d, qdd_d)
+    q, q_des, dq_des, ddq_des = obs[0, :3], obs[0, 3:6], obs[0, 6:9], obs[0, 9:]
+    lam = presets.LAMBDA0 / (1.0 + np.linalg.norm(q - q_des))
+    y = regressor(q, dq_des - lam * (q - q_des), dq_des, ddq_des)
     np.testing.assert_allclose(tau_a - tau_b, y @ (theta_a - theta_b), rtol=1e-10, atol=1e-16)
 
 
@@ -106,11 +106,11 @@ def test_computed_torque_is_the_inverse_dynamics_of_the_outer_loop():
     q_prev = None
     for k in range(obs.shape[0]):
         action, _ = policy.predict(obs[k])
-        q, q_d, qd_d, qdd_d = obs[k, :, :3], obs[k, :, 3:6], obs[k, :, 6:9], obs[k, :, 9:]
-        qd = qd_d if q_prev is None else (q - q_prev) / DT
-        a = qdd_d - (q - q_d) @ kp.T - (qd - qd_d) @ kd.T
-        m, c, g = mass_matrix(q, theta), coriolis_matrix(q, qd, theta), gravity(q, theta)
-        expected = np.einsum("nij,nj->ni", m, a) + np.einsum("nij,nj->ni", c, qd) + g
+        q, q_des, dq_des, ddq_des = obs[k, :, :3], obs[k, :, 3:6], obs[k, :, 6:9], obs[k, :, 9:]
+        dq = dq_des if q_prev is None else (q - q_prev) / DT
+        a = ddq_des - (q - q_des) @ kp.T - (dq - dq_des) @ kd.T
+        m, c, g = mass_matrix(q, theta), coriolis_matrix(q, dq, theta), gravity(q, theta)
+        expected = np.einsum("nij,nj->ni", m, a) + np.einsum("nij,nj->ni", c, dq) + g
         np.testing.assert_allclose(action, expected, rtol=1e-9, atol=1e-14)
         q_prev = q
 
@@ -123,8 +123,8 @@ def test_ofb_variants_use_the_high_gain_observer():
     observer.reset(2)
     for k in range(obs.shape[0]):
         policy.predict(obs[k])
-        _, qd_hat = observer.update(obs[k, :, :3], obs[k, :, 3:6], obs[k, :, 6:9])
-        np.testing.assert_allclose(policy.diagnostics()["qd_hat"], qd_hat, rtol=1e-12)
+        _, dq_hat = observer.update(obs[k, :, :3], obs[k, :, 3:6], obs[k, :, 6:9])
+        np.testing.assert_allclose(policy.diagnostics()["dq_hat"], dq_hat, rtol=1e-12)
     np.testing.assert_array_equal(
         np.diagonal(policy.law.gamma.matrix), np.diagonal(presets.GAMMA_OUTPUT_FEEDBACK)
     )

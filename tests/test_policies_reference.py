@@ -121,23 +121,23 @@ class Reference:
         self.last = np.zeros(n, dtype=int)
 
     def step(self, obs: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        q_enc, q_d, qd_d, qdd_d = obs[:, 0:3], obs[:, 3:6], obs[:, 6:9], obs[:, 9:12]
+        q_enc, q_des, dq_des, ddq_des = obs[:, 0:3], obs[:, 3:6], obs[:, 6:9], obs[:, 9:12]
         if self.ofb:  # Euler step of the high-gain observer with the measured e1
-            e1 = q_enc - q_d
+            e1 = q_enc - q_des
             self.x = self.x + DT * (self.x @ self.obs_a.T + e1[..., None] * self.obs_b)
-            q, qd = q_d + self.x[..., 0], qd_d + self.x[..., 1]
+            q, dq = q_des + self.x[..., 0], dq_des + self.x[..., 1]
         else:
             q = q_enc
-            qd = qd_d if self.q_prev is None else (q_enc - self.q_prev) / DT
+            dq = dq_des if self.q_prev is None else (q_enc - self.q_prev) / DT
             self.q_prev = q_enc
-        e1, e2 = q - q_d, qd - qd_d
+        e1, e2 = q - q_des, dq - dq_des
         lam = 2.0 / (1.0 + np.linalg.norm(e1, axis=1, keepdims=True))
-        s, qd_r = e2 + lam * e1, qd_d - lam * e1
-        y = regressor(q, qd_r, qd_d, qdd_d)
+        s, dq_r = e2 + lam * e1, dq_des - lam * e1
+        y = regressor(q, dq_r, dq_des, ddq_des)
         ls = np.full((self.n, 8), np.nan)
         dw = np.full(self.n, np.nan)
         if self.mm:
-            ls, dw = self.supervise(q, qd)
+            ls, dw = self.supervise(q, dq)
         tau = np.einsum("nij,nj->ni", y, self.theta_hat) - e1 * self.kp - e2 * self.kd
         used = self.theta_hat.copy()
         self.theta_hat = np.clip(
@@ -147,16 +147,16 @@ class Reference:
         )
         self.tau_prev = np.clip(tau, -TAU_LIMITS, TAU_LIMITS)
         self.k += 1
-        diag = {"theta_hat": used, "theta_ls": ls, "delta_w": dw, "qd_hat": qd}
+        diag = {"theta_hat": used, "theta_ls": ls, "delta_w": dw, "dq_hat": dq}
         diag.update(active_candidate=self.active.copy(), switch_count=self.count.copy())
         return tau, diag
 
-    def supervise(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def supervise(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Algorithm 2 with the filtered momentum model; resets self.theta_hat in place."""
         zero = np.zeros_like(q)
         m, dm = inertia_coefficients(q)
-        p_now = np.einsum("nkij,nj->nik", m, qd)  # Y_p θ = M(q) q̇
-        kinetic = np.einsum("nkji,nj->nik", coriolis_coefficients(dm, qd), qd)  # C(q, q̇)ᵀ q̇
+        p_now = np.einsum("nkij,nj->nik", m, dq)  # Y_p θ = M(q) q̇
+        kinetic = np.einsum("nkji,nj->nik", coriolis_coefficients(dm, dq), dq)  # C(q, q̇)ᵀ q̇
         r_now = regressor(q, zero, zero, zero) - kinetic  # Y_G − Y_k
         keep = np.exp(-self.a * DT)
         if self.k > 0:  # trapezoidal regressors, exact zero-order hold for the torque
@@ -227,7 +227,7 @@ def test_policy_equals_the_numpy_reference(name, gate):
         tau, diag = ref.step(obs[k])
         for i, run in enumerate(runs):
             np.testing.assert_allclose(run["tau"][k], tau[i], rtol=1e-12, atol=1e-15)
-            np.testing.assert_allclose(run["qd_hat"][k], diag["qd_hat"][i], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(run["dq_hat"][k], diag["dq_hat"][i], rtol=0, atol=1e-12)
             np.testing.assert_allclose(
                 run["theta_hat"][k], diag["theta_hat"][i], rtol=1e-12, atol=1e-15
             )

@@ -35,8 +35,8 @@ class RobustReference(Reference):
         self.dwell = np.inf  # the reference's own Alg. 2 rule never fires
         self.sigma = np.full((self.n, 8), np.nan)
 
-    def supervise(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        ls, dw = super().supervise(q, qd)
+    def supervise(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ls, dw = super().supervise(q, dq)
         if self.k > 0:  # the rows of this step entered ξ, β: also ∫ τ_dataᵀ τ_data dt
             self.tau_sq = self.tau_sq + DT * np.sum(self.tau_f**2, axis=1)
         self.sigma = np.full((self.n, 8), np.nan)

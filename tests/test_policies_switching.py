@@ -214,9 +214,9 @@ def test_instantaneous_counts_only_changes_of_candidate():
 def _diverging_obs(steps: int, rate: float) -> np.ndarray:
     """A tracking error growing (rate > 0) or shrinking (rate < 0) steadily on every joint."""
     k = np.arange(steps)[:, None]
-    q_d = np.array([0.0, 0.1, 0.6]) + 0 * k
-    q = q_d + 0.02 * np.exp(rate * k * DT)
-    return make_observation(q, q_d, np.zeros_like(q), np.zeros_like(q))
+    q_des = np.array([0.0, 0.1, 0.6]) + 0 * k
+    q = q_des + 0.02 * np.exp(rate * k * DT)
+    return make_observation(q, q_des, np.zeros_like(q), np.zeros_like(q))
 
 
 def test_prerouted_ring_order_and_fixed_candidates():
@@ -269,13 +269,13 @@ def test_momentum_model_holds_on_the_exact_plant():
     model = MomentumPrediction(20.0, DT)
     model.allocate(2)
     q = np.array([[0.0, 0.0, 0.5], [0.1, -0.2, 0.7]])
-    qd = np.zeros((2, 3))
+    dq = np.zeros((2, 3))
     tau = np.zeros((2, 3))
     has_prev = np.zeros(2, dtype=bool)
     zero = np.zeros((2, 3))
     rel, rel_wrong = [], []
     for k in range(600):
-        sig = tracking_signals(q, qd, q, qd, qd, 2.0, np.full(2, k), with_regressor=False)
+        sig = tracking_signals(q, dq, q, dq, dq, 2.0, np.full(2, k), with_regressor=False)
         y_f, tau_f = model.rows(sig, tau, has_prev)
         if k >= 100:  # past the filter's start (5 time constants)
             norm = np.linalg.norm(tau_f, axis=1)
@@ -286,7 +286,7 @@ def test_momentum_model_holds_on_the_exact_plant():
         tau = regressor(q, zero, zero, zero) @ NOMINAL_THETA + 0.03 * np.sin(
             np.array([3.0, 5.0, 7.0]) * t + phase
         )
-        q, qd = rk4_period(q, qd, tau, NOMINAL_THETA, DT, 5)
+        q, dq = rk4_period(q, dq, tau, NOMINAL_THETA, DT, 5)
         has_prev[:] = True
     assert np.max(rel) < 5e-3
     assert np.min(rel_wrong) > 10 * np.max(rel)

@@ -34,7 +34,7 @@ CASES: dict[str, Reference] = {
 
 
 def _switch_times(ref: Reference) -> np.ndarray:
-    """Instants where qdd_d (or q_d''') is discontinuous, to keep finite differences off them."""
+    """Instants where ddq_des (or q_des''') is discontinuous: finite differences stay off them."""
     if isinstance(ref, FilteredSquareWave):
         return np.arange(0.0, 40.0, ref.period / 2)
     if isinstance(ref, QuinticMove):
@@ -48,14 +48,14 @@ def test_derivatives_match_central_differences(name: str) -> None:
     h = 1e-5
     t = np.random.default_rng(0).uniform(-1.0, 30.0, 400)
     t = t[np.all(np.abs(t[:, None] - _switch_times(ref)) > 10 * h, axis=1)]
-    q, qd, qdd = ref(t)
-    q_p, qd_p, _ = ref(t + h)
-    q_m, qd_m, _ = ref(t - h)
+    q, dq, ddq = ref(t)
+    q_p, dq_p, _ = ref(t + h)
+    q_m, dq_m, _ = ref(t - h)
     # Central-difference error <= h²/6 max|f'''| + 2 eps max|f| / h. The largest third
-    # derivative here is the 1.5 Hz sinusoid's qdd''' = A (2πf)⁴ ≈ 2.4e3, giving ~4e-8, and
+    # derivative here is the 1.5 Hz sinusoid's ddq''' = A (2πf)⁴ ≈ 2.4e3, giving ~4e-8, and
     # rounding adds ~1e-10; 1e-6 relative to the derivative's scale leaves margin, yet any
     # wrong factor (a missing ω, 2π or sign) would be off by O(1).
-    for fd, exact in (((q_p - q_m) / (2 * h), qd), ((qd_p - qd_m) / (2 * h), qdd)):
+    for fd, exact in (((q_p - q_m) / (2 * h), dq), ((dq_p - dq_m) / (2 * h), ddq)):
         scale = 1.0 + np.max(np.abs(exact))
         np.testing.assert_allclose(fd, exact, rtol=0.0, atol=1e-6 * scale)
 
@@ -94,78 +94,78 @@ def test_filtered_square_matches_ode_integration(period: float, omega_n: float, 
     amplitude = np.array([0.5, -0.25, 0.1])
     ref = FilteredSquareWave(amplitude=amplitude, period=period, omega_n=omega_n)
     t = np.linspace(0.0, t_max, 2001, endpoint=False)
-    q, qd, qdd = ref(t)
+    q, dq, ddq = ref(t)
     expected = _square_wave_by_ode(ref, t)
     np.testing.assert_allclose(q, HOME_POSE + expected[:, :1] * amplitude, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(qd, expected[:, 1:2] * amplitude, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(qdd, expected[:, 2:3] * amplitude, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(dq, expected[:, 1:2] * amplitude, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(ddq, expected[:, 2:3] * amplitude, rtol=0, atol=1e-8)
 
 
 def test_filtered_square_start_and_first_plateau() -> None:
     ref = FilteredSquareWave()
-    q, qd, qdd = ref(0.0)
+    q, dq, ddq = ref(0.0)
     np.testing.assert_array_equal(q, HOME_POSE)
-    np.testing.assert_array_equal(qd, np.zeros(3))
-    # The jump of height A at t = 0 hits the filter: qdd_d(0) = A ω_n² = 2 rad/s².
-    np.testing.assert_allclose(qdd, np.full(3, 2.0), rtol=1e-15)
+    np.testing.assert_array_equal(dq, np.zeros(3))
+    # The jump of height A at t = 0 hits the filter: ddq_des(0) = A ω_n² = 2 rad/s².
+    np.testing.assert_allclose(ddq, np.full(3, 2.0), rtol=1e-15)
     # At rest before the start.
-    q, qd, qdd = ref(np.array([-5.0, -1e-9]))
+    q, dq, ddq = ref(np.array([-5.0, -1e-9]))
     np.testing.assert_array_equal(q, np.broadcast_to(HOME_POSE, (2, 3)))
-    np.testing.assert_array_equal(qd, 0.0)
-    np.testing.assert_array_equal(qdd, 0.0)
+    np.testing.assert_array_equal(dq, 0.0)
+    np.testing.assert_array_equal(ddq, 0.0)
     # Just before the first fall: the step response at ω_n τ = 8.
     q, _, _ = ref(4.0 - 1e-12)
     np.testing.assert_allclose(q, HOME_POSE + 0.5 * (1 - 9 * math.exp(-8)), rtol=0, atol=1e-12)
-    # The fall of height −2A switches qdd_d by −2A ω_n² = −4 rad/s².
+    # The fall of height −2A switches ddq_des by −2A ω_n² = −4 rad/s².
     _, _, before = ref(4.0 - 1e-12)
     _, _, after = ref(4.0)
     np.testing.assert_allclose(after - before, np.full(3, -4.0), rtol=0, atol=1e-9)
 
 
 def test_filtered_square_long_run_is_antiperiodic() -> None:
-    # Long after the start the transient is gone: q_d(t + T/2) − home = −(q_d(t) − home).
+    # Long after the start the transient is gone: q_des(t + T/2) − home = −(q_des(t) − home).
     ref = FilteredSquareWave()
     t = 1000.0 + np.linspace(0.0, 4.0, 50)
-    q0, qd0, qdd0 = ref(t)
-    q1, qd1, qdd1 = ref(t + 4.0)
+    q0, dq0, ddq0 = ref(t)
+    q1, dq1, ddq1 = ref(t + 4.0)
     np.testing.assert_allclose(q1 - HOME_POSE, -(q0 - HOME_POSE), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(qd1, -qd0, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(qdd1, -qdd0, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(dq1, -dq0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ddq1, -ddq0, rtol=0, atol=1e-11)
 
 
 def test_filtered_square_zero_amplitude_joint_stays_home() -> None:
     ref = FilteredSquareWave(joints_amplitude=[0.5, 0.0, 0.2])
-    q, qd, qdd = ref(np.linspace(0.0, 20.0, 101))
+    q, dq, ddq = ref(np.linspace(0.0, 20.0, 101))
     np.testing.assert_array_equal(q[:, 1], HOME_POSE[1])
-    np.testing.assert_array_equal(qd[:, 1], 0.0)
-    np.testing.assert_array_equal(qdd[:, 1], 0.0)
+    np.testing.assert_array_equal(dq[:, 1], 0.0)
+    np.testing.assert_array_equal(ddq[:, 1], 0.0)
     np.testing.assert_allclose(q[-1, 2] - HOME_POSE[2], 0.4 * (q[-1, 0] - HOME_POSE[0]))
     assert ref.describe()["amplitude"] == [0.5, 0.0, 0.2]
 
 
 def test_sinusoid_values() -> None:
     ref = Sinusoid(amplitude=0.2, frequency_hz=0.5, phase=[0.0, math.pi / 2, 0.0])
-    q, qd, qdd = ref(0.5)  # 2π f t = π/2
+    q, dq, ddq = ref(0.5)  # 2π f t = π/2
     np.testing.assert_allclose(q - HOME_POSE, [0.2, 0.0, 0.2], atol=1e-15)
-    np.testing.assert_allclose(qd, [0.0, -0.2 * math.pi, 0.0], atol=1e-15)
-    np.testing.assert_allclose(qdd, [-0.2 * math.pi**2, 0.0, -0.2 * math.pi**2], atol=1e-15)
+    np.testing.assert_allclose(dq, [0.0, -0.2 * math.pi, 0.0], atol=1e-15)
+    np.testing.assert_allclose(ddq, [-0.2 * math.pi**2, 0.0, -0.2 * math.pi**2], atol=1e-15)
 
 
 def test_quintic_boundaries_and_peak_velocity() -> None:
     start, goal, duration = np.array([0.1, 0.2, 0.5]), np.array([0.3, -0.4, 1.0]), 1.5
     ref = QuinticMove(start, goal, duration)
     for t, pose in ((-1.0, start), (0.0, start), (duration, goal), (duration + 3.0, goal)):
-        q, qd, qdd = ref(t)
+        q, dq, ddq = ref(t)
         np.testing.assert_array_equal(q, pose)
-        np.testing.assert_array_equal(qd, 0.0)
-        np.testing.assert_array_equal(qdd, 0.0)
+        np.testing.assert_array_equal(dq, 0.0)
+        np.testing.assert_array_equal(ddq, 0.0)
     peak = 15 / 8 * (goal - start) / duration
     np.testing.assert_allclose(ref(duration / 2)[1], peak, rtol=1e-14)
-    _, qd, qdd = ref(np.linspace(0.0, duration, 1001))
-    np.testing.assert_allclose(np.max(np.abs(qd), axis=0), np.abs(peak), rtol=1e-12)
-    # The accelerating and braking halves are mirror images: peak |qdd| = 10/√3 |Δ|/D².
+    _, dq, ddq = ref(np.linspace(0.0, duration, 1001))
+    np.testing.assert_allclose(np.max(np.abs(dq), axis=0), np.abs(peak), rtol=1e-12)
+    # The accelerating and braking halves are mirror images: peak |ddq| = 10/√3 |Δ|/D².
     np.testing.assert_allclose(
-        np.max(np.abs(qdd), axis=0), 10 / math.sqrt(3) * np.abs(goal - start) / duration**2,
+        np.max(np.abs(ddq), axis=0), 10 / math.sqrt(3) * np.abs(goal - start) / duration**2,
         rtol=1e-5,
     )
 

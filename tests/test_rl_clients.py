@@ -114,9 +114,9 @@ def test_torchrl_gym_env_specs_and_rollout(env_id):
     assert bool(td["next", "done"][-1]) and not td["next", "done"][:-1].any()
     if env_id.startswith("PhantomTracking"):
         obs = td["observation"].numpy()
-        q_d, qd_d, _ = make_reference()(np.arange(expected) * DT)
-        np.testing.assert_allclose(obs[:, 3:6], q_d, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(obs[:, 6:9], qd_d, rtol=0, atol=1e-12)
+        q_des, dq_des, _ = make_reference()(np.arange(expected) * DT)
+        np.testing.assert_allclose(obs[:, 3:6], q_des, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(obs[:, 6:9], dq_des, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("env_id", IDS)

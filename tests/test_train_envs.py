@@ -64,7 +64,7 @@ def test_zero_residual_is_the_base_controller(randomize):
         obs, r_t, term_t, trunc_t, info_t = tracking.step(tau)
         _, r_r, term_r, trunc_r, info_r = residual.step(np.zeros(3, dtype=np.float32))
         np.testing.assert_array_equal(info_r["tau_base"], tau)
-        for key in ("tau", "q", "qd", "tracking_error", "theta"):
+        for key in ("tau", "q", "dq", "tracking_error", "theta"):
             np.testing.assert_array_equal(info_r[key], info_t[key], err_msg=key)
         assert r_r == r_t and info_r["residual_cost"] == 0.0
         assert (term_r, trunc_r) == (term_t, trunc_t)

@@ -18,7 +18,7 @@ N = 5
 DURATION = 0.05  # 10 steps of 5 ms
 N_STEPS = 25  # two full episodes and a bit, so two autoresets happen
 TAU_MAX = np.array([0.380, 0.320, 0.320])
-INFO_KEYS = ("q", "qd", "tau", "theta", "tracking_error", "t")
+INFO_KEYS = ("q", "dq", "tau", "theta", "tracking_error", "t")
 
 
 def _make_vec(env_id: str, n: int = N, **kwargs) -> gym.vector.VectorEnv:
@@ -113,7 +113,7 @@ def _check_same_step(vec, env_id="PhantomTracking-v0", **kwargs) -> None:
                 # the last observation of the episode is kept, the reset one is returned
                 assert info["_final_obs"][i]
                 np.testing.assert_array_equal(info["final_obs"][i], o)
-                for key in ("q", "qd", "tau", "theta"):
+                for key in ("q", "dq", "tau", "theta"):
                     np.testing.assert_array_equal(info["final_info"][i][key], inf[key])
                 o, inf = env.reset()
                 _assert_info_row(info, i, inf)
@@ -227,7 +227,7 @@ def test_info_masks_every_key_including_termination() -> None:
     obs, reward, terminated, truncated, info = vec.step(np.zeros((N, 3)))
     _assert_masks(info)
     assert reward[1] == 0.0 and not terminated[1]
-    np.testing.assert_array_equal(info["qd"][1], 0.0)
+    np.testing.assert_array_equal(info["dq"][1], 0.0)
     np.testing.assert_array_equal(info["theta"][1], NOMINAL_THETA * 1e-3)  # options persist
 
 

@@ -5,7 +5,7 @@ Reward (dense, per control step, higher is better)::
 
     r = −( min(Σ_j (e_j / error_scale)², c_max)  +  torque_weight · Σ_j (τ_j / τ_max,j)² )
 
-with e = q − q_d the true tracking error [rad] after the step and τ the applied torque. The two
+with e = q − q_des the true tracking error [rad] after the step and τ the applied torque. The two
 terms are returned in ``info`` as ``tracking_cost`` and ``torque_cost``. The error term is
 capped at c_max = 3 (FAILURE_ERROR / error_scale)², the cost of every joint off by half the
 reference's amplitude, so one step costs at most c_max + 3·torque_weight (a bounded scale for
@@ -104,7 +104,8 @@ class ReferenceTables:
         self._users = [self._users[k] for k in keep]
 
     def lookup(self, steps: np.ndarray, index: np.ndarray | None = None) -> np.ndarray:
-        """``(k, 9)``: ``[q_d, qd_d, qdd_d]`` of envs ``index`` (all if None) at ``steps·dt``."""
+        """``(k, 9)``: ``[q_des, dq_des, ddq_des]`` of envs ``index`` (all if None) at
+        ``steps·dt``."""
         live = self._live
         if len(live) == 1:
             return self._rows(live[0], steps)
@@ -184,7 +185,7 @@ class TrackingCore:
             index,
             theta=np.array([s.theta for s in specs]),
             q0=np.array([s.q0 for s in specs]),
-            qd0=np.array([s.qd0 for s in specs]),
+            dq0=np.array([s.dq0 for s in specs]),
             viscous=np.array([s.viscous for s in specs]),
             coulomb=np.array([s.coulomb for s in specs]),
             disturbance=np.array([s.disturbance for s in specs]),
@@ -225,7 +226,7 @@ class TrackingCore:
         q = self.plant.q[index]
         return {
             "q": q.copy(),
-            "qd": self.plant.qd[index].copy(),
+            "dq": self.plant.dq[index].copy(),
             "tau": np.zeros_like(q),
             "theta": self.plant.theta[index].copy(),
             "tracking_error": q - ref[:, :3],
@@ -271,7 +272,7 @@ class TrackingCore:
         """Privileged truth for metrics (never for a controller)."""
         return {
             "q": self.plant.q.copy(),
-            "qd": self.plant.qd.copy(),
+            "dq": self.plant.dq.copy(),
             "tau": tau,
             "theta": theta,
             "tracking_error": error,

@@ -64,20 +64,20 @@ def _mass_into(q, th, out):
 
 
 @nb.njit(inline="always", **_JIT)
-def _coriolis_into(q, qd, th, out):
+def _coriolis_into(q, dq, th, out):
     s2, c2 = math.sin(q[1]), math.cos(q[1])
     s3, c3 = math.sin(q[2]), math.cos(q[2])
     a = s2 * (th[1] * c2 + th[5] * s3)  # ∂M11/∂q2 = −2a
     b = c3 * (th[5] * c2 + (th[2] + th[4]) * s3)  # ∂M11/∂q3 = 2b
     c23 = th[5] * math.cos(q[1] - q[2])
-    out[0, 0] = -qd[1] * a + qd[2] * b
-    out[0, 1] = -qd[0] * a
-    out[0, 2] = qd[0] * b
-    out[1, 0] = qd[0] * a
+    out[0, 0] = -dq[1] * a + dq[2] * b
+    out[0, 1] = -dq[0] * a
+    out[0, 2] = dq[0] * b
+    out[1, 0] = dq[0] * a
     out[1, 1] = 0.0
-    out[1, 2] = c23 * qd[2]
-    out[2, 0] = -qd[0] * b
-    out[2, 1] = -c23 * qd[1]
+    out[1, 2] = c23 * dq[2]
+    out[2, 0] = -dq[0] * b
+    out[2, 1] = -c23 * dq[1]
     out[2, 2] = 0.0
 
 
@@ -178,10 +178,10 @@ def _accel(x1, x2, v0, v1, v2, t0, t1, t2, th, visc, coul, v_eps):
 
 
 @nb.njit(inline="always", **_JIT)
-def _accel_into(q, qd, tau, th, visc, coul, v_eps, out):
-    """:func:`_accel` of one env's arrays ``q, qd, tau (3,)`` into ``out (3,)``."""
+def _accel_into(q, dq, tau, th, visc, coul, v_eps, out):
+    """:func:`_accel` of one env's arrays ``q, dq, tau (3,)`` into ``out (3,)``."""
     out[0], out[1], out[2] = _accel(
-        q[1], q[2], qd[0], qd[1], qd[2], tau[0], tau[1], tau[2], th, visc, coul, v_eps
+        q[1], q[2], dq[0], dq[1], dq[2], tau[0], tau[1], tau[2], th, visc, coul, v_eps
     )
 
 
@@ -195,9 +195,9 @@ def _mass_batch(q, th, out):
 
 
 @nb.njit(**_JIT)
-def _coriolis_batch(q, qd, th, out):
+def _coriolis_batch(q, dq, th, out):
     for n in range(q.shape[0]):
-        _coriolis_into(q[n], qd[n], th[n], out[n])
+        _coriolis_into(q[n], dq[n], th[n], out[n])
 
 
 @nb.njit(**_JIT)
@@ -225,9 +225,9 @@ def _kinetic_gradient_batch(q, v, out):
 
 
 @nb.njit(**_JIT)
-def _accel_batch(q, qd, tau, th, visc, coul, v_eps, out):
+def _accel_batch(q, dq, tau, th, visc, coul, v_eps, out):
     for n in range(q.shape[0]):
-        _accel_into(q[n], qd[n], tau[n], th[n], visc[n], coul[n], v_eps, out[n])
+        _accel_into(q[n], dq[n], tau[n], th[n], visc[n], coul[n], v_eps, out[n])
 
 
 # --------------------------------------------------------------------------------------
@@ -257,11 +257,11 @@ def mass_matrix(q: np.ndarray, theta: np.ndarray) -> np.ndarray:
     return out.reshape(batch + (3, 3))
 
 
-def coriolis_matrix(q: np.ndarray, qd: np.ndarray, theta: np.ndarray) -> np.ndarray:
+def coriolis_matrix(q: np.ndarray, dq: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """Coriolis/centrifugal matrix C(q, q̇) [N·m·s/rad] from Christoffel symbols, ``(..., 3, 3)``.
 
     Ṁ − 2C is skew-symmetric and C(q, q̇)ᵀ q̇ = ∂/∂q (½ q̇ᵀ M q̇)."""
-    batch, (qf, vf, tf) = _flatten((q, qd, theta), (3, 3, 8))
+    batch, (qf, vf, tf) = _flatten((q, dq, theta), (3, 3, 8))
     out = np.empty((qf.shape[0], 3, 3))
     _coriolis_batch(qf, vf, tf, out)
     return out.reshape(batch + (3, 3))
@@ -281,8 +281,8 @@ def gravity(q: np.ndarray, theta: np.ndarray) -> np.ndarray:
 def regressor(q: np.ndarray, v: np.ndarray, w: np.ndarray, a: np.ndarray) -> np.ndarray:
     """Regressor Y, shape ``(..., 3, 8)``, with ``Y θ = M(q) a + C(q, v) w + G(q)`` for any v, w, a.
 
-    CAC feed-forward M q̈_d + C(q, q̇_r) q̇_d + G is ``regressor(q, qd_r, qd_d, qdd_d)``;
-    Slotine–Li is ``regressor(q, qd, qd_r, qdd_r)``; inverse dynamics ``regressor(q, qd, qd, qdd)``.
+    CAC feed-forward M q̈_d + C(q, q̇_r) q̇_d + G is ``regressor(q, dq_r, dq_des, ddq_des)``;
+    Slotine–Li is ``regressor(q, dq, dq_r, ddq_r)``; inverse dynamics ``regressor(q, dq, dq, ddq)``.
     """
     return regressor_and_trig(q, v, w, a)[0]
 
@@ -331,7 +331,7 @@ def kinetic_gradient_regressor(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def friction_torque(
-    qd: np.ndarray,
+    dq: np.ndarray,
     viscous: np.ndarray | float = 0.0,
     coulomb: np.ndarray | float = 0.0,
     coulomb_velocity: float = 0.01,
@@ -341,13 +341,13 @@ def friction_torque(
     The tanh keeps the Coulomb term smooth (a sign function would make the right-hand side
     discontinuous at q̇ = 0); fixed-step RK4 is accurate when a sub-step is small against the
     friction time constant M·coulomb_velocity/coulomb."""
-    qd = np.asarray(qd, dtype=np.float64)
-    return np.asarray(viscous) * qd + np.asarray(coulomb) * np.tanh(qd / coulomb_velocity)
+    dq = np.asarray(dq, dtype=np.float64)
+    return np.asarray(viscous) * dq + np.asarray(coulomb) * np.tanh(dq / coulomb_velocity)
 
 
 def forward_dynamics(
     q: np.ndarray,
-    qd: np.ndarray,
+    dq: np.ndarray,
     tau: np.ndarray,
     theta: np.ndarray,
     viscous: np.ndarray | float = 0.0,
@@ -359,10 +359,10 @@ def forward_dynamics(
     ``tau (..., 3)`` [N·m]; ``viscous`` [N·m·s/rad], ``coulomb`` [N·m]: scalars or ``(..., 3)``."""
     if coulomb_velocity <= 0:
         raise ValueError(f"coulomb_velocity must be > 0 rad/s, got {coulomb_velocity}")
-    visc = np.broadcast_to(np.asarray(viscous, dtype=np.float64), np.shape(qd))
-    coul = np.broadcast_to(np.asarray(coulomb, dtype=np.float64), np.shape(qd))
+    visc = np.broadcast_to(np.asarray(viscous, dtype=np.float64), np.shape(dq))
+    coul = np.broadcast_to(np.asarray(coulomb, dtype=np.float64), np.shape(dq))
     batch, (qf, vf, tf, thf, vif, cof) = _flatten(
-        (q, qd, tau, theta, visc, coul), (3, 3, 3, 8, 3, 3)
+        (q, dq, tau, theta, visc, coul), (3, 3, 3, 8, 3, 3)
     )
     out = np.empty((qf.shape[0], 3))
     _accel_batch(qf, vf, tf, thf, vif, cof, float(coulomb_velocity), out)
@@ -376,11 +376,11 @@ def potential_energy(q: np.ndarray, theta: np.ndarray) -> np.ndarray:
     return theta[..., 6] * np.sin(q[..., 1]) - theta[..., 7] * np.cos(q[..., 2])
 
 
-def total_energy(q: np.ndarray, qd: np.ndarray, theta: np.ndarray) -> np.ndarray:
+def total_energy(q: np.ndarray, dq: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """Kinetic plus potential energy ½ q̇ᵀ M q̇ + U(q) [J], shape ``(...)``."""
-    qd = np.asarray(qd, dtype=np.float64)
+    dq = np.asarray(dq, dtype=np.float64)
     m = mass_matrix(q, theta)
-    return 0.5 * np.einsum("...i,...ij,...j->...", qd, m, qd) + potential_energy(q, theta)
+    return 0.5 * np.einsum("...i,...ij,...j->...", dq, m, dq) + potential_energy(q, theta)
 
 
 def min_mass_eigenvalue_bound(theta: np.ndarray) -> np.ndarray:

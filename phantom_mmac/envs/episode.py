@@ -86,7 +86,7 @@ class EpisodeSpec:
     schedule_t: np.ndarray  # (K,) times [s] of payload or friction changes
     schedule_theta: np.ndarray  # (K, 8) θ from each of those times on
     q0: np.ndarray  # (3,) [rad]
-    qd0: np.ndarray  # (3,) [rad/s]
+    dq0: np.ndarray  # (3,) [rad/s]
     viscous: np.ndarray  # (3,) [N·m·s/rad] at t = 0
     coulomb: np.ndarray  # (3,) [N·m] at t = 0
     schedule_viscous: np.ndarray  # (K, 3) viscous coefficients from schedule_t[k] on
@@ -338,13 +338,13 @@ class EpisodeFactory:
         reference = self.reference
         if "reference" in options:
             reference = reference_option(options["reference"])
-        q_d0, qd_d0 = reference.initial_state()
-        q0, qd0 = q_d0.copy(), qd_d0.copy()
+        q_des0, dq_des0 = reference.initial_state()
+        q0, dq0 = q_des0.copy(), dq_des0.copy()
         if self.initial_state_noise > 0:
             init_rng = np.random.default_rng(_child(seed, 1))
             q0 = q0 + self.initial_state_noise * init_rng.standard_normal(3)
         if "initial_state" in options:
-            q0, qd0 = self._initial_state_option(options["initial_state"], q0, qd0)
+            q0, dq0 = self._initial_state_option(options["initial_state"], q0, dq0)
 
         disturbance = self.disturbance
         if "disturbance" in options:
@@ -358,7 +358,7 @@ class EpisodeFactory:
             schedule_t=np.array(times, dtype=np.float64),
             schedule_theta=schedule_theta,
             q0=q0,
-            qd0=qd0,
+            dq0=dq0,
             viscous=viscous,
             coulomb=coulomb,
             schedule_viscous=schedule_viscous,
@@ -394,11 +394,11 @@ class EpisodeFactory:
             raise ValueError(f"reset option 'parameters': {exc}") from None
 
     @staticmethod
-    def _initial_state_option(value: Any, q0: np.ndarray, qd0: np.ndarray):
-        if not isinstance(value, Mapping) or set(value) - {"q", "qd"}:
+    def _initial_state_option(value: Any, q0: np.ndarray, dq0: np.ndarray):
+        if not isinstance(value, Mapping) or set(value) - {"q", "dq"}:
             raise ValueError(
-                "reset option 'initial_state' must be a dict with keys 'q' and/or 'qd'"
+                "reset option 'initial_state' must be a dict with keys 'q' and/or 'dq'"
             )
         q = _vector3("initial_state.q", value["q"]) if "q" in value else q0
-        qd = _vector3("initial_state.qd", value["qd"]) if "qd" in value else qd0
-        return q, qd
+        dq = _vector3("initial_state.dq", value["dq"]) if "dq" in value else dq0
+        return q, dq

@@ -55,14 +55,14 @@ def rk4_env(x0, x1, x2, v0, v1, v2, t0, t1, t2, th, visc, coul, v_eps, dt, n_sub
     return x0, x1, x2, v0, v1, v2
 
 
-def _rk4_period_py(q, qd, tau, th, visc, coul, v_eps, dt, n_sub, q_out, qd_out):
+def _rk4_period_py(q, dq, tau, th, visc, coul, v_eps, dt, n_sub, q_out, dq_out):
     for n in nb.prange(q.shape[0]):
         x0, x1, x2, v0, v1, v2 = rk4_env(
-            q[n, 0], q[n, 1], q[n, 2], qd[n, 0], qd[n, 1], qd[n, 2],
+            q[n, 0], q[n, 1], q[n, 2], dq[n, 0], dq[n, 1], dq[n, 2],
             tau[n, 0], tau[n, 1], tau[n, 2], th[n], visc[n], coul[n], v_eps, dt, n_sub,
         )  # fmt: skip
         q_out[n, 0], q_out[n, 1], q_out[n, 2] = x0, x1, x2
-        qd_out[n, 0], qd_out[n, 1], qd_out[n, 2] = v0, v1, v2
+        dq_out[n, 0], dq_out[n, 1], dq_out[n, 2] = v0, v1, v2
 
 
 def variant(func, suffix: str):
@@ -80,7 +80,7 @@ _rk4_period_parallel = nb.njit(parallel=True, **_JIT)(variant(_rk4_period_py, "_
 
 def rk4_period_into(
     q: np.ndarray,
-    qd: np.ndarray,
+    dq: np.ndarray,
     tau: np.ndarray,
     theta: np.ndarray,
     viscous: np.ndarray,
@@ -89,20 +89,20 @@ def rk4_period_into(
     dt: float,
     n_substeps: int,
     q_out: np.ndarray,
-    qd_out: np.ndarray,
+    dq_out: np.ndarray,
 ) -> None:
     """Advance a flat batch by one control period ``dt`` [s] with torque held constant.
 
-    All arrays C-contiguous float64: ``q, qd, tau, viscous, coulomb, q_out, qd_out (N, 3)``,
+    All arrays C-contiguous float64: ``q, dq, tau, viscous, coulomb, q_out, dq_out (N, 3)``,
     ``theta (N, 8)``. ``n_substeps`` RK4 steps of ``dt / n_substeps``. Writes the results into
-    ``q_out, qd_out`` (which may alias ``q, qd``)."""
+    ``q_out, dq_out`` (which may alias ``q, dq``)."""
     kernel = _rk4_period_parallel if q.shape[0] >= PARALLEL_MIN_BATCH else _rk4_period_serial
-    kernel(q, qd, tau, theta, viscous, coulomb, coulomb_velocity, dt, n_substeps, q_out, qd_out)
+    kernel(q, dq, tau, theta, viscous, coulomb, coulomb_velocity, dt, n_substeps, q_out, dq_out)
 
 
 def rk4_period(
     q: np.ndarray,
-    qd: np.ndarray,
+    dq: np.ndarray,
     tau: np.ndarray,
     theta: np.ndarray,
     dt: float,
@@ -111,17 +111,17 @@ def rk4_period(
     coulomb: np.ndarray | float = 0.0,
     coulomb_velocity: float = 0.01,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Broadcasting front end of :func:`rk4_period_into`: returns ``(q, qd)`` after ``dt``,
+    """Broadcasting front end of :func:`rk4_period_into`: returns ``(q, dq)`` after ``dt``,
     each ``(..., 3)``. ``tau`` [N·m] is held constant over the period (zero-order hold)."""
     if not dt > 0:
         raise ValueError(f"dt must be > 0 s, got {dt}")
     if int(n_substeps) < 1:
         raise ValueError(f"n_substeps must be >= 1, got {n_substeps}")
-    visc = np.broadcast_to(np.asarray(viscous, dtype=np.float64), np.shape(qd))
-    coul = np.broadcast_to(np.asarray(coulomb, dtype=np.float64), np.shape(qd))
+    visc = np.broadcast_to(np.asarray(viscous, dtype=np.float64), np.shape(dq))
+    coul = np.broadcast_to(np.asarray(coulomb, dtype=np.float64), np.shape(dq))
     batch, (qf, vf, tf, thf, vif, cof) = _flatten(
-        (q, qd, tau, theta, visc, coul), (3, 3, 3, 8, 3, 3)
+        (q, dq, tau, theta, visc, coul), (3, 3, 3, 8, 3, 3)
     )
-    q_out, qd_out = np.empty_like(qf), np.empty_like(vf)
-    rk4_period_into(qf, vf, tf, thf, vif, cof, coulomb_velocity, dt, int(n_substeps), q_out, qd_out)
-    return q_out.reshape(batch + (3,)), qd_out.reshape(batch + (3,))
+    q_out, dq_out = np.empty_like(qf), np.empty_like(vf)
+    rk4_period_into(qf, vf, tf, thf, vif, cof, coulomb_velocity, dt, int(n_substeps), q_out, dq_out)
+    return q_out.reshape(batch + (3,)), dq_out.reshape(batch + (3,))

@@ -1,6 +1,6 @@
 """A batch of simulated PHANToM robots: what the hardware "is", independent of the task.
 
-State per env: joint angles ``q (n, 3)`` [rad], velocities ``qd (n, 3)`` [rad/s], time ``t (n,)``
+State per env: joint angles ``q (n, 3)`` [rad], velocities ``dq (n, 3)`` [rad/s], time ``t (n,)``
 [s] and the plant parameters ``theta (n, 8)``. One :meth:`PlantBatch.step` is one control period:
 saturate the commanded torque (physics), delay it by whole samples if asked, add the external
 disturbance, integrate with fixed-step RK4 under zero-order hold, and check for divergence.
@@ -91,7 +91,7 @@ class PlantConfig:
 
 def _plant_step_py(
     q,
-    qd,
+    dq,
     tau_cmd,
     tau_max,
     delay_buf,
@@ -138,7 +138,7 @@ def _plant_step_py(
             coul[n, :] = sched_coul[n, sched_next[n], :]
             sched_next[n] += 1
         x0, x1, x2, v0, v1, v2 = rk4_env(
-            q[n, 0], q[n, 1], q[n, 2], qd[n, 0], qd[n, 1], qd[n, 2],
+            q[n, 0], q[n, 1], q[n, 2], dq[n, 0], dq[n, 1], dq[n, 2],
             tau_out[n, 0] + disturbance[n, 0], tau_out[n, 1] + disturbance[n, 1],
             tau_out[n, 2] + disturbance[n, 2], theta[n], visc[n], coul[n], v_eps, dt, n_sub,
         )  # fmt: skip
@@ -149,7 +149,7 @@ def _plant_step_py(
             code_out[n] = NON_FINITE  # rejected: the state keeps its last finite value
             continue
         q[n, 0], q[n, 1], q[n, 2] = x0, x1, x2
-        qd[n, 0], qd[n, 1], qd[n, 2] = v0, v1, v2
+        dq[n, 0], dq[n, 1], dq[n, 2] = v0, v1, v2
         speed = max(abs(v0), abs(v1), abs(v2))
         excess = max(
             0.0,
@@ -179,7 +179,7 @@ class PlantBatch:
         self.tau_max = np.asarray(config.tau_max, dtype=np.float64)
         self.resolution = np.asarray(config.encoder_resolution, dtype=np.float64)
         self.q = np.zeros((n, 3))
-        self.qd = np.zeros((n, 3))
+        self.dq = np.zeros((n, 3))
         self.t = np.zeros(n)
         self.steps = np.zeros(n, dtype=np.int64)
         self.theta = np.zeros((n, 8))
@@ -209,7 +209,7 @@ class PlantBatch:
         *,
         theta: np.ndarray,
         q0: np.ndarray,
-        qd0: np.ndarray,
+        dq0: np.ndarray,
         viscous: np.ndarray,
         coulomb: np.ndarray,
         disturbance: np.ndarray,
@@ -230,7 +230,7 @@ class PlantBatch:
         index = np.asarray(index, dtype=np.int64)
         self.theta[index] = theta
         self.q[index] = q0
-        self.qd[index] = qd0
+        self.dq[index] = dq0
         self.t[index] = 0.0
         self.steps[index] = 0
         self.viscous[index] = viscous
@@ -268,7 +268,7 @@ class PlantBatch:
         kernel = _plant_step_parallel if self.n >= PARALLEL_MIN_BATCH else _plant_step_serial
         kernel(
             self.q,
-            self.qd,
+            self.dq,
             tau_cmd,
             self.tau_max,
             self._delay_buf,

@@ -1,8 +1,8 @@
-"""Desired joint trajectories ``(q_d, qd_d, qdd_d)`` with exact (analytic) derivatives.
+"""Desired joint trajectories ``(q_des, dq_des, ddq_des)`` with exact (analytic) derivatives.
 
 Units: rad, rad/s, rad/s², time in s. Joint order: q1 base yaw, q2 upper-arm elevation,
 q3 forearm angle (absolute). Every reference is vectorised over time: ``ref(t)`` with ``t`` a
-float or an array of any shape returns ``(q_d, qd_d, qdd_d)``, each float64 of shape
+float or an array of any shape returns ``(q_des, dq_des, ddq_des)``, each float64 of shape
 ``np.shape(t) + (3,)``. Nothing is differentiated numerically.
 
 The paper's reference (Islam et al., section 3) is :class:`FilteredSquareWave`: a square wave
@@ -93,21 +93,22 @@ class Reference(ABC):
 
     @abstractmethod
     def __call__(self, t: float | np.ndarray) -> Trajectory:
-        """Return ``(q_d [rad], qd_d [rad/s], qdd_d [rad/s²])``, each ``np.shape(t) + (3,)``."""
+        """Return ``(q_des [rad], dq_des [rad/s], ddq_des [rad/s²])``, each
+        ``np.shape(t) + (3,)``."""
 
     @abstractmethod
     def _params(self) -> dict[str, Any]:
         """Constructor keyword arguments that rebuild this reference exactly."""
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(q_d(0) [rad], qd_d(0) [rad/s])``, each ``(3,)`` read-only: the start of every
+        """``(q_des(0) [rad], dq_des(0) [rad/s])``, each ``(3,)`` read-only: the start of every
         episode, computed once per reference (a reference is not changed after it is made)."""
         cached = self.__dict__.get("_initial_state")
         if cached is None:
-            q_d0, qd_d0, _ = self(0.0)
-            for a in (q_d0, qd_d0):
+            q_des0, dq_des0, _ = self(0.0)
+            for a in (q_des0, dq_des0):
                 a.setflags(write=False)
-            cached = self.__dict__["_initial_state"] = (q_d0, qd_d0)
+            cached = self.__dict__["_initial_state"] = (q_des0, dq_des0)
         return cached
 
     def describe(self) -> dict[str, Any]:
@@ -126,10 +127,10 @@ class FilteredSquareWave(Reference):
     """Square wave pre-filtered by the critically damped filter ω_n² / (s + ω_n)².
 
     Per joint the wave is +A on [0, T/2), −A on [T/2, T), ... and 0 for t < 0; the filter
-    starts at rest at 0, so ``q_d(0) = home`` and ``qd_d(0) = 0``. The output is the sum of the
+    starts at rest at 0, so ``q_des(0) = home`` and ``dq_des(0) = 0``. The output is the sum of the
     filter's step responses to the jumps of the wave (height A at t = 0, then ∓2A at t = k T/2),
-    each h (1 − (1 + ω_n τ) e^{−ω_n τ}) for τ = t − t_k ≥ 0. q_d and qd_d are continuous;
-    qdd_d jumps by h ω_n² at each switch instant, where it takes the value after the jump.
+    each h (1 − (1 + ω_n τ) e^{−ω_n τ}) for τ = t − t_k ≥ 0. q_des and dq_des are continuous;
+    ddq_des jumps by h ω_n² at each switch instant, where it takes the value after the jump.
 
     Args:
         amplitude: A [rad], scalar or per-joint ``(3,)``; 0 holds a joint at ``home``.
@@ -213,7 +214,7 @@ class FilteredSquareWave(Reference):
 
 
 class Sinusoid(Reference):
-    """``q_d = home + A sin(2π f t + φ)`` with exact derivatives.
+    """``q_des = home + A sin(2π f t + φ)`` with exact derivatives.
 
     It does not start at rest unless ``phase`` (and ``home``) are chosen for that.
 
@@ -267,7 +268,7 @@ class Sinusoid(Reference):
 class QuinticMove(Reference):
     """Point-to-point move with zero velocity and acceleration at both ends.
 
-    ``q_d = start + (goal − start) p(t / duration)`` with p(s) = 10s³ − 15s⁴ + 6s⁵; ``start``
+    ``q_des = start + (goal − start) p(t / duration)`` with p(s) = 10s³ − 15s⁴ + 6s⁵; ``start``
     for t ≤ 0 and ``goal`` for t ≥ ``duration``. Peak speed 15/8 |goal − start| / duration at
     the midpoint.
 

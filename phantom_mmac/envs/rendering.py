@@ -42,9 +42,9 @@ class ArmRenderer:
         self.axes[0].legend(loc="upper left", fontsize=8)
         self.time_text = self.axes[0].text(0.02, 0.02, "", transform=self.axes[0].transAxes)
 
-    def draw(self, q: np.ndarray, q_d: np.ndarray, t: float) -> np.ndarray | None:
+    def draw(self, q: np.ndarray, q_des: np.ndarray, t: float) -> np.ndarray | None:
         pts = link_points(q)
-        ref_tip = link_points(q_d)[2]
+        ref_tip = link_points(q_des)[2]
         for line, target, (a, b) in zip(self.lines, self.targets, ((2, 1), (2, 0)), strict=True):
             line.set_data(pts[:, a], pts[:, b])
             target.set_data([ref_tip[a]], [ref_tip[b]])

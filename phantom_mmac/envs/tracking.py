@@ -12,7 +12,7 @@ zero-order hold.
 | index | observation | unit |
 |---|---|---|
 | 0–2 | encoder joint angles q_enc (quantized, optional noise) | rad |
-| 3–5 | reference angles q_d | rad |
+| 3–5 | reference angles q_des | rad |
 | 6–8 | reference velocities q̇_d | rad/s |
 | 9–11 | reference accelerations q̈_d | rad/s² |
 
@@ -25,7 +25,7 @@ wants [−1, 1] wraps the env in ``gymnasium.wrappers.RescaleAction``.
 
 ## Reward
 ``r = −( min(Σ_j (e_j / 0.02 rad)², 468.75) + 0.01 · Σ_j (τ_j / τ_max,j)² )`` per 5 ms step, e =
-q − q_d the true tracking error after the step; the two terms are ``info["tracking_cost"]`` and
+q − q_des the true tracking error after the step; the two terms are ``info["tracking_cost"]`` and
 ``info["torque_cost"]``. The cap 468.75 = 3 (0.25 rad / 0.02 rad)² is every joint off by half
 the reference's amplitude, so a step costs at most 468.78. When the episode ends by divergence
 the step also pays that bound for every step left to play (``info["terminal_cost"]``, else 0):
@@ -40,14 +40,14 @@ above 50 rad/s, or a joint more than 0.5 rad past its limits — with
 ``info["termination_reason"]``.
 
 ## Info (privileged truth, for metrics only)
-``q``, ``qd`` (true state), ``tau`` (applied torque after saturation), ``theta`` (plant θ during
-the step), ``tracking_error`` (q − q_d), ``t`` [s], ``tracking_cost``, ``torque_cost``,
+``q``, ``dq`` (true state), ``tau`` (applied torque after saturation), ``theta`` (plant θ during
+the step), ``tracking_error`` (q − q_des), ``t`` [s], ``tracking_cost``, ``torque_cost``,
 ``terminal_cost`` (after a step).
 
 ## Reset options
 ``theta`` (8,), ``parameters`` (dict of :class:`PhantomParameters` fields), ``payload`` [kg],
 ``payload_schedule`` [(t, kg), …], ``friction_schedule`` [(t, factor), …] (from t on, the
-episode's viscous and Coulomb friction × factor), ``initial_state`` {"q", "qd"}, ``reference``
+episode's viscous and Coulomb friction × factor), ``initial_state`` {"q", "dq"}, ``reference``
 (dict, name or :class:`Reference`), ``encoder_noise`` [counts], ``delay`` [samples],
 ``disturbance`` [N·m].
 Unknown keys or impossible values raise ``ValueError`` naming the key.
@@ -55,6 +55,9 @@ Unknown keys or impossible values raise ``ValueError`` naming the key.
 ## Version History
 The package is unreleased, so the ids change in place (no -v1 yet):
 
+* v0, third round: the joint velocity is ``dq`` everywhere (``info["dq"]``, the reset option
+  ``initial_state={"q", "dq"}``; it was ``qd``, too close to the desired position ``q_d``, now
+  ``q_des`` in the code and ``"q_des"`` in evaluate's traces). Numbers unchanged.
 * v0, second round: registered without a ``TimeLimit`` (``duration`` owns the episode length,
   reported as ``env.spec.max_episode_steps``); an unknown keyword argument raises
   ``TypeError`` (also a ``ValueError``); ``render_fps`` = 200, one frame per step; stepping
@@ -111,8 +114,8 @@ def check_render_mode(render_mode: str | None, modes: Iterable[str] = RENDER_MOD
 def render_arm(core: TrackingCore, renderer: Any, env: int = 0) -> np.ndarray | None:
     """Draw env ``env`` of ``core`` (its arm, and the reference as a ghost) with ``renderer``."""
     plant = core.plant
-    q_d = core.references.lookup(plant.steps)[env, :3]
-    return renderer.draw(plant.q[env], q_d, float(plant.t[env]))
+    q_des = core.references.lookup(plant.steps)[env, :3]
+    return renderer.draw(plant.q[env], q_des, float(plant.t[env]))
 
 
 class ArmFrames:

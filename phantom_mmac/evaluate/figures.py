@@ -39,7 +39,7 @@ def tracking_figure(traces: Mapping[str, Mapping[str, np.ndarray]], title: str) 
         for j in range(3):
             axes[0, j].plot(t, tr["error"][0, :, j], style, lw=1.1, label=label)
             axes[1, j].plot(t, tr["tau"][0, :, j], style, lw=1.1, label=label)
-    axes[0, 0].set_ylabel("tracking error q - q_d [rad]")
+    axes[0, 0].set_ylabel("tracking error q - q_des [rad]")
     axes[1, 0].set_ylabel("applied torque [N m]")
     for j in range(3):
         axes[0, j].set_title(JOINTS[j])
@@ -134,7 +134,7 @@ def payload_figure(
     ax.axvline(t_step, color="k", lw=0.8)
     ax.text(t_step, ax.get_ylim()[1] * 0.95, f" {what}", va="top")
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("||q - q_d|| [rad]")
+    ax.set_ylabel("||q - q_des|| [rad]")
     ax.set_yscale("log")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=9, ncol=2)

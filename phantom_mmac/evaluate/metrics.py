@@ -5,7 +5,7 @@ A trace batch holds ``n`` episodes of ``T`` control steps, sampled after each st
 | key | shape | unit | meaning |
 |---|---|---|---|
 | ``t`` | (T,) | s | time after each step |
-| ``error`` | (n, T, 3) | rad | true tracking error q − q_d |
+| ``error`` | (n, T, 3) | rad | true tracking error q − q_des |
 | ``q`` | (n, T, 3) | rad | true joint angles |
 | ``tau`` | (n, T, 3) | N·m | applied (saturated) torque during the step |
 | ``theta`` | (n, T, 8) | SI | plant θ during the step |

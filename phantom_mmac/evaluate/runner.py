@@ -74,7 +74,7 @@ def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.n
         "t": np.arange(1, n_steps + 1) * env.dt,
         "error": np.zeros((n, n_steps, 3)),
         "q": np.zeros((n, n_steps, 3)),
-        "q_d": np.zeros((n, n_steps, 3)),
+        "q_des": np.zeros((n, n_steps, 3)),
         "tau": np.zeros((n, n_steps, 3)),
         "theta": np.zeros((n, n_steps, 8)),
         "theta_hat": np.full((n, n_steps, 8), np.nan),
@@ -105,7 +105,7 @@ def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.n
         tr["valid"][:, k] = alive
         tr["error"][:, k] = info["tracking_error"]
         tr["q"][:, k] = info["q"]
-        tr["q_d"][:, k] = obs[:, 3:6]
+        tr["q_des"][:, k] = obs[:, 3:6]
         tr["tau"][:, k] = info["tau"]
         tr["theta"][:, k] = info["theta"]
         diag = policy.diagnostics() if hasattr(policy, "diagnostics") else {}

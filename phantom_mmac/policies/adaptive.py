@@ -2,7 +2,7 @@
 
 The paper's law (section 2), in discrete time at the control period dt, per env::
 
-    e1 = q − q_d,  e2 = q̇ − q̇_d,  λ = λ0/(1 + ‖e1‖),  S = e2 + λ e1,  q̇_r = q̇_d − λ e1
+    e1 = q − q_des,  e2 = q̇ − q̇_d,  λ = λ0/(1 + ‖e1‖),  S = e2 + λ e1,  q̇_r = q̇_d − λ e1
     τ_k = Y(q, q̇_r, q̇_d, q̈_d) θ̂_k − K_P e1 − K_D e2
     θ̂_{k+1} = Proj(θ̂_k − dt Γ Yᵀ S)
 

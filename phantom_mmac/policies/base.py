@@ -152,7 +152,7 @@ class Policy:
         ``theta_ls (n, 8)`` least-squares θ of Alg. 2 (NaN until available or when absent),
         ``delta_w (n,)`` most negative ΔW_i of Alg. 2 [J] (NaN likewise), ``theta_ls_since
         (n,)`` time [s since the episode start] θ_LS was first available (NaN until then and
-        without Alg. 2), ``qd_hat (n, 3)`` velocity estimate [rad/s] (NaN without one).
+        without Alg. 2), ``dq_hat (n, 3)`` velocity estimate [rad/s] (NaN without one).
         """
         n = self._require_state()
         return {
@@ -162,7 +162,7 @@ class Policy:
             "theta_ls": np.full((n, N_THETA), np.nan),
             "delta_w": np.full(n, np.nan),
             "theta_ls_since": np.full(n, np.nan),
-            "qd_hat": np.full((n, N_JOINTS), np.nan),
+            "dq_hat": np.full((n, N_JOINTS), np.nan),
         }
 
     def switch_times(self, i: int) -> list[float]:
@@ -244,25 +244,25 @@ class Policy:
 class TrackingSignals:
     """The quantities of one control step for a batch of n envs (SI; every array ``(n, …)``).
 
-    ``q``, ``qd``: position and velocity estimates from the velocity source [rad, rad/s];
-    ``q_d``, ``qd_d``, ``qdd_d``: reference [rad, rad/s, rad/s²]; ``e1 = q − q_d``,
+    ``q``, ``dq``: position and velocity estimates from the velocity source [rad, rad/s];
+    ``q_des``, ``dq_des``, ``ddq_des``: reference [rad, rad/s, rad/s²]; ``e1 = q − q_des``,
     ``e2 = q̇ − q̇_d``; ``lam = λ0/(1 + ‖e1‖)`` [1/s] ``(n,)``; ``s = e2 + λ e1`` [rad/s];
-    ``qd_r = q̇_d − λ e1`` [rad/s]; ``step`` int ``(n,)``: index k of this step in the episode
+    ``dq_r = q̇_d − λ e1`` [rad/s]; ``step`` int ``(n,)``: index k of this step in the episode
     (time k·dt); ``y`` the CAC regressor Y(q, q̇_r, q̇_d, q̈_d) ``(n, 3, 8)`` and ``trig`` the
     sines and cosines of q it used ``(n, 6)`` (``dynamics.regressor_and_trig``; both None when
     no part needs the regressor).
     """
 
     q: np.ndarray
-    qd: np.ndarray
-    q_d: np.ndarray
-    qd_d: np.ndarray
-    qdd_d: np.ndarray
+    dq: np.ndarray
+    q_des: np.ndarray
+    dq_des: np.ndarray
+    ddq_des: np.ndarray
     e1: np.ndarray
     e2: np.ndarray
     lam: np.ndarray
     s: np.ndarray
-    qd_r: np.ndarray
+    dq_r: np.ndarray
     step: np.ndarray
     y: np.ndarray | None = None
     trig: np.ndarray | None = None
@@ -349,7 +349,7 @@ class ControllerPolicy(Policy):
         self.name = name
         self.config = dict(config or {})
         self._needs_regressor = law.needs_regressor or supervisor is not None
-        self._qd_hat = np.zeros((0, N_JOINTS))
+        self._dq_hat = np.zeros((0, N_JOINTS))
         self._pending: tuple[TrackingSignals, bool] | None = None
         self._signals: TrackingSignals | None = None
 
@@ -361,25 +361,25 @@ class ControllerPolicy(Policy):
         self.law.allocate(n)
         if self.supervisor is not None:
             self.supervisor.allocate(n)
-        self._qd_hat = np.zeros((n, N_JOINTS))
+        self._dq_hat = np.zeros((n, N_JOINTS))
 
     def _reset_envs(self, mask: np.ndarray, obs: np.ndarray) -> None:
-        q_enc, q_d, qd_d, _ = split_observation(obs)
-        self.velocity.reset(len(mask), mask, q_meas=q_enc, q_d=q_d, qd_d=qd_d)
+        q_enc, q_des, dq_des, _ = split_observation(obs)
+        self.velocity.reset(len(mask), mask, q_meas=q_enc, q_des=q_des, dq_des=dq_des)
         self.law.reset(mask)
         if self.supervisor is not None:
             self.supervisor.reset(mask)
-        self._qd_hat[mask] = 0.0
+        self._dq_hat[mask] = 0.0
 
     def _step(self, obs: np.ndarray) -> np.ndarray:
         return self._act(self._sense(obs))
 
     def _sense(self, obs: np.ndarray) -> TrackingSignals:
-        q_enc, q_d, qd_d, qdd_d = split_observation(obs)
-        q, qd = self.velocity.update(q_enc, q_d, qd_d)
-        self._qd_hat = qd
+        q_enc, q_des, dq_des, ddq_des = split_observation(obs)
+        q, dq = self.velocity.update(q_enc, q_des, dq_des)
+        self._dq_hat = dq
         sig = tracking_signals(
-            q, qd, q_d, qd_d, qdd_d, self.lambda0, self.step_index(), self._needs_regressor
+            q, dq, q_des, dq_des, ddq_des, self.lambda0, self.step_index(), self._needs_regressor
         )
         if self.supervisor is not None:
             self.supervisor.update(sig, self.law)
@@ -401,7 +401,7 @@ class ControllerPolicy(Policy):
         """First phase of one :meth:`predict`: everything before the supervisor's choice.
 
         Same arguments and validation as :meth:`predict`. Afterwards the velocity estimate
-        (``diagnostics()["qd_hat"]``), θ̂ (``law.theta_hat``) and the supervisor's state of this
+        (``diagnostics()["dq_hat"]``), θ̂ (``law.theta_hat``) and the supervisor's state of this
         step (Alg. 2: θ_LS, the nearest candidate and its ΔW) can be read, and resets requested.
         Call :meth:`act` next; a second ``prepare`` before it would take in two measurements
         for one torque."""
@@ -430,7 +430,7 @@ class ControllerPolicy(Policy):
         theta = self.law.theta_in_loop()
         if theta is not None:
             out["theta_hat"] = theta.copy()
-        out["qd_hat"] = self._qd_hat.copy()
+        out["dq_hat"] = self._dq_hat.copy()
         if self.supervisor is not None:
             out.update(self.supervisor.diagnostics())
         return out
@@ -442,10 +442,10 @@ class ControllerPolicy(Policy):
 
 def tracking_signals(
     q: np.ndarray,
-    qd: np.ndarray,
-    q_d: np.ndarray,
-    qd_d: np.ndarray,
-    qdd_d: np.ndarray,
+    dq: np.ndarray,
+    q_des: np.ndarray,
+    dq_des: np.ndarray,
+    ddq_des: np.ndarray,
     lambda0: float,
     step: np.ndarray,
     with_regressor: bool = True,
@@ -456,10 +456,12 @@ def tracking_signals(
     velocity q̇_r = q̇_d − λ e1 stays bounded; the regressor, if asked for, is
     ``regressor(q, q̇_r, q̇_d, q̈_d)`` (Y θ = M(q) q̈_d + C(q, q̇_r) q̇_d + G(q)).
     """
-    e1 = q - q_d
-    e2 = qd - qd_d
+    e1 = q - q_des
+    e2 = dq - dq_des
     lam = lambda0 / (1.0 + np.sqrt(np.einsum("ni,ni->n", e1, e1)))
     lam_e1 = lam[:, None] * e1
-    qd_r = qd_d - lam_e1
-    y, trig = regressor_and_trig(q, qd_r, qd_d, qdd_d) if with_regressor else (None, None)
-    return TrackingSignals(q, qd, q_d, qd_d, qdd_d, e1, e2, lam, e2 + lam_e1, qd_r, step, y, trig)
+    dq_r = dq_des - lam_e1
+    y, trig = regressor_and_trig(q, dq_r, dq_des, ddq_des) if with_regressor else (None, None)
+    return TrackingSignals(
+        q, dq, q_des, dq_des, ddq_des, e1, e2, lam, e2 + lam_e1, dq_r, step, y, trig
+    )

@@ -49,8 +49,8 @@ def computed_torque(
 
     ``theta`` (8,) or ``(n, 8)`` SI; ``kp`` [1/s²], ``kd`` [1/s] ``(3, 3)``. Returns ``(n, 3)``
     [N·m]."""
-    accel = sig.qdd_d + pd_torque(sig.e1, sig.e2, kp, kd)  # in rad/s², not N·m, here
-    y = regressor(sig.q, sig.qd, sig.qd, accel)
+    accel = sig.ddq_des + pd_torque(sig.e1, sig.e2, kp, kd)  # in rad/s², not N·m, here
+    y = regressor(sig.q, sig.dq, sig.dq, accel)
     return np.einsum("nij,...j->ni", y, theta)
 
 

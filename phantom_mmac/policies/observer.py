@@ -7,7 +7,7 @@ of :class:`VelocitySource`:
 * ``reset(n_envs)`` allocates the state for ``n_envs`` envs and re-initialises all of them;
   ``reset(n_envs, mask)`` re-initialises only the envs where ``mask (n_envs,)`` is True and
   leaves the others untouched.
-* ``update(q_meas, q_d, qd_d) -> (q_hat, qd_hat)``, once per control step: the measured angles
+* ``update(q_meas, q_des, dq_des) -> (q_hat, dq_hat)``, once per control step: the measured angles
   and the reference angle and velocity in, the estimates of q and q̇ to use in the control law
   at this step out. Every array is float64 ``(n_envs, n_joints)``, in rad and rad/s.
 """
@@ -65,15 +65,15 @@ class VelocitySource(ABC):
         n_envs: int,
         mask: ArrayLike | None = None,
         q_meas: ArrayLike | None = None,
-        q_d: ArrayLike | None = None,
-        qd_d: ArrayLike | None = None,
+        q_des: ArrayLike | None = None,
+        dq_des: ArrayLike | None = None,
     ) -> None:
         """Allocate (``mask=None``) or re-initialise the envs selected by ``mask (n_envs,)`` bool.
 
-        ``q_meas``, ``q_d``, ``qd_d``: optional ``(n_envs, n_joints)`` measurement and reference
+        ``q_meas``, ``q_des``, ``dq_des``: optional ``(n_envs, n_joints)`` measurement and reference
         at the reset [rad, rad/s], for the whole batch (rows outside ``mask`` are ignored);
-        ``q_meas`` and ``q_d`` go together. What a source does with them is described by the
-        subclass; ``qd_d`` is checked but needed by neither (both start from q̇ estimate = q̇_d).
+        ``q_meas`` and ``q_des`` go together. What a source does with them is described by the
+        subclass; ``dq_des`` is checked but needed by neither (both start from q̇ estimate = q̇_d).
         """
         n_envs = integer("n_envs", n_envs)
         if mask is None:
@@ -87,30 +87,32 @@ class VelocitySource(ABC):
             rows = np.asarray(mask)
             if rows.dtype != bool or rows.shape != (n_envs,):
                 raise ValueError(f"mask must be a boolean array of shape ({n_envs},), got {mask!r}")
-        if (q_meas is None) != (q_d is None):
-            raise ValueError("q_meas and q_d must be given together (or neither) at a reset")
+        if (q_meas is None) != (q_des is None):
+            raise ValueError("q_meas and q_des must be given together (or neither) at a reset")
         # Validate everything before touching the state, so a bad call leaves it as it was.
-        q_meas, q_d, _ = (
+        q_meas, q_des, _ = (
             None if x is None else _as_batch(name, x, n_envs, self._n_joints)
-            for name, x in (("q_meas", q_meas), ("q_d", q_d), ("qd_d", qd_d))
+            for name, x in (("q_meas", q_meas), ("q_des", q_des), ("dq_des", dq_des))
         )
         if mask is None:
             self._allocate(n_envs)
             self._n_envs = n_envs
-        self._reinit(rows, q_meas, q_d)
+        self._reinit(rows, q_meas, q_des)
 
     @abstractmethod
     def update(
-        self, q_meas: ArrayLike, q_d: ArrayLike, qd_d: ArrayLike
+        self, q_meas: ArrayLike, q_des: ArrayLike, dq_des: ArrayLike
     ) -> tuple[np.ndarray, np.ndarray]:
-        """One control step: returns ``(q_hat, qd_hat)``, each ``(n_envs, n_joints)``."""
+        """One control step: returns ``(q_hat, dq_hat)``, each ``(n_envs, n_joints)``."""
 
     @abstractmethod
     def _allocate(self, n_envs: int) -> None:
         """Create the state arrays for ``n_envs`` envs."""
 
     @abstractmethod
-    def _reinit(self, rows: np.ndarray, q_meas: np.ndarray | None, q_d: np.ndarray | None) -> None:
+    def _reinit(
+        self, rows: np.ndarray, q_meas: np.ndarray | None, q_des: np.ndarray | None
+    ) -> None:
         """Re-initialise the envs ``rows`` (bool ``(n_envs,)``); measurement as in :meth:`reset`."""
 
     def _batch(self, name: str, x: ArrayLike) -> np.ndarray:
@@ -120,42 +122,44 @@ class VelocitySource(ABC):
 
 
 class BackwardDifference(VelocitySource):
-    """q_hat = q_meas, qd_hat = (q_meas − q_prev)/dt: what the paper uses for state feedback.
+    """q_hat = q_meas, dq_hat = (q_meas − q_prev)/dt: what the paper uses for state feedback.
 
-    On the first update after an env's reset there is no previous sample; qd_hat is then the
-    reference velocity ``qd_d``, the best prior since an episode starts on the reference. The
-    reset's ``q_meas``, ``q_d``, ``qd_d`` are accepted for a common interface and not used: the
-    reset observation is normally also the first update's, which would give qd_hat = 0.
+    On the first update after an env's reset there is no previous sample; dq_hat is then the
+    reference velocity ``dq_des``, the best prior since an episode starts on the reference. The
+    reset's ``q_meas``, ``q_des``, ``dq_des`` are accepted for a common interface and not used: the
+    reset observation is normally also the first update's, which would give dq_hat = 0.
     """
 
     def _allocate(self, n_envs: int) -> None:
         self._q_prev = np.zeros((n_envs, self._n_joints))
         self._has_prev = np.zeros(n_envs, dtype=bool)
 
-    def _reinit(self, rows: np.ndarray, q_meas: np.ndarray | None, q_d: np.ndarray | None) -> None:
+    def _reinit(
+        self, rows: np.ndarray, q_meas: np.ndarray | None, q_des: np.ndarray | None
+    ) -> None:
         self._has_prev[rows] = False
 
     def update(
-        self, q_meas: ArrayLike, q_d: ArrayLike, qd_d: ArrayLike
+        self, q_meas: ArrayLike, q_des: ArrayLike, dq_des: ArrayLike
     ) -> tuple[np.ndarray, np.ndarray]:
         """Returns ``(q_meas, backward-difference velocity)``, each ``(n_envs, n_joints)``."""
         q = self._batch("q_meas", q_meas)
-        self._batch("q_d", q_d)
-        qd_ref = self._batch("qd_d", qd_d)
-        qd_hat = np.where(self._has_prev[:, None], (q - self._q_prev) / self._dt, qd_ref)
+        self._batch("q_des", q_des)
+        dq_ref = self._batch("dq_des", dq_des)
+        dq_hat = np.where(self._has_prev[:, None], (q - self._q_prev) / self._dt, dq_ref)
         self._q_prev[...] = q
         self._has_prev[:] = True
-        return q.copy(), qd_hat
+        return q.copy(), dq_hat
 
 
 class HighGainObserver(VelocitySource):
-    """The paper's linear high-gain observer (3) on the tracking error e1 = q − q_d, per joint:
+    """The paper's linear high-gain observer (3) on the tracking error e1 = q − q_des, per joint:
 
         ê1' = ê2 + (H1/ε)(e1 − ê1),    ê2' = (H2/ε²)(e1 − ê1),
 
     so x = (ê1, ê2) obeys x' = A x + B e1 with A = [[−H1/ε, 1], [−H2/ε², 0]], B = [H1/ε, H2/ε²],
     Hurwitz for H1, H2, ε > 0 (characteristic polynomial s² + (H1/ε)s + H2/ε²). The estimates
-    are q_hat = q_d + ê1 and qd_hat = qd_d + ê2.
+    are q_hat = q_des + ê1 and dq_hat = dq_des + ê2.
 
     Arguments: ``dt`` [s] > 0; ``h1``, ``h2`` (dimensionless) > 0, scalars or ``(n_joints,)``;
     ``epsilon`` [s] > 0; ``discretization``, with the measured e1_k held over the period:
@@ -176,7 +180,7 @@ class HighGainObserver(VelocitySource):
     use in the control law right away, so the estimate already contains the newest sample.
 
     Reset: ê1 = e1 measured at the reset, ê2 = 0 (velocity estimate = reference velocity). If
-    the reset gets no ``q_meas``/``q_d``, the env is initialised so from its next update's
+    the reset gets no ``q_meas``/``q_des``, the env is initialised so from its next update's
     measurement before that update's step, which gives the same result when the reset
     observation is the first update's.
     """
@@ -302,21 +306,23 @@ class HighGainObserver(VelocitySource):
         self._e2_hat = np.zeros((n_envs, self._n_joints))
         self._pending = np.zeros(n_envs, dtype=bool)
 
-    def _reinit(self, rows: np.ndarray, q_meas: np.ndarray | None, q_d: np.ndarray | None) -> None:
+    def _reinit(
+        self, rows: np.ndarray, q_meas: np.ndarray | None, q_des: np.ndarray | None
+    ) -> None:
         if q_meas is None:
             self._pending[rows] = True
             return
-        self._e1_hat[rows] = (q_meas - q_d)[rows]
+        self._e1_hat[rows] = (q_meas - q_des)[rows]
         self._e2_hat[rows] = 0.0
         self._pending[rows] = False
 
     def update(
-        self, q_meas: ArrayLike, q_d: ArrayLike, qd_d: ArrayLike
+        self, q_meas: ArrayLike, q_des: ArrayLike, dq_des: ArrayLike
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Advance one period with e1 = q_meas − q_d; returns ``(q_d + ê1, qd_d + ê2)``."""
+        """Advance one period with e1 = q_meas − q_des; returns ``(q_des + ê1, dq_des + ê2)``."""
         q = self._batch("q_meas", q_meas)
-        q_ref = self._batch("q_d", q_d)
-        qd_ref = self._batch("qd_d", qd_d)
+        q_ref = self._batch("q_des", q_des)
+        dq_ref = self._batch("dq_des", dq_des)
         e1 = q - q_ref
         if self._pending.any():
             self._e1_hat[self._pending] = e1[self._pending]
@@ -326,4 +332,4 @@ class HighGainObserver(VelocitySource):
         x1, x2 = self._e1_hat, self._e2_hat
         self._e1_hat = f[:, 0, 0] * x1 + f[:, 0, 1] * x2 + g[:, 0] * e1
         self._e2_hat = f[:, 1, 0] * x1 + f[:, 1, 1] * x2 + g[:, 1] * e1
-        return q_ref + self._e1_hat, qd_ref + self._e2_hat
+        return q_ref + self._e1_hat, dq_ref + self._e2_hat

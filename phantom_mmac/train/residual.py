@@ -22,10 +22,10 @@ clipped to ±100:
 
 | index | quantity | scale |
 |---|---|---|
-| 0–2 | encoder tracking error q_enc − q_d | / 0.02 rad |
+| 0–2 | encoder tracking error q_enc − q_des | / 0.02 rad |
 | 3–5 | base controller's velocity-estimate error q̇̂ − q̇_d | / 0.1 rad/s |
 | 6–8 | encoder angles q_enc | / 1 rad |
-| 9–11 | reference angles q_d | / 1 rad |
+| 9–11 | reference angles q_des | / 1 rad |
 | 12–14 | reference velocities q̇_d | / 1 rad/s |
 | 15–17 | reference accelerations q̈_d | / 4 rad/s² |
 | 18–20 | base torque τ_base (before saturation) | / τ_max (0.38, 0.32, 0.32 N·m) |
@@ -57,7 +57,7 @@ import numpy as np
 
 from phantom_mmac._validate import real_array, real_scalar
 from phantom_mmac.envs.core import ERROR_SCALE
-from phantom_mmac.envs.observation import Q_D, Q_ENC, QD_D, QDD_D
+from phantom_mmac.envs.observation import DDQ_DES, DQ_DES, Q_DES, Q_ENC
 from phantom_mmac.policies import TAU_LIMITS, Policy, make_policy
 from phantom_mmac.policies.presets import THETA_BOUND
 from phantom_mmac.train.task import BatchedTask, TaskEnv, TaskStep, TrackingTask
@@ -88,14 +88,14 @@ def residual_observation(
 ) -> np.ndarray:
     """The agent's observation ``(n, 29)`` float32 (layout in the module docstring) from the
     tracking observation ``obs (n, 12)``, the base torque ``tau_base (n, 3)`` [N·m] and the base
-    policy's ``diagnostics()`` after that step (``qd_hat``, ``theta_hat``; NaN read as 0)."""
+    policy's ``diagnostics()`` after that step (``dq_hat``, ``theta_hat``; NaN read as 0)."""
     raw = np.empty((obs.shape[0], OBS_DIM))
-    raw[:, 0:3] = obs[:, Q_ENC] - obs[:, Q_D]
-    raw[:, 3:6] = diagnostics["qd_hat"] - obs[:, QD_D]
+    raw[:, 0:3] = obs[:, Q_ENC] - obs[:, Q_DES]
+    raw[:, 3:6] = diagnostics["dq_hat"] - obs[:, DQ_DES]
     raw[:, 6:9] = obs[:, Q_ENC]
-    raw[:, 9:12] = obs[:, Q_D]
-    raw[:, 12:15] = obs[:, QD_D]
-    raw[:, 15:18] = obs[:, QDD_D]
+    raw[:, 9:12] = obs[:, Q_DES]
+    raw[:, 12:15] = obs[:, DQ_DES]
+    raw[:, 15:18] = obs[:, DDQ_DES]
     raw[:, 18:21] = tau_base
     raw[:, 21:29] = diagnostics["theta_hat"]
     raw /= _SCALE

@@ -31,7 +31,7 @@ What the controller has (no plant truth), each scaled to order one and clipped t
 
 | index | quantity | scale |
 |---|---|---|
-| 0–2 | tracking error of the controller's estimate q̂ − q_d | / 0.02 rad |
+| 0–2 | tracking error of the controller's estimate q̂ − q_des | / 0.02 rad |
 | 3–5 | velocity error of its estimate q̇̂ − q̇_d | / 0.1 rad/s |
 | 6–8 | velocity estimate q̇̂ | / 1 rad/s |
 | 9–16 | θ̂ of the CAC law | / ``presets.THETA_BOUND`` |
@@ -115,7 +115,7 @@ def decision_state(policy: ControllerPolicy, n_candidates: int) -> dict[str, np.
     raw = np.empty((theta_hat.shape[0], OBS_BASE_DIM + n_candidates))
     raw[:, 0:3] = sig.e1 / ERROR_SCALE
     raw[:, 3:6] = sig.e2 / VELOCITY_ERROR_SCALE
-    raw[:, 6:9] = sig.qd
+    raw[:, 6:9] = sig.dq
     raw[:, 9:17] = theta_hat / THETA_BOUND
     raw[:, 17:25] = theta_ls / THETA_BOUND
     raw[:, 25] = available

@@ -96,7 +96,7 @@ class BatchedTask(ABC):
 class TrackingTask(BatchedTask):
     """``PhantomTracking-v0`` over N plants (keyword arguments are that env's), with the seeding
     of :class:`~phantom_mmac.envs.tracking.PhantomTrackingEnv`. Info arrays: the env's truth
-    (``q``, ``qd``, ``tau``, ``theta``, ``tracking_error``, ``t``), after a step also
+    (``q``, ``dq``, ``tau``, ``theta``, ``tracking_error``, ``t``), after a step also
     ``tracking_cost``, ``torque_cost`` and, when some env terminated, ``termination_reason``."""
 
     def __init__(self, num_envs: int = 1, **env_kwargs: Any) -> None:

@@ -181,7 +181,7 @@ class InstantaneousSupervisor:
         pred = self.prediction
         log = self._log
         switches = self._kernel(
-            self._n_chunks, _trig(sig), sig.qd, sig.y, self._tau_raw, TAU_LIMITS, self._has_prev,
+            self._n_chunks, _trig(sig), sig.dq, sig.y, self._tau_raw, TAU_LIMITS, self._has_prev,
             sig.step, self._momentum, getattr(pred, "bandwidth", 0.0),
             getattr(pred, "_keep", 0.0), getattr(pred, "_half_gain", 0.0), self._mom,
             self._tau_filt, self._y_prev, self._reg_state, self._decay, self.dt,

@@ -161,7 +161,7 @@ def _delta_w_lanes(m, start, cand_lanes, theta_lanes, theta_hat, gamma_diag, out
 
 @nb.njit(error_model="numpy", **_JIT)  # every divisor is > 0: no zero checks needed
 def _instant_range(
-    lo, hi, trig, qd, y_ctrl, tau_raw, tau_limit, has_prev, step, momentum, bandwidth, keep,
+    lo, hi, trig, dq, y_ctrl, tau_raw, tau_limit, has_prev, step, momentum, bandwidth, keep,
     half_gain, mom, tau_filt, y_prev, reg_state, decay, dt, scale, threshold, floor, search,
     values, offsets, inv_step, gamma_diag, gamma_inv, diagonal, automatic, dwell, theta_hat,
     theta_ls, delta_w, best, best_index, ok, active, last_step, count, switched, ws,
@@ -171,7 +171,7 @@ def _instant_range(
     BLOCK_SIZE)``: the blocks of :mod:`.regression` (ξ, β and their scratch); ``ws
     (_WORK_SIZE,)``: per-env scratch space."""
     p = _P
-    qd_n, tau, tau_data = ws[0:3], ws[3:6], ws[6:9]
+    dq_n, tau, tau_data = ws[0:3], ws[3:6], ws[6:9]
     unit, zero = ws[9:12], ws[12:15]
     target, cand, work = ws[15:23], ws[23:31], ws[31:39]
     y_data = ws[39:63].reshape((3, p))
@@ -190,9 +190,9 @@ def _instant_range(
                 tau[j] = min(max(tau_raw[n, j], -tau_limit[j]), tau_limit[j])
             if momentum:
                 for j in range(3):
-                    qd_n[j] = qd[n, j]
+                    dq_n[j] = dq[n, j]
                 _momentum_rows_env(
-                    trig, qd_n, tau, not has_prev[n], bandwidth, keep, half_gain, mom, tau_filt,
+                    trig, dq_n, tau, not has_prev[n], bandwidth, keep, half_gain, mom, tau_filt,
                     n, y_data, mg, yk, unit, zero, y_c,
                 )  # fmt: skip
                 for j in range(3):
@@ -248,12 +248,12 @@ def _instant_range(
 
 
 def _instant_kernel_py(
-    n_chunks, trig, qd, y_ctrl, tau_raw, tau_limit, has_prev, step, momentum, bandwidth, keep,
+    n_chunks, trig, dq, y_ctrl, tau_raw, tau_limit, has_prev, step, momentum, bandwidth, keep,
     half_gain, mom, tau_filt, y_prev, reg_state, decay, dt, scale, threshold, floor, search,
     values, offsets, inv_step, gamma_diag, gamma_inv, diagonal, automatic, dwell, theta_hat,
     theta_ls, delta_w, best, best_index, ok, active, last_step, count, switched, work,
 ):  # fmt: skip
-    n = qd.shape[0]
+    n = dq.shape[0]
     blocks = reg_state.shape[0]
     total = 0
     for c in nb.prange(n_chunks):  # whole blocks of LANES envs per chunk
@@ -261,7 +261,7 @@ def _instant_kernel_py(
         lo = c * blocks // n_chunks * LANES
         hi = min((c + 1) * blocks // n_chunks * LANES, n)
         total += _instant_range(
-            lo, hi, u(trig), u(qd), u(y_ctrl), u(tau_raw),
+            lo, hi, u(trig), u(dq), u(y_ctrl), u(tau_raw),
             u(tau_limit), u(has_prev), u(step), momentum, bandwidth, keep, half_gain, u(mom),
             u(tau_filt), u(y_prev), u(reg_state), decay, dt, u(scale), threshold, floor,
             search, u(values), u(offsets), u(inv_step), u(gamma_diag), u(gamma_inv), diagonal,

@@ -46,21 +46,21 @@ class PaperPrediction:
 
 @nb.njit(inline="always", **_JIT)
 def _momentum_rows_env(
-    trig, qd, tau, fresh, bandwidth, keep, half_gain, mom, tau_filt, n, y_out, mg, yk, unit,
+    trig, dq, tau, fresh, bandwidth, keep, half_gain, mom, tau_filt, n, y_out, mg, yk, unit,
     zero, y_c,
 ):  # fmt: skip
     """Env n of :meth:`MomentumPrediction.rows`: advances the filter state ``mom[n] (4, 3, 8)``
     (p_prev, r_prev, f·p, f·r) and ``tau_filt[n] (3,)`` with ``tau (3,)`` (the torque held over
     the last period) and writes Y_f into ``y_out (3, 8)``; ``trig[n] (6,)``: the sines
-    and cosines of the position estimate (``TrackingSignals.trig``); ``qd (3,)``: the velocity
+    and cosines of the position estimate (``TrackingSignals.trig``); ``dq (3,)``: the velocity
     estimate; ``fresh``: the episode's first step (filters at rest). ``mg``, ``yk``, ``y_c`` (3, 8),
     ``unit``, ``zero`` (3,) are scratch."""
     for j in range(3):
         zero[j] = 0.0
     trig = (trig[n, 0], trig[n, 1], trig[n, 2], trig[n, 3], trig[n, 4], trig[n, 5])
     # One regressor gives M(q) q̇̂ (columns θ1–θ6) and G(q) (θ7, θ8).
-    _regressor_from_trig(trig, zero, zero, qd, mg)
-    _kinetic_gradient_from_trig(trig, qd, yk, unit, zero, y_c)  # C(q, q̇̂)ᵀ q̇̂
+    _regressor_from_trig(trig, zero, zero, dq, mg)
+    _kinetic_gradient_from_trig(trig, dq, yk, unit, zero, y_c)  # C(q, q̇̂)ᵀ q̇̂
     for i in range(3):
         for c in range(8):
             if c < _N_INERTIAL:
@@ -85,15 +85,15 @@ def _momentum_rows_env(
 
 @nb.njit(**_JIT)
 def _momentum_rows_kernel(
-    trig, qd, tau, has_prev, bandwidth, keep, half_gain, mom, tau_filt, y_out
+    trig, dq, tau, has_prev, bandwidth, keep, half_gain, mom, tau_filt, y_out
 ):  # fmt: skip
     mg, yk, y_c, y_n = np.empty((3, 8)), np.empty((3, 8)), np.empty((3, 8)), np.empty((3, 8))
-    qd_n, tau_n, unit, zero = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    for n in range(qd.shape[0]):
+    dq_n, tau_n, unit, zero = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for n in range(dq.shape[0]):
         for j in range(3):
-            qd_n[j], tau_n[j] = qd[n, j], tau[n, j]
+            dq_n[j], tau_n[j] = dq[n, j], tau[n, j]
         _momentum_rows_env(
-            trig, qd_n, tau_n, not has_prev[n], bandwidth, keep, half_gain, mom, tau_filt, n,
+            trig, dq_n, tau_n, not has_prev[n], bandwidth, keep, half_gain, mom, tau_filt, n,
             y_n, mg, yk, unit, zero, y_c,
         )  # fmt: skip
         for i in range(3):
@@ -143,7 +143,7 @@ class MomentumPrediction:
         y = np.empty((len(has_prev), 3, 8))
         _momentum_rows_kernel(
             _trig(sig),
-            np.ascontiguousarray(sig.qd, dtype=np.float64),
+            np.ascontiguousarray(sig.dq, dtype=np.float64),
             np.ascontiguousarray(tau_prev, dtype=np.float64),
             np.ascontiguousarray(has_prev, dtype=np.bool_),
             self.bandwidth,
