@@ -7,12 +7,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
+from phantom_mmac.envs.episode import RESET_OPTION_KEYS
 from phantom_mmac.evaluate import cli
 from phantom_mmac.evaluate.scenarios import SCENARIOS, Run, Scenario
 from phantom_mmac.evaluate.study import (
@@ -25,6 +28,7 @@ from phantom_mmac.evaluate.study import (
     scenario_dict,
     write_builtin_studies,
 )
+from phantom_mmac.policies.registry import ACCEPTED_OVERRIDES
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = REPO / "examples" / "studies"
@@ -161,6 +165,10 @@ BAD_STUDIES = {
         "study {path}: scenarios[0].runs[0].overrides.excitation_threshold: apply only to "
         "gate='identified' (gate is 'wellposed')",
     ),
+    "overflowing override": (
+        _study("{policy: cac_ofb, overrides: {epsilon: 1.0e+308}}"),
+        "study {path}: scenarios[0].runs[0].overrides.epsilon: ",
+    ),
     "unknown override": (
         _study("{policy: cac, overrides: {gama: 1.0}}"),
         "study {path}: scenarios[0].runs[0].overrides.gama: unknown override for policy 'cac'; "
@@ -247,6 +255,20 @@ def test_a_bad_study_is_exit_2_with_one_line_naming_the_key(tmp_path, capsys, ki
     assert not out.exists()  # refused before the run folder, so before any episode
 
 
+def test_the_command_prints_one_line_when_a_value_overflows_in_the_checks(tmp_path):
+    """In a process of its own (pytest would catch NumPy's warnings): only the error line."""
+    path = tmp_path / "huge.yaml"
+    path.write_text(_study("{policy: pd, env_options: {payload: 1.0e+308}}"))
+    argv = [sys.executable, "-m", "phantom_mmac.cli", "evaluate", "--study", str(path)]
+    done = subprocess.run(argv, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr.startswith(
+        f"phantom-mmac evaluate: error: study {path}: scenarios[0].runs[0].env_options.payload: "
+        "plant theta must be finite, got [[ 1.491891e-003 "
+    ), done.stderr
+    assert done.stderr.count("\n") == 1, done.stderr
+
+
 def test_scenario_picks_among_the_study_s_scenarios(tmp_path, capsys):
     path = tmp_path / "two.yaml"
     path.write_text(
@@ -302,3 +324,60 @@ def test_the_shipped_study_plays_the_numbers_of_the_builtin_scenario(tmp_path):
     assert [r.split(",")[2] for r in rows] == ["10000", "10001", "10002"] * 3
     summaries = [json.loads((f / "summary.json").read_text()) for f in (by_file, by_name)]
     assert _without_timings(summaries[0]) == _without_timings(summaries[1])
+
+
+# Values of the wrong type, sign, shape or size; 1e308 overflows what the checks compute.
+GARBAGE = (None, True, "x", "3e-4", -1, 0, 1.5, 1e308, float("nan"), [], [1, 2], [[1, 2]], {})
+NOMINAL = [float(v) for v in NOMINAL_THETA]
+ENV_ARGS = (
+    "dt",
+    "tau_max",
+    "viscous",
+    "max_delay",
+    "parameters",
+    "reference",
+    "payload",
+    "randomize",
+    "error_scale",
+    "torque_weight",
+    "encoder_resolution",
+    "max_speed",
+)
+
+
+def _keyed_cases():
+    """(path of the key, study) for every garbage value of every key of every layer."""
+
+    def study(run=None, **scenario):
+        return {"scenarios": [{"name": "s", "runs": [run or {"policy": "cac"}], **scenario}]}
+
+    for value in GARBAGE:
+        for key in SCENARIO_KEYS:
+            yield f"scenarios[0].{key}", study(**{key: value})
+        for key in ("label", "policy", "overrides", "env_options"):
+            yield f"scenarios[0].runs[0].{key}", study({"policy": "cac", key: value})
+        for key in RESET_OPTION_KEYS:
+            run = {"policy": "cac", "env_options": {key: value}}
+            yield f"scenarios[0].runs[0].env_options.{key}", study(run)
+        for key in ENV_ARGS:
+            if key != "dt" or value != 1e308:  # a 1e308 s period is longer than the duration
+                yield f"scenarios[0].env_kwargs.{key}", study(env_kwargs={key: value})
+        for policy in ("mm_instant_ofb", "mm_prerouted", "mm_robust", "computed_torque"):
+            for key in ACCEPTED_OVERRIDES[policy]:
+                given = {"theta": NOMINAL} if policy == "computed_torque" else {}
+                run = {"policy": policy, "overrides": {**given, key: value}}
+                yield f"scenarios[0].runs[0].overrides.{key}", study(run)
+
+
+def test_every_bad_value_of_every_key_is_one_line_at_its_path():
+    """Garbage in every key the study, the env and the policies read: read or refused as a
+    StudyError whose one line starts with that key's path; never another exception."""
+    paths, refused = set(), set()
+    for want, data in _keyed_cases():
+        paths.add(want)
+        try:
+            parse_study(data)
+        except StudyError as err:
+            refused.add(want)
+            assert "\n" not in str(err) and str(err).startswith(want), (want, str(err))
+    assert refused == paths  # every key refuses some of the garbage (the rest it accepts)

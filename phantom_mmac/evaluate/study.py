@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import yaml
 
 import phantom_mmac  # noqa: F401  (registers the env ids)
@@ -49,7 +50,14 @@ from phantom_mmac.train.tasks import TrainError
 #: a scenario's name is part of file names in the run folder (traces/<name>__<label>.npz)
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 #: env arguments evaluate sets itself: one env per seed, played once to the scenario's duration
-RUNNER_ENV_ARGS = ("duration", "max_episode_steps", "num_envs", "autoreset_mode", "render_mode")
+#: (max_episode_steps too: the scenario's duration is the episode length)
+RUNNER_ENV_ARGS = (
+    "duration",
+    "max_episode_steps",
+    "num_envs",
+    "vectorization_mode",
+    "autoreset_mode",
+)
 _SCENARIO_DEFAULTS = {
     f.name: f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
     for f in dataclasses.fields(Scenario)
@@ -87,11 +95,18 @@ class StudyError(ValueError):
     """A study that cannot be run: one line naming the file and the bad key's path."""
 
 
-class _AtKey(Exception):
+class _AtKey(StudyError):
     """A problem at ``path`` inside the study (prefixed with the file by :func:`load_study`)."""
 
     def __init__(self, path: str, message: str) -> None:
-        super().__init__(f"{path}: {message}")
+        # one line: a check's message may hold an array's multi-line repr
+        super().__init__(f"{path}: {' '.join(message.split())}")
+
+
+# What the env's and the policies' own checks raise for a bad value: ValueError (TypeError for
+# an unknown argument); a huge number can overflow while they compute (ε = 1e308), and the
+# env's constructor lets a few wrong types through to an AttributeError (parameters: 1).
+_BAD_VALUE = (TypeError, ValueError, ArithmeticError, AttributeError)
 
 
 def _phantom_env_ids() -> tuple[str, ...]:
@@ -212,41 +227,77 @@ def _run(path: str, raw: Any) -> Run:
 # --------------------------------------------------------------------------------------------
 # Semantics: the env and the policies check their own arguments.
 # --------------------------------------------------------------------------------------------
-def _check_env(path: str, sc: Scenario) -> float:
-    """Build the scenario's env as the runner does and reset it once per run with that run's
-    options, on the scenario's first seed; each error at the key it is about. Returns the
-    env's control period [s]."""
+def _culprit(
+    message: str, given: Mapping[str, Any], attempt: Callable[[dict[str, Any]], Any]
+) -> tuple[str | None, str]:
+    """The key of ``given`` an error ``message`` is about: the one it names, else the first
+    whose value alone makes ``attempt`` fail where ``attempt({})`` does not (with that
+    failure's message); else None."""
+    key, rest = _split(message, list(given))
+    if key is not None:
+        return key, rest
     try:
-        env = gym.make_vec(
-            sc.env_id,
-            num_envs=1,
-            vectorization_mode="vector_entry_point",
-            autoreset_mode="next_step",
-            duration=sc.duration,
-            **dict(sc.env_kwargs),
-        )
-    except (TypeError, ValueError) as err:
-        key, rest = _split(str(err), list(sc.env_kwargs))
+        attempt({})
+    except _BAD_VALUE:
+        return None, message  # it fails without any of them: no key to blame
+    for key, value in given.items():
+        try:
+            attempt({key: value})
+        except _BAD_VALUE as err:
+            return key, _split(str(err), [key])[1]
+    return None, message
+
+
+def _make_env(sc: Scenario, env_kwargs: Mapping[str, Any]) -> Any:
+    """The env of ``sc`` with ``env_kwargs`` as the runner makes it (one env per seed)."""
+    return gym.make_vec(
+        sc.env_id,
+        num_envs=1,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode="next_step",
+        duration=sc.duration,
+        **dict(env_kwargs),
+    )
+
+
+def _built_env(path: str, sc: Scenario) -> Any:
+    """The scenario's env as the runner builds it; its errors at the key they are about."""
+    try:
+        env = _make_env(sc, sc.env_kwargs)
+    except _BAD_VALUE as err:
+        if not sc.env_kwargs:  # the env was given only its duration
+            raise _AtKey(f"{path}.duration", str(err)) from None
+        key, rest = _culprit(str(err), sc.env_kwargs, lambda one: _make_env(sc, one).close())
         raise _AtKey(f"{path}.env_kwargs" + (f".{key}" if key else ""), rest) from None
     try:
-        if sc.duration < env.dt:
-            raise _AtKey(f"{path}.duration", f"must be >= one control period {env.dt:g} s")
-        for j, run in enumerate(sc.runs):
-            options = {**sc.reset_options, **run.env_options}
-            try:
-                env.reset(seed=[sc.seed_base], options=options or None)
-            except (TypeError, ValueError) as err:
-                key, rest = _split(str(err), list(options))
-                root = key.split(".")[0] if key else None
-                where = (
-                    f"{path}.runs[{j}].env_options"
-                    if root in run.env_options or (root is None and run.env_options)
-                    else f"{path}.reset_options"
-                )
-                raise _AtKey(where + (f".{key}" if key else ""), rest) from None
-        return float(env.dt)
-    finally:
+        # the period as the policies check it (the plant lets dt: true through as 1 s)
+        dt = _checked(f"{path}.env_kwargs", "dt", real_scalar, env.dt, positive=True)
+        if sc.duration < dt:
+            raise _AtKey(f"{path}.duration", f"must be >= one control period {dt:g} s")
+    except StudyError:
         env.close()
+        raise
+    return env
+
+
+def _check_options(path: str, j: int, sc: Scenario, env: Any) -> None:
+    """Reset ``env`` with run ``j``'s options (the scenario's, the run's on top) on the
+    scenario's first seed; an error at the option's key, in the run or the scenario."""
+    run = sc.runs[j]
+    options = {**sc.reset_options, **run.env_options}
+    try:
+        env.reset(seed=[sc.seed_base], options=options or None)
+    except _BAD_VALUE as err:
+        key, rest = _culprit(
+            str(err), options, lambda one: env.reset(seed=[sc.seed_base], options=one)
+        )
+        root = key.split(".")[0] if key else None
+        where = (
+            f"{path}.runs[{j}].env_options"
+            if root in run.env_options or (root is None and run.env_options)
+            else f"{path}.reset_options"
+        )
+        raise _AtKey(where + (f".{key}" if key else ""), rest) from None
 
 
 def _check_policy(path: str, run: Run, dt: float) -> None:
@@ -262,8 +313,10 @@ def _check_policy(path: str, run: Run, dt: float) -> None:
         )
     try:
         make_policy(run.policy, dt=dt, **dict(run.overrides))
-    except (TypeError, ValueError) as err:
-        key, rest = _split(str(err), list(run.overrides))
+    except _BAD_VALUE as err:
+        key, rest = _culprit(
+            str(err), run.overrides, lambda one: make_policy(run.policy, dt=dt, **one)
+        )
         raise _AtKey(f"{path}.overrides" + (f".{key}" if key else ""), rest) from None
 
 
@@ -281,15 +334,22 @@ def _scenario(path: str, raw: Any) -> Scenario:
             first = labels.index(label)
             raise _AtKey(f"{path}.runs[{j}].label", f"{label!r} is also runs[{first}]'s label")
     sc = Scenario(runs=runs, **fields)
-    dt = _check_env(path, sc)
-    for j, run in enumerate(runs):
-        _check_policy(f"{path}.runs[{j}]", run, dt)
+    # a huge value (1e308) overflows inside the checks: their error says what is wrong, and
+    # NumPy's warnings would break the one-line report
+    with np.errstate(all="ignore"):
+        env = _built_env(path, sc)
+        try:
+            for j, run in enumerate(runs):  # in the file's order: options, then the policy
+                _check_options(path, j, sc, env)
+                _check_policy(f"{path}.runs[{j}]", run, env.dt)
+        finally:
+            env.close()
     return sc
 
 
 def parse_study(data: Mapping[str, Any]) -> list[Scenario]:
-    """The scenarios of a study mapping (what ``yaml.safe_load`` gives), checked; ``_AtKey``
-    at the first bad key."""
+    """The scenarios of a study mapping (what ``yaml.safe_load`` gives), checked: StudyError
+    at the first bad key, its message starting with the key's path."""
     for key in data:
         if key != "scenarios":
             raise _AtKey(str(key), "unknown key; accepted: scenarios")
@@ -317,7 +377,7 @@ def load_study(path: str | Path) -> list[Scenario]:
         raise StudyError(str(err)) from None
     try:
         return parse_study(data)
-    except _AtKey as err:
+    except StudyError as err:
         raise StudyError(f"study {path}: {err}") from None
 
 
