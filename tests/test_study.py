@@ -110,6 +110,33 @@ def test_every_key_survives_the_trip_to_yaml_and_back(tmp_path):
     assert yaml.safe_load(text) == {"scenarios": [json.loads(json.dumps(d))]}
 
 
+def test_the_example_of_the_docs_reads_as_it_says(tmp_path, monkeypatch):
+    """docs/studies.md's example (run from the repository, where its agent path points)."""
+    docs = (REPO / "docs" / "studies.md").read_text()
+    example = docs.split("```yaml\n", 1)[1].split("```", 1)[0]
+    path = tmp_path / "example.yaml"
+    path.write_text(example)
+    monkeypatch.chdir(REPO)
+    (sc,) = load_study(path)
+    assert (sc.name, sc.env_id, sc.duration, sc.n_seeds, sc.seed_base, sc.event_time) == (
+        "payload_30g",
+        "PhantomTrackingRandomized-v0",
+        16.0,
+        4,
+        30000,
+        8.0,
+    )
+    assert sc.seeds() == [30000, 30001, 30002, 30003]
+    assert sc.reset_options == {"payload_schedule": ((8.0, 0.03),)}
+    assert sc.runs[2] == Run("mm_instant forgetting=1/s", "mm_instant", {"forgetting": 1.0})
+    assert sc.runs[3].env_options == {"delay": 1} and sc.runs[3].overrides == {}
+    agent = sc.runs[4]
+    assert (agent.policy, agent.model_path) == (
+        "residual",
+        "phantom_mmac/pretrained/residual_sac.zip",
+    )
+
+
 def test_a_learned_agent_gets_the_label_the_command_line_gives_it(tmp_path):
     model = tmp_path / "best.zip"
     model.write_bytes(b"")
