@@ -1,71 +1,9 @@
 """``PhantomTracking-v0``: joint-space tracking on the simulated PHANToM Premium 1.5A.
 
-## Description
-The paper's experiment (Islam et al., section 3): the three joints of the PHANToM follow a
-filtered square-wave reference while the controller sees only the encoders. The plant is the
-8-parameter rigid-body model with the published parameters plus reflected rotor inertia and a
-50 g gimbal/stylus tip mass, joint friction outside the model form, torque saturation at the
-continuous limits and encoder quantization; it is integrated with RK4 sub-steps under a 5 ms
-zero-order hold.
-
-## Observation space — ``Box(-inf, inf, (12,), float64)``
-| index | observation | unit |
-|---|---|---|
-| 0–2 | encoder joint angles q_enc (quantized, optional noise) | rad |
-| 3–5 | reference angles q_des | rad |
-| 6–8 | reference velocities q̇_d | rad/s |
-| 9–11 | reference accelerations q̈_d | rad/s² |
-
-No velocity is observed: a controller must estimate it (as on the real device).
-
-## Action space — ``Box(-tau_max, tau_max, (3,), float64)``
-Joint torques [N·m], default limits (0.38, 0.32, 0.32). Saturation is physics: larger values are
-clipped, not rejected; a non-finite or wrongly shaped action raises ``ValueError``. RL code that
-wants [−1, 1] wraps the env in ``gymnasium.wrappers.RescaleAction``.
-
-## Reward
-``r = −( min(Σ_j (e_j / 0.02 rad)², 468.75) + 0.01 · Σ_j (τ_j / τ_max,j)² )`` per 5 ms step, e =
-q − q_des the true tracking error after the step; the two terms are ``info["tracking_cost"]`` and
-``info["torque_cost"]``. The cap 468.75 = 3 (0.25 rad / 0.02 rad)² is every joint off by half
-the reference's amplitude, so a step costs at most 468.78. When the episode ends by divergence
-the step also pays that bound for every step left to play (``info["terminal_cost"]``, else 0):
-falling (the arm does, in ≈ 57 steps, under zero torque) never scores above a full episode.
-
-## Episode end
-Truncated after ``duration`` (default 24 s, three reference periods: 4800 steps). The env owns
-its episode length: the ids are registered without a ``TimeLimit``, and
-``env.spec.max_episode_steps`` reports the length ``duration`` gives (6000 steps for 30 s).
-Terminated only on divergence — non-finite state (rejected, the state stays finite), speed
-above 50 rad/s, or a joint more than 0.5 rad past its limits — with
-``info["termination_reason"]``.
-
-## Info (privileged truth, for metrics only)
-``q``, ``dq`` (true state), ``tau`` (applied torque after saturation), ``theta`` (plant θ during
-the step), ``tracking_error`` (q − q_des), ``t`` [s], ``tracking_cost``, ``torque_cost``,
-``terminal_cost`` (after a step).
-
-## Reset options
-``theta`` (8,), ``parameters`` (dict of :class:`PhantomParameters` fields), ``payload`` [kg],
-``payload_schedule`` [(t, kg), …], ``friction_schedule`` [(t, factor), …] (from t on, the
-episode's viscous and Coulomb friction × factor), ``initial_state`` {"q", "dq"}, ``reference``
-(dict, name or :class:`Reference`), ``encoder_noise`` [counts], ``delay`` [samples],
-``disturbance`` [N·m].
-Unknown keys or impossible values raise ``ValueError`` naming the key.
-
-## Version History
-The package is unreleased, so the ids change in place (no -v1 yet):
-
-* v0, third round: the joint velocity is ``dq`` everywhere (``info["dq"]``, the reset option
-  ``initial_state={"q", "dq"}``; it was ``qd``, too close to the desired position ``q_d``, now
-  ``q_des`` in the code and ``"q_des"`` in evaluate's traces). Numbers unchanged.
-* v0, second round: registered without a ``TimeLimit`` (``duration`` owns the episode length,
-  reported as ``env.spec.max_episode_steps``); an unknown keyword argument raises
-  ``TypeError`` (also a ``ValueError``); ``render_fps`` = 200, one frame per step; stepping
-  before ``reset()`` raises ``RuntimeError``. The vector env defaults to ``same_step``
-  autoreset and supports ``disabled``. Reward: the error term is capped at 468.75 per step and
-  a divergence pays the cap for every step left (the first round's zero torque fell at step
-  57 with a return of −18,922, above full episodes of pd, −56,608; now ≈ −2.2·10⁶).
-* v0, first round: the task as described above.
+:class:`PhantomTrackingEnv` (its docstring is the env's specification: spaces, reward, starting
+state, episode end, arguments, version history) and what it shares with the vector env
+(:mod:`phantom_mmac.envs.vector`): the batched task's construction (:func:`build_core`), the
+spaces, seeding, the episode-length spec and rendering.
 """
 
 from __future__ import annotations
@@ -256,7 +194,158 @@ class EpisodeLengthSpec:
 
 
 class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
-    """The single-env form of the task (see the module docstring for spaces, reward, options)."""
+    r"""``PhantomTracking-v0``: joint-space tracking on the simulated PHANToM Premium 1.5A.
+
+    ## Description
+    The paper's experiment (Islam et al., section 3): the three joints of the PHANToM follow a
+    filtered square-wave reference while the controller sees only the encoders. The plant is the
+    8-parameter rigid-body model with the published parameters plus reflected rotor inertia and
+    a 50 g gimbal/stylus tip mass, joint friction outside the model form, torque saturation at
+    the continuous limits and encoder quantization (docs/model.md); it is integrated with
+    ``n_substeps`` RK4 sub-steps under a zero-order hold of ``dt`` (5 sub-steps of 1 ms under
+    5 ms by default). ``PhantomTrackingRandomized-v0`` is this env with ``randomize=True``;
+    :class:`~phantom_mmac.envs.vector.PhantomTrackingVectorEnv` is N of them stepped together.
+
+    ## Action Space
+    The action space is a ``Box(-tau_max, tau_max, (3,), float64)``: the joint torques.
+
+    | Num | Action | Control Min | Control Max | Unit |
+    |---|---|---|---|---|
+    | 0 | torque of joint 1 (base yaw) | −0.38 | 0.38 | N·m |
+    | 1 | torque of joint 2 (upper-arm elevation) | −0.32 | 0.32 | N·m |
+    | 2 | torque of joint 3 (forearm) | −0.32 | 0.32 | N·m |
+
+    The limits are the default ``tau_max``. Saturation is physics: larger values are clipped,
+    not rejected; a non-finite or wrongly shaped action raises ``ValueError``. RL code that
+    wants [−1, 1] wraps the env in ``gymnasium.wrappers.RescaleAction``.
+
+    ## Observation Space
+    The observation space is a ``Box(-inf, inf, (12,), float64)``
+    (:mod:`phantom_mmac.envs.observation`):
+
+    | Num | Observation | Unit |
+    |---|---|---|
+    | 0–2 | encoder joint angles q_enc (quantized to ``encoder_resolution``, optional noise) | rad |
+    | 3–5 | reference angles q_des | rad |
+    | 6–8 | reference velocities dq_des | rad/s |
+    | 9–11 | reference accelerations ddq_des | rad/s² |
+
+    Joint order: q1 base yaw, q2 upper-arm elevation, q3 forearm angle (absolute). No velocity
+    is observed: a controller must estimate it (as on the real device).
+
+    ## Rewards
+    Per control step, with e = q − q_des the true tracking error [rad] after the step and τ the
+    applied torque [N·m]:
+    ``r = −( min(Σ_j (e_j / error_scale)², c_max) + torque_weight · Σ_j (τ_j / τ_max,j)² )``,
+    the two terms ``info["tracking_cost"]`` and ``info["torque_cost"]``. The cap
+    c_max = 3 (0.25 rad / error_scale)², 468.75 by default, is every joint off by half the
+    reference's amplitude, so a step costs at most c_max + 3 · torque_weight (468.78). When the
+    episode ends by divergence the step also pays that bound for every step left to play
+    (``info["terminal_cost"]``, else 0; 4800 steps are counted when ``duration`` is None):
+    falling (the arm does, in 57 steps, under zero torque) never scores above a full episode.
+
+    ``info`` holds the privileged truth, for metrics only: ``q`` [rad] and ``dq`` [rad/s] (the
+    true state), ``tau`` (the applied torque after saturation; zeros at reset), ``theta`` (the
+    plant's θ (8,) during the step), ``tracking_error`` (q − q_des [rad]), ``t`` [s]; after a
+    step also ``tracking_cost``, ``torque_cost``, ``terminal_cost`` and, when the episode
+    terminated, ``termination_reason``.
+
+    ## Starting State
+    At rest on the reference: q(0) = q_des(0) and dq(0) = dq_des(0), for the default reference
+    (0, 0, 0.5) rad and 0 rad/s. With ``initial_state_noise`` σ > 0 each joint angle is drawn
+    from N(q_des,j(0), σ²) (the velocities stay). The plant is ``parameters`` with ``payload``,
+    or with ``randomize`` one drawn per episode (masses and inertias ±20 %, tip mass, payload,
+    friction, a payload step; :class:`~phantom_mmac.envs.episode.PlantRandomization`). Each
+    episode draws from three streams spawned from its seed (plant, initial state, sensor
+    noise), so episode k is the same plant for every policy.
+
+    ``reset(options=...)`` changes one episode: ``theta`` (8,), ``parameters`` (dict of
+    :class:`PhantomParameters` fields), ``payload`` [kg], ``payload_schedule`` [(t, kg), …],
+    ``friction_schedule`` [(t, factor), …] (from t on, the episode's viscous and Coulomb
+    friction × factor), ``initial_state`` {"q", "dq"}, ``reference`` (dict, name or
+    :class:`Reference`), ``encoder_noise`` [counts], ``delay`` [control steps],
+    ``disturbance`` [N·m]. Unknown keys or impossible values raise ``ValueError`` naming the
+    key.
+
+    ## Episode End
+    ### Termination
+    Only on divergence, with ``info["termination_reason"]``: a non-finite state
+    (``"non_finite_state"``; the step is rejected, the state stays finite), a joint speed above
+    ``max_speed`` (50 rad/s, ``"runaway_speed"``), or a joint more than ``max_limit_excess``
+    (0.5 rad) past its joint or coupling limits (``"joint_limit_exceeded"``).
+
+    ### Truncation
+    After ``duration`` (default 24 s, three reference periods: 4800 steps), or after
+    ``max_episode_steps`` steps if that is fewer; never if both are None. The env owns its
+    episode length: the ids are registered without a ``TimeLimit``, and
+    ``env.spec.max_episode_steps`` reports the length the env enforces (6000 steps for
+    ``duration=30.0``).
+
+    ## Arguments
+    The constructor's keyword arguments, which ``gymnasium.make`` passes on:
+
+    ```python
+    import gymnasium as gym
+    import phantom_mmac
+    env = gym.make("PhantomTracking-v0", duration=30.0, encoder_noise=1.0)
+    ```
+
+    | Parameter | Type | Default | Description |
+    |---|---|---|---|
+    | `render_mode` | **str or None** | `None` | `"rgb_array"` or `"human"` (see below) |
+    | `duration` | **float or None** | `24.0` | episode length [s]; None: unlimited |
+    | `max_episode_steps` | **int or None** | `None` | a shorter limit [steps] |
+    | `parameters` | **PhantomParameters, dict or None** | `None` | the plant (see below) |
+    | `reference` | **Reference, dict, str or None** | `None` | the desired trajectory |
+    | `payload` | **float** | `0.0` | point mass at the forearm end [kg] |
+    | `encoder_noise` | **float** | `0.0` | std of Gaussian encoder noise [counts] |
+    | `delay` | **int** | `0` | actuation delay [steps], 0 … `max_delay` |
+    | `disturbance` | **float or (3,)** | `0.0` | constant external joint torque [N·m] |
+    | `initial_state_noise` | **float** | `0.0` | std of q(0) about q_des(0) [rad] |
+    | `randomize` | **bool, PlantRandomization or dict** | `False` | a plant per episode |
+    | `error_scale` | **float** | `0.02` | error [rad] costing 1 per joint and step |
+    | `torque_weight` | **float** | `0.01` | weight of the torque cost |
+    | `dt` | **float** | `0.005` | control period [s] (the paper's 200 Hz) |
+    | `n_substeps` | **int** | `5` | RK4 sub-steps per control period |
+    | `tau_max` | **3 floats** | `(0.38, 0.32, 0.32)` | torque limits [N·m] |
+    | `friction` | **bool** | `True` | False: no viscous or Coulomb friction |
+    | `viscous` | **3 floats** | `(0.0005, 0.0005, 0.0005)` | viscous friction [N·m·s/rad] |
+    | `coulomb` | **3 floats** | `(0.01, 0.01, 0.01)` | Coulomb friction [N·m] |
+    | `coulomb_velocity` | **float** | `0.05` | width of its smooth (tanh) step [rad/s] |
+    | `quantize` | **bool** | `True` | quantize the encoder angles |
+    | `encoder_resolution` | **3 floats** | ≈ `(1.1534e-4, 1.3696e-4, 1.3696e-4)` | [rad/count] |
+    | `max_delay` | **int** | `8` | the largest `delay` allowed [steps] |
+    | `max_speed` | **float** | `50.0` | joint speed [rad/s] that terminates |
+    | `max_limit_excess` | **float** | `0.5` | excess past the limits [rad] that terminates |
+
+    ``render_mode="rgb_array"`` draws the arm and the reference as a ghost, one frame per step
+    (``render_fps`` = 1 / ``dt``); ``"human"`` shows them in a matplotlib window.
+    ``parameters``: None is ``NOMINAL_PARAMETERS``, a dict replaces some of their fields.
+    ``reference``: None is the paper's square wave, ±0.5 rad about (0, 0, 0.5) rad, period 8 s,
+    filtered at ω_n = 2 rad/s; a name or a dict as ``make_reference`` takes them.
+    ``randomize``: True is ``PlantRandomization()``, a dict its fields. ``tau_max``: the motors'
+    continuous torque × cable ratio. ``encoder_resolution``: 2π / (4096 × the gear ratios 13.3,
+    11.2, 11.2). The last 13 arguments are the fields of
+    :class:`~phantom_mmac.envs.plant.PlantConfig`.
+
+    An unknown keyword raises ``TypeError`` naming it (:class:`UnexpectedArgumentError`, also
+    a ``ValueError``), a value out of range ``ValueError`` naming the argument.
+
+    ## Version History
+    The package is unreleased, so the ids change in place (no -v1 yet):
+
+    * v0, third round: the joint velocity is ``dq`` everywhere (``info["dq"]``, the reset option
+      ``initial_state={"q", "dq"}``; it was ``qd``, too close to the desired position ``q_d``, now
+      ``q_des`` in the code and ``"q_des"`` in evaluate's traces). Numbers unchanged.
+    * v0, second round: registered without a ``TimeLimit`` (``duration`` owns the episode length,
+      reported as ``env.spec.max_episode_steps``); an unknown keyword argument raises
+      ``TypeError`` (also a ``ValueError``); ``render_fps`` = 200, one frame per step; stepping
+      before ``reset()`` raises ``RuntimeError``. The vector env defaults to ``same_step``
+      autoreset and supports ``disabled``. Reward: the error term is capped at 468.75 per step and
+      a divergence pays the cap for every step left (the first round's zero torque fell at step
+      57 with a return of −18,922, above full episodes of pd, −56,608; now ≈ −2.2·10⁶).
+    * v0, first round: the task as described above.
+    """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 200}
 

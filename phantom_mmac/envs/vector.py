@@ -1,21 +1,5 @@
-"""``PhantomTrackingVectorEnv``: N plants stepped by one compiled call, as a Gymnasium VectorEnv.
-
-``gym.make_vec("PhantomTracking-v0", num_envs=N, vectorization_mode="vector_entry_point")``
-builds it. Env i seeded with ``seed + i`` produces the same numbers as a single
-``PhantomTrackingEnv`` reset with that seed. Autoreset follows Gymnasium's modes
-(``autoreset_mode``):
-
-- ``same_step`` (default): an env whose episode ends is reset in the same step; the returned
-  observation is the new episode's first, the last one is in ``info["final_obs"]``. This is
-  SB3's convention, so the loop ``episode_start = terminated | truncated`` (of the previous
-  step) gives a stateful controller every episode exactly as a fresh single env does.
-- ``next_step``: the step after an episode ends only resets that env (its action is ignored,
-  reward 0) and returns the new episode's first observation. A stateful controller then needs
-  ``episode_start`` on the observation that step returns: ``episode_start = done`` of the step
-  *before* the previous one.
-- ``disabled``: nothing is reset by ``step``; the caller resets ended envs with
-  ``reset(options={"reset_mask": mask})`` (other envs keep running) before stepping them again.
-"""
+"""``PhantomTrackingVectorEnv``: N plants stepped by one compiled call, as a Gymnasium VectorEnv
+(its docstring is the specification: spaces, reward, autoreset, arguments, version history)."""
 
 from __future__ import annotations
 
@@ -43,7 +27,79 @@ AUTORESET_MODES = {
 
 
 class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
-    """The tracking task over ``num_envs`` plants; keyword arguments are those of the single env."""
+    r"""``PhantomTracking-v0`` over ``num_envs`` plants, stepped by one compiled call.
+
+    ## Description
+    The task of :class:`~phantom_mmac.envs.tracking.PhantomTrackingEnv` (the same plant,
+    reference, reward and episode end) for N envs at once, the batch axis first:
+    ``gym.make_vec("PhantomTracking-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+    builds it (``PhantomTrackingRandomized-v0`` with ``randomize=True``). The same functions run
+    for n = 1 and n = N, so env i seeded with ``seed + i`` produces the same numbers as a
+    single ``PhantomTrackingEnv`` reset with that seed, to the bit. From 256 envs on, the plant
+    step runs in parallel over numba's threads.
+
+    ## Action Space
+    ``Box(-tau_max, tau_max, (N, 3), float64)``: row i the joint torques [N·m] of env i, as the
+    single env's action (``single_action_space`` is its ``(3,)`` box).
+
+    ## Observation Space
+    ``Box(-inf, inf, (N, 12), float64)``: row i the single env's encoder-only observation
+    ``[q_enc, q_des, dq_des, ddq_des]`` (``single_observation_space``).
+
+    ## Rewards
+    ``(N,)`` float64, env i's reward as the single env's (``min(Σ_j (e_j / error_scale)², c_max)
+    + torque_weight · Σ_j (τ_j / τ_max,j)²`` negated, and the terminal cost of a divergence).
+    ``info`` holds the single env's keys as arrays with one row per env (``q (N, 3)``, ``dq``,
+    ``tau``, ``theta (N, 8)``, ``tracking_error``, ``t (N,)``, ``tracking_cost``,
+    ``torque_cost``, ``terminal_cost``, ``termination_reason`` when an env terminated: ``""``
+    for the others), each key ``k`` with Gymnasium's boolean mask ``"_k"``.
+
+    ## Starting State
+    As the single env's, per env: ``reset(seed=s)`` seeds env i with ``s + i`` (or takes a list
+    of N seeds), and ``reset(options=...)`` takes the single env's options for every env reset.
+    ``options={"reset_mask": mask}`` (bool ``(N,)``) resets only the envs of ``mask`` (after
+    the first reset, which starts all); the others keep their state and return their current
+    observation.
+
+    ## Episode End
+    Per env, as the single env's: terminated on divergence, truncated after ``duration`` or
+    ``max_episode_steps``. What follows depends on ``autoreset_mode``:
+
+    - ``same_step`` (default): an env whose episode ends is reset in the same step; the returned
+      observation is the new episode's first, the last one is in ``info["final_obs"]`` (and its
+      info in ``info["final_info"]``). This is SB3's convention, so the loop ``episode_start =
+      terminated | truncated`` (of the previous step) gives a stateful controller every episode
+      exactly as a fresh single env does.
+    - ``next_step``: the step after an episode ends only resets that env (its action is ignored,
+      reward 0) and returns the new episode's first observation. A stateful controller then
+      needs ``episode_start`` on the observation that step returns: ``episode_start = done`` of
+      the step *before* the previous one.
+    - ``disabled``: nothing is reset by ``step``; the caller resets ended envs with
+      ``reset(options={"reset_mask": mask})`` before stepping again (``step`` raises
+      ``RuntimeError`` until then).
+
+    ## Arguments
+    | Parameter | Type | Default | Description |
+    |---|---|---|---|
+    | `num_envs` | **int** | `1` | N, the plants simulated together, ≥ 1 |
+    | `max_episode_steps` | **int or None** | `None` | a limit [steps] shorter than `duration` |
+    | `autoreset_mode` | **AutoresetMode or str** | `AutoresetMode.SAME_STEP` | see Episode End |
+    | `render_mode` | **str or None** | `None` | `"rgb_array"`: one frame per env |
+    | `**kwargs` | | | every other argument of `PhantomTracking-v0`, with its default |
+
+    ``autoreset_mode`` also takes the names ``"same_step"``, ``"next_step"`` and
+    ``"disabled"``. ``render()`` then returns a tuple of N RGB frames ``(H, W, 3)`` uint8, each
+    the single env's drawing. The other arguments are the table of
+    :class:`~phantom_mmac.envs.tracking.PhantomTrackingEnv` (all of it but ``render_mode``,
+    whose ``"human"`` the vector env does not offer).
+
+    ## Version History
+    The id is ``PhantomTracking-v0``'s (its Version History); for this class:
+
+    * v0, second round: ``same_step`` autoreset by default (was ``next_step``), ``disabled``
+      supported, ``render_mode="rgb_array"`` (the first round did not render).
+    * v0, first round: ``next_step`` and ``same_step`` autoreset.
+    """
 
     def __init__(
         self,
@@ -82,7 +138,7 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
 
     @property
     def autoreset_mode(self) -> AutoresetMode:
-        """How ended episodes restart (see the module docstring)."""
+        """How ended episodes restart (Episode End in the class docstring)."""
         return self.metadata["autoreset_mode"]
 
     def _episode_steps(self) -> int | None:
