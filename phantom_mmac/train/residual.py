@@ -1,49 +1,8 @@
 """``PhantomResidual-v0``: learn a small torque added to a fixed controller's.
 
-## Description
-Each step the base controller (default ``mm_instant``, Algorithm 2; any fixed policy of
-:func:`~phantom_mmac.policies.make_policy` by name, with overrides) computes its torque
-τ_base from the encoder-only observation; the agent adds a residual, and the sum goes to the
-plant (``PhantomTracking-v0``), which saturates it at τ_max:
-``τ = sat(τ_base + b ⊙ a)``, a ∈ [−1, 1]³, b the residual bound [N·m].
-The default plant is the randomized one (``randomize=True``, masses and inertias ±20 %, tip
-mass, payload, friction, payload steps; see ``PlantRandomization``), so an agent must
-generalise; ``randomize=False`` gives the nominal plant. Every other keyword argument is that
-of ``PhantomTracking-v0`` (``duration``, ``encoder_noise``, ``reference``, …).
-
-## Action space — ``Box(-1, 1, (3,), float32)``
-Residual torque per joint in units of ``residual_bound`` (default 0.05 N·m per joint, 13–16 %
-of the torque limits 0.38, 0.32, 0.32 N·m). Values outside [−1, 1] are clipped; a non-finite
-or wrongly shaped action raises ``ValueError``.
-
-## Observation space — ``Box(-100, 100, (29,), float32)``
-Only what the real controller can compute (no plant truth), each scaled to order one and
-clipped to ±100:
-
-| index | quantity | scale |
-|---|---|---|
-| 0–2 | encoder tracking error q_enc − q_des | / 0.02 rad |
-| 3–5 | base controller's velocity-estimate error q̇̂ − q̇_d | / 0.1 rad/s |
-| 6–8 | encoder angles q_enc | / 1 rad |
-| 9–11 | reference angles q_des | / 1 rad |
-| 12–14 | reference velocities q̇_d | / 1 rad/s |
-| 15–17 | reference accelerations q̈_d | / 4 rad/s² |
-| 18–20 | base torque τ_base (before saturation) | / τ_max (0.38, 0.32, 0.32 N·m) |
-| 21–28 | θ̂ the base control law uses (0 if it has none) | / ``presets.THETA_BOUND`` |
-
-The layout is versioned (:data:`OBS_LAYOUT`); a saved agent records it and a different
-layout is refused when loading.
-
-## Reward
-``r = r_tracking − residual_weight · Σ_j a_j²`` with r_tracking the tracking env's reward
-``−(Σ_j (e_j / 0.02 rad)² + 0.01 Σ_j (τ_j / τ_max,j)²)`` (e the true error after the step,
-τ the applied torque) and ``residual_weight`` default 0.1 (a full residual on all joints costs
-as much as a 0.011 rad error on one joint). ``info`` has the tracking env's keys and
-``tau_base``, ``residual_torque`` (b ⊙ a, N·m) and ``residual_cost``.
-
-## Episode end
-As ``PhantomTracking-v0``: truncated after ``duration`` (24 s, 4800 steps), terminated on
-divergence.
+:class:`PhantomResidualEnv` (its docstring is the env's specification: spaces, reward, starting
+state, episode end, arguments, version history) and the batched task behind it
+(:class:`ResidualTask`, what SB3 trains on through :mod:`phantom_mmac.train.vec_env`).
 """
 
 from __future__ import annotations
@@ -86,7 +45,7 @@ _SCALE = np.concatenate(
 def residual_observation(
     obs: np.ndarray, tau_base: np.ndarray, diagnostics: Mapping[str, np.ndarray]
 ) -> np.ndarray:
-    """The agent's observation ``(n, 29)`` float32 (layout in the module docstring) from the
+    """The agent's observation ``(n, 29)`` float32 (layout: :class:`PhantomResidualEnv`) from the
     tracking observation ``obs (n, 12)``, the base torque ``tau_base (n, 3)`` [N·m] and the base
     policy's ``diagnostics()`` after that step (``dq_hat``, ``theta_hat``; NaN read as 0)."""
     raw = np.empty((obs.shape[0], OBS_DIM))
@@ -129,7 +88,7 @@ def make_base_policy(name: str, dt: float, overrides: Mapping[str, Any] | None) 
 
 
 class ResidualTask(BatchedTask):
-    """The residual task over N plants (spaces, reward: module docstring).
+    """The residual task over N plants (spaces, reward: :class:`PhantomResidualEnv`).
 
     Args:
         num_envs: N.
@@ -213,7 +172,88 @@ class ResidualTask(BatchedTask):
 
 
 class PhantomResidualEnv(TaskEnv):
-    """``PhantomResidual-v0`` as a single Gymnasium env (module docstring: spaces, reward);
-    keyword arguments are those of :class:`ResidualTask`."""
+    r"""``PhantomResidual-v0``: learn a small torque added to a fixed controller's.
+
+    ## Description
+    Each step the base controller (default ``mm_instant``, Algorithm 2; any fixed policy of
+    :func:`~phantom_mmac.policies.make_policy` by name, with overrides) computes its torque
+    τ_base from the encoder-only observation; the agent adds a residual, and the sum goes to
+    the plant (``PhantomTracking-v0``), which saturates it at τ_max:
+    ``τ = sat(τ_base + b ⊙ a)``, a ∈ [−1, 1]³, b the residual bound [N·m]. The default plant
+    is the randomized one (``randomize=True``), so an agent must generalise;
+    ``randomize=False`` gives the nominal plant. The batched form, N envs as arrays, is
+    :class:`ResidualTask` (:func:`~phantom_mmac.train.vec_env.residual_vec_env`: as SB3 VecEnv).
+
+    ## Action Space
+    The action space is a ``Box(-1, 1, (3,), float32)``: the residual torque per joint in units
+    of ``residual_bound`` (default 0.05 N·m per joint, 13–16 % of the torque limits 0.38, 0.32,
+    0.32 N·m). Values outside [−1, 1] are clipped; a non-finite or wrongly shaped action raises
+    ``ValueError``.
+
+    ## Observation Space
+    The observation space is a ``Box(-100, 100, (29,), float32)``: only what the real
+    controller can compute (no plant truth), each entry scaled to order one and clipped to ±100:
+
+    | Num | Observation | Scale |
+    |---|---|---|
+    | 0–2 | encoder tracking error q_enc − q_des | / 0.02 rad |
+    | 3–5 | base controller's velocity-estimate error dq̂ − dq_des | / 0.1 rad/s |
+    | 6–8 | encoder angles q_enc | / 1 rad |
+    | 9–11 | reference angles q_des | / 1 rad |
+    | 12–14 | reference velocities dq_des | / 1 rad/s |
+    | 15–17 | reference accelerations ddq_des | / 4 rad/s² |
+    | 18–20 | base torque τ_base (before saturation) | / τ_max (0.38, 0.32, 0.32 N·m) |
+    | 21–28 | θ̂ the base control law uses (0 if it has none) | / ``presets.THETA_BOUND`` |
+
+    The layout is versioned (:data:`OBS_LAYOUT`, ``"residual-v1"``); a saved agent records it
+    and a different layout is refused when loading.
+
+    ## Rewards
+    ``r = r_tracking − residual_weight · Σ_j a_j²``, r_tracking the tracking env's reward of
+    the step (its capped error term, its torque term of the applied torque, and the terminal
+    cost of a divergence; ``PhantomTrackingEnv``'s Rewards) and ``residual_weight`` default
+    0.1: a full residual on all joints costs as much as a 0.011 rad error on one joint.
+    ``info`` has the tracking env's keys and ``tau_base``, ``residual_torque`` (b ⊙ a, N·m)
+    and ``residual_cost`` (residual_weight · Σ_j a_j²).
+
+    ## Starting State
+    The tracking env's (at rest on the reference, the plant drawn per episode by default), and
+    the base controller restarted: the first observation holds its torque and θ̂ at the first
+    measurement. ``reset(options=...)`` takes the tracking env's options.
+
+    ## Episode End
+    As ``PhantomTracking-v0``: terminated on divergence; truncated after ``duration`` (default
+    24 s, 4800 steps) or ``max_episode_steps``, the length ``env.spec.max_episode_steps``
+    reports.
+
+    ## Arguments
+    ```python
+    import gymnasium as gym
+    import phantom_mmac.train
+    env = gym.make("PhantomResidual-v0", base="cac", residual_bound=0.1)
+    ```
+
+    | Parameter | Type | Default | Description |
+    |---|---|---|---|
+    | `render_mode` | **str or None** | `None` | `"rgb_array"`: the arm, as the tracking env |
+    | `base` | **str** | `"mm_instant"` | the base controller, a `make_policy` name |
+    | `base_overrides` | **Mapping or None** | `None` | its keyword overrides |
+    | `residual_bound` | **float or (3,)** | `0.05` | b [N·m], > 0 |
+    | `residual_weight` | **float** | `0.1` | weight of Σ a² in the reward, ≥ 0 |
+    | `randomize` | **bool, PlantRandomization or dict** | `True` | as the tracking env's |
+    | `**kwargs` | | | every other argument of `PhantomTracking-v0`, with its default |
+
+    ## Version History
+    The package is unreleased, so the id changes in place (no -v1 yet):
+
+    * v0, third round: ``info["dq"]`` (was ``qd``), as ``PhantomTracking-v0``'s. Numbers
+      unchanged.
+    * v0, second round: ``render_mode="rgb_array"`` (the first round did not render);
+      ``env.spec.max_episode_steps`` reports the episode length the env enforces; stepping
+      before ``reset()`` raises ``RuntimeError``; an unknown keyword argument raises
+      ``TypeError``; the tracking reward's error term is capped and a divergence pays the cap
+      for every step left.
+    * v0, first round: the task as described above (observation layout ``"residual-v1"``).
+    """
 
     task_class = ResidualTask

@@ -1,60 +1,8 @@
 """``PhantomSwitching-v0``: learn Algorithm 2's switching choices.
 
-## Description
-The controller is the paper's instantaneous multiple-model scheme (``mm_instant``, Algorithm
-2; ``mm_instant_ofb`` selectable) with its own reset rule switched off: CAC runs throughout and
-the supervisor's regression (θ_LS, the excitation gate, the candidate search, ΔW) runs every
-control step as usual (``InstantaneousSupervisor`` in external-decision mode). Every
-``decision_steps`` control steps (default k = 10, 50 ms) the agent decides whether to reset the
-adaptive controller's θ̂, and to which candidate. The candidates offered are the
-``n_candidates`` (default K = 8) with the lowest ΔW at that instant, from the same candidate
-set Algorithm 2 searches (the paper's 11⁸ grid by default): the K Γ⁻¹-nearest to θ_LS,
-``CandidateGrid.k_nearest``, the first being exactly Algorithm 2's choice. A reset happens at
-the decision step itself, before its torque, as Algorithm 2's would.
-
-The default plant is the randomized one (``randomize=True``: masses and inertias ±20 %, tip
-mass, payload, friction, payload steps; see ``PlantRandomization``); ``randomize=False`` gives
-the nominal plant. Every other keyword argument is that of ``PhantomTracking-v0``
-(``duration``, ``encoder_noise``, ``reference``, …).
-
-Both baselines are in the action space: "keep" at every decision is CAC (``make_policy("cac")``,
-same torques); with k = 1, "reset to candidate 1 whenever its ΔW < 0, else keep" is Algorithm 2
-(``mm_instant``), same torques and switches.
-
-## Action space — ``Discrete(K + 1)``
-``0``: keep θ̂ (CAC adapts on). ``j ≥ 1``: reset θ̂ to the j-th of the offered candidates (by
-increasing ΔW). While θ_LS is not available (excitation gate closed) every action acts as
-keep; the supervisor's dwell time (3 ms, below one step) also applies.
-
-## Observation space — ``Box(-100, 100, (27 + K,), float32)``
-What the controller has (no plant truth), each scaled to order one and clipped to ±100:
-
-| index | quantity | scale |
-|---|---|---|
-| 0–2 | tracking error of the controller's estimate q̂ − q_des | / 0.02 rad |
-| 3–5 | velocity error of its estimate q̇̂ − q̇_d | / 0.1 rad/s |
-| 6–8 | velocity estimate q̇̂ | / 1 rad/s |
-| 9–16 | θ̂ of the CAC law | / ``presets.THETA_BOUND`` |
-| 17–24 | θ_LS (0 while unavailable) | / ``presets.THETA_BOUND`` |
-| 25 | θ_LS available (gate open) | 1 or 0 |
-| 26 | W_0 = ½‖θ̂ − θ_LS‖²_{Γ⁻¹} [J], the parameter term of keeping (its ΔW is 0) | symlog |
-| 27 … 26 + K | ΔW_j [J] of the offered candidates, increasing (0 while unavailable) | symlog |
-
-symlog(x) = sign(x)·log10(1 + |x| / 1e-5 J): monotone, 0 at 0; 1e-5 J → 0.30, 1e-3 J → 2.0,
-1 J → 5.0 (the grid's half cell is 2.3e-3 J). The layout is versioned (:data:`OBS_LAYOUT`).
-
-## Reward
-The tracking env's reward summed over the control steps of the decision:
-``Σ −(Σ_j (e_j / 0.02 rad)² + 0.01 Σ_j (τ_j / τ_max,j)²)`` (e the true error after each step,
-τ the applied torque). ``info`` holds the tracking env's keys of the decision's last step, and
-``requested_reset`` (the action asked for a reset and θ_LS was available), ``switch_count``,
-``theta_ls_available``, ``candidate_index`` (K,) and ``delta_w`` (K,) [J] — the last three of
-the returned observation (−1 and +inf while θ_LS is unavailable).
-
-## Episode end
-As ``PhantomTracking-v0``: truncated after ``duration`` (24 s: 480 decisions of 50 ms),
-terminated on divergence. An episode that ends inside a decision ends there (its last
-decision is shorter); with SB3's autoreset the next one starts at the next decision.
+:class:`PhantomSwitchingEnv` (its docstring is the env's specification: spaces, reward,
+starting state, episode end, arguments, version history), the batched task behind it
+(:class:`SwitchingTask`), and the decision state its observation is made of.
 """
 
 from __future__ import annotations
@@ -102,7 +50,7 @@ def decision_state(policy: ControllerPolicy, n_candidates: int) -> dict[str, np.
     """The agent's observation at a decision point and the candidates behind it.
 
     ``policy``: an Algorithm 2 controller between ``prepare()`` and ``act()`` of the step.
-    Returns ``obs (n, 27 + K)`` float32 (layout in the module docstring), the offered
+    Returns ``obs (n, 27 + K)`` float32 (layout: :class:`PhantomSwitchingEnv`), the offered
     candidates' ``candidate_theta (n, K, 8)`` (NaN while θ_LS is unavailable),
     ``candidate_index (n, K)`` int64 (−1 while unavailable) and ``delta_w (n, K)`` [J] (+inf
     while unavailable: no candidate beats keeping), and ``theta_ls_available (n,)`` bool."""
@@ -164,7 +112,7 @@ def validate_switching_action(action: Any, n: int, n_candidates: int) -> np.ndar
 
 
 class SwitchingTask(BatchedTask):
-    """The switching task over N plants (spaces, reward: module docstring).
+    """The switching task over N plants (spaces, reward: :class:`PhantomSwitchingEnv`).
 
     Args:
         num_envs: N.
@@ -333,8 +281,103 @@ def _merge_rows(into: dict[str, np.ndarray], new: Mapping[str, np.ndarray], rows
 
 
 class PhantomSwitchingEnv(TaskEnv):
-    """``PhantomSwitching-v0`` as a single Gymnasium env (module docstring: spaces, reward);
-    keyword arguments are those of :class:`SwitchingTask`."""
+    r"""``PhantomSwitching-v0``: learn Algorithm 2's switching choices.
+
+    ## Description
+    The controller is the paper's instantaneous multiple-model scheme (``mm_instant``,
+    Algorithm 2; ``mm_instant_ofb`` selectable) with its own reset rule switched off: CAC runs
+    throughout and the supervisor's regression (θ_LS, the excitation gate, the candidate
+    search, ΔW) runs every control step as usual (``InstantaneousSupervisor`` in
+    external-decision mode). Every ``decision_steps`` control steps (default k = 10, 50 ms) the
+    agent decides whether to reset the adaptive controller's θ̂, and to which candidate. The
+    candidates offered are the ``n_candidates`` (default K = 8) with the lowest ΔW at that
+    instant, from the same candidate set Algorithm 2 searches (the paper's 11⁸ grid by
+    default): the K Γ⁻¹-nearest to θ_LS, ``CandidateGrid.k_nearest``, the first being exactly
+    Algorithm 2's choice. A reset happens at the decision step itself, before its torque, as
+    Algorithm 2's would. The default plant is the randomized one (``randomize=True``);
+    ``randomize=False`` gives the nominal plant. The batched form is :class:`SwitchingTask`
+    (:func:`switching_vec_env`: as SB3 VecEnv).
+
+    Both baselines are in the action space: "keep" at every decision is CAC
+    (``make_policy("cac")``, same torques); with k = 1, "reset to candidate 1 whenever its
+    ΔW < 0, else keep" is Algorithm 2 (``mm_instant``), same torques and switches.
+
+    ## Action Space
+    The action space is ``Discrete(K + 1)``. ``0``: keep θ̂ (CAC adapts on). ``j ≥ 1``: reset
+    θ̂ to the j-th of the offered candidates (by increasing ΔW). While θ_LS is not available
+    (excitation gate closed) every action acts as keep; the supervisor's dwell time also
+    applies (3 ms with ``mm_instant``, below one step; 5 ms, one step, with
+    ``mm_instant_ofb``). An action outside [0, K] raises ``ValueError``.
+
+    ## Observation Space
+    The observation space is a ``Box(-100, 100, (27 + K,), float32)``: what the controller has
+    (no plant truth), each entry scaled to order one and clipped to ±100:
+
+    | Num | Observation | Scale |
+    |---|---|---|
+    | 0–2 | tracking error of the controller's estimate q̂ − q_des | / 0.02 rad |
+    | 3–5 | velocity error of its estimate dq̂ − dq_des | / 0.1 rad/s |
+    | 6–8 | velocity estimate dq̂ | / 1 rad/s |
+    | 9–16 | θ̂ of the CAC law | / ``presets.THETA_BOUND`` |
+    | 17–24 | θ_LS (0 while unavailable) | / ``presets.THETA_BOUND`` |
+    | 25 | θ_LS available (gate open) | 1 or 0 |
+    | 26 | W_0 = ½‖θ̂ − θ_LS‖²_{Γ⁻¹} [J], the parameter term of keeping (its ΔW is 0) | symlog |
+    | 27 … 26 + K | ΔW_j [J] of the offered candidates, increasing (0 while unavailable) | symlog |
+
+    symlog(x) = sign(x)·log10(1 + |x| / 1e-5 J): monotone, 0 at 0; 1e-5 J → 0.30,
+    1e-3 J → 2.0, 1 J → 5.0 (the grid's half cell is 2.3e-3 J). The layout is versioned
+    (:data:`OBS_LAYOUT`, ``"switching-v1"``).
+
+    ## Rewards
+    The tracking env's reward (``PhantomTrackingEnv``'s Rewards: the capped error term, the
+    torque term and the terminal cost of a divergence) summed over the control steps of the
+    decision. ``info`` holds the tracking env's keys of the decision's last step, and
+    ``requested_reset`` (the action asked for a reset and θ_LS was available),
+    ``switch_count``, ``theta_ls_available``, ``candidate_index`` (K,) and ``delta_w`` (K,)
+    [J] — the last three of the returned observation (−1 and +inf while θ_LS is unavailable).
+
+    ## Starting State
+    The tracking env's (at rest on the reference, the plant drawn per episode by default), with
+    the controller restarted as at the start of any episode (``episode_start``): the first
+    observation is the decision state at the first measurement. ``reset(options=...)`` takes
+    the tracking env's options.
+
+    ## Episode End
+    As ``PhantomTracking-v0``: terminated on divergence, truncated after ``duration`` (default
+    24 s: 480 decisions of 50 ms) or ``max_episode_steps`` control steps.
+    ``env.spec.max_episode_steps`` counts decisions. An episode that ends inside a decision
+    ends there (its last decision is shorter); with SB3's autoreset the next one starts at the
+    next decision.
+
+    ## Arguments
+    ```python
+    import gymnasium as gym
+    import phantom_mmac.train
+    env = gym.make("PhantomSwitching-v0", decision_steps=1, n_candidates=4)
+    ```
+
+    | Parameter | Type | Default | Description |
+    |---|---|---|---|
+    | `render_mode` | **str or None** | `None` | `"rgb_array"`: the arm, as the tracking env |
+    | `controller` | **str** | `"mm_instant"` | or `"mm_instant_ofb"` (Theorem 3) |
+    | `controller_overrides` | **Mapping or None** | `None` | its `make_policy` overrides |
+    | `decision_steps` | **int** | `10` | k, control steps per decision, ≥ 1 |
+    | `n_candidates` | **int** | `8` | K, candidates offered, 1 … the set's size |
+    | `randomize` | **bool, PlantRandomization or dict** | `True` | as the tracking env's |
+    | `**kwargs` | | | every other argument of `PhantomTracking-v0`, with its default |
+
+    ## Version History
+    The package is unreleased, so the id changes in place (no -v1 yet):
+
+    * v0, third round: ``info["dq"]`` (was ``qd``), as ``PhantomTracking-v0``'s. Numbers
+      unchanged.
+    * v0, second round: ``render_mode="rgb_array"`` (the first round did not render);
+      ``env.spec.max_episode_steps`` counts decisions (480 per 24 s episode); stepping before
+      ``reset()`` raises ``RuntimeError``; an unknown keyword argument raises ``TypeError``;
+      the tracking reward's error term is capped and a divergence pays the cap for every step
+      left.
+    * v0, first round: the task as described above (observation layout ``"switching-v1"``).
+    """
 
     task_class = SwitchingTask
 
