@@ -41,7 +41,7 @@ import phantom_mmac  # noqa: F401  (registers the env ids)
 from phantom_mmac._io import atomic_write, jsonable
 from phantom_mmac._validate import integer, real_scalar
 from phantom_mmac.envs.episode import RESET_OPTION_KEYS
-from phantom_mmac.evaluate.cli import MAX_SEEDS, CliError, parse_policies
+from phantom_mmac.evaluate.cli import LEARNED_SCENARIOS, MAX_SEEDS, CliError, parse_policies
 from phantom_mmac.evaluate.scenarios import SCENARIO_GROUPS, SCENARIOS, Run, Scenario
 from phantom_mmac.policies.registry import ACCEPTED_OVERRIDES, make_policy
 from phantom_mmac.train.config import read_yaml
@@ -444,8 +444,6 @@ def dump_study(scenarios: Sequence[Scenario], header: str = "") -> str:
 
 def builtin_header(stem: str) -> str:
     """The comment on top of the shipped file ``examples/studies/<stem>.yaml``."""
-    from phantom_mmac.evaluate.cli import LEARNED_SCENARIOS
-
     names = BUILTIN_FILES[stem]
     what = f"scenario {names[0]}" if len(names) == 1 else f"scenarios {', '.join(names)}"
     lines = [
