@@ -23,7 +23,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from phantom_mmac.envs.dynamics import _JIT
+from phantom_mmac._numba import JIT
 from phantom_mmac.envs.episode import EpisodeFactory, EpisodeSpec, reference_option
 from phantom_mmac.envs.observation import OBS_DIM
 from phantom_mmac.envs.plant import OK, TERMINATION_REASONS, PlantBatch
@@ -37,7 +37,7 @@ FAILURE_ERROR = 0.25  # rad: half the reference amplitude; beyond it tracking ha
 UNBOUNDED_EPISODE_STEPS = 4800
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _step_costs(q, ref, tau, torque_weights, scale2, cap, error, tracking, torque, reward):
     """Per env i: ``error[i] = q[i] − ref[i, :3]``, the capped tracking cost Σ e² / ``scale2``
     (at most ``cap``), the torque cost Σ ``torque_weights`` τ² and the reward −(sum of both),

@@ -26,6 +26,8 @@ from collections.abc import Sequence
 import numba as nb
 import numpy as np
 
+from phantom_mmac._numba import JIT
+
 THETA_NAMES: tuple[str, ...] = tuple(f"theta{i}" for i in range(1, 9))
 THETA_MEANINGS: tuple[str, ...] = (
     "Iy1 + Iy3 + Iz2 [kg m^2]",
@@ -41,13 +43,10 @@ N_THETA = 8
 N_JOINTS = 3
 GRAVITY = 9.81  # m/s²
 
-_JIT = {"cache": True, "nogil": True, "fastmath": False}
-
-
 # --------------------------------------------------------------------------------------
 # Kernels: one env, written into preallocated outputs (no allocation in the hot path).
 # --------------------------------------------------------------------------------------
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _mass_into(q, th, out):
     c2 = math.cos(q[1])
     s3 = math.sin(q[2])
@@ -63,7 +62,7 @@ def _mass_into(q, th, out):
     out[2, 1] = m23
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _coriolis_into(q, dq, th, out):
     s2, c2 = math.sin(q[1]), math.cos(q[1])
     s3, c3 = math.sin(q[2]), math.cos(q[2])
@@ -81,7 +80,7 @@ def _coriolis_into(q, dq, th, out):
     out[2, 2] = 0.0
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _regressor_trig(q):
     """The sines and cosines the regressor needs: (sin q2, cos q2, sin q3, cos q3,
     sin(q2 − q3), cos(q2 − q3)); computed once per q by callers assembling several regressors."""
@@ -95,7 +94,7 @@ def _regressor_trig(q):
     )
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _regressor_from_trig(trig, v, w, a, out):
     """Y with Y θ = M(q) a + C(q, v) w + G(q), ``trig`` = :func:`_regressor_trig` (q)
     (docs/model.md §5.2)."""
@@ -122,13 +121,13 @@ def _regressor_from_trig(trig, v, w, a, out):
     out[2, 7] = s3
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _regressor_into(q, v, w, a, out):
     """Y with Y θ = M(q) a + C(q, v) w + G(q) (docs/model.md §5.2)."""
     _regressor_from_trig(_regressor_trig(q), v, w, a, out)
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _kinetic_gradient_from_trig(trig, v, out, unit, zero, y_c):
     """Y_k with Y_k θ = C(q, v)ᵀ v into ``out (3, 8)``: row k is vᵀ Y_C(q, v, e_k), where
     Y_C w = C(q, v) w is the regressor with a = 0 (its gravity columns dropped), so the equations
@@ -147,13 +146,13 @@ def _kinetic_gradient_from_trig(trig, v, out, unit, zero, y_c):
         out[k, 7] = 0.0
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _kinetic_gradient_into(q, v, out, unit, zero, y_c):
     """:func:`_kinetic_gradient_from_trig` at ``q``."""
     _kinetic_gradient_from_trig(_regressor_trig(q), v, out, unit, zero, y_c)
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _accel(x1, x2, v0, v1, v2, t0, t1, t2, th, visc, coul, v_eps):
     """q̈ = M⁻¹(τ − C q̇ − G − friction) as three floats, at the angles ``x1, x2`` = q[1], q[2]
     (q̈ does not depend on q[0]), velocities ``v0 … v2`` and torques ``t0 … t2``; M is block
@@ -177,7 +176,7 @@ def _accel(x1, x2, v0, v1, v2, t0, t1, t2, th, visc, coul, v_eps):
     return r0 / m11, (th[4] * r1 - m23 * r2) / det, (th[3] * r2 - m23 * r1) / det
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _accel_into(q, dq, tau, th, visc, coul, v_eps, out):
     """:func:`_accel` of one env's arrays ``q, dq, tau (3,)`` into ``out (3,)``."""
     out[0], out[1], out[2] = _accel(
@@ -188,19 +187,19 @@ def _accel_into(q, dq, tau, th, visc, coul, v_eps, out):
 # --------------------------------------------------------------------------------------
 # Flat-batch kernels behind the public functions.
 # --------------------------------------------------------------------------------------
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _mass_batch(q, th, out):
     for n in range(q.shape[0]):
         _mass_into(q[n], th[n], out[n])
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _coriolis_batch(q, dq, th, out):
     for n in range(q.shape[0]):
         _coriolis_into(q[n], dq[n], th[n], out[n])
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _trig_batch(q, trig_out):
     for n in range(q.shape[0]):
         trig = _regressor_trig(q[n])
@@ -208,7 +207,7 @@ def _trig_batch(q, trig_out):
             trig_out[n, k] = trig[k]
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _regressor_batch(q, v, w, a, out, trig_out):
     for n in range(q.shape[0]):
         trig = _regressor_trig(q[n])
@@ -217,14 +216,14 @@ def _regressor_batch(q, v, w, a, out, trig_out):
         _regressor_from_trig(trig, v[n], w[n], a[n], out[n])
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _kinetic_gradient_batch(q, v, out):
     unit, zero, y_c = np.empty(3), np.empty(3), np.empty((3, 8))
     for n in range(q.shape[0]):
         _kinetic_gradient_into(q[n], v[n], out[n], unit, zero, y_c)
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _accel_batch(q, dq, tau, th, visc, coul, v_eps, out):
     for n in range(q.shape[0]):
         _accel_into(q[n], dq[n], tau[n], th[n], visc[n], coul[n], v_eps, out[n])

@@ -13,17 +13,14 @@ glibc's libmvec) round differently from the scalar ones, so SIMD would change ev
 
 from __future__ import annotations
 
-import types
-
 import numba as nb
 import numpy as np
 
-from phantom_mmac.envs.dynamics import _JIT, _accel, _flatten
+from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, variant
+from phantom_mmac.envs.dynamics import _accel, _flatten
 
-PARALLEL_MIN_BATCH = 256  # below this, thread hand-off costs more than it saves
 
-
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def rk4_env(x0, x1, x2, v0, v1, v2, t0, t1, t2, th, visc, coul, v_eps, dt, n_sub):
     """One env's angles ``x0 … x2`` [rad] and velocities ``v0 … v2`` [rad/s] after ``dt`` [s]
     of ``n_sub`` RK4 steps under the constant torque ``t0 … t2`` [N·m], as a 6-tuple.
@@ -65,17 +62,8 @@ def _rk4_period_py(q, dq, tau, th, visc, coul, v_eps, dt, n_sub, q_out, dq_out):
         dq_out[n, 0], dq_out[n, 1], dq_out[n, 2] = v0, v1, v2
 
 
-def variant(func, suffix: str):
-    """A copy of ``func`` under another name: numba's on-disk cache is keyed by the function's
-    qualified name, so the serial and the parallel compilation of one source need two names
-    (otherwise one loads the other's machine code)."""
-    clone = types.FunctionType(func.__code__, func.__globals__, func.__name__ + suffix)
-    clone.__qualname__ = func.__qualname__ + suffix
-    return clone
-
-
-_rk4_period_serial = nb.njit(**_JIT)(variant(_rk4_period_py, "_serial"))
-_rk4_period_parallel = nb.njit(parallel=True, **_JIT)(variant(_rk4_period_py, "_parallel"))
+_rk4_period_serial = nb.njit(**JIT)(variant(_rk4_period_py, "_serial"))
+_rk4_period_parallel = nb.njit(parallel=True, **JIT)(variant(_rk4_period_py, "_parallel"))
 
 
 def rk4_period_into(

@@ -15,8 +15,8 @@ import math
 import numba as nb
 import numpy as np
 
-from phantom_mmac.envs.dynamics import _JIT
-from phantom_mmac.envs.integrator import PARALLEL_MIN_BATCH, rk4_env, variant
+from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, variant
+from phantom_mmac.envs.integrator import rk4_env
 from phantom_mmac.envs.kinematics import (
     COUPLING_MAX_Q2_MINUS_Q3,
     COUPLING_MAX_Q3_MINUS_Q2,
@@ -166,8 +166,8 @@ def _plant_step_py(
             code_out[n] = OK
 
 
-_plant_step_serial = nb.njit(**_JIT)(variant(_plant_step_py, "_serial"))
-_plant_step_parallel = nb.njit(parallel=True, **_JIT)(variant(_plant_step_py, "_parallel"))
+_plant_step_serial = nb.njit(**JIT)(variant(_plant_step_py, "_serial"))
+_plant_step_parallel = nb.njit(parallel=True, **JIT)(variant(_plant_step_py, "_parallel"))
 
 
 class PlantBatch:

@@ -28,8 +28,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import solve_triangular
 
+from phantom_mmac._numba import JIT
 from phantom_mmac._validate import integer
-from phantom_mmac.envs.dynamics import _JIT
 
 BRUTE_FORCE_LIMIT = 2_000_000
 """Largest grid searched by brute force (needed only for a non-diagonal Γ)."""
@@ -150,7 +150,7 @@ def _lowest(cost: np.ndarray, index: np.ndarray, k: int) -> tuple[np.ndarray, np
     return np.take_along_axis(cost, order, axis=1), np.take_along_axis(index, order, axis=1)
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def grid_nearest_into(values, offsets, inv_step, target, theta_out, p):
     """Nearest grid point to ``target (p,)`` under any diagonal metric: per coordinate the
     nearest value (equidistant: the lower one). Writes the point into ``theta_out (p,)`` and
@@ -186,7 +186,7 @@ def grid_nearest_into(values, offsets, inv_step, target, theta_out, p):
     return flat
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def grid_nearest_lanes(m, targets, values, offsets, inv_step, theta_out, flat_out, exact, p):
     """:func:`grid_nearest_into` for lanes 0 … m−1 at once, as SIMD code over the lanes.
 
@@ -220,7 +220,7 @@ def grid_nearest_lanes(m, targets, values, offsets, inv_step, theta_out, flat_ou
             flat_out[b] = flat_out[b] * count + nearest
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _grid_nearest_batch(values, offsets, inv_step, targets, theta_out, index_out):
     p = targets.shape[1]
     target, theta = np.empty(p), np.empty(p)  # scratch: views would cost refcount updates

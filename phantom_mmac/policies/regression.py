@@ -36,7 +36,7 @@ import math
 import numba as nb
 import numpy as np
 
-from phantom_mmac.envs.dynamics import _JIT
+from phantom_mmac._numba import JIT
 from phantom_mmac.policies._regression_lanes import _regression_lanes_py
 from phantom_mmac.policies.lane_layout import (
     _P,
@@ -54,10 +54,10 @@ from phantom_mmac.policies.lane_layout import (
 
 # regression_lanes(m, block, decay, dt, scale, threshold, floor): lanes 0 … m−1 (m ≤ LANES) of
 # one block ``(BLOCK_SIZE,)`` through one step (see _generate_lanes.lane_source).
-regression_lanes = nb.njit(error_model="numpy", **_JIT)(_regression_lanes_py)
+regression_lanes = nb.njit(error_model="numpy", **JIT)(_regression_lanes_py)
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def load_rows(block, b, valid, y, tau):
     """Lane b of ``block`` := an env's validity flag and rows ``y (3, 8)``,
     ``tau (3,)`` (the env's own arrays, not batch arrays)."""
@@ -68,7 +68,7 @@ def load_rows(block, b, valid, y, tau):
             block[Y_AT + (r * _P + c) * LANES + b] = y[r, c]
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def store_theta(block, b, n, theta):
     """``theta[n]`` := θ_LS of lane b of ``block``; returns the gate's verdict."""
     for i in range(_P):
@@ -76,7 +76,7 @@ def store_theta(block, b, n, theta):
     return block[OK_AT + b] > 0.0
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _regression_kernel(xi, beta, y, tau, valid, decay, dt, scale, threshold, floor, theta, ok):
     block = np.empty(BLOCK_SIZE)
     y_n, tau_n = np.empty((_ROWS, _P)), np.empty(_ROWS)

@@ -59,8 +59,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike
 
-from phantom_mmac.envs.dynamics import _JIT
-from phantom_mmac.envs.integrator import PARALLEL_MIN_BATCH, variant
+from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, variant
 from phantom_mmac.policies._robust_lanes import _sigma_lanes_py
 from phantom_mmac.policies.adaptive import CACLaw
 from phantom_mmac.policies.base import TrackingSignals
@@ -82,10 +81,10 @@ _CHUNKS_PER_THREAD = 4
 
 
 # sigma_lanes(m, block, scale, rss, sigma): σ of lanes 0 … m−1 of one block (generated code).
-sigma_lanes = nb.njit(error_model="numpy", **_JIT)(_sigma_lanes_py)
+sigma_lanes = nb.njit(error_model="numpy", **JIT)(_sigma_lanes_py)
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _sigma_block(m, start, block, scale, theta_ls, ok, tau_sq, sigma, rss, out):
     """σ_j = B_j √((ξ_s⁻¹)_jj R̂) of the envs start … start + m − 1 (one block) into
     ``sigma``, NaN where θ_LS is not available. ``rss (LANES,)``, ``out (8 · LANES,)``
@@ -105,7 +104,7 @@ def _sigma_block(m, start, block, scale, theta_ls, ok, tau_sq, sigma, rss, out):
             sigma[e, j] = out[j * LANES + b] if ok[e] else np.nan
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _nearest_lanes(m, target, values, offsets, inv_step, cand, flat, exact, used, one):
     """The grid point nearest each lane's lane-major ``target`` into ``cand`` and ``flat``:
     SIMD over the lanes (``grid_nearest_lanes``), and for the lanes in ``used`` whose guess
@@ -203,8 +202,8 @@ def _robust_py(
     return total
 
 
-_robust_serial = nb.njit(error_model="numpy", **_JIT)(variant(_robust_py, "_serial"))
-_robust_parallel = nb.njit(parallel=True, error_model="numpy", **_JIT)(
+_robust_serial = nb.njit(error_model="numpy", **JIT)(variant(_robust_py, "_serial"))
+_robust_parallel = nb.njit(parallel=True, error_model="numpy", **JIT)(
     variant(_robust_py, "_parallel")
 )
 

@@ -9,7 +9,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike
 
-from phantom_mmac.envs.integrator import PARALLEL_MIN_BATCH
+from phantom_mmac._numba import PARALLEL_MIN_BATCH
 from phantom_mmac.policies.adaptive import CACLaw
 from phantom_mmac.policies.base import TAU_LIMITS, SymmetricGain, TrackingSignals
 from phantom_mmac.policies.candidates import (

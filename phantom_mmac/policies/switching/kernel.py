@@ -9,10 +9,7 @@ import numpy as np
 from numba import types
 from numba.extending import intrinsic
 
-from phantom_mmac.envs.dynamics import (
-    _JIT,
-)
-from phantom_mmac.envs.integrator import variant
+from phantom_mmac._numba import JIT, variant
 from phantom_mmac.policies.base import SymmetricGain
 from phantom_mmac.policies.candidates import (
     grid_nearest_into,
@@ -37,7 +34,7 @@ def _address_as_pointer(typingctx, address):
     return types.voidptr(address), codegen
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _unmanaged(a):
     """A view of the C-contiguous array ``a`` that carries no reference count.
 
@@ -60,7 +57,7 @@ def delta_w(
     )
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _inverse_quadratic(x, gamma_diag, gamma_inv, diagonal, p):
     """xᵀ Γ⁻¹ x over ``x[:p]`` as ``SymmetricGain.inverse_quadratic`` forms it: Σ x_i (x_i / γ_i)
     for a diagonal Γ, else Σ_i x_i (Σ_j x_j (Γ⁻¹)_ji)."""
@@ -77,7 +74,7 @@ def _inverse_quadratic(x, gamma_diag, gamma_inv, diagonal, p):
     return s
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _delta_w_env(cand, theta_hat, theta_ls, n, gamma_diag, gamma_inv, diagonal, work):
     """ΔW [J] of candidate ``cand (8,)`` for env n (see :func:`delta_w`); ``work (8,)``."""
     for i in range(_P):
@@ -88,7 +85,7 @@ def _delta_w_env(cand, theta_hat, theta_ls, n, gamma_diag, gamma_inv, diagonal, 
     return 0.5 * (w_i - _inverse_quadratic(work, gamma_diag, gamma_inv, diagonal, _P))
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _delta_w_rows(theta_i, theta_hat, theta_ls, gamma_diag, gamma_inv, diagonal, out):
     """ΔW of ``theta_i (m, k, 8)`` against ``theta_hat (m, 8)``, ``theta_ls (m, 8)`` into ``out
     (m, k)``: the same arithmetic as Algorithm 2's own decision."""
@@ -106,13 +103,13 @@ def _delta_w_rows(theta_i, theta_hat, theta_ls, gamma_diag, gamma_inv, diagonal,
 # --------------------------------------------------------------------------------------------
 # Algorithm 2's step, fused: rows, regression, gate, solve, search, ΔW, dwell, reset.
 # --------------------------------------------------------------------------------------------
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _dwell_over(step, last_step, dt, dwell):
     """The dwell since the last reset is over (exact in whole steps; see _SwitchLog)."""
     return (step - last_step) * dt >= dwell * (1.0 - 1e-12)
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _reset_env(n, cand, index, step, theta_hat, active, last_step, count, switched):
     """θ̂ of env n := candidate ``cand (8,)`` of flat ``index``; a change of candidate is a
     switch (counted, flagged in ``switched`` for the time log)."""
@@ -125,7 +122,7 @@ def _reset_env(n, cand, index, step, theta_hat, active, last_step, count, switch
     last_step[n] = step
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _decide_env(
     n, cand, index, dw, automatic, step, dt, dwell, theta_hat, delta_w, best_index, active,
     last_step, count, switched,
@@ -138,7 +135,7 @@ def _decide_env(
         _reset_env(n, cand, index, step, theta_hat, active, last_step, count, switched)
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _delta_w_lanes(m, start, cand_lanes, theta_lanes, theta_hat, gamma_diag, out, w_hat):
     """ΔW [J] of lanes 0 … m−1 (envs start …) for a diagonal Γ, as SIMD code over the lanes:
     the arithmetic of :func:`_delta_w_env` in the same order. ``cand_lanes``, ``theta_lanes``
@@ -159,7 +156,7 @@ def _delta_w_lanes(m, start, cand_lanes, theta_lanes, theta_hat, gamma_diag, out
         out[b] = 0.5 * (out[b] - w_hat[b])
 
 
-@nb.njit(error_model="numpy", **_JIT)  # every divisor is > 0: no zero checks needed
+@nb.njit(error_model="numpy", **JIT)  # every divisor is > 0: no zero checks needed
 def _instant_range(
     lo, hi, trig, dq, y_ctrl, tau_raw, tau_limit, has_prev, step, momentum, bandwidth, keep,
     half_gain, mom, tau_filt, y_prev, reg_state, decay, dt, scale, threshold, floor, search,
@@ -271,11 +268,11 @@ def _instant_kernel_py(
     return total
 
 
-_instant_kernel_serial = nb.njit(**_JIT)(variant(_instant_kernel_py, "_serial"))
-_instant_kernel_parallel = nb.njit(parallel=True, **_JIT)(variant(_instant_kernel_py, "_parallel"))
+_instant_kernel_serial = nb.njit(**JIT)(variant(_instant_kernel_py, "_serial"))
+_instant_kernel_parallel = nb.njit(parallel=True, **JIT)(variant(_instant_kernel_py, "_parallel"))
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _decide_kernel(
     rows, cands, index, automatic, step, dt, dwell, gamma_diag, gamma_inv, diagonal, theta_hat,
     theta_ls, delta_w, best_index, active, last_step, count, switched,
@@ -297,7 +294,7 @@ def _decide_kernel(
     return total
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _request_kernel(
     req_index, req_theta, ok, step, dt, dwell, theta_hat, active, last_step, count, switched
 ):

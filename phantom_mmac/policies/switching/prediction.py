@@ -9,8 +9,8 @@ import math
 import numba as nb
 import numpy as np
 
+from phantom_mmac._numba import JIT
 from phantom_mmac.envs.dynamics import (
-    _JIT,
     _kinetic_gradient_from_trig,
     _regressor_from_trig,
     regressor_trig,
@@ -44,7 +44,7 @@ class PaperPrediction:
         self._y_prev[...] = sig.y
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(inline="always", **JIT)
 def _momentum_rows_env(
     trig, dq, tau, fresh, bandwidth, keep, half_gain, mom, tau_filt, n, y_out, mg, yk, unit,
     zero, y_c,
@@ -83,7 +83,7 @@ def _momentum_rows_env(
         tau_filt[n, i] = 0.0 if fresh else t_f
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _momentum_rows_kernel(
     trig, dq, tau, has_prev, bandwidth, keep, half_gain, mom, tau_filt, y_out
 ):  # fmt: skip
