@@ -1,5 +1,5 @@
-"""The ``phantom-mmac`` command: ``phantom-mmac evaluate …`` and ``phantom-mmac train …``;
-and what both share: :class:`Interrupted` (SIGINT/SIGTERM as exit 130/143) and the claim of an
+"""The ``phantom-mmac`` command: ``phantom-mmac evaluate …``, ``train …`` and ``sweep …``;
+and what they share: :class:`Interrupted` (SIGINT/SIGTERM as exit 130/143) and the claim of an
 output folder (:func:`make_folder`, :class:`FolderLock`)."""
 
 from __future__ import annotations
@@ -174,7 +174,7 @@ class FolderLock:
             self._fd = None
 
 
-USAGE = "usage: phantom-mmac {evaluate,train} [options]   (phantom-mmac COMMAND --help)"
+USAGE = "usage: phantom-mmac {evaluate,train,sweep} [options]   (phantom-mmac COMMAND --help)"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -204,6 +204,10 @@ def _dispatch(args: list[str]) -> int:
             print(f"phantom-mmac train: error: needs the 'rl' extra ({exc})", file=sys.stderr)
             return 2
         return train_main(rest)
+    if command == "sweep":
+        from phantom_mmac.train.sweep import main as sweep_main
+
+        return sweep_main(rest)
     print(f"phantom-mmac: error: unknown command {command!r}; {USAGE}", file=sys.stderr)
     return 2
 
