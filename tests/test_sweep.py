@@ -191,6 +191,29 @@ def test_an_interrupted_trial_is_kept_out_and_retried(two_trials, tmp_path, monk
     ]
 
 
+def test_a_trial_a_killed_sweep_left_running_is_failed_and_retried(two_trials, tmp_path):
+    config = write_sweep(tmp_path)
+    out = tmp_path / "out"
+    assert run_sweep(config, out, 1) == 0
+    # what a SIGKILLed sweep leaves: trial 1 asked (slot 1, its parameters drawn) and RUNNING
+    study = study_of(out)
+    spec = load_sweep(config, 200)
+    study.sampler = sweep.make_sampler(spec, 1)
+    orphan = study.ask()
+    for p in spec.params:
+        p.suggest(orphan)
+    orphan.set_user_attr("sweep_folder", str(out.absolute()))
+    orphan.set_user_attr("slot", 1)
+    assert run_sweep(config, out, 2) == 0
+    study = study_of(out)
+    assert [t.state.name for t in study.trials] == ["COMPLETE", "FAIL", "COMPLETE"]
+    assert "failure" not in study.trials[1].user_attrs  # killed: not counted, retried
+    assert study.trials[2].user_attrs["retry_of"] == 1
+    assert params_and_values(study) == params_and_values(study_of(two_trials))
+    with open(out / "trials.csv") as f:
+        assert [r["error"] for r in csv.DictReader(f)] == ["", "killed", ""]
+
+
 def test_a_failing_trial_is_recorded_and_counted(tmp_path, monkeypatch, capsys):
     def broken(*args, **kwargs):
         raise ValueError("policy torque is not finite\nsecond line")

@@ -69,7 +69,7 @@ from phantom_mmac.train.sweep_study import (
 from phantom_mmac.train.tasks import TrainError
 
 PROG = "phantom-mmac sweep"
-DESCRIPTION = "An Optuna study over the train command's config keys (see docs/training.md)."
+DESCRIPTION = "An Optuna study over the train command's config keys (see docs/sweeps.md)."
 TRIALS = "trials"
 #: how often Dask re-runs a trial whose worker died
 RETRIES = 1
