@@ -55,6 +55,8 @@ off θ̂ is not searched: its search could find no reset.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike
@@ -70,6 +72,13 @@ from phantom_mmac.policies.candidates import (
 )
 from phantom_mmac.policies.lane_layout import _P, _ROWS, BETA_AT, LANES, TAU_AT, VALID_AT
 from phantom_mmac.policies.switching import InstantaneousSupervisor
+from phantom_mmac.policies.switching.kernel import (
+    EnvState,
+    Gain,
+    GridTables,
+    Settings,
+    SwitchState,
+)
 
 # κ, the multiple of σ_j taken as the bound of θ_LS's error (docs/controllers.md, "mm_robust"):
 # with state feedback CAC (Γ = 0.5·I) adapts fast, so a reset must be confidently better;
@@ -119,17 +128,29 @@ def _nearest_lanes(m, target, values, offsets, inv_step, cand, flat, exact, used
                 cand[j * LANES + b] = one[_P + j]
 
 
-def _robust_py(
-    n_chunks, reg_state, ok, theta_ls, theta_hat, tau_sq, sigma, bound, step, decay, dt, scale,
-    gamma_diag, values, offsets, inv_step, kappa, dwell, last_step, active, count, switched,
-    best, best_index,
-):  # fmt: skip
-    """One step of the robust rule for every env (see the module docstring); returns the
-    number of switches. ``reg_state``: Algorithm 2's lane blocks after its step (ξ, β, and
-    this step's τ_data and validity); ``tau_sq (n,)``: ∫ τ_dataᵀ τ_data dt, advanced here;
-    ``sigma (n, 8)``, ``bound (n,)``: out, σ_j and Σ_j U_j of the reset made (0: none);
-    ``best (n, 8)``, ``best_index (n,)``: Algorithm 2's nearest candidate to θ_LS this step,
-    which is the search's answer when κ = 0 (the target is θ_LS itself), so it is reused."""
+class RobustState(NamedTuple):
+    """The robust rule's own numbers per env (beside Algorithm 2's records, ``kernel.py``)."""
+
+    tau_sq: np.ndarray  # (n,) ∫ τ_dataᵀ τ_data dt [N²·m²·s], with the regression's forgetting
+    sigma: np.ndarray  # (n, 8) out: σ_j [θ_j's unit], NaN where θ_LS is not available
+    bound: np.ndarray  # (n,) out: Σ_j U_j [J] of the reset made (0: none)
+
+
+def _robust_py(n_chunks, kappa, step, theta_hat, state, log, settings, gain, grid, robust):
+    """One step of the robust rule for every env (see the module docstring) with confidence
+    ``kappa`` κ at ``step (n,)``, resetting ``theta_hat (n, 8)``; returns the number of
+    switches. ``state``: Algorithm 2's :class:`~.switching.kernel.EnvState` after its step (ξ,
+    β, and this step's τ_data and validity in ``reg_state``; its ``best``, ``best_index``:
+    the nearest candidate to θ_LS, which is the search's answer when κ = 0 (the target is θ_LS
+    itself), so it is reused); ``log``, ``settings``, ``gain``, ``grid``: its other records;
+    ``robust``: a :class:`RobustState`, ``tau_sq`` advanced here."""
+    # the fields as locals before the loop (the loop body reads arrays, no records)
+    reg_state, ok, theta_ls = state.reg_state, state.ok, state.theta_ls
+    best, best_index = state.best, state.best_index
+    last_step, active, count, switched = log.last_step, log.active, log.count, log.switched
+    decay, dt, scale, dwell = settings.decay, settings.dt, settings.scale, settings.dwell
+    values, offsets, inv_step, gamma_diag = grid.values, grid.offsets, grid.inv_step, gain.diag
+    tau_sq, sigma, bound = robust.tau_sq, robust.sigma, robust.bound
     n = theta_hat.shape[0]
     blocks = reg_state.shape[0]
     total = 0
@@ -208,6 +229,21 @@ _robust_parallel = nb.njit(parallel=True, error_model="numpy", **JIT)(
 )
 
 
+@nb.njit(**JIT)
+def robust_step(parallel, n_chunks, kappa, step, theta_hat, state, log, settings, gain, grid,
+                robust):  # fmt: skip
+    """:func:`_robust_py` (its parallel compilation if ``parallel``) on the records given as
+    plain tuples, made records here, outside the parallel kernel (see
+    ``kernel.instant_step``)."""
+    records = (
+        EnvState(*state), SwitchState(*log), Settings(*settings), Gain(*gain), GridTables(*grid),
+        RobustState(*robust),
+    )  # fmt: skip
+    if parallel:
+        return _robust_parallel(n_chunks, kappa, step, theta_hat, *records)
+    return _robust_serial(n_chunks, kappa, step, theta_hat, *records)
+
+
 class RobustSupervisor(InstantaneousSupervisor):
     """The robust multiple-model law (module docstring) on Algorithm 2's regression and grid.
 
@@ -240,7 +276,8 @@ class RobustSupervisor(InstantaneousSupervisor):
         parallel = n >= PARALLEL_MIN_BATCH
         chunks = _CHUNKS_PER_THREAD * nb.get_num_threads() if parallel else 1
         self._robust_chunks = min(chunks, len(self._reg_state))
-        self._robust_kernel = _robust_parallel if parallel else _robust_serial
+        self._robust_parallel = parallel
+        self._robust = tuple(RobustState(tau_sq=self._tau_sq, sigma=self._sigma, bound=self._bound))
 
     def reset(self, mask: np.ndarray) -> None:
         super().reset(mask)
@@ -253,12 +290,9 @@ class RobustSupervisor(InstantaneousSupervisor):
         ``law.theta_hat`` (in place)."""
         super().update(sig, law)
         log = self._log
-        switches = self._robust_kernel(
-            self._robust_chunks, self._reg_state, self._ok, self._theta_ls, law.theta_hat,
-            self._tau_sq, self._sigma, self._bound, sig.step, self._decay, self.dt,
-            self.theta_scale, self._gamma_diag, self._values, self._offsets, self._inv_step,
-            self.confidence, self.dwell, log.last_step, log.active, log.count, self._switched,
-            self._best, self._best_index,
+        switches = robust_step(
+            self._robust_parallel, self._robust_chunks, self.confidence, sig.step, law.theta_hat,
+            self._state, self._switches, self._settings, self._gain, self._grid, self._robust,
         )  # fmt: skip
         if switches:
             log.record(np.flatnonzero(self._switched), sig.step)

@@ -22,11 +22,15 @@ from phantom_mmac.policies.switching.kernel import (
     _CHUNKS_PER_THREAD,
     _P,
     _WORK_SIZE,
-    _decide_kernel,
+    EnvState,
+    GridTables,
+    Settings,
+    SwitchState,
     _delta_w_rows,
-    _instant_kernel_parallel,
-    _instant_kernel_serial,
-    _request_kernel,
+    decide_rows,
+    gain_record,
+    instant_step,
+    request_resets,
 )
 from phantom_mmac.policies.switching.prediction import MomentumPrediction, PaperPrediction, _trig
 from phantom_mmac.policies.switching.switch_log import _SwitchLog
@@ -104,16 +108,16 @@ class InstantaneousSupervisor:
         self.theta_scale = np.array(theta_scale, dtype=np.float64)
         self.excitation_threshold = float(excitation_threshold)
         self.excitation_floor = float(excitation_floor)
-        self.automatic = bool(automatic)
         p = self.theta_scale.size
         if p != _P or candidates.n_params != _P:
             raise ValueError(f"Algorithm 2 works on the {_P} parameters θ1 … θ{_P}")
         self._diagonal = gamma.diagonal is not None
-        self._gamma_diag = gamma.diagonal if self._diagonal else np.ones(p)
-        self._gamma_inv = np.eye(p) if self._diagonal else np.array(gamma._inverse)
+        self._gain = tuple(gain_record(gamma))  # the kernels' records travel as plain tuples
         self._decay = math.exp(-self.forgetting * self.dt)
         self._momentum = isinstance(prediction, MomentumPrediction)
         self._log = _SwitchLog(self.dt)
+        self._automatic = bool(automatic)
+        self._state: tuple | None = None  # the step's records, made by allocate()
         self.candidates = candidates
 
     @property
@@ -127,10 +131,36 @@ class InstantaneousSupervisor:
         self.metric = Metric(self.gamma.for_metric, value.n_params)  # Γ validated once
         self._search = isinstance(value, CandidateGrid) and self.metric.is_diagonal
         if self._search:
-            self._values, self._offsets, self._inv_step = value.search_tables
-        else:
-            self._values, self._offsets = np.zeros(1), np.zeros(2, dtype=np.int64)
-            self._inv_step = np.zeros(1)
+            values, offsets, inv_step = value.search_tables
+            grid = GridTables(values=values, offsets=offsets, inv_step=inv_step)
+        else:  # placeholders of the types the kernel reads
+            grid = GridTables(np.zeros(1), np.zeros(2, dtype=np.int64), np.zeros(1))
+        self._grid = tuple(grid)
+        self._settings = self._settings_record()
+
+    @property
+    def automatic(self) -> bool:
+        """Algorithm 2's own reset rule (True) or external decisions (False); assignable."""
+        return self._automatic
+
+    @automatic.setter
+    def automatic(self, value: bool) -> None:
+        self._automatic = bool(value)
+        self._settings = self._settings_record()
+
+    def _settings_record(self) -> tuple:
+        """The kernels' :class:`Settings` (a plain tuple) of the current attributes."""
+        pred = self.prediction
+        return tuple(
+            Settings(
+                dt=self.dt, dwell=self.dwell, automatic=self._automatic, search=self._search,
+                tau_limit=TAU_LIMITS, momentum=self._momentum,
+                bandwidth=getattr(pred, "bandwidth", 0.0), keep=getattr(pred, "_keep", 0.0),
+                half_gain=getattr(pred, "_half_gain", 0.0), decay=self._decay,
+                scale=self.theta_scale, threshold=self.excitation_threshold,
+                floor=self.excitation_floor,
+            )
+        )  # fmt: skip
 
     def allocate(self, n: int) -> None:
         p = self.theta_scale.size
@@ -151,14 +181,28 @@ class InstantaneousSupervisor:
         self._requested = False
         parallel = n >= PARALLEL_MIN_BATCH  # below, thread hand-off costs more than it saves
         self._n_chunks = _CHUNKS_PER_THREAD * nb.get_num_threads() if parallel else 1
-        self._kernel = _instant_kernel_parallel if parallel else _instant_kernel_serial
+        self._parallel = parallel
         self._work = np.zeros((self._n_chunks, _WORK_SIZE))
         if self._momentum:  # unused arrays of the other model, so one kernel serves both
-            self._mom, self._tau_filt = self.prediction._mom, self.prediction._tau_filt
-            self._y_prev = np.zeros((1, 3, p))
+            mom, tau_filt = self.prediction._mom, self.prediction._tau_filt
+            y_prev = np.zeros((1, 3, p))
         else:
-            self._mom, self._tau_filt = np.zeros((1, 4, 3, 8)), np.zeros((1, 3))
-            self._y_prev = self.prediction._y_prev
+            mom, tau_filt = np.zeros((1, 4, 3, 8)), np.zeros((1, 3))
+            y_prev = self.prediction._y_prev
+        self._state = tuple(
+            EnvState(
+                reg_state=self._reg_state, tau_raw=self._tau_raw, has_prev=self._has_prev,
+                mom=mom, tau_filt=tau_filt, y_prev=y_prev, theta_ls=self._theta_ls,
+                delta_w=self._delta_w, best=self._best, best_index=self._best_index, ok=self._ok,
+            )
+        )  # fmt: skip
+        log = self._log
+        self._switches = tuple(
+            SwitchState(
+                active=log.active, last_step=log.last_step, count=log.count,
+                switched=self._switched,
+            )
+        )  # fmt: skip
 
     def reset(self, mask: np.ndarray) -> None:
         self.prediction.reset(mask)
@@ -178,18 +222,10 @@ class InstantaneousSupervisor:
     def update(self, sig: TrackingSignals, law: CACLaw) -> None:
         """This step's regression, θ_LS, nearest candidate and ΔW; in automatic mode also
         Algorithm 2's reset of ``law.theta_hat`` (in place)."""
-        pred = self.prediction
-        log = self._log
-        switches = self._kernel(
-            self._n_chunks, _trig(sig), sig.dq, sig.y, self._tau_raw, TAU_LIMITS, self._has_prev,
-            sig.step, self._momentum, getattr(pred, "bandwidth", 0.0),
-            getattr(pred, "_keep", 0.0), getattr(pred, "_half_gain", 0.0), self._mom,
-            self._tau_filt, self._y_prev, self._reg_state, self._decay, self.dt,
-            self.theta_scale, self.excitation_threshold, self.excitation_floor, self._search,
-            self._values, self._offsets, self._inv_step, self._gamma_diag, self._gamma_inv,
-            self._diagonal, self.automatic, self.dwell, law.theta_hat, self._theta_ls,
-            self._delta_w, self._best, self._best_index, self._ok, log.active, log.last_step,
-            log.count, self._switched, self._work,
+        records = self._state, self._switches, self._settings, self._gain
+        switches = instant_step(
+            self._parallel, self._n_chunks, _trig(sig), sig.dq, sig.y, sig.step, law.theta_hat,
+            *records, self._grid, self._work,
         )  # fmt: skip
         first = self._ok & (self._first_ok_step < 0)
         self._first_ok_step[first] = sig.step[first]
@@ -198,23 +234,17 @@ class InstantaneousSupervisor:
             if rows.size:
                 best, index = self._candidates.nearest(self._theta_ls[rows], self.metric)
                 self._best[rows] = best
-                switches += _decide_kernel(
-                    rows, best, index, self.automatic, sig.step, self.dt, self.dwell,
-                    self._gamma_diag, self._gamma_inv, self._diagonal, law.theta_hat,
-                    self._theta_ls, self._delta_w, self._best_index, log.active,
-                    log.last_step, log.count, self._switched,
-                )  # fmt: skip
+                switches += decide_rows(rows, best, index, sig.step, law.theta_hat, *records)
         if switches:
-            log.record(np.flatnonzero(self._switched), sig.step)
+            self._log.record(np.flatnonzero(self._switched), sig.step)
 
     def select(self, sig: TrackingSignals, law: CACLaw) -> tuple[np.ndarray, None]:
         """θ for the law: θ̂, after the resets requested for this step (external mode)."""
         if self._requested:
             self._requested = False
-            switches = _request_kernel(
-                self._req_index, self._req_theta, self._ok, sig.step, self.dt, self.dwell,
-                law.theta_hat, self._log.active, self._log.last_step, self._log.count,
-                self._switched,
+            switches = request_resets(
+                self._req_index, self._req_theta, sig.step, law.theta_hat, self._state,
+                self._switches, self._settings,
             )  # fmt: skip
             self._req_index[:] = -1
             if switches:
@@ -274,10 +304,7 @@ class InstantaneousSupervisor:
             theta[rows], index[rows] = th, ix
             theta_hat = np.ascontiguousarray(theta_hat, dtype=np.float64)
             out = np.empty((rows.size, k))
-            _delta_w_rows(
-                th, theta_hat[rows], self._theta_ls[rows], self._gamma_diag, self._gamma_inv,
-                self._diagonal, out,
-            )  # fmt: skip
+            _delta_w_rows(th, theta_hat[rows], self._theta_ls[rows], self._gain, out)
             dw[rows] = out
         return theta, index, dw
 
