@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 import phantom_mmac  # noqa: F401
-from phantom_mmac.evaluate.cli import run_all
+from phantom_mmac.evaluate.orchestrate import run_all
 from phantom_mmac.evaluate.scenarios import DEFAULT_SCENARIOS, SCENARIOS
 
 

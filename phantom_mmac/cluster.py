@@ -186,14 +186,22 @@ def open_client(
     with contextlib.ExitStack() as stack:
         stack.enter_context(_quiet_logs())
         if address == LOCAL:
-            cluster = distributed.LocalCluster(
-                n_workers=n_workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                env=WORKER_ENV,
-            )
+            try:
+                cluster = distributed.LocalCluster(
+                    n_workers=n_workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    # the scheduler's HTTP server (health, metrics) runs without the
+                    # dashboard too: on a free loopback port, not on a busy :8787
+                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                    env=WORKER_ENV,
+                )
+            except (RuntimeError, OSError, TimeoutError) as err:
+                raise ClusterError(
+                    f"--scheduler local: the LocalCluster did not start ({err})"
+                ) from None
             stack.enter_context(cluster)
             client = stack.enter_context(distributed.Client(cluster))
         else:

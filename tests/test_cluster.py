@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import socket
 import sys
 import time
@@ -111,11 +112,21 @@ def test_local_cluster_is_two_one_thread_processes_on_loopback():
         assert sorted(w["nthreads"] for w in workers.values()) == [1, 1]
         assert all(addr.startswith("tcp://127.0.0.1:") for addr in workers)
         assert client.scheduler.address.startswith("tcp://127.0.0.1:")
-        pids = client.run(lambda: __import__("os").getpid())
-        assert len(set(pids.values())) == 2 and __import__("os").getpid() not in pids.values()
-        omp = client.run(lambda: __import__("os").environ.get("OMP_NUM_THREADS"))
+        pids = client.run(os.getpid)
+        assert len(set(pids.values())) == 2 and os.getpid() not in pids.values()
+        omp = client.run(os.environ.get, "OMP_NUM_THREADS")
         assert set(omp.values()) == {"1"}
         assert client.submit(sum, [1, 2, 3]).result() == 6
+        # every port the cluster's processes listen on is on the loopback interface
+        import psutil
+
+        listening = [
+            c.laddr.ip
+            for pid in [os.getpid(), *pids.values()]
+            for c in psutil.Process(pid).net_connections("inet")
+            if c.status == psutil.CONN_LISTEN
+        ]
+        assert len(listening) >= 3 and set(listening) == {"127.0.0.1"}
         scheduler = client.scheduler.address
     # the block's end closed the cluster: nothing listens there any more
     with pytest.raises(ClusterError, match="cannot connect"):
@@ -139,6 +150,4 @@ def test_workers_get_one_torch_thread(monkeypatch):
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     cluster._one_torch_thread()
     assert calls == [1]
-    import os
-
     assert os.environ["OMP_NUM_THREADS"] == "1"

@@ -3,6 +3,7 @@ verdict on each of the paper's claims.
 
     phantom-mmac evaluate [--scenario NAME ...] [--study FILE.yaml] [--policy NAME[:PATH] ...]
                           [--seeds N] [--workers K] [--out DIR] [--duration S] [--quiet]
+                          [--scheduler ADDRESS [--tls-ca-file F --tls-cert F --tls-key F]]
 
 ``--study FILE.yaml`` plays the scenarios of a study file (docs/studies.md) instead of the
 built-in ones; ``--scenario`` then picks among the study's scenarios by name, and
@@ -12,11 +13,20 @@ Every bad input (names, numbers, the output folder, a learned agent's files) is 
 any episode runs and reported as one line with exit status 2. The run folder is created
 exclusively, so two evaluations never share one. SIGINT/SIGTERM stop with 130/143: the runs
 that finished are written, with the summary marked incomplete (``config.complete`` false).
+
+``--scheduler ADDRESS`` plays the episodes on a Dask distributed cluster (the ``cluster``
+extra): ``local`` starts a LocalCluster of ``--workers`` processes on 127.0.0.1,
+``tcp://HOST:PORT`` / ``tls://HOST:PORT`` uses an existing scheduler (its workers need this
+package and, for learned agents, the model files at the same paths). The rows are the same as
+without it, bit for bit; only the wall times differ. An address that does not answer is exit
+2 before anything runs; a scheduler that goes away mid-run is exit 1 with the finished runs
+written and the summary marked incomplete, as after SIGINT.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import datetime as _dt
 import math
@@ -24,21 +34,15 @@ import os
 import sys
 import zipfile
 import zlib
-from collections import Counter
-from collections.abc import Sequence
-from multiprocessing import get_context
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from phantom_mmac.cli import (
-    FolderError,
-    Interrupted,
-    ignore_stop_signals,
-    make_folder,
-    stop_on_signals,
-)
+from phantom_mmac.cli import FolderError, Interrupted, make_folder, stop_on_signals
+from phantom_mmac.cluster import ClusterError, add_scheduler_arguments, open_client
 from phantom_mmac.evaluate.claims import evaluate_claims
-from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult, run_scenario_run
+from phantom_mmac.evaluate.orchestrate import ClusterLost, n_cluster_workers, run_all
+from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult
 from phantom_mmac.evaluate.scenarios import (
     DEFAULT_SCENARIOS,
     SCENARIO_GROUPS,
@@ -157,7 +161,8 @@ def build_parser(prog: str = "phantom-mmac evaluate") -> OneLineParser:
         type=positive_int,
         default=min(2, usable_cores()),
         metavar="K",
-        help="worker processes, capped at the usable cores (default: %(default)s)",
+        help="worker processes (with --scheduler local: the LocalCluster's), capped at the "
+        "usable cores (default: %(default)s)",
     )
     p.add_argument(
         "--out",
@@ -173,6 +178,7 @@ def build_parser(prog: str = "phantom-mmac evaluate") -> OneLineParser:
         help="episode length in seconds (default: each scenario's, 24 s)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar and no printed table")
+    add_scheduler_arguments(p)
     return p
 
 
@@ -295,80 +301,6 @@ def select_scenarios(args: argparse.Namespace) -> list[Scenario]:
     return chosen
 
 
-def _tasks(scenarios: Sequence[Scenario], n_seeds: int | None):
-    for sc in scenarios:
-        seeds = sc.seeds(n_seeds)
-        for run in sc.runs:
-            for b in range(0, len(seeds), MAX_BATCH):
-                yield sc, run, seeds[b : b + MAX_BATCH], b == 0
-
-
-def _run_task(task: tuple[Scenario, Run, list[int], bool]) -> RunResult:
-    sc, run, seeds, first = task
-    return run_scenario_run(sc, run, seeds, keep_traces=None if first else 0)
-
-
-def _merge(parts: list[RunResult]) -> RunResult:
-    import numpy as np
-
-    first = parts[0]
-    return dataclasses.replace(
-        first,
-        seeds=[s for p in parts for s in p.seeds],
-        metrics={k: np.concatenate([p.metrics[k] for p in parts]) for k in first.metrics},
-        termination_reasons=[r for p in parts for r in p.termination_reasons],
-        wall_time=sum(p.wall_time for p in parts),
-        traces=next((p.traces for p in parts if p.traces), {}),
-    )
-
-
-def run_all(
-    scenarios: Sequence[Scenario], n_seeds: int | None, workers: int, quiet: bool
-) -> list[RunResult]:
-    """Play every run of every scenario; results in scenario and run order.
-
-    An :class:`~phantom_mmac.cli.Interrupted` raised meanwhile ends the workers and carries
-    the runs whose every batch finished as its ``finished`` attribute (same order)."""
-    from tqdm import tqdm
-
-    tasks = list(_tasks(scenarios, n_seeds))
-    expected = Counter((sc.name, r.label) for sc, r, _, _ in tasks)
-    order = {(sc.name, r.label): i for i, (sc, r, _, _) in enumerate(tasks)}
-    parts: dict[tuple[str, str], list[RunResult]] = {}
-
-    def finished() -> list[RunResult]:
-        merged = [
-            _merge(sorted(p, key=lambda r: r.seeds[0]))
-            for key, p in parts.items()
-            if len(p) == expected[key]
-        ]
-        return sorted(merged, key=lambda r: order[(r.scenario, r.label)])
-
-    bar = tqdm(total=len(tasks), desc="evaluate", unit="run", disable=quiet, file=sys.stderr)
-    pool = None
-    try:
-        if workers == 1:
-            results = map(_run_task, tasks)
-        else:
-            # multiprocessing's Pool (not concurrent.futures): it can end its workers at once
-            pool = get_context("spawn").Pool(
-                min(workers, len(tasks)), initializer=ignore_stop_signals
-            )
-            results = pool.imap_unordered(_run_task, tasks)
-        for res in results:
-            parts.setdefault((res.scenario, res.label), []).append(res)
-            bar.update()
-    except Interrupted as stop:
-        stop.finished = finished()
-        raise
-    finally:
-        bar.close()
-        if pool is not None:
-            pool.terminate()
-            pool.join()
-    return finished()
-
-
 def new_run_folder(parent: Path, started: _dt.datetime) -> Path:
     """A fresh ``run-YYYYmmdd-HHMMSS[-k]`` folder, created exclusively: never one another
     evaluation is writing to. CliError naming ``--out`` if ``parent`` cannot hold it."""
@@ -391,13 +323,17 @@ def new_run_folder(parent: Path, started: _dt.datetime) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``phantom-mmac evaluate`` with ``argv`` (default ``sys.argv[1:]``); returns the exit
-    status: 0, 2 for bad input (one line on stderr), 130/143 on SIGINT/SIGTERM."""
+    status: 0, 2 for bad input (one line on stderr), 130/143 on SIGINT/SIGTERM, 1 when the
+    scheduler of ``--scheduler`` goes away."""
     try:
         with stop_on_signals() as stopper:
             return _evaluate(argv, stopper)
     except CliError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
+    except ClusterError as exc:  # the scheduler went away before a run finished
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return ClusterLost.status
     except Interrupted as stop:
         message = f"{PROG}: interrupted by {stop} before a run finished; nothing written"
         print(message, file=sys.stderr)
@@ -421,7 +357,7 @@ def _write(
     args: argparse.Namespace,  # with ``workers`` as used
     argv: Sequence[str] | None,
     started: _dt.datetime,
-    interrupted: Interrupted | None,
+    interrupted: Interrupted | ClusterLost | None,
 ) -> tuple[list[Scenario], list]:
     """Judge the claims and write the run folder; after an interruption only the finished runs
     (and their scenarios), marked incomplete. Returns the scenarios written and the claims."""
@@ -447,21 +383,50 @@ def _write(
         "workers": args.workers,
         "complete": interrupted is None,
     }
+    if args.scheduler is not None:
+        config["scheduler"] = args.scheduler
     header = (
         f"Made by `{config['command']}` on {started:%Y-%m-%d %H:%M} UTC. "
         "Numbers are means over the episodes of each run; every run of a scenario plays "
         "the same seeds."
     )
     if interrupted is not None:
-        config["interrupted_by"] = str(interrupted)
+        config["interrupted_by"] = stopped_by(interrupted, args.scheduler)[1]
         config["requested_scenarios"] = requested
         header = (
-            f"**Incomplete**: interrupted by {interrupted} after {len(results)} of {n_runs} "
+            f"**Incomplete**: {stopped_by(interrupted, args.scheduler)[0]} after "
+            f"{len(results)} of {n_runs} "
             "runs; only the finished runs are here, and a claim is judged only on scenarios "
             "whose every run finished. " + header
         )
     write_run_folder(out_dir, scenarios, results, claims, config, header)
     return scenarios, claims
+
+
+def stopped_by(stop: Interrupted | ClusterLost, scheduler: str | None) -> tuple[str, str]:
+    """What ended an evaluation early: as said on stderr and in report.md, and as
+    ``config.interrupted_by`` (the signal's name, or the lost scheduler)."""
+    if isinstance(stop, ClusterLost):
+        return f"--scheduler {scheduler}: lost the scheduler", f"lost scheduler {scheduler}"
+    return f"interrupted by {stop}", str(stop)
+
+
+@contextlib.contextmanager
+def cluster_client(args: argparse.Namespace) -> Iterator[Any]:
+    """The Dask client of ``--scheduler`` (None without it); CliError if it cannot be used.
+    For a cluster that exists already, ``args.workers`` becomes its number of threads."""
+    if args.scheduler is None:
+        yield None
+        return
+    with contextlib.ExitStack() as stack:
+        try:
+            opened = open_client(args.scheduler, n_workers=args.workers, security_args=args)
+            client = stack.enter_context(opened)
+        except ClusterError as err:
+            raise CliError(str(err)) from None
+        if args.scheduler != "local":
+            args.workers = n_cluster_workers(client)
+        yield client
 
 
 def check_memory(scenarios: Sequence[Scenario], n_seeds: int | None, workers: int) -> None:
@@ -498,16 +463,20 @@ def _evaluate(argv: Sequence[str] | None, stopper: Any) -> int:
     from phantom_mmac.evaluate.report import claims_table, scenario_table
 
     started = _dt.datetime.now(_dt.timezone.utc)
-    out_dir = new_run_folder(args.out, started)
     status, interrupted = 0, None
-    try:
-        results = run_all(scenarios, args.seeds, args.workers, args.quiet)
-    except Interrupted as stop:
-        results = getattr(stop, "finished", [])
-        if not results:
-            out_dir.rmdir()  # ours and still empty
-            raise
-        status, interrupted = stop.status, stop
+    with cluster_client(args) as client:  # before the run folder: a bad address writes nothing
+        out_dir = new_run_folder(args.out, started)
+        try:
+            results = run_all(scenarios, args.seeds, args.workers, args.quiet, client)
+        except (Interrupted, ClusterLost) as stop:
+            results = getattr(stop, "finished", [])
+            if not results:
+                out_dir.rmdir()  # ours and still empty
+                if isinstance(stop, ClusterLost):
+                    what = stopped_by(stop, args.scheduler)[0]
+                    raise ClusterError(f"{what} before a run finished; nothing written") from None
+                raise
+            status, interrupted = stop.status, stop
     n_runs = sum(len(sc.runs) for sc in scenarios)
     try:
         with stopper.deferred():  # the files are written whole, then a signal takes effect
@@ -520,8 +489,8 @@ def _evaluate(argv: Sequence[str] | None, stopper: Any) -> int:
         complete = len(results) == n_runs
         kept_runs = "all" if complete else f"the {len(results)} finished of"
         print(
-            f"{PROG}: interrupted by {interrupted}; wrote {kept_runs} {n_runs} runs to {out_dir}"
-            + ("" if complete else " (summary marked incomplete)"),
+            f"{PROG}: {stopped_by(interrupted, args.scheduler)[0]}; wrote {kept_runs} {n_runs} "
+            f"runs to {out_dir}" + ("" if complete else " (summary marked incomplete)"),
             file=sys.stderr,
         )
         return status
