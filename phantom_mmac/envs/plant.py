@@ -17,6 +17,7 @@ import numpy as np
 
 from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, variant
 from phantom_mmac.envs.integrator import rk4_env
+from phantom_mmac.envs.integrator_lanes import BLOCK_SIZE, LANES, lane_state, load_lane, rk4_lanes
 from phantom_mmac.envs.kinematics import (
     COUPLING_MAX_Q2_MINUS_Q3,
     COUPLING_MAX_Q3_MINUS_Q2,
@@ -37,6 +38,9 @@ TERMINATION_REASONS = {
     RUNAWAY_SPEED: "runaway_speed",
     JOINT_LIMIT: "joint_limit_exceeded",
 }
+# sin, cos and tanh of the RK4: libm's (the default, env by env), or vector_math's on SIMD lanes
+# of envs (faster; its numbers differ from libm's at the rounding level, docs/model.md §6.5)
+PLANT_MATHS = ("libm", "simd")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,6 +49,10 @@ class PlantConfig:
 
     ``viscous`` [N·m·s/rad] and ``coulomb`` [N·m] are the MAHI-lab simulation placeholders
     (docs/model.md §6.4: not identified values); ``friction=False`` removes both.
+    ``plant_math`` is the sin, cos and tanh of the RK4 (:data:`PLANT_MATHS`): ``"libm"``, the
+    default, or ``"simd"``, the RK4 on SIMD lanes of envs with
+    :mod:`~phantom_mmac.envs.vector_math`'s functions (faster; other numbers, at the rounding
+    level: docs/model.md §6.5).
     """
 
     dt: float = 0.005  # control period [s] (the paper's 200 Hz)
@@ -61,6 +69,7 @@ class PlantConfig:
     max_delay: int = 8  # largest actuation delay [samples] an episode may ask for
     max_speed: float = 50.0  # [rad/s] beyond this the episode is a runaway
     max_limit_excess: float = 0.5  # [rad] beyond the joint/coupling limits the episode ends
+    plant_math: str = "libm"  # one of PLANT_MATHS
 
     def __post_init__(self) -> None:
         def check(name: str, ok: bool, accepted: str) -> None:
@@ -87,6 +96,67 @@ class PlantConfig:
         check("max_delay", int(self.max_delay) == self.max_delay >= 0, "an integer >= 0")
         check("max_speed", self.max_speed > 0, "> 0 rad/s")
         check("max_limit_excess", self.max_limit_excess > 0, "> 0 rad")
+        check(
+            "plant_math",
+            isinstance(self.plant_math, str) and self.plant_math in PLANT_MATHS,
+            f"one of {list(PLANT_MATHS)}",
+        )
+
+
+@nb.njit(inline="always", **JIT)
+def _actuate(
+    n, tau_cmd, tau_max, delay_buf, delay, steps, t, sched_t, sched_theta, sched_visc,
+    sched_coul, sched_next, theta, visc, coul, tau_out,
+):  # fmt: skip
+    """Env n's torque of this period into ``tau_out[n]`` (saturated, delayed) and its θ and
+    friction (the schedule's entry in force)."""
+    n_slots = delay_buf.shape[1]
+    n_sched = sched_t.shape[1]
+    for j in range(3):
+        tau_sat = min(max(tau_cmd[n, j], -tau_max[j]), tau_max[j])  # saturation is physics
+        if delay[n] > 0:
+            delay_buf[n, steps[n] % n_slots, j] = tau_sat
+            if steps[n] >= delay[n]:
+                tau_sat = delay_buf[n, (steps[n] - delay[n]) % n_slots, j]
+            else:
+                tau_sat = 0.0  # nothing has reached the motors yet
+        tau_out[n, j] = tau_sat
+    # parameter changes take effect at the first control period starting at/after t_switch
+    while sched_next[n] < n_sched and t[n] + 1e-12 >= sched_t[n, sched_next[n]]:
+        theta[n, :] = sched_theta[n, sched_next[n], :]
+        visc[n, :] = sched_visc[n, sched_next[n], :]
+        coul[n, :] = sched_coul[n, sched_next[n], :]
+        sched_next[n] += 1
+
+
+@nb.njit(inline="always", **JIT)
+def _accept(
+    n, x0, x1, x2, v0, v1, v2, q, dq, steps, t, dt, limits, max_speed, max_excess, code_out
+):  # fmt: skip
+    """Env n after the period: its clock, and its new state ``x0 … v2`` kept and checked
+    (``code_out[n]``), or rejected if not finite."""
+    steps[n] += 1
+    t[n] = steps[n] * dt  # not a running sum: no drift over long episodes
+    finite = math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2)
+    if not (finite and math.isfinite(v0) and math.isfinite(v1) and math.isfinite(v2)):
+        code_out[n] = NON_FINITE  # rejected: the state keeps its last finite value
+        return
+    q[n, 0], q[n, 1], q[n, 2] = x0, x1, x2
+    dq[n, 0], dq[n, 1], dq[n, 2] = v0, v1, v2
+    speed = max(abs(v0), abs(v1), abs(v2))
+    excess = max(
+        0.0,
+        max(limits[0] - x0, x0 - limits[3]),
+        max(limits[1] - x1, x1 - limits[4]),
+        max(limits[2] - x2, x2 - limits[5]),
+    )
+    excess += max(x1 - x2 - limits[6], 0.0) + max(x2 - x1 - limits[7], 0.0)
+    if speed > max_speed:
+        code_out[n] = RUNAWAY_SPEED
+    elif excess > max_excess:
+        code_out[n] = JOINT_LIMIT
+    else:
+        code_out[n] = OK
 
 
 def _plant_step_py(
@@ -119,55 +189,60 @@ def _plant_step_py(
     """One control period of every env, fused: saturation, whole-sample delay, payload and
     friction schedule, disturbance, RK4 under zero-order hold, divergence checks. See
     PlantBatch.step."""
-    n_slots = delay_buf.shape[1]
-    n_sched = sched_t.shape[1]
     for n in nb.prange(q.shape[0]):
-        for j in range(3):
-            tau_sat = min(max(tau_cmd[n, j], -tau_max[j]), tau_max[j])  # saturation is physics
-            if delay[n] > 0:
-                delay_buf[n, steps[n] % n_slots, j] = tau_sat
-                if steps[n] >= delay[n]:
-                    tau_sat = delay_buf[n, (steps[n] - delay[n]) % n_slots, j]
-                else:
-                    tau_sat = 0.0  # nothing has reached the motors yet
-            tau_out[n, j] = tau_sat
-        # parameter changes take effect at the first control period starting at/after t_switch
-        while sched_next[n] < n_sched and t[n] + 1e-12 >= sched_t[n, sched_next[n]]:
-            theta[n, :] = sched_theta[n, sched_next[n], :]
-            visc[n, :] = sched_visc[n, sched_next[n], :]
-            coul[n, :] = sched_coul[n, sched_next[n], :]
-            sched_next[n] += 1
+        _actuate(
+            n, tau_cmd, tau_max, delay_buf, delay, steps, t, sched_t, sched_theta, sched_visc,
+            sched_coul, sched_next, theta, visc, coul, tau_out,
+        )  # fmt: skip
         x0, x1, x2, v0, v1, v2 = rk4_env(
             q[n, 0], q[n, 1], q[n, 2], dq[n, 0], dq[n, 1], dq[n, 2],
             tau_out[n, 0] + disturbance[n, 0], tau_out[n, 1] + disturbance[n, 1],
             tau_out[n, 2] + disturbance[n, 2], theta[n], visc[n], coul[n], v_eps, dt, n_sub,
         )  # fmt: skip
-        steps[n] += 1
-        t[n] = steps[n] * dt  # not a running sum: no drift over long episodes
-        finite = math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2)
-        if not (finite and math.isfinite(v0) and math.isfinite(v1) and math.isfinite(v2)):
-            code_out[n] = NON_FINITE  # rejected: the state keeps its last finite value
-            continue
-        q[n, 0], q[n, 1], q[n, 2] = x0, x1, x2
-        dq[n, 0], dq[n, 1], dq[n, 2] = v0, v1, v2
-        speed = max(abs(v0), abs(v1), abs(v2))
-        excess = max(
-            0.0,
-            max(limits[0] - x0, x0 - limits[3]),
-            max(limits[1] - x1, x1 - limits[4]),
-            max(limits[2] - x2, x2 - limits[5]),
-        )
-        excess += max(x1 - x2 - limits[6], 0.0) + max(x2 - x1 - limits[7], 0.0)
-        if speed > max_speed:
-            code_out[n] = RUNAWAY_SPEED
-        elif excess > max_excess:
-            code_out[n] = JOINT_LIMIT
-        else:
-            code_out[n] = OK
+        _accept(n, x0, x1, x2, v0, v1, v2, q, dq, steps, t, dt, limits, max_speed, max_excess,
+                code_out)  # fmt: skip
 
 
-_plant_step_serial = nb.njit(**JIT)(variant(_plant_step_py, "_serial"))
-_plant_step_parallel = nb.njit(parallel=True, **JIT)(variant(_plant_step_py, "_parallel"))
+def _plant_step_lanes_py(
+    q, dq, tau_cmd, tau_max, delay_buf, delay, steps, t, sched_t, sched_theta, sched_visc,
+    sched_coul, sched_next, theta, disturbance, visc, coul, v_eps, dt, n_sub, limits, max_speed,
+    max_excess, tau_out, code_out,
+):  # fmt: skip
+    """:func:`_plant_step_py` with the RK4 on SIMD lanes of envs (``plant_math="simd"``,
+    :mod:`~phantom_mmac.envs.integrator_lanes`), block by block."""
+    n_envs = q.shape[0]
+    for k in nb.prange((n_envs + LANES - 1) // LANES):
+        block = np.empty(BLOCK_SIZE)
+        start = k * LANES
+        m = min(LANES, n_envs - start)
+        for b in range(m):
+            _actuate(
+                start + b, tau_cmd, tau_max, delay_buf, delay, steps, t, sched_t, sched_theta,
+                sched_visc, sched_coul, sched_next, theta, visc, coul, tau_out,
+            )  # fmt: skip
+        for b in range(LANES):
+            n = start + b if b < m else start  # a short block's other lanes copy its first env
+            load_lane(
+                block, b, q[n], dq[n], tau_out[n, 0] + disturbance[n, 0],
+                tau_out[n, 1] + disturbance[n, 1], tau_out[n, 2] + disturbance[n, 2], theta[n],
+                visc[n], coul[n],
+            )  # fmt: skip
+        rk4_lanes(block, v_eps, dt, n_sub)
+        for b in range(m):
+            x0, x1, x2, v0, v1, v2 = lane_state(block, b)
+            _accept(start + b, x0, x1, x2, v0, v1, v2, q, dq, steps, t, dt, limits, max_speed,
+                    max_excess, code_out)  # fmt: skip
+
+
+# (plant_math, parallel) -> the kernel of PlantBatch.step
+_PLANT_STEP = {
+    ("libm", False): nb.njit(**JIT)(variant(_plant_step_py, "_serial")),
+    ("libm", True): nb.njit(parallel=True, **JIT)(variant(_plant_step_py, "_parallel")),
+    ("simd", False): nb.njit(error_model="numpy", **JIT)(variant(_plant_step_lanes_py, "_serial")),
+    ("simd", True): nb.njit(parallel=True, error_model="numpy", **JIT)(
+        variant(_plant_step_lanes_py, "_parallel")
+    ),
+}
 
 
 class PlantBatch:
@@ -265,7 +340,7 @@ class PlantBatch:
         envs keep their previous state, so NaN never enters the state."""
         cfg = self.config
         tau_cmd = np.ascontiguousarray(tau_cmd, dtype=np.float64)
-        kernel = _plant_step_parallel if self.n >= PARALLEL_MIN_BATCH else _plant_step_serial
+        kernel = _PLANT_STEP[cfg.plant_math, self.n >= PARALLEL_MIN_BATCH]
         kernel(
             self.q,
             self.dq,

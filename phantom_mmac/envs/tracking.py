@@ -317,6 +317,7 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
     | `max_delay` | **int** | `8` | the largest `delay` allowed [steps] |
     | `max_speed` | **float** | `50.0` | joint speed [rad/s] that terminates |
     | `max_limit_excess` | **float** | `0.5` | excess past the limits [rad] that terminates |
+    | `plant_math` | **str** | `"libm"` | `"simd"`: SIMD RK4, other roundings (model.md §6.5) |
 
     ``render_mode="rgb_array"`` draws the arm and the reference as a ghost, one frame per step
     (``render_fps`` = 1 / ``dt``); ``"human"`` shows them in a matplotlib window.
@@ -325,7 +326,7 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
     filtered at ω_n = 2 rad/s; a name or a dict as ``make_reference`` takes them.
     ``randomize``: True is ``PlantRandomization()``, a dict its fields. ``tau_max``: the motors'
     continuous torque × cable ratio. ``encoder_resolution``: 2π / (4096 × the gear ratios 13.3,
-    11.2, 11.2). The last 13 arguments are the fields of
+    11.2, 11.2). The last 14 arguments are the fields of
     :class:`~phantom_mmac.envs.plant.PlantConfig`.
 
     An unknown keyword raises ``TypeError`` naming it (:class:`UnexpectedArgumentError`, also
@@ -334,6 +335,9 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
     ## Version History
     The package is unreleased, so the ids change in place (no -v1 yet):
 
+    * v0, fourth round: ``plant_math`` (default ``"libm"``, numbers unchanged); ``"simd"`` runs
+      the RK4 on SIMD lanes of envs with its own sin, cos and tanh, whose numbers differ from
+      the default's at the rounding level.
     * v0, third round: the joint velocity is ``dq`` everywhere (``info["dq"]``, the reset option
       ``initial_state={"q", "dq"}``; it was ``qd``, too close to the desired position ``q_d``, now
       ``q_des`` in the code and ``"q_des"`` in evaluate's traces). Numbers unchanged.
