@@ -35,6 +35,7 @@ $(STAMP_BENCH): $(STAMP_TEST)
 
 bench: $(STAMP_BENCH)
 	$(BIN)/python benchmarks/bench_env.py
+	$(BIN)/python benchmarks/bench_plant_simd.py
 	$(BIN)/python benchmarks/bench_policies.py
 	$(BIN)/python benchmarks/bench_evaluate.py
 	$(BIN)/python benchmarks/bench_train.py

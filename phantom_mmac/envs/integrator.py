@@ -9,6 +9,8 @@ acceleration's operations are libm calls (sin, cos of q2, q3 and q3 − q2, tanh
 speeds), 180 per control step, and they take most of its time (docs/architecture.md, "Where the
 time goes"). A loop containing them does not vectorize, and vector versions of them (SVML,
 glibc's libmvec) round differently from the scalar ones, so SIMD would change every trajectory.
+The option ``plant_math="simd"`` does exactly that, with its own functions
+(:mod:`~phantom_mmac.envs.integrator_lanes`, :mod:`~phantom_mmac.envs.vector_math`).
 """
 
 from __future__ import annotations
