@@ -350,6 +350,30 @@ def test_the_shipped_sweep_file_is_valid():
     assert (spec.metric, spec.direction) == ("final.tracking_rms_rad", "minimize")
 
 
+@pytest.mark.parametrize(
+    ("objective", "direction"),
+    [
+        ({}, "maximize"),
+        ({"metric": "final.tracking_rms_rad"}, "minimize"),
+        ({"metric": "best.mean_reward", "direction": "minimize"}, "minimize"),
+    ],
+)
+def test_the_objective_is_read_from_final_eval(two_trials, tmp_path, objective, direction):
+    data = copy.deepcopy(SWEEP)
+    data["objective"] = objective
+    data["config"]["eval"]["freq"] = 100  # best.* needs evaluations
+    spec = load_sweep(write_sweep(tmp_path, data))
+    assert spec.direction == direction
+    final_eval = json.loads((two_trials / "trials" / "0000" / "final_eval.json").read_text())
+    final_eval["agents"]["best"] = {"mean_reward": -1.5, "tracking_rms_rad": [0.01, 0.02, 0.06]}
+    expected = {
+        "final.mean_reward": final_eval["agents"]["final"]["mean_reward"],
+        "final.tracking_rms_rad": sum(final_eval["agents"]["final"]["tracking_rms_rad"]) / 3,
+        "best.mean_reward": -1.5,
+    }[spec.metric]
+    assert spec.objective(final_eval) == expected
+
+
 def test_a_local_cluster_sweep_gives_the_in_process_numbers(two_trials, tmp_path):
     pytest.importorskip("distributed")
     out = tmp_path / "out"
