@@ -16,8 +16,10 @@ import argparse
 import contextlib
 import logging
 import os
+import signal
 import socket
 import sys
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -153,6 +155,13 @@ def _one_torch_thread() -> None:
         sys.modules["torch"].set_num_threads(1)
 
 
+def dask_setup(worker: Any) -> None:
+    """distributed's preload hook, run in each worker process a LocalCluster of
+    :func:`open_client` starts: SIGINT ignored there (as the process pool's workers do)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 @contextlib.contextmanager
 def _quiet_logs() -> Iterator[None]:
     """distributed logs a lost connection as a traceback on stderr; the commands say it in one
@@ -197,6 +206,10 @@ def open_client(
                     # dashboard too: on a free loopback port, not on a busy :8787
                     scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                     env=WORKER_ENV,
+                    # workers without Ctrl-C (it reaches the whole process group): the command
+                    # decides what an interruption means and closes the cluster
+                    preload=[__name__],
+                    silence_logs=logging.CRITICAL,
                 )
             except (RuntimeError, OSError, TimeoutError) as err:
                 raise ClusterError(

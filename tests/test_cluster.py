@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import socket
+import subprocess
 import sys
 import time
 import types
@@ -151,3 +153,58 @@ def test_workers_get_one_torch_thread(monkeypatch):
     cluster._one_torch_thread()
     assert calls == [1]
     assert os.environ["OMP_NUM_THREADS"] == "1"
+
+
+def _certificates(folder) -> dict[str, str]:
+    """A throw-away CA and one certificate it signed for 127.0.0.1 (PEM files, by openssl)."""
+
+    def openssl(*args: str) -> None:
+        subprocess.run(["openssl", *args], cwd=folder, check=True, capture_output=True)
+
+    openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out",
+            "ca.pem", "-days", "1", "-subj", "/CN=phantom-test-ca")  # fmt: skip
+    openssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "key.pem", "-out", "cert.csr",
+            "-subj", "/CN=127.0.0.1")  # fmt: skip
+    (folder / "san.cnf").write_text("subjectAltName=IP:127.0.0.1\n")
+    openssl("x509", "-req", "-in", "cert.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+            "-CAcreateserial", "-out", "cert.pem", "-days", "1", "-extfile", "san.cnf")  # fmt: skip
+    names = {"tls_ca_file": "ca.pem", "tls_cert": "cert.pem", "tls_key": "key.pem"}
+    return {k: str(folder / v) for k, v in names.items()}
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl for certificates")
+def test_a_tls_scheduler_is_reached_with_the_three_files(tmp_path):
+    files = _certificates(tmp_path)
+    flags = [x for k, v in files.items() for x in ("--" + k.replace("_", "-"), v)]
+    address = f"tls://127.0.0.1:{free_port()}"
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "env": env}
+    port = address.rsplit(":", 1)[1]
+    procs = [
+        subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
+                          "127.0.0.1", "--port", port, "--protocol", "tls", "--no-dashboard",
+                          *flags], **quiet),
+        subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address,
+                          "--nthreads", "1", "--no-dashboard", *flags], **quiet),
+    ]  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while True:  # the scheduler's port open
+            try:
+                cluster._probe(address)
+                break
+            except ClusterError:
+                assert time.monotonic() < deadline, "the TLS scheduler did not start"
+                time.sleep(0.5)
+        args = parser().parse_args(["--scheduler", address, *flags])
+        with open_client(address, security_args=args) as client:
+            assert client.scheduler.address == address
+            assert client.submit(sum, [1, 2, 3]).result() == 6
+        # without the client's certificate the same scheduler is refused
+        with pytest.raises(ClusterError, match=r"needs --tls-ca-file, --tls-cert, --tls-key$"):
+            with open_client(address, security_args=argparse.Namespace()):
+                pass
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()

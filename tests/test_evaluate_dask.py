@@ -236,11 +236,14 @@ def dask_cluster(
             p.wait()
 
 
-def _evaluate_until(address: str, out: Path, done: bytes) -> tuple[subprocess.Popen, bytes]:
+def _evaluate_until(
+    address: str, out: Path, done: bytes, *extra: str, **popen: object
+) -> tuple[subprocess.Popen, bytes]:
     """evaluate on ``address`` in the background, returned once its progress bar shows
     ``done``, with the stderr seen so far."""
-    argv = [str(COMMAND), "evaluate", *THREE_RUNS, "--scheduler", address, "--out", str(out)]
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+    argv = [str(COMMAND), "evaluate", *THREE_RUNS, "--scheduler", address, *extra]
+    argv += ["--out", str(out)]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV, **popen)
     seen = b""
     deadline = time.monotonic() + TIMEOUT
     while done not in seen:
@@ -250,31 +253,60 @@ def _evaluate_until(address: str, out: Path, done: bytes) -> tuple[subprocess.Po
     return proc, seen
 
 
+def _kept_runs(folder: Path) -> set[str]:
+    """The runs in the summary of an incomplete run folder (its csv holds the same)."""
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["config"]["complete"] is False
+    runs = set(summary["scenarios"]["paper_state_feedback"]["runs"])
+    csv_rows = (folder / "summary.csv").read_text().splitlines()[1:]
+    assert sorted(r.split(",")[1] for r in csv_rows) == sorted(runs)
+    # one worker plays the runs in order: at 1/3 the second has just started
+    assert "pd" in runs and "cac" not in runs and runs <= {"pd", "computed_torque"}
+    return runs
+
+
+def test_ctrl_c_on_a_local_cluster_keeps_the_finished_runs_in_one_line(tmp_path):
+    # Ctrl-C reaches the whole process group: the command and the cluster's worker processes
+    proc, seen = _evaluate_until("local", tmp_path, b"1/3", "--workers", "1",
+                                 start_new_session=True)  # fmt: skip
+    os.killpg(proc.pid, signal.SIGINT)
+    _, stderr = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 130
+    stderr = (seen + stderr).decode()
+    assert "Traceback" not in stderr and "WARNING" not in stderr, stderr
+    folder = _folder(tmp_path)
+    runs = _kept_runs(folder)
+    assert stderr.splitlines()[-1] == (
+        f"{EVALUATE}interrupted by SIGINT; wrote the {len(runs)} finished of 3 runs to {folder} "
+        "(summary marked incomplete)"
+    )
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["config"]["interrupted_by"] == "SIGINT"
+
+
 def test_a_lost_scheduler_keeps_the_finished_runs_and_exits_1_naming_it(tmp_path):
     with dask_cluster(1) as (address, scheduler, _):
-        # one worker plays the runs in order: at 1/3 the second has just started
         proc, seen = _evaluate_until(address, tmp_path, b"1/3")
         scheduler.kill()
         killed = time.monotonic()
-        stdout, stderr = proc.communicate(timeout=TIMEOUT)
+        _, stderr = proc.communicate(timeout=TIMEOUT)
         took = time.monotonic() - killed
     assert proc.returncode == 1
     assert took < LOST_WITHIN
     stderr = (seen + stderr).decode()
     assert "Traceback" not in stderr, stderr
     folder = _folder(tmp_path)
-    summary = json.loads((folder / "summary.json").read_text())
-    runs = set(summary["scenarios"]["paper_state_feedback"]["runs"])
-    assert "pd" in runs and "cac" not in runs and runs <= {"pd", "computed_torque"}
+    runs = _kept_runs(folder)
     assert stderr.splitlines()[-1] == (
         f"{EVALUATE}--scheduler {address}: lost the scheduler; wrote the {len(runs)} finished "
         f"of 3 runs to {folder} (summary marked incomplete)"
     )
-    assert summary["config"]["complete"] is False
+    summary = json.loads((folder / "summary.json").read_text())
     assert summary["config"]["interrupted_by"] == f"lost scheduler {address}"
-    csv_rows = (folder / "summary.csv").read_text().splitlines()[1:]
-    assert sorted(r.split(",")[1] for r in csv_rows) == sorted(runs)
+    assert summary["config"]["scheduler"] == address and summary["config"]["workers"] == 1
     assert "**Incomplete**: --scheduler" in (folder / "report.md").read_text()
+    # no claim is judged on the unfinished scenario
+    assert {c["verdict"] for c in summary["claims"]} == {"not evaluated"}
 
 
 def test_a_dying_worker_is_replaced_and_the_rows_stay_the_same(tmp_path):

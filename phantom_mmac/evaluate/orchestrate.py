@@ -32,17 +32,19 @@ from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult, run_scenario_run
 from phantom_mmac.evaluate.scenarios import Run, Scenario
 
 CONTROL_PERIOD = 0.005  # s: one env step
-# Measured by benchmarks/bench_cluster.py on the project's 2-core machine (2026-12-20): core
-# seconds of one control step of a batch, shared by its plants (policy and env calls, the
-# runner's recording), and per plant in the batch (the cheapest policy, pd: a lower bound).
+# The cost model of a task (benchmarks/bench_cluster.py measures it): core seconds of one
+# control step of a batch, shared by its plants (policy and env calls, the runner's
+# recording), and per plant in the batch; pd, the cheapest policy, so that the scheduler
+# bound holds for the others; on the project's 2-core machine at a load average of 3.5.
 STEP_SECONDS = 80e-6
 ENV_STEP_SECONDS = 4.0e-6
-# s: the scheduler's work per task (submit, assign, report back), measured with no-op tasks
+# s: the scheduler's work per task, distributed's documented ≈ 1 ms (measured 14 ms on the
+# shared 2-core machine at a load average of 6, where the scheduler got a fraction of a core)
 TASK_OVERHEAD = 1.0e-3
 TASKS_PER_WORKER = 4
 SCHEDULER_SHARE = 0.01
-# a task whose worker dies is run again on another (the scheduler also reassigns the tasks
-# of a lost worker by itself, up to distributed.scheduler.allowed-failures times)
+# a task that raises on a worker runs again up to this many times (the tasks of a worker
+# that dies the scheduler reassigns by itself, up to distributed.scheduler.allowed-failures)
 RETRIES = 2
 
 
