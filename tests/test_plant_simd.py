@@ -216,6 +216,8 @@ def test_plant_math_is_checked_and_named():
         PlantConfig(plant_math=None)
     with pytest.raises(ValueError, match="plant_math"):
         gym.make("PhantomTracking-v0", plant_math="fast")
+    with pytest.raises(ValueError, match=r"math_name must be one of \['simd', 'libm'\]"):
+        _period("svml", _random_batch(14000, 1, 1.0))
 
 
 def test_plant_math_is_in_the_spec():

@@ -50,6 +50,7 @@ _sincos, _tanh = vector_math.sincos, vector_math.tanh
 
 @nb.njit(inline="always", **JIT)
 def _libm_sincos(x):
+    """(sin x, cos x) from libm, as the default plant calls them."""
     return math.sin(x), math.cos(x)
 
 
@@ -158,6 +159,7 @@ def lane_state(block, b):
 
 
 def _period_py(q, dq, tau, th, visc, coul, v_eps, dt, n_sub, q_out, dq_out):
+    """The batch block by block: into a block's lanes, through ``rk4_lanes``, back out."""
     n_envs = q.shape[0]
     for k in nb.prange((n_envs + LANES - 1) // LANES):
         block = np.empty(BLOCK_SIZE)
@@ -174,6 +176,7 @@ def _period_py(q, dq, tau, th, visc, coul, v_eps, dt, n_sub, q_out, dq_out):
 
 
 def _compile_period(suffix: str, lanes, parallel: bool):
+    """``_period_py`` over the lane kernel ``lanes``, serial or over blocks on all cores."""
     return nb.njit(parallel=parallel, **_LANE_JIT)(_rename(_period_py, suffix, rk4_lanes=lanes))
 
 
@@ -202,6 +205,8 @@ def rk4_lanes_period_into(
     """:func:`phantom_mmac.envs.integrator.rk4_period_into` (same arguments, shapes and
     units) on lanes of envs, with ``math_name`` "simd" (:mod:`.vector_math`) or "libm" (the
     default plant's functions: the same numbers as ``rk4_period_into``)."""
+    if math_name not in ("simd", "libm"):
+        raise ValueError(f"math_name must be one of ['simd', 'libm'], got {math_name!r}")
     parallel = q.shape[0] >= PARALLEL_MIN_BATCH
     _KERNELS[math_name, parallel](
         q, dq, tau, theta, viscous, coulomb, coulomb_velocity, dt, n_substeps, q_out, dq_out
