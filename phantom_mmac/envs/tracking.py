@@ -241,7 +241,7 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
     c_max = 3 (0.25 rad / error_scale)², 468.75 by default, is every joint off by half the
     reference's amplitude, so a step costs at most c_max + 3 · torque_weight (468.78). When the
     episode ends by divergence the step also pays that bound for every step left to play
-    (``info["terminal_cost"]``, else 0; 4800 steps are counted when ``duration`` is None):
+    (``info["terminal_cost"]``, else 0; 4800 steps are counted if the episode has no length):
     falling (the arm does, in 57 steps, under zero torque) never scores above a full episode.
 
     ``info`` holds the privileged truth, for metrics only: ``q`` [rad] and ``dq`` [rad/s] (the
@@ -320,7 +320,7 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
     | `plant_math` | **str** | `"libm"` | `"simd"`: SIMD RK4, other roundings (model.md §6.5) |
 
     ``render_mode="rgb_array"`` draws the arm and the reference as a ghost, one frame per step
-    (``render_fps`` = 1 / ``dt``); ``"human"`` shows them in a matplotlib window.
+    (``render_fps``: 1 / ``dt``, rounded); ``"human"`` shows them in a matplotlib window.
     ``parameters``: None is ``NOMINAL_PARAMETERS``, a dict replaces some of their fields.
     ``reference``: None is the paper's square wave, ±0.5 rad about (0, 0, 0.5) rad, period 8 s,
     filtered at ω_n = 2 rad/s; a name or a dict as ``make_reference`` takes them.
