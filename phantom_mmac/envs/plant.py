@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -103,6 +104,54 @@ class PlantConfig:
         )
 
 
+# The plant step's arguments, grouped and named. They are handed to the compiled step as plain
+# tuples (``tuple(record)``) and re-typed as the records on entry: numba types a plain tuple
+# from a cached fingerprint, a namedtuple through a slower path, about 1 µs more per record and
+# call (docs/architecture.md, "Kernels take named records").
+class PlantState(NamedTuple):
+    """What one control period changes, per env (in/out of the plant step)."""
+
+    q: np.ndarray  # (n, 3) joint angles [rad]
+    dq: np.ndarray  # (n, 3) joint velocities [rad/s]
+    t: np.ndarray  # (n,) time [s] = steps · dt
+    steps: np.ndarray  # (n,) int64 control periods since the episode start
+    theta: np.ndarray  # (n, 8) plant θ in effect (the schedule replaces it)
+    viscous: np.ndarray  # (n, 3) viscous friction [N·m·s/rad] in effect
+    coulomb: np.ndarray  # (n, 3) Coulomb friction [N·m] in effect
+    sched_next: np.ndarray  # (n,) int64 the next schedule entry to apply
+    delay_buf: np.ndarray  # (n, max_delay + 1, 3) ring of saturated torques [N·m]
+
+
+class PlantEpisode(NamedTuple):
+    """What an episode fixes, per env (:meth:`PlantBatch.load`; read by the plant step)."""
+
+    delay: np.ndarray  # (n,) int64 actuation delay [samples]
+    disturbance: np.ndarray  # (n, 3) external torque [N·m], added after saturation
+    sched_t: np.ndarray  # (n, K) switch times [s] of the payload/friction schedule, inf-padded
+    sched_theta: np.ndarray  # (n, K, 8) θ from sched_t[:, k] on
+    sched_viscous: np.ndarray  # (n, K, 3) viscous friction [N·m·s/rad] from sched_t[:, k] on
+    sched_coulomb: np.ndarray  # (n, K, 3) Coulomb friction [N·m] from sched_t[:, k] on
+
+
+class PlantLimits(NamedTuple):
+    """The hardware's and the integration's constants (from :class:`PlantConfig`)."""
+
+    tau_max: np.ndarray  # (3,) torque saturation [N·m]
+    coulomb_velocity: float  # [rad/s] width of the smooth Coulomb term
+    dt: float  # control period [s]
+    n_substeps: int  # RK4 sub-steps per period
+    joint_limits: np.ndarray  # (8,) lower (3), upper (3) [rad], q2 − q3 max, q3 − q2 max [rad]
+    max_speed: float  # [rad/s] beyond this: RUNAWAY_SPEED
+    max_limit_excess: float  # [rad] beyond the joint/coupling limits: JOINT_LIMIT
+
+
+class PlantOutput(NamedTuple):
+    """What the plant step returns, per env."""
+
+    tau_applied: np.ndarray  # (n, 3) the torque that acted [N·m] (saturated, delayed)
+    code: np.ndarray  # (n,) int8 OK or a key of TERMINATION_REASONS
+
+
 @nb.njit(inline="always", **JIT)
 def _actuate(
     n, tau_cmd, tau_max, delay_buf, delay, steps, t, sched_t, sched_theta, sched_visc,
@@ -159,36 +208,21 @@ def _accept(
         code_out[n] = OK
 
 
-def _plant_step_py(
-    q,
-    dq,
-    tau_cmd,
-    tau_max,
-    delay_buf,
-    delay,
-    steps,
-    t,
-    sched_t,
-    sched_theta,
-    sched_visc,
-    sched_coul,
-    sched_next,
-    theta,
-    disturbance,
-    visc,
-    coul,
-    v_eps,
-    dt,
-    n_sub,
-    limits,
-    max_speed,
-    max_excess,
-    tau_out,
-    code_out,
-):
-    """One control period of every env, fused: saturation, whole-sample delay, payload and
-    friction schedule, disturbance, RK4 under zero-order hold, divergence checks. See
-    PlantBatch.step."""
+def _plant_step_py(tau_cmd, state, episode, limits, out):
+    """One control period of every env under ``tau_cmd (n, 3)`` [N·m], fused: saturation,
+    whole-sample delay, payload and friction schedule, disturbance, RK4 under zero-order hold,
+    divergence checks (see :meth:`PlantBatch.step`), on a :class:`PlantState`,
+    :class:`PlantEpisode`, :class:`PlantLimits` and :class:`PlantOutput`."""
+    # the fields as locals before the loop: the loop reads arrays, no records
+    q, dq, t, steps, theta = state.q, state.dq, state.t, state.steps, state.theta
+    visc, coul, sched_next = state.viscous, state.coulomb, state.sched_next
+    delay_buf, delay, disturbance = state.delay_buf, episode.delay, episode.disturbance
+    sched_t, sched_theta = episode.sched_t, episode.sched_theta
+    sched_visc, sched_coul = episode.sched_viscous, episode.sched_coulomb
+    tau_max, dt, n_sub = limits.tau_max, limits.dt, limits.n_substeps
+    v_eps, bounds = limits.coulomb_velocity, limits.joint_limits
+    max_speed, max_excess = limits.max_speed, limits.max_limit_excess
+    tau_out, code_out = out.tau_applied, out.code
     for n in nb.prange(q.shape[0]):
         _actuate(
             n, tau_cmd, tau_max, delay_buf, delay, steps, t, sched_t, sched_theta, sched_visc,
@@ -199,17 +233,23 @@ def _plant_step_py(
             tau_out[n, 0] + disturbance[n, 0], tau_out[n, 1] + disturbance[n, 1],
             tau_out[n, 2] + disturbance[n, 2], theta[n], visc[n], coul[n], v_eps, dt, n_sub,
         )  # fmt: skip
-        _accept(n, x0, x1, x2, v0, v1, v2, q, dq, steps, t, dt, limits, max_speed, max_excess,
+        _accept(n, x0, x1, x2, v0, v1, v2, q, dq, steps, t, dt, bounds, max_speed, max_excess,
                 code_out)  # fmt: skip
 
 
-def _plant_step_lanes_py(
-    q, dq, tau_cmd, tau_max, delay_buf, delay, steps, t, sched_t, sched_theta, sched_visc,
-    sched_coul, sched_next, theta, disturbance, visc, coul, v_eps, dt, n_sub, limits, max_speed,
-    max_excess, tau_out, code_out,
-):  # fmt: skip
+def _plant_step_lanes_py(tau_cmd, state, episode, limits, out):
     """:func:`_plant_step_py` with the RK4 on SIMD lanes of envs (``plant_math="simd"``,
     :mod:`~phantom_mmac.envs.integrator_lanes`), block by block."""
+    # the fields as locals before the loop: the loop reads arrays, no records
+    q, dq, t, steps, theta = state.q, state.dq, state.t, state.steps, state.theta
+    visc, coul, sched_next = state.viscous, state.coulomb, state.sched_next
+    delay_buf, delay, disturbance = state.delay_buf, episode.delay, episode.disturbance
+    sched_t, sched_theta = episode.sched_t, episode.sched_theta
+    sched_visc, sched_coul = episode.sched_viscous, episode.sched_coulomb
+    tau_max, dt, n_sub = limits.tau_max, limits.dt, limits.n_substeps
+    v_eps, bounds = limits.coulomb_velocity, limits.joint_limits
+    max_speed, max_excess = limits.max_speed, limits.max_limit_excess
+    tau_out, code_out = out.tau_applied, out.code
     n_envs = q.shape[0]
     for k in nb.prange((n_envs + LANES - 1) // LANES):
         block = np.empty(BLOCK_SIZE)
@@ -230,19 +270,45 @@ def _plant_step_lanes_py(
         rk4_lanes(block, v_eps, dt, n_sub)
         for b in range(m):
             x0, x1, x2, v0, v1, v2 = lane_state(block, b)
-            _accept(start + b, x0, x1, x2, v0, v1, v2, q, dq, steps, t, dt, limits, max_speed,
+            _accept(start + b, x0, x1, x2, v0, v1, v2, q, dq, steps, t, dt, bounds, max_speed,
                     max_excess, code_out)  # fmt: skip
 
 
-# (plant_math, parallel) -> the kernel of PlantBatch.step
-_PLANT_STEP = {
-    ("libm", False): nb.njit(**JIT)(variant(_plant_step_py, "_serial")),
-    ("libm", True): nb.njit(parallel=True, **JIT)(variant(_plant_step_py, "_parallel")),
-    ("simd", False): nb.njit(error_model="numpy", **JIT)(variant(_plant_step_lanes_py, "_serial")),
-    ("simd", True): nb.njit(parallel=True, error_model="numpy", **JIT)(
-        variant(_plant_step_lanes_py, "_parallel")
-    ),
-}
+_PLANT_STEP_LIBM_SERIAL = nb.njit(inline="always", **JIT)(variant(_plant_step_py, "_serial"))
+_PLANT_STEP_LIBM_PARALLEL = nb.njit(parallel=True, **JIT)(variant(_plant_step_py, "_parallel"))
+_PLANT_STEP_SIMD_SERIAL = nb.njit(error_model="numpy", **JIT)(
+    variant(_plant_step_lanes_py, "_serial")
+)
+_PLANT_STEP_SIMD_PARALLEL = nb.njit(parallel=True, error_model="numpy", **JIT)(
+    variant(_plant_step_lanes_py, "_parallel")
+)
+
+
+@nb.njit(**JIT)
+def _plant_step_libm(parallel, tau_cmd, state, episode, limits, out):
+    """:func:`_plant_step_py` (its parallel compilation if ``parallel``, else the serial one,
+    inlined: a single env's step is a few µs) on the records given as plain tuples. They are
+    made records here, outside the parallel kernel: made inside it, numba's parallel pass lost
+    the stores into arrays the loop never reads (``out.code``)."""
+    state, episode = PlantState(*state), PlantEpisode(*episode)
+    limits, out = PlantLimits(*limits), PlantOutput(*out)
+    if parallel:
+        _PLANT_STEP_LIBM_PARALLEL(tau_cmd, state, episode, limits, out)
+    else:
+        _PLANT_STEP_LIBM_SERIAL(tau_cmd, state, episode, limits, out)
+
+
+@nb.njit(**JIT)
+def _plant_step_simd(parallel, tau_cmd, state, episode, limits, out):
+    """:func:`_plant_step_lanes_py` as :func:`_plant_step_libm` runs :func:`_plant_step_py`
+    (a separate entry, so that the default plant never compiles the lane kernels; the serial
+    one called, not inlined, so that it keeps its own ``error_model``)."""
+    state, episode = PlantState(*state), PlantEpisode(*episode)
+    limits, out = PlantLimits(*limits), PlantOutput(*out)
+    if parallel:
+        _PLANT_STEP_SIMD_PARALLEL(tau_cmd, state, episode, limits, out)
+    else:
+        _PLANT_STEP_SIMD_SERIAL(tau_cmd, state, episode, limits, out)
 
 
 class PlantBatch:
@@ -273,10 +339,38 @@ class PlantBatch:
         self._sched_next = np.zeros(n, dtype=np.int64)
         self._tau_applied = np.zeros((n, 3))
         self._code = np.zeros(n, dtype=np.int8)
-        self._limits = np.concatenate(
-            [JOINT_LOWER, JOINT_UPPER, [COUPLING_MAX_Q2_MINUS_Q3, COUPLING_MAX_Q3_MINUS_Q2]]
-        )
         self._rows = np.arange(n)
+        # the step's records (plain tuples, see PlantState); none of these arrays is replaced
+        # later but the schedule's, whose record load() remakes when it grows
+        self._state = tuple(
+            PlantState(
+                q=self.q, dq=self.dq, t=self.t, steps=self.steps, theta=self.theta,
+                viscous=self.viscous, coulomb=self.coulomb, sched_next=self._sched_next,
+                delay_buf=self._delay_buf,
+            )
+        )  # fmt: skip
+        self._limits = tuple(
+            PlantLimits(
+                tau_max=self.tau_max, coulomb_velocity=config.coulomb_velocity, dt=config.dt,
+                n_substeps=config.n_substeps, max_speed=config.max_speed,
+                joint_limits=np.concatenate(
+                    [JOINT_LOWER, JOINT_UPPER, [COUPLING_MAX_Q2_MINUS_Q3, COUPLING_MAX_Q3_MINUS_Q2]]
+                ),
+                max_limit_excess=config.max_limit_excess,
+            )
+        )  # fmt: skip
+        self._output = tuple(PlantOutput(tau_applied=self._tau_applied, code=self._code))
+        self._episode = self._episode_record()
+
+    def _episode_record(self) -> tuple:
+        """The :class:`PlantEpisode` of the current arrays, as a plain tuple."""
+        return tuple(
+            PlantEpisode(
+                delay=self.delay, disturbance=self.disturbance, sched_t=self._sched_t,
+                sched_theta=self._sched_theta, sched_viscous=self._sched_viscous,
+                sched_coulomb=self._sched_coulomb,
+            )
+        )  # fmt: skip
 
     def load(
         self,
@@ -324,6 +418,7 @@ class PlantBatch:
             self._sched_theta = np.pad(self._sched_theta, ((0, 0), (0, pad), (0, 0)))
             self._sched_viscous = np.pad(self._sched_viscous, ((0, 0), (0, pad), (0, 0)))
             self._sched_coulomb = np.pad(self._sched_coulomb, ((0, 0), (0, pad), (0, 0)))
+            self._episode = self._episode_record()
         self._sched_t[index] = np.inf
         self._sched_t[index, :k_new] = schedule_t
         self._sched_theta[index, :k_new] = schedule_theta
@@ -338,36 +433,10 @@ class PlantBatch:
         delayed) torque that acted, the plant θ during the period, and a divergence code
         (``OK`` or a key of ``TERMINATION_REASONS``). A non-finite result is rejected: those
         envs keep their previous state, so NaN never enters the state."""
-        cfg = self.config
         tau_cmd = np.ascontiguousarray(tau_cmd, dtype=np.float64)
-        kernel = _PLANT_STEP[cfg.plant_math, self.n >= PARALLEL_MIN_BATCH]
-        kernel(
-            self.q,
-            self.dq,
-            tau_cmd,
-            self.tau_max,
-            self._delay_buf,
-            self.delay,
-            self.steps,
-            self.t,
-            self._sched_t,
-            self._sched_theta,
-            self._sched_viscous,
-            self._sched_coulomb,
-            self._sched_next,
-            self.theta,
-            self.disturbance,
-            self.viscous,
-            self.coulomb,
-            cfg.coulomb_velocity,
-            cfg.dt,
-            cfg.n_substeps,
-            self._limits,
-            cfg.max_speed,
-            cfg.max_limit_excess,
-            self._tau_applied,
-            self._code,
-        )
+        kernel = _plant_step_simd if self.config.plant_math == "simd" else _plant_step_libm
+        records = self._state, self._episode, self._limits, self._output
+        kernel(self.n >= PARALLEL_MIN_BATCH, tau_cmd, *records)
         return self._tau_applied.copy(), self.theta.copy(), self._code.copy()
 
     def measure(self, index: np.ndarray | None = None) -> np.ndarray:
