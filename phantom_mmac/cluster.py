@@ -131,12 +131,15 @@ def _import_distributed(address: str) -> Any:
 
 
 def _probe(address: str) -> None:
-    """ClusterError at once if nothing listens at ``address`` (refused, unknown host) instead
-    of waiting for the client's timeout; a silent host is left to that timeout."""
+    """ClusterError at once if nothing listens at ``address`` (refused, unknown host), and
+    within ``CONNECT_TIMEOUT`` if a tcp:// port accepts but does not speak."""
     parts = urlsplit(address)
     try:
-        with socket.create_connection((parts.hostname, parts.port), timeout=CONNECT_TIMEOUT):
-            pass
+        with socket.create_connection((parts.hostname, parts.port), timeout=CONNECT_TIMEOUT) as s:
+            # a scheduler speaks first (its handshake); a silent port could hold the client's
+            # own handshake forever (seen under load), so it is refused here. TLS waits for us.
+            if parts.scheme == "tcp" and not s.recv(1):
+                raise ClusterError(f"--scheduler {address}: closed the connection unanswered")
     except socket.gaierror as err:
         raise ClusterError(f"--scheduler {address}: unknown host ({err.strerror})") from None
     except TimeoutError:
