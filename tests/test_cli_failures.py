@@ -212,9 +212,12 @@ def test_a_duration_whose_traces_exceed_the_memory_is_refused(tmp_path, monkeypa
 
     monkeypatch.setattr(evaluate_cli, "run_all", no_episodes)
     total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    # one episode of this many seconds holds 241 bytes per 5 ms step: twice the memory
-    duration = 2 * total / evaluate_cli.TRACE_BYTES_PER_STEP * DT
-    argv = [*TINY_EVAL, "--duration", f"{duration:.6g}", "--workers", "1"]
+    # a batch of 128 episodes of this many seconds holds 241 bytes per episode and 5 ms step:
+    # twice the memory (within the one-day limit of --duration up to 1.6 TB of memory)
+    batch = evaluate_cli.MAX_BATCH
+    duration = 2 * total / (evaluate_cli.TRACE_BYTES_PER_STEP * batch) * DT
+    assert duration <= evaluate_cli.MAX_DURATION
+    argv = [*TINY_EVAL[:-1], str(batch), "--duration", f"{duration:.6g}", "--workers", "1"]
     assert evaluate_cli.main([*argv, "--out", str(tmp_path / "out")]) == 2
     err = one_line(capsys.readouterr().err, EVALUATE + "--duration ")
     assert f"more than this machine's {total / 1e9:.3g} GB" in err

@@ -581,6 +581,10 @@ BAD_KWARGS = [
     ({"render_mode": "bogus"}, "render_mode"),
     ({"delay": 20}, "delay"),
     ({"payload": -1.0}, "payload"),
+    ({"dt": True}, "dt"),  # a bool is an int to Python, not a period
+    ({"n_substeps": "5"}, "n_substeps"),
+    ({"max_speed": None}, "max_speed"),
+    ({"parameters": 1}, "parameters"),
 ]
 
 

@@ -284,6 +284,7 @@ BAD_ARGUMENTS = {
     "duration negative": ["--duration", "-1"],
     "duration nan": ["--duration", "nan"],
     "duration text": ["--duration", "long"],
+    "duration beyond a day": ["--duration", "1e308"],
     "unknown flag": ["--frobnicate"],
     "missing value": ["--seeds"],
     "positional": ["paper_state_feedback"],

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from numbers import Real
 from typing import NamedTuple
 
 import numba as nb
@@ -42,6 +43,11 @@ TERMINATION_REASONS = {
 # sin, cos and tanh of the RK4: libm's (the default, env by env), or vector_math's on SIMD lanes
 # of envs (faster; its numbers differ from libm's at the rounding level, docs/model.md §6.5)
 PLANT_MATHS = ("libm", "simd")
+
+
+SCALAR_FIELDS = (
+    "dt", "n_substeps", "coulomb_velocity", "max_delay", "max_speed", "max_limit_excess"
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,6 +83,9 @@ class PlantConfig:
             if not ok:
                 raise ValueError(f"{name} must be {accepted}, got {getattr(self, name)!r}")
 
+        for name in SCALAR_FIELDS:  # booleans are ints to Python, not durations or counts
+            value = getattr(self, name)
+            check(name, isinstance(value, Real) and not isinstance(value, bool), "a number")
         check("dt", self.dt > 0 and math.isfinite(self.dt), "a finite number > 0 s")
         check("n_substeps", int(self.n_substeps) == self.n_substeps >= 1, "an integer >= 1")
         for name in ("tau_max", "encoder_resolution"):

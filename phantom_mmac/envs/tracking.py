@@ -140,6 +140,11 @@ def build_core(
         parameters = NOMINAL_PARAMETERS
     elif isinstance(parameters, dict):
         parameters = NOMINAL_PARAMETERS.replace(**parameters)
+    elif not isinstance(parameters, PhantomParameters):
+        raise ValueError(
+            f"parameters must be a PhantomParameters, a dict of its fields or None, "
+            f"got {parameters!r}"
+        )
     if randomize is True:
         randomization: PlantRandomization | None = PlantRandomization()
     elif isinstance(randomize, dict):

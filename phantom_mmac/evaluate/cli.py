@@ -56,6 +56,7 @@ from phantom_mmac.pretrained import rl_available, shipped_agents
 
 LEARNED_KINDS = ("residual", "switching", "zoo")
 MIN_DURATION = 0.005  # s: one control period
+MAX_DURATION = 86_400.0  # s: one day, 17.28 M control steps
 # Scenario seed ranges start 10000 apart (paper 0, held-out 10000, conditions 20000): with at
 # most this many, a scenario never plays the seeds of the next block.
 MAX_SEEDS = 10_000
@@ -110,9 +111,10 @@ def episode_duration(text: str) -> float:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (math.isfinite(value) and value >= MIN_DURATION):
+    if not (MIN_DURATION <= value <= MAX_DURATION):  # also refuses NaN
         raise argparse.ArgumentTypeError(
-            f"expected a finite duration >= {MIN_DURATION} s (one control step), got {text}"
+            f"expected a duration from {MIN_DURATION} s (one control step) to {MAX_DURATION:g} s "
+            f"(one day), got {text}"
         )
     return value
 
