@@ -6,6 +6,8 @@ from __future__ import annotations
 import types
 from collections.abc import Callable
 
+import numba as nb
+
 # cache: compiled once per machine; nogil: other threads run meanwhile; no fastmath, so the
 # compiler keeps IEEE operation order and every result is the same to the bit everywhere.
 JIT = {"cache": True, "nogil": True, "fastmath": False}
@@ -20,3 +22,31 @@ def variant(func: Callable, suffix: str) -> Callable:
     clone = types.FunctionType(func.__code__, func.__globals__, func.__name__ + suffix)
     clone.__qualname__ = func.__qualname__ + suffix
     return clone
+
+
+def entry_pair(entry: Callable, serial: Callable, parallel: Callable) -> tuple[Callable, Callable]:
+    """The serial and the parallel compilation of ``entry``, a function whose body calls the
+    global name ``KERNEL``: bound to ``serial`` in the first, to ``parallel`` in the second.
+
+    An entry turns plain tuples into records outside the parallel kernel (built inside it,
+    numba's parallel pass can drop stores into their arrays). One entry calling both kernels
+    behind a run-time flag would embed the parallel code in every call: loaded from numba's
+    cache, it then needs the thread pool even for one env (a segmentation fault when the pool
+    was not started), and a forked child of such a process cannot run it (GNU OpenMP refuses).
+    Two entries keep the serial path free of the threading layer, as a direct call would be;
+    call :func:`start_threads` before the parallel one."""
+
+    def bind(kernel: Callable, suffix: str) -> Callable:
+        env = dict(entry.__globals__, KERNEL=kernel)
+        clone = types.FunctionType(entry.__code__, env, entry.__name__ + suffix)
+        clone.__qualname__ = entry.__qualname__ + suffix
+        clone.__doc__ = entry.__doc__
+        return nb.njit(**JIT)(clone)
+
+    return bind(serial, "_serial"), bind(parallel, "_parallel")
+
+
+def start_threads() -> None:
+    """Start numba's thread pool (once; later calls are no-ops): a parallel kernel reached
+    through an entry loaded from the cache does not start it itself."""
+    nb.get_num_threads()

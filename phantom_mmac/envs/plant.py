@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, variant
+from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, entry_pair, start_threads, variant
 from phantom_mmac.envs.integrator import rk4_env
 from phantom_mmac.envs.integrator_lanes import BLOCK_SIZE, LANES, lane_state, load_lane, rk4_lanes
 from phantom_mmac.envs.kinematics import (
@@ -293,31 +293,27 @@ _PLANT_STEP_SIMD_PARALLEL = nb.njit(parallel=True, error_model="numpy", **JIT)(
 )
 
 
-@nb.njit(**JIT)
-def _plant_step_libm(parallel, tau_cmd, state, episode, limits, out):
-    """:func:`_plant_step_py` (its parallel compilation if ``parallel``, else the serial one,
-    inlined: a single env's step is a few µs) on the records given as plain tuples. They are
+def _plant_entry_py(tau_cmd, state, episode, limits, out):
+    """``KERNEL`` (a compilation of :func:`_plant_step_py` or :func:`_plant_step_lanes_py`,
+    bound by :func:`~phantom_mmac._numba.entry_pair`) on the records given as plain tuples,
     made records here, outside the parallel kernel: made inside it, numba's parallel pass lost
     the stores into arrays the loop never reads (``out.code``)."""
     state, episode = PlantState(*state), PlantEpisode(*episode)
     limits, out = PlantLimits(*limits), PlantOutput(*out)
-    if parallel:
-        _PLANT_STEP_LIBM_PARALLEL(tau_cmd, state, episode, limits, out)
-    else:
-        _PLANT_STEP_LIBM_SERIAL(tau_cmd, state, episode, limits, out)
+    KERNEL(tau_cmd, state, episode, limits, out)  # noqa: F821  (bound by entry_pair)
 
 
-@nb.njit(**JIT)
-def _plant_step_simd(parallel, tau_cmd, state, episode, limits, out):
-    """:func:`_plant_step_lanes_py` as :func:`_plant_step_libm` runs :func:`_plant_step_py`
-    (a separate entry, so that the default plant never compiles the lane kernels; the serial
-    one called, not inlined, so that it keeps its own ``error_model``)."""
-    state, episode = PlantState(*state), PlantEpisode(*episode)
-    limits, out = PlantLimits(*limits), PlantOutput(*out)
-    if parallel:
-        _PLANT_STEP_SIMD_PARALLEL(tau_cmd, state, episode, limits, out)
-    else:
-        _PLANT_STEP_SIMD_SERIAL(tau_cmd, state, episode, limits, out)
+# (plant_math, parallel) → entry. The simd entries are separate, so that the default plant
+# never compiles the lane kernels; the serial libm kernel is inlined (a single env's step is a
+# few µs), the serial simd one called, so that it keeps its own ``error_model``.
+_PLANT_ENTRIES = dict(
+    zip(
+        [("libm", False), ("libm", True), ("simd", False), ("simd", True)],
+        entry_pair(_plant_entry_py, _PLANT_STEP_LIBM_SERIAL, _PLANT_STEP_LIBM_PARALLEL)
+        + entry_pair(_plant_entry_py, _PLANT_STEP_SIMD_SERIAL, _PLANT_STEP_SIMD_PARALLEL),
+        strict=True,
+    )
+)
 
 
 class PlantBatch:
@@ -443,9 +439,11 @@ class PlantBatch:
         (``OK`` or a key of ``TERMINATION_REASONS``). A non-finite result is rejected: those
         envs keep their previous state, so NaN never enters the state."""
         tau_cmd = np.ascontiguousarray(tau_cmd, dtype=np.float64)
-        kernel = _plant_step_simd if self.config.plant_math == "simd" else _plant_step_libm
+        parallel = self.n >= PARALLEL_MIN_BATCH
+        if parallel:
+            start_threads()
         records = self._state, self._episode, self._limits, self._output
-        kernel(self.n >= PARALLEL_MIN_BATCH, tau_cmd, *records)
+        _PLANT_ENTRIES[self.config.plant_math, parallel](tau_cmd, *records)
         return self._tau_applied.copy(), self.theta.copy(), self._code.copy()
 
     def measure(self, index: np.ndarray | None = None) -> np.ndarray:

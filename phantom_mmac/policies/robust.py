@@ -61,7 +61,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike
 
-from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, variant
+from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, entry_pair, start_threads, variant
 from phantom_mmac.policies._robust_lanes import _sigma_lanes_py
 from phantom_mmac.policies.adaptive import CACLaw
 from phantom_mmac.policies.base import TrackingSignals
@@ -229,19 +229,19 @@ _robust_parallel = nb.njit(parallel=True, error_model="numpy", **JIT)(
 )
 
 
-@nb.njit(**JIT)
-def robust_step(parallel, n_chunks, kappa, step, theta_hat, state, log, settings, gain, grid,
-                robust):  # fmt: skip
-    """:func:`_robust_py` (its parallel compilation if ``parallel``) on the records given as
-    plain tuples, made records here, outside the parallel kernel (see
-    ``kernel.instant_step``)."""
+def _robust_entry_py(n_chunks, kappa, step, theta_hat, state, log, settings, gain, grid, robust):
+    """``KERNEL`` (a compilation of :func:`_robust_py`, bound by
+    :func:`~phantom_mmac._numba.entry_pair`) on the records given as plain tuples, made records
+    here, outside the parallel kernel (see ``kernel._instant_entry_py``)."""
     records = (
         EnvState(*state), SwitchState(*log), Settings(*settings), Gain(*gain), GridTables(*grid),
         RobustState(*robust),
     )  # fmt: skip
-    if parallel:
-        return _robust_parallel(n_chunks, kappa, step, theta_hat, *records)
-    return _robust_serial(n_chunks, kappa, step, theta_hat, *records)
+    return KERNEL(n_chunks, kappa, step, theta_hat, *records)  # noqa: F821  (bound by entry_pair)
+
+
+# [parallel] → the entry
+ROBUST_STEP = entry_pair(_robust_entry_py, _robust_serial, _robust_parallel)
 
 
 class RobustSupervisor(InstantaneousSupervisor):
@@ -290,8 +290,10 @@ class RobustSupervisor(InstantaneousSupervisor):
         ``law.theta_hat`` (in place)."""
         super().update(sig, law)
         log = self._log
-        switches = robust_step(
-            self._robust_parallel, self._robust_chunks, self.confidence, sig.step, law.theta_hat,
+        if self._robust_parallel:
+            start_threads()
+        switches = ROBUST_STEP[self._robust_parallel](
+            self._robust_chunks, self.confidence, sig.step, law.theta_hat,
             self._state, self._switches, self._settings, self._gain, self._grid, self._robust,
         )  # fmt: skip
         if switches:

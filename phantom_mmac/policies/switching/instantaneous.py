@@ -9,7 +9,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike
 
-from phantom_mmac._numba import PARALLEL_MIN_BATCH
+from phantom_mmac._numba import PARALLEL_MIN_BATCH, start_threads
 from phantom_mmac.policies.adaptive import CACLaw
 from phantom_mmac.policies.base import TAU_LIMITS, SymmetricGain, TrackingSignals
 from phantom_mmac.policies.candidates import (
@@ -22,6 +22,7 @@ from phantom_mmac.policies.switching.kernel import (
     _CHUNKS_PER_THREAD,
     _P,
     _WORK_SIZE,
+    INSTANT_STEP,
     EnvState,
     GridTables,
     Settings,
@@ -29,7 +30,6 @@ from phantom_mmac.policies.switching.kernel import (
     _delta_w_rows,
     decide_rows,
     gain_record,
-    instant_step,
     request_resets,
 )
 from phantom_mmac.policies.switching.prediction import MomentumPrediction, PaperPrediction, _trig
@@ -223,8 +223,10 @@ class InstantaneousSupervisor:
         """This step's regression, θ_LS, nearest candidate and ΔW; in automatic mode also
         Algorithm 2's reset of ``law.theta_hat`` (in place)."""
         records = self._state, self._switches, self._settings, self._gain
-        switches = instant_step(
-            self._parallel, self._n_chunks, _trig(sig), sig.dq, sig.y, sig.step, law.theta_hat,
+        if self._parallel:
+            start_threads()
+        switches = INSTANT_STEP[self._parallel](
+            self._n_chunks, _trig(sig), sig.dq, sig.y, sig.step, law.theta_hat,
             *records, self._grid, self._work,
         )  # fmt: skip
         first = self._ok & (self._first_ok_step < 0)

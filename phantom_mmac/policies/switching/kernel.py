@@ -12,7 +12,7 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from phantom_mmac._numba import JIT, variant
+from phantom_mmac._numba import JIT, entry_pair, variant
 from phantom_mmac.policies.base import SymmetricGain
 from phantom_mmac.policies.candidates import (
     grid_nearest_into,
@@ -361,11 +361,11 @@ _instant_kernel_serial = nb.njit(**JIT)(variant(_instant_kernel_py, "_serial"))
 _instant_kernel_parallel = nb.njit(parallel=True, **JIT)(variant(_instant_kernel_py, "_parallel"))
 
 
-@nb.njit(**JIT)
-def instant_step(parallel, n_chunks, trig, dq, y, step, theta_hat, state, log, settings, gain,
-                 grid, work):  # fmt: skip
-    """One Algorithm 2 step of every env (``InstantaneousSupervisor.update``), on all cores if
-    ``parallel``, in ``n_chunks`` chunks; returns the number of switches. The signals are the
+def _instant_entry_py(n_chunks, trig, dq, y, step, theta_hat, state, log, settings, gain, grid,
+                      work):  # fmt: skip
+    """One Algorithm 2 step of every env (``InstantaneousSupervisor.update``) by ``KERNEL``
+    (the serial or the parallel kernel, bound by :func:`~phantom_mmac._numba.entry_pair`), in
+    ``n_chunks`` chunks; returns the number of switches. The signals are the
     fields of :class:`StepInputs`; ``state``, ``log``, ``settings``, ``gain`` and ``grid`` an
     :class:`EnvState`, :class:`SwitchState`, :class:`Settings`, :class:`Gain` and
     :class:`GridTables` as plain tuples, made records here, outside the parallel kernel:
@@ -376,9 +376,11 @@ def instant_step(parallel, n_chunks, trig, dq, y, step, theta_hat, state, log, s
         sig, EnvState(*state), SwitchState(*log), Settings(*settings), Gain(*gain),
         GridTables(*grid),
     )  # fmt: skip
-    if parallel:
-        return _instant_kernel_parallel(n_chunks, *records, work)
-    return _instant_kernel_serial(n_chunks, *records, work)
+    return KERNEL(n_chunks, *records, work)  # noqa: F821  (bound by entry_pair)
+
+
+# [parallel] → the entry
+INSTANT_STEP = entry_pair(_instant_entry_py, _instant_kernel_serial, _instant_kernel_parallel)
 
 
 @nb.njit(**JIT)
@@ -386,7 +388,7 @@ def decide_rows(rows, cands, index, step, theta_hat, state, log, settings, gain)
     """:func:`_decide_env` for envs ``rows`` with their nearest candidates ``cands (m, 8)``,
     ``index (m,)`` found outside (a list, or a non-diagonal Γ), at ``step (n,)``, resetting
     ``theta_hat (n, 8)``; returns the switch count. The records as plain tuples, as for
-    :func:`instant_step`."""
+    :func:`_instant_entry_py`."""
     state, log = EnvState(*state), SwitchState(*log)
     settings, gain = Settings(*settings), Gain(*gain)
     cand, work = np.empty(_P), np.empty(_P)
@@ -406,7 +408,7 @@ def request_resets(req_index, req_theta, step, theta_hat, state, log, settings):
     """Requested resets (external-decision mode): env n to candidate ``req_index[n]`` (≥ 0),
     θ ``req_theta[n] (8,)``, where θ_LS is available and the dwell is over at ``step[n]``, in
     ``theta_hat (n, 8)``; returns the switch count. The records as plain tuples, as for
-    :func:`instant_step`."""
+    :func:`_instant_entry_py`."""
     state, log, settings = EnvState(*state), SwitchState(*log), Settings(*settings)
     cand = np.empty(_P)
     total = 0
