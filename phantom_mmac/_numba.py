@@ -36,14 +36,17 @@ def entry_pair(entry: Callable, serial: Callable, parallel: Callable) -> tuple[C
     Two entries keep the serial path free of the threading layer, as a direct call would be;
     call :func:`start_threads` before the parallel one."""
 
-    def bind(kernel: Callable, suffix: str) -> Callable:
+    def bind(kernel: Callable) -> Callable:
         env = dict(entry.__globals__, KERNEL=kernel)
+        # named after the kernel too: numba's cache is keyed by the name (see variant), and one
+        # entry may be bound to the kernels of two pairs
+        suffix = "__" + kernel.__name__
         clone = types.FunctionType(entry.__code__, env, entry.__name__ + suffix)
         clone.__qualname__ = entry.__qualname__ + suffix
         clone.__doc__ = entry.__doc__
         return nb.njit(**JIT)(clone)
 
-    return bind(serial, "_serial"), bind(parallel, "_parallel")
+    return bind(serial), bind(parallel)
 
 
 def start_threads() -> None:
