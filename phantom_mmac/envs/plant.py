@@ -113,10 +113,21 @@ class PlantConfig:
         )
 
 
-# The plant step's arguments, grouped and named. They are handed to the compiled step as plain
-# tuples (``tuple(record)``) and re-typed as the records on entry: numba types a plain tuple
-# from a cached fingerprint, a namedtuple through a slower path, about 1 µs more per record and
-# call (docs/architecture.md, "Kernels take named records").
+# The plant step's arguments, grouped and named. The compiled step is handed the per-env data
+# as a few buffers (:class:`PlantBatch`'s arrays are views into them) and makes the records on
+# entry, as views: numba's dispatcher costs about 0.1 µs per array argument, 19 arrays cost a
+# single env about 1.5 µs per step more than these 9 (docs/architecture.md, "Kernels take named
+# records").
+# per-env floats (n, P_COLS): θ (8), viscous (3), Coulomb (3), disturbance (3), t
+P_THETA, P_VISCOUS, P_COULOMB, P_DISTURBANCE, P_T, P_COLS = 0, 8, 11, 14, 17, 18
+# per-env integers (n, I_COLS): control periods so far, next schedule entry, delay [samples]
+I_STEPS, I_SCHED_NEXT, I_DELAY, I_COLS = 0, 1, 2, 3
+# schedule entries (n, K, S_COLS): switch time [s], θ (8), viscous (3), Coulomb (3)
+S_T, S_THETA, S_VISCOUS, S_COULOMB, S_COLS = 0, 1, 9, 12, 15
+# constants (L_COLS,): τ_max (3), joint limits (8), Coulomb width, dt, max speed, max excess
+L_TAU_MAX, L_JOINT, L_VEPS, L_DT, L_SPEED, L_EXCESS, L_COLS = 0, 3, 11, 12, 13, 14, 15
+
+
 class PlantState(NamedTuple):
     """What one control period changes, per env (in/out of the plant step)."""
 
@@ -222,7 +233,8 @@ def _plant_step_py(tau_cmd, state, episode, limits, out):
     whole-sample delay, payload and friction schedule, disturbance, RK4 under zero-order hold,
     divergence checks (see :meth:`PlantBatch.step`), on a :class:`PlantState`,
     :class:`PlantEpisode`, :class:`PlantLimits` and :class:`PlantOutput`."""
-    # the fields as locals before the loop: the loop reads arrays, no records
+    # the fields as locals before the loop: reached through a record inside the parallel loop
+    # (the records passed to _actuate and _accept), stores into t were lost (numba 0.68)
     q, dq, t, steps, theta = state.q, state.dq, state.t, state.steps, state.theta
     visc, coul, sched_next = state.viscous, state.coulomb, state.sched_next
     delay_buf, delay, disturbance = state.delay_buf, episode.delay, episode.disturbance
@@ -249,7 +261,7 @@ def _plant_step_py(tau_cmd, state, episode, limits, out):
 def _plant_step_lanes_py(tau_cmd, state, episode, limits, out):
     """:func:`_plant_step_py` with the RK4 on SIMD lanes of envs (``plant_math="simd"``,
     :mod:`~phantom_mmac.envs.integrator_lanes`), block by block."""
-    # the fields as locals before the loop: the loop reads arrays, no records
+    # the fields as locals before the loop (see _plant_step_py)
     q, dq, t, steps, theta = state.q, state.dq, state.t, state.steps, state.theta
     visc, coul, sched_next = state.viscous, state.coulomb, state.sched_next
     delay_buf, delay, disturbance = state.delay_buf, episode.delay, episode.disturbance
@@ -293,14 +305,28 @@ _PLANT_STEP_SIMD_PARALLEL = nb.njit(parallel=True, error_model="numpy", **JIT)(
 )
 
 
-def _plant_entry_py(tau_cmd, state, episode, limits, out):
+def _plant_entry_py(tau_cmd, q, dq, ints, params, delay_buf, sched, limits, n_substeps,
+                    tau_out, code):  # fmt: skip
     """``KERNEL`` (a compilation of :func:`_plant_step_py` or :func:`_plant_step_lanes_py`,
-    bound by :func:`~phantom_mmac._numba.entry_pair`) on the records given as plain tuples,
-    made records here, outside the parallel kernel: made inside it, numba's parallel pass lost
-    the stores into arrays the loop never reads (``out.code``)."""
-    state, episode = PlantState(*state), PlantEpisode(*episode)
-    limits, out = PlantLimits(*limits), PlantOutput(*out)
-    KERNEL(tau_cmd, state, episode, limits, out)  # noqa: F821  (bound by entry_pair)
+    bound by :func:`~phantom_mmac._numba.entry_pair`) on :class:`PlantBatch`'s buffers (see
+    ``P_COLS``), made records of views here, outside the parallel kernel: made inside it,
+    numba's parallel pass lost the stores into arrays the loop never reads (``out.code``)."""
+    state = PlantState(
+        q=q, dq=dq, t=params[:, P_T], steps=ints[:, I_STEPS], theta=params[:, P_THETA:P_VISCOUS],
+        viscous=params[:, P_VISCOUS:P_COULOMB], coulomb=params[:, P_COULOMB:P_DISTURBANCE],
+        sched_next=ints[:, I_SCHED_NEXT], delay_buf=delay_buf,
+    )  # fmt: skip
+    episode = PlantEpisode(
+        delay=ints[:, I_DELAY], disturbance=params[:, P_DISTURBANCE:P_T],
+        sched_t=sched[:, :, S_T], sched_theta=sched[:, :, S_THETA:S_VISCOUS],
+        sched_viscous=sched[:, :, S_VISCOUS:S_COULOMB], sched_coulomb=sched[:, :, S_COULOMB:],
+    )  # fmt: skip
+    limits = PlantLimits(
+        tau_max=limits[L_TAU_MAX:L_JOINT], coulomb_velocity=limits[L_VEPS], dt=limits[L_DT],
+        n_substeps=n_substeps, joint_limits=limits[L_JOINT:L_VEPS], max_speed=limits[L_SPEED],
+        max_limit_excess=limits[L_EXCESS],
+    )  # fmt: skip
+    KERNEL(tau_cmd, state, episode, limits, PlantOutput(tau_out, code))  # noqa: F821
 
 
 # (plant_math, parallel) → entry. The simd entries are separate, so that the default plant
@@ -326,56 +352,33 @@ class PlantBatch:
         self.resolution = np.asarray(config.encoder_resolution, dtype=np.float64)
         self.q = np.zeros((n, 3))
         self.dq = np.zeros((n, 3))
-        self.t = np.zeros(n)
-        self.steps = np.zeros(n, dtype=np.int64)
-        self.theta = np.zeros((n, 8))
-        self.viscous = np.zeros((n, 3))
-        self.coulomb = np.zeros((n, 3))
-        self.disturbance = np.zeros((n, 3))
-        self.delay = np.zeros(n, dtype=np.int64)
+        # the compiled step's buffers (see P_COLS); the named arrays below are views into them
+        self._params = np.zeros((n, P_COLS))
+        self._ints = np.zeros((n, I_COLS), dtype=np.int64)
+        self.theta = self._params[:, P_THETA:P_VISCOUS]
+        self.viscous = self._params[:, P_VISCOUS:P_COULOMB]
+        self.coulomb = self._params[:, P_COULOMB:P_DISTURBANCE]
+        self.disturbance = self._params[:, P_DISTURBANCE:P_T]
+        self.t = self._params[:, P_T]
+        self.steps = self._ints[:, I_STEPS]
+        self.delay = self._ints[:, I_DELAY]
         self.noise_counts = np.zeros(n)  # encoder noise std [counts]
         self._any_noise = False
         self._noise_rngs: list[np.random.Generator | None] = [None] * n
         self._delay_buf = np.zeros((n, config.max_delay + 1, 3))
-        self._sched_t = np.full((n, 1), np.inf)  # payload/friction schedule switch times [s]
-        self._sched_theta = np.zeros((n, 1, 8))
-        self._sched_viscous = np.zeros((n, 1, 3))
-        self._sched_coulomb = np.zeros((n, 1, 3))
-        self._sched_next = np.zeros(n, dtype=np.int64)
+        self._sched = np.zeros((n, 1, S_COLS))  # the payload/friction schedule (see S_COLS)
+        self._sched[:, :, S_T] = np.inf
         self._tau_applied = np.zeros((n, 3))
         self._code = np.zeros(n, dtype=np.int8)
         self._rows = np.arange(n)
-        # the step's records (plain tuples, see PlantState); none of these arrays is replaced
-        # later but the schedule's, whose record load() remakes when it grows
-        self._state = tuple(
-            PlantState(
-                q=self.q, dq=self.dq, t=self.t, steps=self.steps, theta=self.theta,
-                viscous=self.viscous, coulomb=self.coulomb, sched_next=self._sched_next,
-                delay_buf=self._delay_buf,
-            )
-        )  # fmt: skip
-        self._limits = tuple(
-            PlantLimits(
-                tau_max=self.tau_max, coulomb_velocity=config.coulomb_velocity, dt=config.dt,
-                n_substeps=config.n_substeps, max_speed=config.max_speed,
-                joint_limits=np.concatenate(
-                    [JOINT_LOWER, JOINT_UPPER, [COUPLING_MAX_Q2_MINUS_Q3, COUPLING_MAX_Q3_MINUS_Q2]]
-                ),
-                max_limit_excess=config.max_limit_excess,
-            )
-        )  # fmt: skip
-        self._output = tuple(PlantOutput(tau_applied=self._tau_applied, code=self._code))
-        self._episode = self._episode_record()
-
-    def _episode_record(self) -> tuple:
-        """The :class:`PlantEpisode` of the current arrays, as a plain tuple."""
-        return tuple(
-            PlantEpisode(
-                delay=self.delay, disturbance=self.disturbance, sched_t=self._sched_t,
-                sched_theta=self._sched_theta, sched_viscous=self._sched_viscous,
-                sched_coulomb=self._sched_coulomb,
-            )
-        )  # fmt: skip
+        self._limits = np.concatenate(
+            [
+                self.tau_max, JOINT_LOWER, JOINT_UPPER,
+                [COUPLING_MAX_Q2_MINUS_Q3, COUPLING_MAX_Q3_MINUS_Q2, config.coulomb_velocity,
+                 config.dt, config.max_speed, config.max_limit_excess],
+            ]
+        ).astype(np.float64)  # fmt: skip
+        self._n_substeps = int(config.n_substeps)
 
     def load(
         self,
@@ -417,19 +420,16 @@ class PlantBatch:
             self._noise_rngs[i] = rng
         self._delay_buf[index] = 0.0
         k_new = schedule_t.shape[1]
-        if k_new > self._sched_t.shape[1]:
-            pad = k_new - self._sched_t.shape[1]
-            self._sched_t = np.pad(self._sched_t, ((0, 0), (0, pad)), constant_values=np.inf)
-            self._sched_theta = np.pad(self._sched_theta, ((0, 0), (0, pad), (0, 0)))
-            self._sched_viscous = np.pad(self._sched_viscous, ((0, 0), (0, pad), (0, 0)))
-            self._sched_coulomb = np.pad(self._sched_coulomb, ((0, 0), (0, pad), (0, 0)))
-            self._episode = self._episode_record()
-        self._sched_t[index] = np.inf
-        self._sched_t[index, :k_new] = schedule_t
-        self._sched_theta[index, :k_new] = schedule_theta
-        self._sched_viscous[index, :k_new] = schedule_viscous
-        self._sched_coulomb[index, :k_new] = schedule_coulomb
-        self._sched_next[index] = 0
+        if k_new > self._sched.shape[1]:
+            pad = k_new - self._sched.shape[1]
+            self._sched = np.pad(self._sched, ((0, 0), (0, pad), (0, 0)))
+            self._sched[:, -pad:, S_T] = np.inf
+        self._sched[index, :, S_T] = np.inf
+        self._sched[index, :k_new, S_T] = schedule_t
+        self._sched[index, :k_new, S_THETA:S_VISCOUS] = schedule_theta
+        self._sched[index, :k_new, S_VISCOUS:S_COULOMB] = schedule_viscous
+        self._sched[index, :k_new, S_COULOMB:] = schedule_coulomb
+        self._ints[index, I_SCHED_NEXT] = 0
 
     def step(self, tau_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance every env by one control period under the commanded torque ``(n, 3)`` [N·m].
@@ -442,8 +442,10 @@ class PlantBatch:
         parallel = self.n >= PARALLEL_MIN_BATCH
         if parallel:
             start_threads()
-        records = self._state, self._episode, self._limits, self._output
-        _PLANT_ENTRIES[self.config.plant_math, parallel](tau_cmd, *records)
+        _PLANT_ENTRIES[self.config.plant_math, parallel](
+            tau_cmd, self.q, self.dq, self._ints, self._params, self._delay_buf, self._sched,
+            self._limits, self._n_substeps, self._tau_applied, self._code,
+        )  # fmt: skip
         return self._tau_applied.copy(), self.theta.copy(), self._code.copy()
 
     def measure(self, index: np.ndarray | None = None) -> np.ndarray:
