@@ -162,3 +162,49 @@ def test_parallel_vector_env_equals_single_envs() -> None:
         o, _ = env.reset(seed=70320 + i)
         single = [o] + [env.step(a[i])[0] for a in actions]
         np.testing.assert_array_equal(np.array(single), np.array(trace)[:, i])
+
+
+def test_parallel_plant_step_keeps_every_field_as_single_envs_do() -> None:
+    """Every array the plant step writes — q, q̇, the clock (t, steps), the schedule's θ and
+    friction, the delay ring, the applied torque, the code — is the same in a batch over the
+    parallel threshold as in single envs, through delays, a payload and friction schedule and a
+    disturbance. (An early version of the record-taking kernel lost its stores into t in the
+    parallel loop only: t stayed 0, and with it the schedule.)"""
+    n, steps = integrator.PARALLEL_MIN_BATCH + 44, 300
+    rng = np.random.default_rng(70330)
+    q, dq, _, theta, visc, coul = _random_batch(70331, n, 1.0)
+    k = 2
+    episode = dict(
+        theta=theta, q0=q * 0.1, dq0=dq, viscous=visc, coulomb=coul,
+        disturbance=rng.uniform(-0.02, 0.02, (n, 3)), delay=rng.integers(0, 4, n),
+        noise_counts=np.zeros(n), noise_rngs=[None] * n,
+        schedule_t=np.sort(rng.uniform(0.0, 1.2, (n, k)), axis=1),
+        schedule_theta=theta[:, None, :] * rng.uniform(0.8, 1.2, (n, k, 8)),
+        schedule_viscous=rng.uniform(0.0, 1e-3, (n, k, 3)),
+        schedule_coulomb=rng.uniform(0.0, 0.02, (n, k, 3)),
+    )  # fmt: skip
+    torques = rng.uniform(-0.1, 0.1, (steps, n, 3))
+    batch = PlantBatch(n, PlantConfig())
+    batch.load(np.arange(n), **episode)
+    watched = (0, 1, n // 2, n - 1)
+    singles = {i: PlantBatch(1, PlantConfig()) for i in watched}
+    for i, single in singles.items():
+        single.load(np.arange(1), **{
+            key: (value[i : i + 1] if key != "noise_rngs" else [None])
+            for key, value in episode.items()
+        })  # fmt: skip
+    fields = ("q", "dq", "t", "steps", "theta", "viscous", "coulomb", "_delay_buf")
+    for tau in torques:
+        applied, theta_used, code = batch.step(tau)
+        for i in watched:
+            one = singles[i].step(tau[i : i + 1])
+            np.testing.assert_array_equal(applied[i], one[0][0])
+            np.testing.assert_array_equal(theta_used[i], one[1][0])
+            assert code[i] == one[2][0]
+    for i in watched:
+        for name in fields:
+            np.testing.assert_array_equal(getattr(batch, name)[i], getattr(singles[i], name)[0])
+    np.testing.assert_array_equal(batch.t, batch.steps * batch.config.dt)
+    assert (batch.steps == steps).all()
+    # the schedule ran: θ in force is each env's last entry (every switch time is before 1.2 s)
+    np.testing.assert_array_equal(batch.theta, episode["schedule_theta"][:, -1])
