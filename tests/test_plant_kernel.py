@@ -11,6 +11,7 @@ import gymnasium as gym
 import numba as nb
 import numpy as np
 import pytest
+from plant_states import plant_at
 
 import phantom_mmac  # noqa: F401  (registers the ids)
 from phantom_mmac.envs import integrator
@@ -122,15 +123,7 @@ def test_plant_step_equals_the_previous_kernel_on_the_saturated_torque() -> None
     n = 300
     q, dq, tau, theta, visc, coul = _random_batch(70310, n, 30.0)
     cfg = PlantConfig()
-    plant = PlantBatch(n, cfg)
-    empty = np.zeros((n, 0))
-    plant.load(
-        np.arange(n), theta=theta, q0=q, dq0=dq, viscous=visc, coulomb=coul,
-        disturbance=np.zeros((n, 3)), delay=np.zeros(n, dtype=np.int64),
-        noise_counts=np.zeros(n), noise_rngs=[None] * n, schedule_t=empty,
-        schedule_theta=np.zeros((n, 0, 8)), schedule_viscous=np.zeros((n, 0, 3)),
-        schedule_coulomb=np.zeros((n, 0, 3)),
-    )  # fmt: skip
+    plant = plant_at(q, dq, theta, visc, coul, cfg)
     applied, _, code = plant.step(tau)
     np.testing.assert_array_equal(applied, np.clip(tau, -plant.tau_max, plant.tau_max))
     q1, dq1 = np.empty((n, 3)), np.empty((n, 3))

@@ -15,11 +15,12 @@ import gymnasium as gym
 import numba as nb
 import numpy as np
 import pytest
+from plant_states import plant_at
 
 import phantom_mmac  # noqa: F401  (registers the envs)
 from phantom_mmac.envs import integrator, integrator_lanes, vector_math
 from phantom_mmac.envs.dynamics import NOMINAL_THETA, min_mass_eigenvalue_bound
-from phantom_mmac.envs.plant import PLANT_MATHS, PlantBatch, PlantConfig
+from phantom_mmac.envs.plant import PLANT_MATHS, PlantConfig
 from phantom_mmac.policies import make_policy
 
 
@@ -233,16 +234,7 @@ def test_plant_math_is_in_the_spec():
 
 def _plant_step(plant_math: str, q, dq, tau, theta, visc, coul):
     """(plant, applied torque, codes) after one PlantBatch.step from the given states."""
-    n = q.shape[0]
-    plant = PlantBatch(n, PlantConfig(plant_math=plant_math))
-    empty = np.zeros((n, 0))
-    plant.load(
-        np.arange(n), theta=theta, q0=q, dq0=dq, viscous=visc, coulomb=coul,
-        disturbance=np.zeros((n, 3)), delay=np.zeros(n, dtype=np.int64),
-        noise_counts=np.zeros(n), noise_rngs=[None] * n, schedule_t=empty,
-        schedule_theta=np.zeros((n, 0, 8)), schedule_viscous=np.zeros((n, 0, 3)),
-        schedule_coulomb=np.zeros((n, 0, 3)),
-    )  # fmt: skip
+    plant = plant_at(q, dq, theta, visc, coul, PlantConfig(plant_math=plant_math))
     applied, _, code = plant.step(tau)
     return plant, applied, code
 
