@@ -163,3 +163,24 @@ def test_every_scenario_names_known_policies_and_unique_labels():
         labels = [r.label for r in sc.runs]
         assert len(labels) == len(set(labels)), sc.name
         assert all(r.policy in POLICY_NAMES for r in sc.runs), sc.name
+
+
+@pytest.mark.parametrize("name", [r.label for r in RANDOMIZED.runs])
+def test_an_episodes_metrics_do_not_depend_on_its_batch(monkeypatch, name):
+    """Every fixed policy of ``randomized``: 260 plants played in one batch (over the parallel
+    threshold of the plant and of Algorithm 2's step) and in batches of 128, 128 and 4 (serial)
+    give every metric of every episode to the bit; so do 5 plants one at a time and together.
+    The runner's batch size (MAX_BATCH) is a memory and speed choice, never a result."""
+    run = next(r for r in RANDOMIZED.runs if r.label == name)
+    sc = dataclasses.replace(RANDOMIZED, duration=1.0)  # θ_LS from 0.3 s: the switching acts
+    seeds = list(range(71000, 71260))
+
+    def metrics(batch: int, plants: list[int]) -> dict[str, np.ndarray]:
+        monkeypatch.setattr(runner, "MAX_BATCH", batch)
+        return runner.run_scenario_run(sc, run, plants, keep_traces=0).metrics
+
+    for (big, small), plants in (((512, 128), seeds), ((5, 1), seeds[:5])):
+        together, apart = metrics(big, plants), metrics(small, plants)
+        assert together.keys() == apart.keys()
+        for key in together:
+            np.testing.assert_array_equal(together[key], apart[key], err_msg=key)

@@ -89,6 +89,13 @@ METRICS: dict[str, tuple[bool, str, str]] = {
 }
 
 
+def _samples(x: np.ndarray, window: np.ndarray) -> np.ndarray:
+    """The samples ``x[:, window]`` of every episode, in C order: numpy lays a boolean-mask
+    selection out column-major and then sums a row in another order than for one episode alone,
+    which made an episode's metrics depend on its batch at the last bit."""
+    return np.ascontiguousarray(x[:, window])
+
+
 def _masked(x: np.ndarray, valid: np.ndarray) -> np.ma.MaskedArray:
     mask = ~valid
     if x.ndim == 3:
@@ -124,11 +131,11 @@ def episode_metrics(
     out: dict[str, np.ndarray] = {
         "rms_error": _rms(error, valid),
         "peak_error": _peak(error, valid),
-        "rms_error_transient": _rms(error[:, window], valid[:, window]),
-        "peak_error_transient": _peak(error[:, window], valid[:, window]),
+        "rms_error_transient": _rms(_samples(error, window), _samples(valid, window)),
+        "peak_error_transient": _peak(_samples(error, window), _samples(valid, window)),
         "rms_error_norm": _rms(enorm, valid),
-        "rms_error_norm_transient": _rms(enorm[:, window], valid[:, window]),
-        "rms_error_norm_last_period": _rms(enorm[:, last], valid[:, last]),
+        "rms_error_norm_transient": _rms(_samples(enorm, window), _samples(valid, window)),
+        "rms_error_norm_last_period": _rms(_samples(enorm, last), _samples(valid, last)),
     }
     # np.where, not a product with the mask: excluded samples may hold NaN
     out["effort"] = np.sum(np.where(valid, np.sum(tau**2, axis=-1), 0.0), axis=1) * dt
@@ -214,13 +221,13 @@ def _after_event(error, enorm, tau, energy, valid, t, dt, event_time) -> dict[st
         nan = np.full(n, np.nan)
         keys = ("rms_error_norm_after_event", "effort_after_event", "theta_error_after_event")
         return {"rms_error_after_event": np.full((n, 3), np.nan), **{k: nan.copy() for k in keys}}
-    ok = valid[:, window]
+    ok, tau_window = _samples(valid, window), _samples(tau, window)
     # unmasked NaN energy (a policy without an adaptive law) gives a NaN mean, as it should
-    mean_energy = np.ma.masked_array(energy[:, window], ~ok).mean(axis=1)
+    mean_energy = np.ma.masked_array(_samples(energy, window), ~ok).mean(axis=1)
     return {
-        "rms_error_after_event": _rms(error[:, window], ok),
-        "rms_error_norm_after_event": _rms(enorm[:, window], ok),
-        "effort_after_event": np.sum(np.where(ok, np.sum(tau[:, window] ** 2, -1), 0.0), 1) * dt,
+        "rms_error_after_event": _rms(_samples(error, window), ok),
+        "rms_error_norm_after_event": _rms(_samples(enorm, window), ok),
+        "effort_after_event": np.sum(np.where(ok, np.sum(tau_window**2, -1), 0.0), 1) * dt,
         "theta_error_after_event": np.ma.filled(mean_energy.astype(float), np.nan),
     }
 
