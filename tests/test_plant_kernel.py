@@ -5,7 +5,9 @@ vector env's parallel path against single envs."""
 
 from __future__ import annotations
 
+import copy
 import math
+import pickle
 
 import gymnasium as gym
 import numba as nb
@@ -201,3 +203,27 @@ def test_parallel_plant_step_keeps_every_field_as_single_envs_do() -> None:
     assert (batch.steps == steps).all()
     # the schedule ran: θ in force is each env's last entry (every switch time is before 1.2 s)
     np.testing.assert_array_equal(batch.theta, episode["schedule_theta"][:, -1])
+
+
+@pytest.mark.parametrize("clone", [lambda e: pickle.loads(pickle.dumps(e)), copy.deepcopy])
+def test_a_pickled_or_copied_env_steps_on_as_the_original(clone) -> None:
+    """A training checkpoint pickles the env. The plant's named arrays are views into the
+    buffers its step writes; a copy that made them arrays of their own would stop seeing the
+    clock (t) and the schedule: its trajectory would leave the original's at the payload step."""
+    options = {"payload_schedule": [(0.1, 0.05)], "delay": 1}
+    vec = gym.make_vec("PhantomTrackingRandomized-v0", num_envs=3,
+                       vectorization_mode="vector_entry_point")  # fmt: skip
+    vec.reset(seed=70340, options=options)
+    torques = np.random.default_rng(70340).uniform(-0.02, 0.02, size=(80, 3, 3))
+    for a in torques[:10]:
+        vec.step(a)
+    copied = clone(vec.unwrapped)
+    assert copied.core.plant.t.base is copied.core.plant._params  # a view again
+    for a in torques[10:]:
+        original, twin = vec.step(a), copied.step(a)
+        np.testing.assert_array_equal(original[0], twin[0])
+        np.testing.assert_array_equal(original[4]["theta"], twin[4]["theta"])
+    plant = copied.core.plant
+    np.testing.assert_array_equal(plant.t, vec.unwrapped.core.plant.t)
+    np.testing.assert_array_equal(plant.t, plant.steps * plant.config.dt)
+    assert plant.t.max() > 0.1  # past the payload step

@@ -342,6 +342,9 @@ _PLANT_ENTRIES = dict(
 )
 
 
+_VIEW_NAMES = ("theta", "viscous", "coulomb", "disturbance", "t", "steps", "delay")
+
+
 class PlantBatch:
     """``n`` independent robots stepped together by one compiled kernel call."""
 
@@ -355,13 +358,7 @@ class PlantBatch:
         # the compiled step's buffers (see P_COLS); the named arrays below are views into them
         self._params = np.zeros((n, P_COLS))
         self._ints = np.zeros((n, I_COLS), dtype=np.int64)
-        self.theta = self._params[:, P_THETA:P_VISCOUS]
-        self.viscous = self._params[:, P_VISCOUS:P_COULOMB]
-        self.coulomb = self._params[:, P_COULOMB:P_DISTURBANCE]
-        self.disturbance = self._params[:, P_DISTURBANCE:P_T]
-        self.t = self._params[:, P_T]
-        self.steps = self._ints[:, I_STEPS]
-        self.delay = self._ints[:, I_DELAY]
+        self._bind_views()
         self.noise_counts = np.zeros(n)  # encoder noise std [counts]
         self._any_noise = False
         self._noise_rngs: list[np.random.Generator | None] = [None] * n
@@ -379,6 +376,26 @@ class PlantBatch:
             ]
         ).astype(np.float64)  # fmt: skip
         self._n_substeps = int(config.n_substeps)
+
+    def _bind_views(self) -> None:
+        """The named per-env arrays as views into the step's buffers (see ``P_COLS``)."""
+        self.theta = self._params[:, P_THETA:P_VISCOUS]  # (n, 8)
+        self.viscous = self._params[:, P_VISCOUS:P_COULOMB]  # (n, 3) [N·m·s/rad]
+        self.coulomb = self._params[:, P_COULOMB:P_DISTURBANCE]  # (n, 3) [N·m]
+        self.disturbance = self._params[:, P_DISTURBANCE:P_T]  # (n, 3) [N·m]
+        self.t = self._params[:, P_T]  # (n,) [s]
+        self.steps = self._ints[:, I_STEPS]  # (n,) control periods
+        self.delay = self._ints[:, I_DELAY]  # (n,) [samples]
+
+    # pickle and deepcopy copy every array on its own, so views would come back as arrays
+    # the step no longer writes (a training checkpoint pickles the env): they are left out
+    # and bound again
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in _VIEW_NAMES}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     def load(
         self,
