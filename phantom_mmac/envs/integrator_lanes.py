@@ -126,11 +126,14 @@ def _rename(func, suffix: str, **names):
 
 
 _accel_lanes = nb.njit(inline="always", **_LANE_JIT)(_accel_lanes_py)
-rk4_lanes = nb.njit(inline="always", **_LANE_JIT)(_rk4_lanes_py)
+# The RK4 over lanes is compiled once, as a function of its own, and called by the kernels that
+# use it (the period kernels, the plant's simd step; serial and parallel): inlined into each,
+# it was compiled six times, minutes each on a fresh machine. One call per block of lanes.
+rk4_lanes = nb.njit(**_LANE_JIT)(_rk4_lanes_py)
 _accel_lanes_libm = nb.njit(inline="always", **_LANE_JIT)(
     _rename(_accel_lanes_py, "_libm", _sincos=_libm_sincos, _tanh=math.tanh)
 )
-rk4_lanes_libm = nb.njit(inline="always", **_LANE_JIT)(
+rk4_lanes_libm = nb.njit(**_LANE_JIT)(
     _rename(_rk4_lanes_py, "_libm", _accel_lanes=_accel_lanes_libm)
 )
 
