@@ -112,8 +112,7 @@ def main() -> None:
     )
     print(
         f"randomized ({args.plant_math} plant), {n_plants} plants x {len(mc)} policies: "
-        f"{t_random:7.1f} s, "
-        f"{steps_random:,} env-steps; target {target_random:.0f} s -> ratio "
+        f"{t_random:7.1f} s, {steps_random:,} env-steps; target {target_random:.0f} s -> ratio "
         f"{t_random / target_random:.2f}"
     )
     if reacher:

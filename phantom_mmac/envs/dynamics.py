@@ -238,8 +238,8 @@ def _flatten(arrays: Sequence[np.ndarray], widths: Sequence[int]) -> tuple[tuple
     for a, w in zip(arrs, widths, strict=True):
         if a.ndim == 0 or a.shape[-1] != w:
             raise ValueError(f"expected an array with last dimension {w}, got shape {a.shape}")
-    # the common case, one batch shape for all (a policy's step), skips numpy's broadcasting:
-    # about a tenth of CAC's step at n = 128
+    # the common case, one batch shape for all (a policy's step), skips numpy's broadcasting
+    # (broadcast_shapes and broadcast_to were about a tenth of CAC's step at n = 128)
     batch = arrs[0].shape[:-1]
     if any(a.shape[:-1] != batch for a in arrs):
         batch = np.broadcast_shapes(*(a.shape[:-1] for a in arrs))
