@@ -15,11 +15,13 @@ JIT = {"cache": True, "nogil": True, "fastmath": False}
 PARALLEL_MIN_BATCH = 256  # envs; below this, thread hand-off costs more than it saves
 
 
-def variant(func: Callable, suffix: str) -> Callable:
-    """A copy of ``func`` under another name: numba's on-disk cache is keyed by the function's
-    qualified name, so the serial and the parallel compilation of one source need two names
-    (otherwise one loads the other's machine code)."""
-    clone = types.FunctionType(func.__code__, func.__globals__, func.__name__ + suffix)
+def variant(func: Callable, suffix: str, **names: Callable) -> Callable:
+    """A copy of ``func`` under another name, its global ``names`` rebound: numba's on-disk
+    cache is keyed by the function's qualified name, so two compilations of one source (serial
+    and parallel, or over other functions ``names``) need two names (otherwise one loads the
+    other's machine code)."""
+    env = {**func.__globals__, **names} if names else func.__globals__
+    clone = types.FunctionType(func.__code__, env, func.__name__ + suffix)
     clone.__qualname__ = func.__qualname__ + suffix
     return clone
 
@@ -36,17 +38,20 @@ def entry_pair(entry: Callable, serial: Callable, parallel: Callable) -> tuple[C
     Two entries keep the serial path free of the threading layer, as a direct call would be;
     call :func:`start_threads` before the parallel one."""
 
-    def bind(kernel: Callable) -> Callable:
-        env = dict(entry.__globals__, KERNEL=kernel)
-        # named after the kernel too: numba's cache is keyed by the name (see variant), and one
-        # entry may be bound to the kernels of two pairs
-        suffix = "__" + kernel.__name__
-        clone = types.FunctionType(entry.__code__, env, entry.__name__ + suffix)
-        clone.__qualname__ = entry.__qualname__ + suffix
-        clone.__doc__ = entry.__doc__
-        return nb.njit(**JIT)(clone)
+    return bind_entry(entry, serial), bind_entry(entry, parallel)
 
-    return bind(serial), bind(parallel)
+
+def bind_entry(entry: Callable, kernel: Callable) -> Callable:
+    """``entry`` compiled with its global name ``KERNEL`` bound to ``kernel`` (see
+    :func:`entry_pair`)."""
+    env = dict(entry.__globals__, KERNEL=kernel)
+    # named after the kernel too: numba's cache is keyed by the name (see variant), and one entry
+    # may be bound to several kernels
+    suffix = "__" + kernel.__name__
+    clone = types.FunctionType(entry.__code__, env, entry.__name__ + suffix)
+    clone.__qualname__ = entry.__qualname__ + suffix
+    clone.__doc__ = entry.__doc__
+    return nb.njit(**JIT)(clone)
 
 
 def start_threads() -> None:

@@ -290,7 +290,9 @@ def test_interrupted_evaluate_keeps_the_finished_runs(tmp_path, workers, sig):
     (folder,) = tmp_path.iterdir()
     summary = json.loads((folder / "summary.json").read_text())
     runs = set(summary["scenarios"]["paper_state_feedback"]["runs"])
-    assert "pd" in runs and "cac" not in runs and runs <= {"pd", "computed_torque"}
+    # one worker plays the runs in order; two play the first two side by side, either may end
+    # first (with a cold compilation cache the order is a race)
+    assert runs == {"pd"} if workers == "1" else runs and runs <= {"pd", "computed_torque"}
     line = last_line(proc.stderr)
     assert line == (
         f"phantom-mmac evaluate: interrupted by {signal.Signals(sig).name}; wrote the "

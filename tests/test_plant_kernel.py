@@ -16,7 +16,7 @@ import pytest
 from plant_states import plant_at
 
 import phantom_mmac  # noqa: F401  (registers the ids)
-from phantom_mmac.envs import integrator
+from phantom_mmac.envs import integrator, integrator_lanes, plant
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.envs.kinematics import JOINT_LOWER, JOINT_UPPER
 from phantom_mmac.envs.plant import PlantBatch, PlantConfig
@@ -119,11 +119,77 @@ def test_rk4_kernels_equal_the_previous_kernel_bit_for_bit(n_sub: int, speed: fl
         np.testing.assert_array_equal(got[1], expected[1])
 
 
-def test_plant_step_equals_the_previous_kernel_on_the_saturated_torque() -> None:
-    """PlantBatch.step = saturation, then the frozen RK4; non-finite results are rejected
-    (state kept, code NON_FINITE) and the others classified by speed and joint limits."""
-    n = 300
-    q, dq, tau, theta, visc, coul = _random_batch(70310, n, 30.0)
+def _libm_rk4_in_python():
+    """rk4_env and _accel run as Python, with libm called directly (ctypes): glibc's sincos
+    for q2 and q3, its separate sin and cos for q3 − q2, math.tanh — the rule of the previous
+    plant kernels, which called math.sin and math.cos and had LLVM merge a pair of one angle."""
+    import ctypes
+
+    from phantom_mmac._numba import variant
+    from phantom_mmac.envs import dynamics
+
+    libm = ctypes.CDLL("libm.so.6")
+    libm.sincos.argtypes = [ctypes.c_double] + [ctypes.POINTER(ctypes.c_double)] * 2
+    for name in ("sin", "cos"):
+        getattr(libm, name).argtypes, getattr(libm, name).restype = [ctypes.c_double], \
+            ctypes.c_double  # fmt: skip
+
+    def sincos(x):
+        s, c = ctypes.c_double(), ctypes.c_double()
+        libm.sincos(x, ctypes.byref(s), ctypes.byref(c))
+        return s.value, c.value
+
+    accel = variant(dynamics._accel.py_func, "_py", _sincos=sincos, _tanh=math.tanh,
+                    _sin_and_cos=lambda x: (libm.sin(x), libm.cos(x)))  # fmt: skip
+    return variant(integrator.rk4_env.py_func, "_py", _accel=accel)
+
+
+def test_kernels_follow_glibcs_sincos_and_sin_where_they_differ() -> None:
+    """States whose q2, q3 or q3 − q2 lie where glibc's sincos and its sin round apart (π/2 −
+    |angle| on a half-step of its table: tests/test_glibc_math.py): the kernels, env by env
+    and on lanes, equal libm called as the previous plant kernels called it (sincos for q2
+    and q3, sin and cos for q3 − q2). A frozen numba copy of an older kernel is no reference
+    here: whether LLVM merges a sin and a cos into sincos varies between compilations."""
+    from phantom_mmac.envs import glibc_math
+
+    ties = [glibc_math._HP0 + sign * (k + 0.5) / 128.0 for k in range(100) for sign in (1, -1)]
+    ties = np.array(ties + [-t for t in ties])
+    rng = np.random.default_rng(70350)
+    blocks = []
+    for joint in range(3):
+        q = rng.uniform(-0.5, 0.5, (ties.size, 3))
+        if joint < 2:
+            q[:, 1 + joint] = ties
+        else:
+            q[:, 2] = q[:, 1] + ties
+        blocks.append(q)
+    q = np.concatenate(blocks)
+    n = q.shape[0]
+    dq, tau = rng.normal(size=(n, 3)), rng.uniform(-0.2, 0.2, (n, 3))
+    theta = np.tile(NOMINAL_THETA, (n, 1))
+    args = (q, dq, tau, theta, np.full((n, 3), 5e-4), np.full((n, 3), 0.01))
+    rk4_py = _libm_rk4_in_python()
+    expected = np.array([
+        rk4_py(*args[0][i], *args[1][i], *args[2][i], args[3][i], args[4][i], args[5][i],
+               0.05, 0.005, 1)
+        for i in range(n)
+    ])  # fmt: skip
+    for lanes in (False, True):
+        got = np.empty((n, 3)), np.empty((n, 3))
+        if lanes:
+            integrator_lanes.rk4_lanes_period_into(*args, 0.05, 0.005, 1, *got, "libm")
+        else:
+            integrator.rk4_period_into(*args, 0.05, 0.005, 1, *got)
+        np.testing.assert_array_equal(np.hstack(got), expected)
+
+
+@pytest.mark.parametrize("n", [3, 37, 300])  # env by env; on lanes, serial and parallel
+def test_plant_step_equals_the_previous_kernel_on_the_saturated_torque(n: int) -> None:
+    """PlantBatch.step = saturation, then the frozen RK4 (libm's tanh: the plant's glibc_tanh
+    gives its bits); non-finite results are rejected (state kept, code NON_FINITE) and the
+    others classified by speed and joint limits."""
+    q, dq, tau, theta, visc, coul = _random_batch(70310, max(n, 300), 30.0)
+    q, dq, tau, theta, visc, coul = (a[:n] for a in (q, dq, tau, theta, visc, coul))
     cfg = PlantConfig()
     plant = plant_at(q, dq, theta, visc, coul, cfg)
     applied, _, code = plant.step(tau)
@@ -137,7 +203,8 @@ def test_plant_step_equals_the_previous_kernel_on_the_saturated_torque() -> None
     runaway = finite & (np.abs(dq1).max(axis=1) > cfg.max_speed)
     np.testing.assert_array_equal(code == 1, ~finite)
     np.testing.assert_array_equal(code == 2, runaway)
-    assert {0, 2, 3} <= set(code.tolist())  # every branch of the classification is taken
+    if n == 300:
+        assert {0, 2, 3} <= set(code.tolist())  # every branch of the classification is taken
 
 
 def test_parallel_vector_env_equals_single_envs() -> None:
@@ -159,13 +226,20 @@ def test_parallel_vector_env_equals_single_envs() -> None:
         np.testing.assert_array_equal(np.array(single), np.array(trace)[:, i])
 
 
-def test_parallel_plant_step_keeps_every_field_as_single_envs_do() -> None:
+@pytest.mark.parametrize(
+    "n", [plant.LIBM_LANES_MIN_BATCH, 37, integrator.PARALLEL_MIN_BATCH + 44],
+    ids=["lanes-one-block", "lanes-serial", "lanes-parallel"],
+)  # fmt: skip
+def test_batched_plant_step_keeps_every_field_as_single_envs_do(n: int) -> None:
     """Every array the plant step writes — q, q̇, the clock (t, steps), the schedule's θ and
-    friction, the delay ring, the applied torque, the code — is the same in a batch over the
-    parallel threshold as in single envs, through delays, a payload and friction schedule and a
-    disturbance. (An early version of the record-taking kernel lost its stores into t in the
-    parallel loop only: t stayed 0, and with it the schedule.)"""
-    n, steps = integrator.PARALLEL_MIN_BATCH + 44, 300
+    friction, the delay ring, the applied torque, the code — is the same in a batch stepped on
+    lanes (one padded block, several blocks, over the parallel threshold) as in single envs
+    (stepped env by env), through delays, a payload and friction schedule and a disturbance.
+    (An early version of the record-taking kernel lost its stores into t in the parallel loop
+    only: t stayed 0, and with it the schedule.)"""
+    assert plant.plant_kernel_kind("libm", 1) == "env"
+    assert plant.plant_kernel_kind("libm", n) in ("lanes", "parallel")
+    steps = 300
     rng = np.random.default_rng(70330)
     q, dq, _, theta, visc, coul = _random_batch(70331, n, 1.0)
     k = 2

@@ -18,6 +18,7 @@ import pytest
 from plant_states import plant_at
 
 import phantom_mmac  # noqa: F401  (registers the envs)
+from phantom_mmac._numba import PARALLEL_MIN_BATCH, variant
 from phantom_mmac.envs import integrator, integrator_lanes, vector_math
 from phantom_mmac.envs.dynamics import NOMINAL_THETA, min_mass_eigenvalue_bound
 from phantom_mmac.envs.plant import PLANT_MATHS, PlantConfig
@@ -159,12 +160,39 @@ def _period(math_name: str | None, args, n_sub: int = 5) -> tuple[np.ndarray, np
     return out
 
 
+# The simd lane source compiled with libm's sin, cos and tanh (not glibc_math's)
+@nb.njit(inline="always")
+def _libm_sincos(x):
+    return math.sin(x), math.cos(x)
+
+
+_ACCEL_TRIG_LIBM = nb.njit(inline="always", error_model="numpy")(
+    variant(integrator_lanes._accel_trig_py, "_test_libm", _tanh=math.tanh)
+)
+_SIMD_SOURCE_ON_LIBM = {
+    parallel: integrator_lanes._compile_period(
+        f"_test_simd_source_on_libm_{parallel}",
+        nb.njit(error_model="numpy")(variant(
+            integrator_lanes._rk4_lanes_py, "_test_libm",
+            _accel_lanes=nb.njit(inline="always", error_model="numpy")(variant(
+                integrator_lanes._accel_lanes_py, "_test_libm",
+                _sincos=_libm_sincos, _accel_trig=_ACCEL_TRIG_LIBM,
+            )),
+        )),
+        parallel,
+    )
+    for parallel in (False, True)
+}  # fmt: skip
+
+
 @pytest.mark.parametrize(("n", "speed"), [(37, 1.0), (300, 1.0), (300, 1e3)])
-def test_lane_source_with_libm_is_the_default_kernel_to_the_bit(n, speed):
-    """Compiled with libm's functions, the lane code gives the default plant's numbers, NaN
-    and inf included (speed 1e3 rad/s: a third diverge): the transcription of rk4_env and
-    _accel is exact, so "simd" differs from "libm" by its math functions only. Serial
-    (n < 256) and parallel."""
+def test_lane_kernels_with_libm_are_the_default_kernel_to_the_bit(n, speed):
+    """The default plant's lane kernel (libm's sin and cos, glibc_tanh) and the simd lane
+    source compiled with libm's sin, cos and tanh both give the default kernel's numbers, NaN
+    and inf included (speed 1e3 rad/s: a third diverge): the first is the default plant on
+    lanes; the second shows that the simd source transcribes rk4_env and _accel exactly, so
+    that "simd" differs from "libm" by its math functions only. Serial (n < 256) and
+    parallel."""
     args = _random_batch(14010 + n, n, speed)
     expected = _period(None, args)
     if speed > 100:
@@ -172,6 +200,24 @@ def test_lane_source_with_libm_is_the_default_kernel_to_the_bit(n, speed):
     got = _period("libm", args)
     np.testing.assert_array_equal(got[0], expected[0])
     np.testing.assert_array_equal(got[1], expected[1])
+    source = np.empty((n, 3)), np.empty((n, 3))
+    _SIMD_SOURCE_ON_LIBM[n >= PARALLEL_MIN_BATCH](*args, 0.05, 0.005, 5, *source)
+    np.testing.assert_array_equal(source[0], expected[0])
+    np.testing.assert_array_equal(source[1], expected[1])
+
+
+def test_the_default_lane_kernel_is_packed_code_that_calls_libm_for_sin_and_cos_only():
+    """The default plant's lane kernel: its stage loops are packed code (divisions on ymm or
+    zmm registers: the solve and glibc_tanh) and only sin and cos are libm calls."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if not re.search(r"\bavx2\b", cpuinfo.read_text() if cpuinfo.exists() else ""):
+        pytest.skip("no AVX2: the vector width to look for is unknown")
+    kernel = nb.njit(cache=False, error_model="numpy")(integrator_lanes.rk4_lanes_split.py_func)
+    kernel(np.ones(integrator_lanes.BLOCK_SIZE), 0.05, 0.005, 5)
+    assert re.search(r"vdivpd\s+[^\n]*[yz]mm", next(iter(kernel.inspect_asm().values())))
+    math_calls = set(re.findall(r"@(?:llvm\.)?(?:sin|cos|tanh|expm1)\b[\w.]*",
+                                next(iter(kernel.inspect_llvm().values()))))  # fmt: skip
+    assert math_calls == {"@llvm.sin.f64", "@llvm.cos.f64"}
 
 
 def test_one_period_agrees_with_libm_at_the_rounding_level():

@@ -27,6 +27,7 @@ import numba as nb
 import numpy as np
 
 from phantom_mmac._numba import JIT
+from phantom_mmac.envs import glibc_math
 
 THETA_NAMES: tuple[str, ...] = tuple(f"theta{i}" for i in range(1, 9))
 THETA_MEANINGS: tuple[str, ...] = (
@@ -152,26 +153,56 @@ def _kinetic_gradient_into(q, v, out, unit, zero, y_c):
     _kinetic_gradient_from_trig(_regressor_trig(q), v, out, unit, zero, y_c)
 
 
+# The scalar kernels call these three (compiled once each) rather than inlining them: inlined
+# into every RK4 stage of every kernel, the branch-free code took numba minutes to compile.
+@nb.njit(**JIT)
+def _sincos(x):
+    """(sin x, cos x) [x in rad] as glibc's ``sincos``: :mod:`.glibc_math`'s code, libm's where
+    that does not cover x (|x| ≥ 2.43 rad, inf, NaN)."""
+    s, c, covered = glibc_math.sincos(x)
+    if not covered:
+        s, c = math.sin(x), math.cos(x)
+    return s, c
+
+
+@nb.njit(**JIT)
+def _sin_and_cos(x):
+    """:func:`_sincos` as glibc's separate ``sin`` and ``cos``."""
+    s, c, covered = glibc_math.sin_and_cos(x)
+    if not covered:
+        s, c = math.sin(x), math.cos(-x)  # two arguments: LLVM does not merge them into sincos
+    return s, c
+
+
+@nb.njit(**JIT)
+def _tanh(x):
+    """glibc's tanh x (:mod:`.glibc_math`)."""
+    return glibc_math.tanh(x)
+
+
 @nb.njit(inline="always", **JIT)
 def _accel(x1, x2, v0, v1, v2, t0, t1, t2, th, visc, coul, v_eps):
     """q̈ = M⁻¹(τ − C q̇ − G − friction) as three floats, at the angles ``x1, x2`` = q[1], q[2]
     (q̈ does not depend on q[0]), velocities ``v0 … v2`` and torques ``t0 … t2``; M is block
     diagonal (1) ⊕ (2×2), solved in closed form. Scalars in and out, so an integrator keeps its
-    whole state in registers."""
-    s2, c2 = math.sin(x1), math.cos(x1)
-    s3, c3 = math.sin(x2), math.cos(x2)
+    whole state in registers. sin, cos and tanh are glibc's bits from
+    :mod:`~phantom_mmac.envs.glibc_math` (inlined code, the same on the default plant's SIMD
+    lanes)."""
+    s2, c2 = _sincos(x1)
+    s3, c3 = _sincos(x2)
+    s32, c32 = _sin_and_cos(x2 - x1)  # cos is even: cos(x1 − x2) = cos(x2 − x1) exactly
     a = s2 * (th[1] * c2 + th[5] * s3)
     b = c3 * (th[5] * c2 + (th[2] + th[4]) * s3)
-    c23 = th[5] * math.cos(x1 - x2)
+    c23 = th[5] * c32
     m11 = th[0] + th[1] * c2 * c2 + (th[2] + th[4]) * s3 * s3 + 2.0 * th[5] * c2 * s3
-    m23 = th[5] * math.sin(x2 - x1)
+    m23 = th[5] * s32
     # C q̇ with the Christoffel C of _coriolis_into, expanded.
     h0 = -2.0 * v0 * v1 * a + 2.0 * v0 * v2 * b
     h1 = v0 * v0 * a + c23 * v2 * v2
     h2 = -v0 * v0 * b - c23 * v1 * v1
-    r0 = t0 - h0 - visc[0] * v0 - coul[0] * math.tanh(v0 / v_eps)
-    r1 = t1 - h1 - th[6] * c2 - visc[1] * v1 - coul[1] * math.tanh(v1 / v_eps)
-    r2 = t2 - h2 - th[7] * s3 - visc[2] * v2 - coul[2] * math.tanh(v2 / v_eps)
+    r0 = t0 - h0 - visc[0] * v0 - coul[0] * _tanh(v0 / v_eps)
+    r1 = t1 - h1 - th[6] * c2 - visc[1] * v1 - coul[1] * _tanh(v1 / v_eps)
+    r2 = t2 - h2 - th[7] * s3 - visc[2] * v2 - coul[2] * _tanh(v2 / v_eps)
     det = th[3] * th[4] - m23 * m23
     return r0 / m11, (th[4] * r1 - m23 * r2) / det, (th[3] * r2 - m23 * r1) / det
 

@@ -4,13 +4,15 @@ One source, compiled twice: serially (one env, small batches: no thread start-up
 with ``prange`` over the batch (thousands of envs on all cores). Both call the same inlined
 acceleration kernel as :func:`phantom_mmac.envs.dynamics.forward_dynamics`.
 
-Why one env per iteration and not SIMD lanes of envs (as Algorithm 2's regression): 9 of the
-acceleration's operations are libm calls (sin, cos of q2, q3 and q3 − q2, tanh of the three
-speeds), 180 per control step, and they take most of its time (docs/architecture.md, "Where the
-time goes"). A loop containing them does not vectorize, and vector versions of them (SVML,
-glibc's libmvec) round differently from the scalar ones, so SIMD would change every trajectory.
-The option ``plant_math="simd"`` does exactly that, with its own functions
-(:mod:`~phantom_mmac.envs.integrator_lanes`, :mod:`~phantom_mmac.envs.vector_math`).
+This kernel steps env by env; the default plant uses it for batches of a few envs, and for
+larger ones :func:`~phantom_mmac.envs.integrator_lanes.rk4_lanes_split`, the same operations on
+SIMD lanes of envs with the same numbers. 9 of the acceleration's operations are math calls
+(sin, cos of q2, q3 and q3 − q2, tanh of the three speeds), 180 per control step, most of its
+time (docs/architecture.md, "Where the time goes"): the tanh is
+:mod:`~phantom_mmac.envs.glibc_tanh`'s, glibc's own bits as inlined code; sin and cos are libm
+calls. Vector versions of sin and cos (SVML, glibc's libmvec) round differently from the scalar
+ones; the option ``plant_math="simd"`` uses such functions of its own
+(:mod:`~phantom_mmac.envs.vector_math`), and gets other numbers at the rounding level.
 """
 
 from __future__ import annotations

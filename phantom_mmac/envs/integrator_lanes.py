@@ -1,37 +1,39 @@
-"""The plant's RK4 control period as SIMD code over lanes of envs (``plant_math="simd"``).
+"""The plant's RK4 control period as SIMD code over lanes of envs: two kernels.
 
-The arithmetic is :func:`phantom_mmac.envs.integrator.rk4_env` with
-:func:`phantom_mmac.envs.dynamics._accel` written out, operation for operation, with one
+:func:`rk4_lanes` (``plant_math="simd"``) is :func:`phantom_mmac.envs.integrator.rk4_env`
+with :func:`phantom_mmac.envs.dynamics._accel` written out, operation for operation, with one
 difference: sin, cos and tanh are :mod:`phantom_mmac.envs.vector_math`'s instead of libm's. A
 loop calling libm does not vectorize, and those calls are most of the default plant's time;
 with inlined branch-free functions the loop over the lanes of a block becomes packed code
 (each vector instruction advances several envs). The results differ from the default plant at
 the rounding level of those functions (≤ 1 ulp for sin and cos, ≤ 3 ulp for tanh from glibc's);
-``tests/test_plant_simd.py`` bounds the effect on whole episodes.
+``tests/test_plant_simd.py`` bounds the effect on whole episodes. Compiled with libm's
+functions, the same source gives the default plant's numbers to the bit (a test): the
+transcription is exact, so the two plants differ by the math functions only.
+
+:func:`rk4_lanes_split` is the default plant on lanes (``plant_math="libm"``, batches of
+``plant.LIBM_LANES_MIN_BATCH`` envs or more), with the default's numbers to the bit: its tanh
+is :mod:`~phantom_mmac.envs.glibc_tanh` (glibc's bits, packed code), and each RK4 stage is split
+into a loop that calls libm's sin and cos for every lane (it does not vectorize) and a packed
+loop for the rest, the stage values waiting in the block in between.
 
 Layout: a block of :data:`LANES` envs is one float64 array of ``N_FIELDS * LANES`` entries,
-field f of lane b at ``f * LANES + b`` (state, torque, θ, friction). One array per block is what
-lets the compiler vectorize without runtime aliasing checks (as in Algorithm 2's regression,
-:mod:`phantom_mmac.policies.regression`). The loop over the lanes is the innermost loop (the
-vectorizer only vectorizes innermost loops) and always runs all :data:`LANES` lanes, a short
-last block padded with copies of its first env: so every env goes through the same vector
-code whatever the batch size or its lane, and its numbers do not depend on either (tested).
-
-The same source compiled with libm's functions (:data:`rk4_lanes_libm`) gives the default
-plant's numbers to the bit: that test checks that the transcription here is exact, so that the
-two plants differ by the math functions only.
+field f of lane b at ``f * LANES + b`` (state, torque, θ, friction, the split kernel's stage
+values). One array per block is what lets the compiler vectorize without runtime aliasing
+checks (as in Algorithm 2's regression, :mod:`phantom_mmac.policies.regression`). The loop over
+the lanes is the innermost loop (the vectorizer only vectorizes innermost loops) and always
+runs all :data:`LANES` lanes, a short last block padded with copies of its first env: so every
+env goes through the same vector code whatever the batch size or its lane, and its numbers do
+not depend on either (tested).
 """
 
 from __future__ import annotations
 
-import math
-import types
-
 import numba as nb
 import numpy as np
 
-from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH
-from phantom_mmac.envs import vector_math
+from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, variant
+from phantom_mmac.envs import dynamics, glibc_math, vector_math
 
 LANES = 8  # envs per block: one 8-wide (AVX-512) or two 4-wide (AVX2) vectors per value
 # field indices of the block layout: state, torque, θ1 … θ8, viscous, Coulomb
@@ -39,19 +41,24 @@ X0, X1, X2, V0, V1, V2, T0, T1, T2 = range(9)
 TH = 9
 VISC = TH + 8
 COUL = VISC + 3
-N_FIELDS = COUL + 3
+# the default's lane kernel's stage values, kept in the block between its loops: a stage's
+# angles q2, q3 and velocities, the sums of the stage accelerations and velocities, and the
+# sines and cosines of the stage angles (sin q2, cos q2, sin q3, cos q3, sin(q3 − q2),
+# cos(q3 − q2))
+Y1 = COUL + 3
+Y2 = Y1 + 1
+W = Y2 + 1
+S = W + 3
+P = S + 3
+TRIG = P + 3
+COVERED = TRIG + 6  # 1.0 where glibc_math covered all three angles, else 0.0
+N_FIELDS = COVERED + 1
 BLOCK_SIZE = N_FIELDS * LANES  # float64 entries of one block
 _LANE_JIT = {**JIT, "error_model": "numpy"}  # no zero-division branch in the lane loop
 
 
-# The math the lane source calls: vector_math's; the "libm" compilation rebinds these names.
+# The math the simd lane source calls (the default's lane kernel binds libm's and glibc_tanh's)
 _sincos, _tanh = vector_math.sincos, vector_math.tanh
-
-
-@nb.njit(inline="always", **JIT)
-def _libm_sincos(x):
-    """(sin x, cos x) from libm, as the default plant calls them."""
-    return math.sin(x), math.cos(x)
 
 
 def _accel_lanes_py(x1, x2, v0, v1, v2, t0, t1, t2, block, b, v_eps):
@@ -59,13 +66,18 @@ def _accel_lanes_py(x1, x2, v0, v1, v2, t0, t1, t2, block, b, v_eps):
     ``block``; the same operations in the same order, sin/cos/tanh from ``_sincos``/``_tanh``.
     sin(x2 − x1) and cos(x1 − x2) come from one ``_sincos(x2 − x1)``: both functions are
     exactly symmetric, and x1 − x2 = −(x2 − x1) exactly."""
+    s2, c2 = _sincos(x1)
+    s3, c3 = _sincos(x2)
+    s32, c32 = _sincos(x2 - x1)
+    return _accel_trig(s2, c2, s3, c3, s32, c32, v0, v1, v2, t0, t1, t2, block, b, v_eps)
+
+
+def _accel_trig_py(s2, c2, s3, c3, s32, c32, v0, v1, v2, t0, t1, t2, block, b, v_eps):
+    """:func:`_accel_lanes_py` from the sines and cosines of q2, q3 and q3 − q2."""
     th0, th1, th2, th3 = block[TH * LANES + b], block[(TH + 1) * LANES + b], \
         block[(TH + 2) * LANES + b], block[(TH + 3) * LANES + b]  # fmt: skip
     th4, th5, th6, th7 = block[(TH + 4) * LANES + b], block[(TH + 5) * LANES + b], \
         block[(TH + 6) * LANES + b], block[(TH + 7) * LANES + b]  # fmt: skip
-    s2, c2 = _sincos(x1)
-    s3, c3 = _sincos(x2)
-    s32, c32 = _sincos(x2 - x1)
     a = s2 * (th1 * c2 + th5 * s3)
     b_ = c3 * (th5 * c2 + (th2 + th4) * s3)
     c23 = th5 * c32
@@ -117,25 +129,113 @@ def _rk4_lanes_py(block, v_eps, dt, n_sub):
             block[V2 * LANES + b] = v2 + h / 6.0 * (s2 + a2)
 
 
-def _rename(func, suffix: str, **names):
-    """A copy of ``func`` named ``func.__name__ + suffix`` (numba's cache key) whose global
-    ``names`` are rebound: one source compiled with either set of math functions."""
-    clone = types.FunctionType(func.__code__, {**func.__globals__, **names}, func.__name__ + suffix)
-    clone.__qualname__ = func.__qualname__ + suffix
-    return clone
+def _trig_lanes_py(block):
+    """glibc's sin and cos of every lane's stage angles (fields Y1, Y2: q2, q3) and of their
+    difference into the TRIG fields, as :func:`~phantom_mmac.envs.dynamics._accel`
+    computes them: :mod:`.glibc_math` in a packed loop, then libm for a lane where that does
+    not cover an angle (|angle| ≥ 2.43 rad; rare, a loop of tests)."""
+    for b in range(LANES):
+        x1, x2 = block[Y1 * LANES + b], block[Y2 * LANES + b]
+        s2, c2, covered2 = glibc_math.sincos(x1)
+        s3, c3, covered3 = glibc_math.sincos(x2)
+        s32, c32, covered32 = glibc_math.sin_and_cos(x2 - x1)
+        block[TRIG * LANES + b], block[(TRIG + 1) * LANES + b] = s2, c2
+        block[(TRIG + 2) * LANES + b], block[(TRIG + 3) * LANES + b] = s3, c3
+        block[(TRIG + 4) * LANES + b], block[(TRIG + 5) * LANES + b] = s32, c32
+        block[COVERED * LANES + b] = 1.0 if covered2 & covered3 & covered32 else 0.0
+    for b in range(LANES):
+        if block[COVERED * LANES + b] == 0.0:
+            x1, x2 = block[Y1 * LANES + b], block[Y2 * LANES + b]
+            block[TRIG * LANES + b], block[(TRIG + 1) * LANES + b] = dynamics._sincos(x1)
+            block[(TRIG + 2) * LANES + b], block[(TRIG + 3) * LANES + b] = dynamics._sincos(x2)
+            block[(TRIG + 4) * LANES + b], block[(TRIG + 5) * LANES + b] = \
+                dynamics._sin_and_cos(x2 - x1)  # fmt: skip
 
 
+def _stage_accel_py(block, b, w0, w1, w2, v_eps):
+    """q̈ of lane b at its stage velocities ``w0 … w2``, from the TRIG fields."""
+    return _accel_trig(
+        block[TRIG * LANES + b], block[(TRIG + 1) * LANES + b], block[(TRIG + 2) * LANES + b],
+        block[(TRIG + 3) * LANES + b], block[(TRIG + 4) * LANES + b],
+        block[(TRIG + 5) * LANES + b], w0, w1, w2, block[T0 * LANES + b],
+        block[T1 * LANES + b], block[T2 * LANES + b], block, b, v_eps,
+    )  # fmt: skip
+
+
+def _rk4_lanes_split_py(block, v_eps, dt, n_sub):
+    """:func:`_rk4_lanes_py` for the default plant: the same operations in the same order,
+    with libm's sin and cos and glibc's tanh (:mod:`.glibc_tanh`), so the same numbers as
+    :func:`~phantom_mmac.envs.integrator.rk4_env`. Each RK4 stage is two loops over the lanes:
+    one calls libm for the stage's sines and cosines (a call does not vectorize), the other,
+    packed code, does the rest of the stage; the stage values wait in the block between them."""
+    h = dt / n_sub
+    for _ in range(n_sub):
+        for b in range(LANES):  # the angles where k1 is evaluated, the sub-step's start
+            block[Y1 * LANES + b], block[Y2 * LANES + b] = block[X1 * LANES + b], \
+                block[X2 * LANES + b]  # fmt: skip
+        _trig_lanes(block)
+        for b in range(LANES):  # k1
+            v0, v1, v2 = block[V0 * LANES + b], block[V1 * LANES + b], block[V2 * LANES + b]
+            a0, a1, a2 = _stage_accel(block, b, v0, v1, v2, v_eps)
+            block[S * LANES + b], block[(S + 1) * LANES + b], block[(S + 2) * LANES + b] = \
+                a0, a1, a2  # fmt: skip
+            block[P * LANES + b], block[(P + 1) * LANES + b], block[(P + 2) * LANES + b] = \
+                v0, v1, v2  # fmt: skip
+            block[Y1 * LANES + b] = block[X1 * LANES + b] + 0.5 * h * v1
+            block[Y2 * LANES + b] = block[X2 * LANES + b] + 0.5 * h * v2
+            block[W * LANES + b] = v0 + 0.5 * h * a0
+            block[(W + 1) * LANES + b] = v1 + 0.5 * h * a1
+            block[(W + 2) * LANES + b] = v2 + 0.5 * h * a2
+        for step in (0.5 * h, h):  # k2 (its angles half a step on), k3 (a whole step on)
+            _trig_lanes(block)
+            for b in range(LANES):
+                w0, w1, w2 = block[W * LANES + b], block[(W + 1) * LANES + b], \
+                    block[(W + 2) * LANES + b]  # fmt: skip
+                a0, a1, a2 = _stage_accel(block, b, w0, w1, w2, v_eps)
+                block[P * LANES + b] = block[P * LANES + b] + 2.0 * w0
+                block[(P + 1) * LANES + b] = block[(P + 1) * LANES + b] + 2.0 * w1
+                block[(P + 2) * LANES + b] = block[(P + 2) * LANES + b] + 2.0 * w2
+                block[S * LANES + b] = block[S * LANES + b] + 2.0 * a0
+                block[(S + 1) * LANES + b] = block[(S + 1) * LANES + b] + 2.0 * a1
+                block[(S + 2) * LANES + b] = block[(S + 2) * LANES + b] + 2.0 * a2
+                block[Y1 * LANES + b] = block[X1 * LANES + b] + step * w1
+                block[Y2 * LANES + b] = block[X2 * LANES + b] + step * w2
+                block[W * LANES + b] = block[V0 * LANES + b] + step * a0
+                block[(W + 1) * LANES + b] = block[V1 * LANES + b] + step * a1
+                block[(W + 2) * LANES + b] = block[V2 * LANES + b] + step * a2
+        _trig_lanes(block)
+        for b in range(LANES):  # k4, and the sub-step's result
+            w0, w1, w2 = block[W * LANES + b], block[(W + 1) * LANES + b], \
+                block[(W + 2) * LANES + b]  # fmt: skip
+            a0, a1, a2 = _stage_accel(block, b, w0, w1, w2, v_eps)
+            block[X0 * LANES + b] = block[X0 * LANES + b] + h / 6.0 * (block[P * LANES + b] + w0)
+            block[X1 * LANES + b] = block[X1 * LANES + b] + h / 6.0 * (
+                block[(P + 1) * LANES + b] + w1)  # fmt: skip
+            block[X2 * LANES + b] = block[X2 * LANES + b] + h / 6.0 * (
+                block[(P + 2) * LANES + b] + w2)  # fmt: skip
+            block[V0 * LANES + b] = block[V0 * LANES + b] + h / 6.0 * (block[S * LANES + b] + a0)
+            block[V1 * LANES + b] = block[V1 * LANES + b] + h / 6.0 * (
+                block[(S + 1) * LANES + b] + a1)  # fmt: skip
+            block[V2 * LANES + b] = block[V2 * LANES + b] + h / 6.0 * (
+                block[(S + 2) * LANES + b] + a2)  # fmt: skip
+
+
+_accel_trig = nb.njit(inline="always", **_LANE_JIT)(_accel_trig_py)
 _accel_lanes = nb.njit(inline="always", **_LANE_JIT)(_accel_lanes_py)
 # The RK4 over lanes is compiled once, as a function of its own, and called by the kernels that
-# use it (the period kernels, the plant's simd step; serial and parallel): inlined into each,
-# it was compiled six times, minutes each on a fresh machine. One call per block of lanes.
+# use it (the period kernels, the plant's step; serial and parallel): inlined into each, it was
+# compiled six times, minutes each on a fresh machine. One call per block of lanes.
 rk4_lanes = nb.njit(**_LANE_JIT)(_rk4_lanes_py)
-_accel_lanes_libm = nb.njit(inline="always", **_LANE_JIT)(
-    _rename(_accel_lanes_py, "_libm", _sincos=_libm_sincos, _tanh=math.tanh)
-)
-rk4_lanes_libm = nb.njit(**_LANE_JIT)(
-    _rename(_rk4_lanes_py, "_libm", _accel_lanes=_accel_lanes_libm)
-)
+_trig_lanes = nb.njit(**_LANE_JIT)(_trig_lanes_py)  # called, not inlined: compiled once
+_stage_accel = nb.njit(inline="always", **_LANE_JIT)(
+    variant(
+        _stage_accel_py, "_libm",
+        _accel_trig=nb.njit(inline="always", **_LANE_JIT)(
+            variant(_accel_trig_py, "_libm", _tanh=glibc_math.tanh)
+        ),
+    )
+)  # fmt: skip
+rk4_lanes_split = nb.njit(**_LANE_JIT)(_rk4_lanes_split_py)
 
 
 @nb.njit(inline="always", **_LANE_JIT)
@@ -180,13 +280,13 @@ def _period_py(q, dq, tau, th, visc, coul, v_eps, dt, n_sub, q_out, dq_out):
 
 def _compile_period(suffix: str, lanes, parallel: bool):
     """``_period_py`` over the lane kernel ``lanes``, serial or over blocks on all cores."""
-    return nb.njit(parallel=parallel, **_LANE_JIT)(_rename(_period_py, suffix, rk4_lanes=lanes))
+    return nb.njit(parallel=parallel, **_LANE_JIT)(variant(_period_py, suffix, rk4_lanes=lanes))
 
 
 _KERNELS = {
     (math_name, parallel): _compile_period(f"_{math_name}_{'parallel' if parallel else 'serial'}",
                                            lanes, parallel)
-    for math_name, lanes in (("simd", rk4_lanes), ("libm", rk4_lanes_libm))
+    for math_name, lanes in (("simd", rk4_lanes), ("libm", rk4_lanes_split))
     for parallel in (False, True)
 }  # fmt: skip
 

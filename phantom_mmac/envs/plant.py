@@ -17,9 +17,16 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, entry_pair, start_threads, variant
+from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, bind_entry, start_threads, variant
 from phantom_mmac.envs.integrator import rk4_env
-from phantom_mmac.envs.integrator_lanes import BLOCK_SIZE, LANES, lane_state, load_lane, rk4_lanes
+from phantom_mmac.envs.integrator_lanes import (
+    BLOCK_SIZE,
+    LANES,
+    lane_state,
+    load_lane,
+    rk4_lanes,
+    rk4_lanes_split,
+)
 from phantom_mmac.envs.kinematics import (
     COUPLING_MAX_Q2_MINUS_Q3,
     COUPLING_MAX_Q3_MINUS_Q2,
@@ -40,8 +47,9 @@ TERMINATION_REASONS = {
     RUNAWAY_SPEED: "runaway_speed",
     JOINT_LIMIT: "joint_limit_exceeded",
 }
-# sin, cos and tanh of the RK4: libm's (the default, env by env), or vector_math's on SIMD lanes
-# of envs (faster; its numbers differ from libm's at the rounding level, docs/model.md §6.5)
+# sin, cos and tanh of the RK4: libm's sin and cos and glibc's tanh (the default; env by env or on
+# SIMD lanes of envs, the same numbers), or vector_math's on SIMD lanes (faster; its numbers
+# differ from libm's at the rounding level, docs/model.md §6.5)
 PLANT_MATHS = ("libm", "simd")
 
 
@@ -57,7 +65,9 @@ class PlantConfig:
     ``viscous`` [N·m·s/rad] and ``coulomb`` [N·m] are the MAHI-lab simulation placeholders
     (docs/model.md §6.4: not identified values); ``friction=False`` removes both.
     ``plant_math`` is the sin, cos and tanh of the RK4 (:data:`PLANT_MATHS`): ``"libm"``, the
-    default, or ``"simd"``, the RK4 on SIMD lanes of envs with
+    default (libm's sin and cos, glibc's tanh as :mod:`~phantom_mmac.envs.glibc_tanh`; a
+    batch of :data:`LIBM_LANES_MIN_BATCH` envs or more steps on SIMD lanes of envs, with the
+    same numbers), or ``"simd"``, the RK4 on SIMD lanes with
     :mod:`~phantom_mmac.envs.vector_math`'s functions (faster; other numbers, at the rounding
     level: docs/model.md §6.5).
     """
@@ -295,20 +305,27 @@ def _plant_step_lanes_py(tau_cmd, state, episode, limits, out):
                     max_excess, code_out)  # fmt: skip
 
 
-_PLANT_STEP_LIBM_SERIAL = nb.njit(inline="always", **JIT)(variant(_plant_step_py, "_serial"))
-_PLANT_STEP_LIBM_PARALLEL = nb.njit(parallel=True, **JIT)(variant(_plant_step_py, "_parallel"))
-_PLANT_STEP_SIMD_SERIAL = nb.njit(error_model="numpy", **JIT)(
-    variant(_plant_step_lanes_py, "_serial")
-)
-_PLANT_STEP_SIMD_PARALLEL = nb.njit(parallel=True, error_model="numpy", **JIT)(
-    variant(_plant_step_lanes_py, "_parallel")
-)
+_LANES_JIT = {**JIT, "error_model": "numpy"}  # the lane kernels' (no zero-division branch)
+# the plant step env by env (a few envs), or block by block on lanes: serial or on all cores
+_PLANT_STEPS = {
+    ("libm", "env"): nb.njit(inline="always", **JIT)(variant(_plant_step_py, "_serial")),
+    ("libm", "lanes"): nb.njit(**_LANES_JIT)(
+        variant(_plant_step_lanes_py, "_libm_serial", rk4_lanes=rk4_lanes_split)
+    ),
+    ("libm", "parallel"): nb.njit(parallel=True, **_LANES_JIT)(
+        variant(_plant_step_lanes_py, "_libm_parallel", rk4_lanes=rk4_lanes_split)
+    ),
+    ("simd", "lanes"): nb.njit(**_LANES_JIT)(variant(_plant_step_lanes_py, "_serial")),
+    ("simd", "parallel"): nb.njit(parallel=True, **_LANES_JIT)(
+        variant(_plant_step_lanes_py, "_parallel")
+    ),
+}
 
 
 def _plant_entry_py(tau_cmd, q, dq, ints, params, delay_buf, sched, limits, n_substeps,
                     tau_out, code):  # fmt: skip
     """``KERNEL`` (a compilation of :func:`_plant_step_py` or :func:`_plant_step_lanes_py`,
-    bound by :func:`~phantom_mmac._numba.entry_pair`) on :class:`PlantBatch`'s buffers (see
+    bound by :func:`~phantom_mmac._numba.bind_entry`) on :class:`PlantBatch`'s buffers (see
     ``P_COLS``), made records of views here, outside the parallel kernel: made inside it,
     numba's parallel pass lost the stores into arrays the loop never reads (``out.code``)."""
     state = PlantState(
@@ -329,17 +346,21 @@ def _plant_entry_py(tau_cmd, q, dq, ints, params, delay_buf, sched, limits, n_su
     KERNEL(tau_cmd, state, episode, limits, PlantOutput(tau_out, code))  # noqa: F821
 
 
-# (plant_math, parallel) → entry. The simd entries are separate, so that the default plant
-# never compiles the lane kernels; the serial libm kernel is inlined (a single env's step is a
-# few µs), the serial simd one called, so that it keeps its own ``error_model``.
-_PLANT_ENTRIES = dict(
-    zip(
-        [("libm", False), ("libm", True), ("simd", False), ("simd", True)],
-        entry_pair(_plant_entry_py, _PLANT_STEP_LIBM_SERIAL, _PLANT_STEP_LIBM_PARALLEL)
-        + entry_pair(_plant_entry_py, _PLANT_STEP_SIMD_SERIAL, _PLANT_STEP_SIMD_PARALLEL),
-        strict=True,
-    )
-)
+# (plant_math, kind) → entry, each bound to its own kernel, so that a plant compiles only the
+# kernels its batch sizes use; the env-by-env libm kernel is inlined (a single env's step is a
+# few µs), the lane kernels are called, so that they keep their own ``error_model``.
+_PLANT_ENTRIES = {key: bind_entry(_plant_entry_py, kernel) for key, kernel in _PLANT_STEPS.items()}
+# envs from which the default plant steps on lanes: each RK4 stage calls libm for all LANES lanes
+# of a block, so up to 3 envs step faster env by env (measured: 1 env 6.8 µs a step env by env,
+# 20.7 on lanes; 3 envs 18.6 and 20.6; 4 envs 23.2 and 20.1)
+LIBM_LANES_MIN_BATCH = 4
+
+
+def plant_kernel_kind(plant_math: str, n: int) -> str:
+    """Which compilation steps ``n`` envs: "env" (env by env), "lanes" or "parallel"."""
+    if n >= PARALLEL_MIN_BATCH:
+        return "parallel"
+    return "lanes" if plant_math == "simd" or n >= LIBM_LANES_MIN_BATCH else "env"
 
 
 _VIEW_NAMES = ("theta", "viscous", "coulomb", "disturbance", "t", "steps", "delay")
@@ -456,10 +477,10 @@ class PlantBatch:
         (``OK`` or a key of ``TERMINATION_REASONS``). A non-finite result is rejected: those
         envs keep their previous state, so NaN never enters the state."""
         tau_cmd = np.ascontiguousarray(tau_cmd, dtype=np.float64)
-        parallel = self.n >= PARALLEL_MIN_BATCH
-        if parallel:
+        kind = plant_kernel_kind(self.config.plant_math, self.n)
+        if kind == "parallel":
             start_threads()
-        _PLANT_ENTRIES[self.config.plant_math, parallel](
+        _PLANT_ENTRIES[self.config.plant_math, kind](
             tau_cmd, self.q, self.dq, self._ints, self._params, self._delay_buf, self._sched,
             self._limits, self._n_substeps, self._tau_applied, self._code,
         )  # fmt: skip
