@@ -350,9 +350,9 @@ def _plant_entry_py(tau_cmd, q, dq, ints, params, delay_buf, sched, limits, n_su
 # kernels its batch sizes use; the env-by-env libm kernel is inlined (a single env's step is a
 # few µs), the lane kernels are called, so that they keep their own ``error_model``.
 _PLANT_ENTRIES = {key: bind_entry(_plant_entry_py, kernel) for key, kernel in _PLANT_STEPS.items()}
-# envs from which the default plant steps on lanes: each RK4 stage calls libm for all LANES lanes
-# of a block, so up to 3 envs step faster env by env (measured: 1 env 6.8 µs a step env by env,
-# 20.7 on lanes; 3 envs 18.6 and 20.6; 4 envs 23.2 and 20.1)
+# envs from which the default plant steps on lanes: a block always computes all LANES lanes, so
+# up to 3 envs step faster env by env (PlantBatch.step, 2026-12-20: 1 env 7.0 µs env by env and
+# 14.2 µs on lanes; 3 envs 13.8 and 14.5; 4 envs 17.6 and 14.7; 8 envs 32.3 and 14.8)
 LIBM_LANES_MIN_BATCH = 4
 
 
