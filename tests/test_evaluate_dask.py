@@ -66,29 +66,34 @@ def _share(size: int, steps: int, workers: int) -> float:
 
 
 def test_a_thousand_plants_on_two_workers_are_the_runner_batches():
-    # 11 runs x 8 batches leave 2 workers far more than 4 tasks each, and one batch of 128
-    # plants (2.8 s by the cost model) makes the scheduler's share 0.07 %
+    # 11 runs x 2 batches leave 2 workers more than 4 tasks each, and one batch of 512 plants
+    # (10 s by the cost model) makes the scheduler's share 0.02 %
     assert cluster_task_size(1000, 11, 4800, 2) == MAX_BATCH
     assert _share(MAX_BATCH, 4800, 2) < SCHEDULER_SHARE
 
 
+# 6 s episodes: short enough that one batch of 512 plants leaves a hundred workers' scheduler
+# above 1 % of the time (at 24 s it is just below)
+STEPS = 1200
+
+
 def test_a_hundred_workers_get_whole_batches_until_the_scheduler_is_below_one_percent():
-    size = cluster_task_size(100_000, 8, 4800, 100)
+    size = cluster_task_size(400_000, 8, STEPS, 100)
     assert size % MAX_BATCH == 0 and size > MAX_BATCH
-    assert _share(size, 4800, 100) <= SCHEDULER_SHARE < _share(size - MAX_BATCH, 4800, 100)
+    assert _share(size, STEPS, 100) <= SCHEDULER_SHARE < _share(size - MAX_BATCH, STEPS, 100)
     # and the workers stay busy: at least TASKS_PER_WORKER tasks each
-    assert 8 * math.ceil(100_000 / size) >= TASKS_PER_WORKER * 100
+    assert 8 * math.ceil(400_000 / size) >= TASKS_PER_WORKER * 100
 
 
 def test_growing_tasks_never_leaves_workers_without_tasks():
-    # 1000 plants x 8 runs are 64 batches for 100 workers: one batch per task although the
+    # 1000 plants x 8 runs are 16 batches for 100 workers: one batch per task although the
     # scheduler's share is then above 1 % (idle workers would cost more)
-    assert _share(MAX_BATCH, 4800, 100) > SCHEDULER_SHARE
-    assert cluster_task_size(1000, 8, 4800, 100) == MAX_BATCH
+    assert _share(MAX_BATCH, STEPS, 100) > SCHEDULER_SHARE
+    assert cluster_task_size(1000, 8, STEPS, 100) == MAX_BATCH
     # 8 runs x 100 batches on 100 workers: the scheduler would want 4 batches per task, but
     # 800 batches / 2 per task are the 400 tasks that give every worker 4
-    assert _share(3 * MAX_BATCH, 4800, 100) > SCHEDULER_SHARE >= _share(4 * MAX_BATCH, 4800, 100)
-    assert cluster_task_size(100 * MAX_BATCH, 8, 4800, 100) == 2 * MAX_BATCH
+    assert _share(3 * MAX_BATCH, STEPS, 100) > SCHEDULER_SHARE >= _share(4 * MAX_BATCH, STEPS, 100)
+    assert cluster_task_size(100 * MAX_BATCH, 8, STEPS, 100) == 2 * MAX_BATCH
 
 
 def test_runs_of_one_batch_are_one_task():
@@ -105,9 +110,10 @@ def test_a_size_that_would_cut_a_batch_is_refused():
 
 
 def test_task_seconds_counts_the_batches_a_task_plays():
-    # 300 plants are 3 runner batches: 3 shared costs per step, 300 plant costs
-    expected = 4800 * (3 * orchestrate.STEP_SECONDS + 300 * orchestrate.ENV_STEP_SECONDS)
-    assert task_seconds(300, 4800) == pytest.approx(expected, rel=1e-15)
+    # 2 batches and 44 plants are 3 runner batches: 3 shared costs per step, a cost per plant
+    plants = 2 * MAX_BATCH + 44
+    expected = 4800 * (3 * orchestrate.STEP_SECONDS + plants * orchestrate.ENV_STEP_SECONDS)
+    assert task_seconds(plants, 4800) == pytest.approx(expected, rel=1e-15)
 
 
 def test_task_sizes_per_scenario_use_its_duration_and_runs():
@@ -115,13 +121,14 @@ def test_task_sizes_per_scenario_use_its_duration_and_runs():
     sizes = orchestrate.cluster_task_sizes([sc], 1000, 100)
     assert sizes == {"randomized": cluster_task_size(1000, len(sc.runs), 4800, 100)}
     sizes = {"randomized": 2 * MAX_BATCH}
-    tasks = orchestrate.make_tasks([sc], 1000, sizes)
+    n = 6 * MAX_BATCH + 232  # three tasks of two batches and the rest
+    tasks = orchestrate.make_tasks([sc], n, sizes)
     # every run's plants exactly once, in order, the first task of each run keeping traces
     for run in sc.runs:
         mine = [t for t in tasks if t.run == run]
-        assert [s for t in mine for s in t.seeds] == sc.seeds(1000)
+        assert [s for t in mine for s in t.seeds] == sc.seeds(n)
         assert [t.first for t in mine] == [True, False, False, False]
-        assert [len(t.seeds) for t in mine] == [256, 256, 256, 232]
+        assert [len(t.seeds) for t in mine] == [2 * MAX_BATCH] * 3 + [232]
 
 
 # ------------------------------------------------------------------- same rows on a cluster
@@ -140,7 +147,7 @@ def test_two_batches_per_task_on_a_cluster_equal_the_pool_bit_for_bit(client):
     sc = sc.with_runs(tuple(r for r in sc.runs if r.policy in ("pd", "cac", "mm_instant")))
     assert len(sc.runs) >= 3
     n = MAX_BATCH + 3
-    local = orchestrate.run_all([sc], n, 1, True)  # 2 tasks per run: 128 and 3 plants
+    local = orchestrate.run_all([sc], n, 1, True)  # 2 tasks per run: MAX_BATCH and 3 plants
     # one task per run (its two batches in one worker), results merged from other processes
     remote = orchestrate.run_all([sc], n, 2, True, client, {sc.name: 2 * MAX_BATCH})
     assert [(r.scenario, r.label, r.seeds) for r in remote] == [

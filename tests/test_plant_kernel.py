@@ -185,7 +185,7 @@ def test_kernels_follow_glibcs_sincos_and_sin_where_they_differ() -> None:
 
 @pytest.mark.parametrize("n", [3, 37, 300])  # env by env; on lanes, serial and parallel
 def test_plant_step_equals_the_previous_kernel_on_the_saturated_torque(n: int) -> None:
-    """PlantBatch.step = saturation, then the frozen RK4 (libm's tanh: the plant's glibc_tanh
+    """PlantBatch.step = saturation, then the frozen RK4 (libm's functions: the plant's glibc_math
     gives its bits); non-finite results are rejected (state kept, code NON_FINITE) and the
     others classified by speed and joint limits."""
     q, dq, tau, theta, visc, coul = _random_batch(70310, max(n, 300), 30.0)

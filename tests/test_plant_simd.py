@@ -187,7 +187,7 @@ _SIMD_SOURCE_ON_LIBM = {
 
 @pytest.mark.parametrize(("n", "speed"), [(37, 1.0), (300, 1.0), (300, 1e3)])
 def test_lane_kernels_with_libm_are_the_default_kernel_to_the_bit(n, speed):
-    """The default plant's lane kernel (libm's sin and cos, glibc_tanh) and the simd lane
+    """The default plant's lane kernel (glibc_math's sin, cos and tanh) and the simd lane
     source compiled with libm's sin, cos and tanh both give the default kernel's numbers, NaN
     and inf included (speed 1e3 rad/s: a third diverge): the first is the default plant on
     lanes; the second shows that the simd source transcribes rk4_env and _accel exactly, so
@@ -208,7 +208,8 @@ def test_lane_kernels_with_libm_are_the_default_kernel_to_the_bit(n, speed):
 
 def test_the_default_lane_kernel_is_packed_code_that_calls_libm_for_sin_and_cos_only():
     """The default plant's lane kernel: its stage loops are packed code (divisions on ymm or
-    zmm registers: the solve and glibc_tanh) and only sin and cos are libm calls."""
+    zmm registers: the solve and glibc_math's tanh) and only sin and cos are libm calls (for
+    angles glibc_math does not cover)."""
     cpuinfo = Path("/proc/cpuinfo")
     if not re.search(r"\bavx2\b", cpuinfo.read_text() if cpuinfo.exists() else ""):
         pytest.skip("no AVX2: the vector width to look for is unknown")

@@ -8,11 +8,10 @@ This kernel steps env by env; the default plant uses it for batches of a few env
 larger ones :func:`~phantom_mmac.envs.integrator_lanes.rk4_lanes_split`, the same operations on
 SIMD lanes of envs with the same numbers. 9 of the acceleration's operations are math calls
 (sin, cos of q2, q3 and q3 − q2, tanh of the three speeds), 180 per control step, most of its
-time (docs/architecture.md, "Where the time goes"): the tanh is
-:mod:`~phantom_mmac.envs.glibc_tanh`'s, glibc's own bits as inlined code; sin and cos are libm
-calls. Vector versions of sin and cos (SVML, glibc's libmvec) round differently from the scalar
-ones; the option ``plant_math="simd"`` uses such functions of its own
-(:mod:`~phantom_mmac.envs.vector_math`), and gets other numbers at the rounding level.
+time (docs/architecture.md, "Where the time goes"): they are
+:mod:`~phantom_mmac.envs.glibc_math`'s, glibc's own bits as branch-free code (libm itself for
+angles beyond ±2.43 rad). The option ``plant_math="simd"`` uses vectorizable functions of its
+own (:mod:`~phantom_mmac.envs.vector_math`), with other numbers at the rounding level.
 """
 
 from __future__ import annotations

@@ -13,9 +13,10 @@ transcription is exact, so the two plants differ by the math functions only.
 
 :func:`rk4_lanes_split` is the default plant on lanes (``plant_math="libm"``, batches of
 ``plant.LIBM_LANES_MIN_BATCH`` envs or more), with the default's numbers to the bit: its tanh
-is :mod:`~phantom_mmac.envs.glibc_tanh` (glibc's bits, packed code), and each RK4 stage is split
-into a loop that calls libm's sin and cos for every lane (it does not vectorize) and a packed
-loop for the rest, the stage values waiting in the block in between.
+and its sin and cos are :mod:`~phantom_mmac.envs.glibc_math`'s (glibc's bits, packed code);
+each RK4 stage is split into a packed loop for the sines and cosines (and a loop that calls
+libm for the rare lane with an angle beyond ±2.43 rad) and a packed loop for the rest, the
+stage values waiting in the block in between.
 
 Layout: a block of :data:`LANES` envs is one float64 array of ``N_FIELDS * LANES`` entries,
 field f of lane b at ``f * LANES + b`` (state, torque, θ, friction, the split kernel's stage
@@ -57,7 +58,7 @@ BLOCK_SIZE = N_FIELDS * LANES  # float64 entries of one block
 _LANE_JIT = {**JIT, "error_model": "numpy"}  # no zero-division branch in the lane loop
 
 
-# The math the simd lane source calls (the default's lane kernel binds libm's and glibc_tanh's)
+# The math the simd lane source calls (the default's lane kernel calls glibc_math's)
 _sincos, _tanh = vector_math.sincos, vector_math.tanh
 
 
@@ -164,10 +165,10 @@ def _stage_accel_py(block, b, w0, w1, w2, v_eps):
 
 def _rk4_lanes_split_py(block, v_eps, dt, n_sub):
     """:func:`_rk4_lanes_py` for the default plant: the same operations in the same order,
-    with libm's sin and cos and glibc's tanh (:mod:`.glibc_tanh`), so the same numbers as
-    :func:`~phantom_mmac.envs.integrator.rk4_env`. Each RK4 stage is two loops over the lanes:
-    one calls libm for the stage's sines and cosines (a call does not vectorize), the other,
-    packed code, does the rest of the stage; the stage values wait in the block between them."""
+    with glibc's sin, cos and tanh (:mod:`.glibc_math`), so the same numbers as
+    :func:`~phantom_mmac.envs.integrator.rk4_env`. Each RK4 stage is two passes over the
+    lanes: :func:`_trig_lanes_py` for the stage's sines and cosines, then a packed loop for the
+    rest of the stage; the stage values wait in the block between them."""
     h = dt / n_sub
     for _ in range(n_sub):
         for b in range(LANES):  # the angles where k1 is evaluated, the sub-step's start

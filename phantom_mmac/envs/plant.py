@@ -47,7 +47,7 @@ TERMINATION_REASONS = {
     RUNAWAY_SPEED: "runaway_speed",
     JOINT_LIMIT: "joint_limit_exceeded",
 }
-# sin, cos and tanh of the RK4: libm's sin and cos and glibc's tanh (the default; env by env or on
+# sin, cos and tanh of the RK4: glibc's, as glibc_math's code (the default; env by env or on
 # SIMD lanes of envs, the same numbers), or vector_math's on SIMD lanes (faster; its numbers
 # differ from libm's at the rounding level, docs/model.md §6.5)
 PLANT_MATHS = ("libm", "simd")
@@ -65,7 +65,7 @@ class PlantConfig:
     ``viscous`` [N·m·s/rad] and ``coulomb`` [N·m] are the MAHI-lab simulation placeholders
     (docs/model.md §6.4: not identified values); ``friction=False`` removes both.
     ``plant_math`` is the sin, cos and tanh of the RK4 (:data:`PLANT_MATHS`): ``"libm"``, the
-    default (libm's sin and cos, glibc's tanh as :mod:`~phantom_mmac.envs.glibc_tanh`; a
+    default (glibc's sin, cos and tanh as :mod:`~phantom_mmac.envs.glibc_math`; a
     batch of :data:`LIBM_LANES_MIN_BATCH` envs or more steps on SIMD lanes of envs, with the
     same numbers), or ``"simd"``, the RK4 on SIMD lanes with
     :mod:`~phantom_mmac.envs.vector_math`'s functions (faster; other numbers, at the rounding

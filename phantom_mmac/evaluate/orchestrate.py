@@ -172,6 +172,15 @@ class _Collected:
         return sorted(merged, key=lambda r: self.order[(r.scenario, r.label)])
 
 
+def _init_worker() -> None:
+    """A pool worker: without Ctrl-C (see ``ignore_stop_signals``) and with one numba thread —
+    the workers share the cores, and a batch of 256 envs or more runs the parallel kernels."""
+    import numba
+
+    ignore_stop_signals()
+    numba.set_num_threads(1)
+
+
 @contextlib.contextmanager
 def _on_pool(tasks: list[Task], workers: int) -> Iterator[Iterable[RunResult]]:
     """The tasks' results as they finish: in this process for one worker, else on a pool."""
@@ -179,7 +188,7 @@ def _on_pool(tasks: list[Task], workers: int) -> Iterator[Iterable[RunResult]]:
         yield map(run_task, tasks)
         return
     # multiprocessing's Pool (not concurrent.futures): it can end its workers at once
-    pool = get_context("spawn").Pool(min(workers, len(tasks)), initializer=ignore_stop_signals)
+    pool = get_context("spawn").Pool(min(workers, len(tasks)), initializer=_init_worker)
     try:
         yield pool.imap_unordered(run_task, tasks)
     finally:
