@@ -35,9 +35,15 @@ def _packed(x, out):
 
 
 @nb.njit
-def _libm(x, out):
+def _each(f, x, out):
+    """``out[i] = f(x[i])`` for a compiled scalar function ``f``: libm's, called one by one."""
     for i in range(x.size):
-        out[i] = math.tanh(x[i])
+        out[i] = f(x[i])
+
+
+_LIBM_TANH = nb.njit(lambda v: math.tanh(v))
+_LIBM_SIN = nb.njit(lambda v: math.sin(v))
+_LIBM_COS = nb.njit(lambda v: math.cos(v))
 
 
 @nb.njit
@@ -60,7 +66,7 @@ def _neighbours(points, ulps: int) -> np.ndarray:
 def _assert_same_bits(x: np.ndarray) -> None:
     got, want = np.empty_like(x), np.empty_like(x)
     _packed(x, got)
-    _libm(x, want)
+    _each(_LIBM_TANH, x, want)
     # the same bits: equal values with the same sign of zero, or NaN for NaN
     same = (got.view(np.int64) == want.view(np.int64)) | (np.isnan(got) & np.isnan(want))
     bad = np.flatnonzero(~same)
@@ -138,18 +144,6 @@ def _libm_sincos(x, s, c):
         s[i], c[i] = math.sin(x[i]), math.cos(x[i])
 
 
-@nb.njit
-def _libm_sin(x, s):
-    for i in range(x.size):
-        s[i] = math.sin(x[i])
-
-
-@nb.njit
-def _libm_cos(x, c):
-    for i in range(x.size):
-        c[i] = math.cos(x[i])
-
-
 def _sincos_mismatches(x: np.ndarray, joint: bool) -> tuple[int, int, np.ndarray]:
     """(sin mismatches, cos mismatches, covered) of the port against libm, on covered x."""
     s, c, covered = np.empty_like(x), np.empty_like(x), np.empty(x.size, np.bool_)
@@ -158,8 +152,8 @@ def _sincos_mismatches(x: np.ndarray, joint: bool) -> tuple[int, int, np.ndarray
     if joint:
         _libm_sincos(x, s_ref, c_ref)
     else:
-        _libm_sin(x, s_ref)
-        _libm_cos(x, c_ref)
+        _each(_LIBM_SIN, x, s_ref)
+        _each(_LIBM_COS, x, c_ref)
     bad_s = covered & (s.view(np.int64) != s_ref.view(np.int64))
     bad_c = covered & (c.view(np.int64) != c_ref.view(np.int64))
     return int(bad_s.sum()), int(bad_c.sum()), covered
