@@ -35,8 +35,7 @@ SCHEMES = ("tcp", "tls")
 CONNECT_TIMEOUT = 10.0
 # Workers run one task at a time on one core: the episodes are single-threaded NumPy/numba
 # code, and torch's default of one thread per core would fight the other workers for them.
-WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-              "NUMBA_NUM_THREADS": "1"}  # fmt: skip
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
 TLS_OPTIONS = ("tls_ca_file", "tls_cert", "tls_key")
 
 
@@ -153,8 +152,7 @@ def _probe(address: str) -> None:
 
 def _one_torch_thread() -> None:
     """Run on every worker: one torch thread where torch is already loaded (a new import
-    reads OMP_NUM_THREADS, and numba's NUMBA_NUM_THREADS, set here for the processes the
-    worker starts and for a numba imported after this)."""
+    reads OMP_NUM_THREADS, set here for the processes the worker starts)."""
     os.environ.update(WORKER_ENV)
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
@@ -194,8 +192,7 @@ def open_client(
     with the files of ``security_args`` (the namespace :func:`add_scheduler_arguments` filled:
     ``tls_ca_file``, ``tls_cert``, ``tls_key``). ClusterError, before anything runs, if the
     extra is missing, the scheduler does not answer or no worker joins within
-    ``CONNECT_TIMEOUT``. Every worker gets OMP_NUM_THREADS=1, NUMBA_NUM_THREADS=1 and one torch
-    thread."""
+    ``CONNECT_TIMEOUT``. Every worker gets OMP_NUM_THREADS=1 and one torch thread."""
     tls = _tls_files(address, security_args)
     distributed = _import_distributed(address)
     with contextlib.ExitStack() as stack:

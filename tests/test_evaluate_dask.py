@@ -328,3 +328,24 @@ def test_a_dying_worker_is_replaced_and_the_rows_stay_the_same(tmp_path):
     dask = _folder(tmp_path / "dask")
     assert (dask / "summary.csv").read_bytes() == (_folder(local) / "summary.csv").read_bytes()
     assert json.loads((dask / "summary.json").read_text())["config"]["complete"] is True
+
+
+def _threads_after_a_task(task) -> int:
+    import numba
+
+    orchestrate.run_task_on_one_thread(task)
+    return numba.get_num_threads()
+
+
+def test_a_workers_task_runs_its_kernels_on_one_thread(client):
+    """A cluster's (and the pool's) worker plays a task on one numba thread: the workers share
+    the cores, and a batch of 256 envs or more takes the parallel kernels."""
+    import numba
+
+    sc = dataclasses.replace(SCENARIOS["randomized"], duration=0.05)
+    sc = sc.with_runs(tuple(r for r in sc.runs if r.policy == "pd"))
+    (task,) = orchestrate.make_tasks([sc], 2, {sc.name: 2})
+    if numba.config.NUMBA_DEFAULT_NUM_THREADS < 2:
+        pytest.skip("one core: a worker's kernels run on one thread anyway")
+    # the workers start with numba's default, a thread per core; nothing else sets it
+    assert client.submit(_threads_after_a_task, task, pure=False).result() == 1

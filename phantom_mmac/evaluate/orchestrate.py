@@ -136,6 +136,17 @@ def run_task(task: Task) -> RunResult:
     return run_scenario_run(task.scenario, task.run, task.seeds, keep_traces=keep)
 
 
+def run_task_on_one_thread(task: Task) -> RunResult:
+    """:func:`run_task` in a worker that shares the machine's cores with other workers (a pool's,
+    a cluster's): its kernels on one numba thread. A batch of 256 envs or more takes the parallel
+    kernels, and two workers each running them on both cores made the Monte Carlo 2.5× slower.
+    (``set_num_threads`` applies to the calling thread, the one that plays the task.)"""
+    import numba
+
+    numba.set_num_threads(1)
+    return run_task(task)
+
+
 def merge(parts: list[RunResult]) -> RunResult:
     """One run's parts (in seed order) as one result; wall time the sum of the tasks'."""
     import numpy as np
@@ -172,15 +183,6 @@ class _Collected:
         return sorted(merged, key=lambda r: self.order[(r.scenario, r.label)])
 
 
-def _init_worker() -> None:
-    """A pool worker: without Ctrl-C (see ``ignore_stop_signals``) and with one numba thread —
-    the workers share the cores, and a batch of 256 envs or more runs the parallel kernels."""
-    import numba
-
-    ignore_stop_signals()
-    numba.set_num_threads(1)
-
-
 @contextlib.contextmanager
 def _on_pool(tasks: list[Task], workers: int) -> Iterator[Iterable[RunResult]]:
     """The tasks' results as they finish: in this process for one worker, else on a pool."""
@@ -188,9 +190,9 @@ def _on_pool(tasks: list[Task], workers: int) -> Iterator[Iterable[RunResult]]:
         yield map(run_task, tasks)
         return
     # multiprocessing's Pool (not concurrent.futures): it can end its workers at once
-    pool = get_context("spawn").Pool(min(workers, len(tasks)), initializer=_init_worker)
+    pool = get_context("spawn").Pool(min(workers, len(tasks)), initializer=ignore_stop_signals)
     try:
-        yield pool.imap_unordered(run_task, tasks)
+        yield pool.imap_unordered(run_task_on_one_thread, tasks)
     finally:
         pool.terminate()
         pool.join()
@@ -214,7 +216,7 @@ def _as_finished(futures: list[Any]) -> Iterator[RunResult]:
 def _on_cluster(tasks: list[Task], client: Any) -> Iterator[Iterable[RunResult]]:
     """The tasks' results as they finish on the cluster of ``client``; on the way out (an
     interruption, a task's error) the tasks still out are cancelled."""
-    futures = client.map(run_task, tasks, retries=RETRIES, pure=False)
+    futures = client.map(run_task_on_one_thread, tasks, retries=RETRIES, pure=False)
     try:
         yield _as_finished(futures)
     except ClusterLost:
