@@ -186,8 +186,8 @@ def _accel(x1, x2, v0, v1, v2, t0, t1, t2, th, visc, coul, v_eps):
     (q̈ does not depend on q[0]), velocities ``v0 … v2`` and torques ``t0 … t2``; M is block
     diagonal (1) ⊕ (2×2), solved in closed form. Scalars in and out, so an integrator keeps its
     whole state in registers. sin, cos and tanh are glibc's bits from
-    :mod:`~phantom_mmac.envs.glibc_math` (inlined code, the same on the default plant's SIMD
-    lanes)."""
+    :mod:`~phantom_mmac.envs.glibc_math` (compiled once and called; the same functions on the
+    default plant's SIMD lanes)."""
     s2, c2 = _sincos(x1)
     s3, c3 = _sincos(x2)
     s32, c32 = _sin_and_cos(x2 - x1)  # cos is even: cos(x1 − x2) = cos(x2 − x1) exactly

@@ -42,7 +42,7 @@ from numba import types
 from numba.extending import intrinsic
 
 from phantom_mmac._numba import JIT
-from phantom_mmac.envs.vector_math import _bits_float, _float_bits
+from phantom_mmac.envs.vector_math import _float_bits, pow2
 
 
 def _bits(pattern: int) -> float:
@@ -94,12 +94,6 @@ def _trunc(typingctx, x):
 
 
 @nb.njit(inline="always", **JIT)
-def _pow2(k):
-    """2^k for an integer-valued float k with −1022 ≤ k ≤ 1023 (from its bits)."""
-    return _bits_float((_float_bits(k + _ROUND) + 1023) << 52)
-
-
-@nb.njit(inline="always", **JIT)
 def _expm1_fma(u):
     """glibc's ``__expm1_fma(u)`` for u ∈ (−2, 0) ∪ [2, 44), the arguments ``tanh`` passes."""
     au = abs(u)
@@ -122,8 +116,8 @@ def _expm1_fma(u):
     result_k0 = x - fma(e, x, -hxs)
     e = fma(e - c, x, -c) - hxs
     result_km1 = fma(x - e, 0.5, -0.5)
-    p2k = _pow2(k)
-    p2mk = _pow2(-k)
+    p2k = pow2(k)
+    p2mk = pow2(-k)
     result_wide = (1.0 - (e - x)) * p2k - 1.0  # k ≤ −2 or k ≥ 57
     result_mid = ((1.0 - p2mk) - (e - x)) * p2k  # 2 ≤ k ≤ 19
     result_high = ((x - (e + p2mk)) + 1.0) * p2k  # 20 ≤ k ≤ 56

@@ -95,6 +95,13 @@ def _bits_float(typingctx, i):
 
 
 @nb.njit(inline="always", **JIT)
+def pow2(k):
+    """2^k for an integer-valued float k with −1022 ≤ k ≤ 1023, from its bits: k + _ROUND holds
+    k in its low mantissa bits; + 1023 << 52 makes the exponent field (the high bits shift out)."""
+    return _bits_float((_float_bits(k + _ROUND) + 1023) << 52)
+
+
+@nb.njit(inline="always", **JIT)
 def _rem_pio2(x):
     """(n mod 4 as −2 … 2, r, r_tail) with x = n·π/2 + r + r_tail, |r| ≤ π/4 (|x| ≤
     :data:`SINCOS_MAX`): fdlibm's medium-range reduction with its three stages always done."""
@@ -190,9 +197,7 @@ def tanh(x):
     k = (y * _INV_LN2 + _ROUND) - _ROUND  # integer −56 … 0
     r = (y - k * _LN2_HI) - k * _LN2_LO
     em = _expm1_reduced(r)
-    # 2^k from k's bits: k + _ROUND holds k in its low mantissa bits; + 1023 << 52 makes the
-    # exponent field (the high bits shift out)
-    p2k = _bits_float((_float_bits(k + _ROUND) + 1023) << 52)
+    p2k = pow2(k)
     t = p2k * em + (p2k - 1.0)  # e^y − 1
     e = p2k * em + p2k  # e^y
     # small: −t / (t + 2); large: 1 − 2e / (1 + e); one division serves both
