@@ -7,7 +7,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from phantom_mmac.envs.core import ERROR_SCALE, TORQUE_WEIGHT, _step_costs
+from phantom_mmac.envs.core import (
+    ERROR_SCALE,
+    TORQUE_WEIGHT,
+    ReferenceTables,
+    _observe_and_score,
+    _step_costs,
+)
 from phantom_mmac.envs.dynamics import PhantomParameters, point_mass_theta
 from phantom_mmac.envs.episode import EpisodeFactory, PlantRandomization, _child
 from phantom_mmac.envs.plant import PlantConfig
@@ -110,3 +116,86 @@ def test_step_costs_equal_the_numpy_formulas_bit_for_bit() -> None:
     np.testing.assert_array_equal(out[1], tracking)
     np.testing.assert_array_equal(out[2], torque)
     np.testing.assert_array_equal(out[3], -(tracking + torque))
+
+
+def _tables_of(references, horizon: int, dt: float) -> np.ndarray:
+    """The reference tables as the step reads them, computed here: rows k·dt, k ≤ horizon."""
+    t = np.arange(horizon + 1) * dt
+    return np.stack([np.concatenate(r(t), axis=-1) for r in references])
+
+
+@pytest.mark.parametrize("quantize", [True, False])
+def test_observe_and_score_equals_the_numpy_formulas_bit_for_bit(quantize: bool) -> None:
+    """The fused observation and reward pass of a step is the encoder formula
+    rint(q / res + noise) · res, the table row and the costs of _step_costs, to the bit: angles
+    on exact half counts (rounded to even) and −0.0 included; noise added only where an env
+    has noise (−0.0 stays −0.0 without)."""
+    rng = np.random.default_rng(70410)
+    n, horizon, dt = 3000, 50, 0.005
+    res = np.array(PlantConfig().encoder_resolution)
+    q = rng.uniform(-1.0, 1.0, size=(n, 3))
+    q[:200] = (rng.integers(-2000, 2000, size=(200, 3)) + 0.5) * res  # half counts
+    q[200:210] = -0.0
+    noise_counts = np.where(rng.uniform(size=n) < 0.3, rng.uniform(0.1, 2.0, size=n), 0.0)
+    noise_counts[200:205] = 0.0
+    noise = noise_counts[:, None] * rng.standard_normal((n, 3))
+    tables = _tables_of(REFERENCES[:3], horizon, dt)
+    slot = rng.integers(0, 3, size=n)
+    steps = rng.integers(0, horizon + 1, size=n)
+    tau = rng.uniform(-0.4, 0.4, size=(n, 3))
+    weights = TORQUE_WEIGHT / np.array([0.38, 0.32, 0.32]) ** 2
+    cap = 3 * (0.25 / ERROR_SCALE) ** 2
+    obs = np.full((n, 12), np.nan)
+    out = np.empty((n, 3)), np.empty(n), np.empty(n), np.empty(n)
+    assert _observe_and_score(
+        q, steps, slot, tables, res, noise_counts, noise, quantize, obs, tau, weights,
+        ERROR_SCALE**2, cap, *out,
+    )  # fmt: skip
+    counts = q / res
+    noisy = noise_counts > 0
+    counts[noisy] += noise[noisy]
+    expected = (np.rint(counts) if quantize else counts) * res
+    np.testing.assert_array_equal(obs[:, :3], expected)
+    assert np.signbit(obs[200:205, :3]).all()  # −0.0 read without noise stays −0.0
+    np.testing.assert_array_equal(obs[:, 3:], tables[slot, steps])
+    costs = np.empty((n, 3)), np.empty(n), np.empty(n), np.empty(n)
+    _step_costs(q, tables[slot, steps], tau, weights, ERROR_SCALE**2, cap, *costs)
+    for got, want in zip(out, costs, strict=True):
+        np.testing.assert_array_equal(got, want)
+    # one env past the tables' horizon: False, and nothing written
+    steps[17] = horizon + 1
+    obs[:] = np.nan
+    assert not _observe_and_score(
+        q, steps, slot, tables, res, noise_counts, noise, quantize, obs, tau, weights,
+        ERROR_SCALE**2, cap, *out,
+    )  # fmt: skip
+    assert np.isnan(obs).all()
+
+
+def test_reference_tables_keep_every_envs_rows_through_growth_and_eviction() -> None:
+    """Envs' rows are their reference's table rows (computed independently) and beyond the
+    horizon the closed form, while new references grow the stack and unused ones are evicted
+    (more references than MAX_CACHED, envs keeping theirs meanwhile)."""
+    horizon, dt = 40, 0.005
+    tables = ReferenceTables(3, dt, horizon)
+    kept = [REFERENCES[0], REFERENCES[1]]
+    tables.set(1, kept[0])
+    tables.set(2, kept[1])
+    rng = np.random.default_rng(70420)
+    for j in range(3 * ReferenceTables.MAX_CACHED):
+        ref = Sinusoid(amplitude=[0.1 + 0.01 * j, 0.2, 0.1], frequency_hz=[1.0, 0.5, 0.25])
+        tables.set(0, ref)
+        owners = [ref, *kept]
+        steps = rng.integers(0, horizon + 1, size=3)
+        rows = zip(owners, steps, strict=True)
+        want = np.array([_tables_of([r], horizon, dt)[0, s] for r, s in rows])
+        np.testing.assert_array_equal(tables.lookup(steps), want)
+        np.testing.assert_array_equal(tables.lookup(steps[1:], np.array([1, 2])), want[1:])
+        assert len(tables.stack) <= 2 * ReferenceTables.MAX_CACHED
+    steps = np.array([horizon + 7, 3, horizon + 1])
+    rows = tables.lookup(steps)
+    np.testing.assert_array_equal(rows[1], _tables_of([kept[0]], horizon, dt)[0, 3])
+    for i in (0, 2):
+        owner = ref if i == 0 else kept[1]
+        beyond = np.concatenate(owner(steps[i : i + 1] * dt), axis=-1)[0]
+        np.testing.assert_array_equal(rows[i], beyond)

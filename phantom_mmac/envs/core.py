@@ -26,7 +26,7 @@ import numpy as np
 from phantom_mmac._numba import JIT
 from phantom_mmac.envs.episode import EpisodeFactory, EpisodeSpec, reference_option
 from phantom_mmac.envs.observation import OBS_DIM
-from phantom_mmac.envs.plant import OK, TERMINATION_REASONS, PlantBatch
+from phantom_mmac.envs.plant import OK, TERMINATION_REASONS, PlantBatch, encoder_reading
 from phantom_mmac.envs.reference import Reference
 
 ERROR_SCALE = 0.02  # rad: an error of this size costs 1 per joint and step
@@ -37,92 +37,121 @@ FAILURE_ERROR = 0.25  # rad: half the reference amplitude; beyond it tracking ha
 UNBOUNDED_EPISODE_STEPS = 4800
 
 
-@nb.njit(**JIT)
-def _step_costs(q, ref, tau, torque_weights, scale2, cap, error, tracking, torque, reward):
-    """Per env i: ``error[i] = q[i] − ref[i, :3]``, the capped tracking cost Σ e² / ``scale2``
-    (at most ``cap``), the torque cost Σ ``torque_weights`` τ² and the reward −(sum of both),
-    in one compiled pass instead of ten NumPy calls (a third of a single env's step).
+@nb.njit(inline="always", **JIT)
+def _env_costs(i, q, ref, tau, torque_weights, scale2, cap, error, tracking, torque, reward):
+    """Env i's ``error[i] = q[i] − ref[i, :3]``, capped tracking cost Σ e² / ``scale2`` (at
+    most ``cap``), torque cost Σ ``torque_weights`` τ² and reward −(sum of both).
 
     The sums are ordered as ``np.einsum`` orders them, which computed these terms before (so
     the rewards are the same to the bit; tests/test_env_fast_paths.py compares): the squared
     error as (e0² + e2²) + e1² (its two-lane SIMD loop with the third term in the first lane),
     the torque cost left to right."""
+    e0, e1, e2 = q[i, 0] - ref[i, 0], q[i, 1] - ref[i, 1], q[i, 2] - ref[i, 2]
+    error[i, 0], error[i, 1], error[i, 2] = e0, e1, e2
+    cost = ((e0 * e0 + e2 * e2) + e1 * e1) / scale2
+    cost = cost if cost < cap else cap
+    t0, t1, t2 = tau[i, 0], tau[i, 1], tau[i, 2]
+    effort = t0 * t0 * torque_weights[0] + t1 * t1 * torque_weights[1]
+    effort = effort + t2 * t2 * torque_weights[2]
+    tracking[i] = cost
+    torque[i] = effort
+    reward[i] = -(cost + effort)
+
+
+@nb.njit(**JIT)
+def _step_costs(q, ref, tau, torque_weights, scale2, cap, error, tracking, torque, reward):
+    """:func:`_env_costs` of every env, in one compiled pass instead of ten NumPy calls (a third
+    of a single env's step)."""
     for i in range(q.shape[0]):
-        e0, e1, e2 = q[i, 0] - ref[i, 0], q[i, 1] - ref[i, 1], q[i, 2] - ref[i, 2]
-        error[i, 0], error[i, 1], error[i, 2] = e0, e1, e2
-        cost = ((e0 * e0 + e2 * e2) + e1 * e1) / scale2
-        cost = cost if cost < cap else cap
-        t0, t1, t2 = tau[i, 0], tau[i, 1], tau[i, 2]
-        effort = t0 * t0 * torque_weights[0] + t1 * t1 * torque_weights[1]
-        effort = effort + t2 * t2 * torque_weights[2]
-        tracking[i] = cost
-        torque[i] = effort
-        reward[i] = -(cost + effort)
+        _env_costs(i, q, ref, tau, torque_weights, scale2, cap, error, tracking, torque, reward)
+
+
+@nb.njit(**JIT)
+def _observe_and_score(
+    q, steps, slot, tables, resolution, noise_counts, noise, quantize, obs, tau,
+    torque_weights, scale2, cap, error, tracking, torque, reward,
+):  # fmt: skip
+    """What a step returns besides the plant's state, for every env in one pass: the
+    observation ``obs (n, 12)`` (:func:`~phantom_mmac.envs.plant.encoder_reading` of ``q``, the
+    reference row ``tables[slot[i], steps[i]]``) and :func:`_env_costs` against that reference
+    (the step's ten NumPy calls and three temporaries were a fifth of a 4096-env step).
+    Returns False, with nothing valid written, if an env is past the tables' horizon (the
+    caller then computes its reference from the closed form)."""
+    horizon = tables.shape[1] - 1
+    for i in range(q.shape[0]):
+        if steps[i] > horizon:
+            return False
+    ref = obs[:, 3:]
+    for i in range(q.shape[0]):
+        for c in range(3):
+            drawn = noise[i, c] if noise_counts[i] > 0.0 else 0.0
+            obs[i, c] = encoder_reading(q[i, c], resolution[c], noise_counts[i], drawn, quantize)
+        row = tables[slot[i], steps[i]]
+        for c in range(9):
+            ref[i, c] = row[c]
+        _env_costs(i, q, ref, tau, torque_weights, scale2, cap, error, tracking, torque, reward)
+    return True
 
 
 class ReferenceTables:
     """Per-env references, sampled once at the control instants k·dt of an episode.
 
     The references are exact closed forms; tabulating them at reset moves their cost out of
-    the step. Envs sharing one reference object share one table (the usual case: one lookup)."""
+    the step. Envs sharing one reference object share one table (the usual case). The tables
+    are the rows of one array, :attr:`stack` ``(tables, horizon + 1, 9)``, so that a compiled
+    step reads env i's row as ``stack[slot[i], step]``."""
 
     MAX_CACHED = 8
 
     def __init__(self, n: int, dt: float, horizon_steps: int) -> None:
         self.dt = dt
         self.horizon = horizon_steps
-        self.slot = np.full(n, -1, dtype=np.int64)  # env -> index into self._tables
-        self._tables: list[tuple[Reference, np.ndarray]] = []
+        self.slot = np.full(n, -1, dtype=np.int64)  # env -> its table's index in the stack
+        self.stack = np.empty((0, horizon_steps + 1, 9))  # grown as references come
+        self._references: list[Reference] = []  # of the tables, in stack order
         self._users: list[int] = []
-        self._live: list[int] = []
 
     def set(self, i: int, reference: Reference) -> None:
-        k = next((j for j, e in enumerate(self._tables) if e[0] is reference), -1)
+        k = next((j for j, r in enumerate(self._references) if r is reference), -1)
         if k < 0:
             self._evict_unused()
+            k = len(self._references)
+            if k == len(self.stack):
+                grown = np.empty((max(1, 2 * k), *self.stack.shape[1:]))
+                grown[:k] = self.stack[:k]
+                self.stack = grown
             t = np.arange(self.horizon + 1) * self.dt
-            self._tables.append((reference, np.concatenate(reference(t), axis=-1)))
+            self.stack[k] = np.concatenate(reference(t), axis=-1)
+            self._references.append(reference)
             self._users.append(0)
-            k = len(self._tables) - 1
         old = int(self.slot[i])
         if old >= 0:
             self._users[old] -= 1
         self._users[k] += 1
         self.slot[i] = k
-        self._live = [j for j, users in enumerate(self._users) if users > 0]
 
     def _evict_unused(self) -> None:
         # Unused tables stay cached (the next reset usually reuses the same reference) until
         # there are too many; then they are dropped and the slots renumbered.
-        if len(self._tables) < self.MAX_CACHED:
+        if len(self._references) < self.MAX_CACHED:
             return
         keep = [k for k, users in enumerate(self._users) if users > 0]
-        renumber = np.full(len(self._tables) + 1, -1, dtype=np.int64)
+        renumber = np.full(len(self._references) + 1, -1, dtype=np.int64)
         renumber[keep] = np.arange(len(keep))
         self.slot = renumber[self.slot]
-        self._tables = [self._tables[k] for k in keep]
+        self.stack[: len(keep)] = self.stack[keep]
+        self._references = [self._references[k] for k in keep]
         self._users = [self._users[k] for k in keep]
 
     def lookup(self, steps: np.ndarray, index: np.ndarray | None = None) -> np.ndarray:
         """``(k, 9)``: ``[q_des, dq_des, ddq_des]`` of envs ``index`` (all if None) at
-        ``steps·dt``."""
-        live = self._live
-        if len(live) == 1:
-            return self._rows(live[0], steps)
+        ``steps·dt``; beyond the tables' horizon from the references' closed forms."""
         slots = self.slot if index is None else self.slot[index]
-        out = np.empty((len(steps), 9))
-        for k in live:
-            idx = np.flatnonzero(slots == k)
-            out[idx] = self._rows(k, steps[idx])
-        return out
-
-    def _rows(self, k: int, steps: np.ndarray) -> np.ndarray:
-        reference, table = self._tables[k]
-        if steps.max() <= self.horizon:
-            return table[steps]
-        rows = table[np.minimum(steps, self.horizon)]
+        rows = self.stack[slots, np.minimum(steps, self.horizon)]
         beyond = steps > self.horizon
-        rows[beyond] = np.concatenate(reference(steps[beyond] * self.dt), axis=-1)
+        for j in np.flatnonzero(beyond):
+            reference = self._references[slots[j]]
+            rows[j] = np.concatenate(reference(steps[j : j + 1] * self.dt), axis=-1)[0]
         return rows
 
 
@@ -212,12 +241,15 @@ class TrackingCore:
             raise ValueError(f"action must be finite (joint torques N·m), got {a}")
         return a.reshape(self.n, 3)
 
-    def observe(self, index: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """``(obs (k, 12), reference (k, 9))`` now, for envs ``index`` (all when None)."""
+    def observe(
+        self, index: np.ndarray | None = None, noise: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(obs (k, 12), reference (k, 9))`` now, for envs ``index`` (all when None), with
+        the encoder noise ``noise`` if already drawn (see :meth:`PlantBatch.measure`)."""
         steps = self.plant.steps if index is None else self.plant.steps[index]
         ref = self.references.lookup(steps, index)
         obs = np.empty((len(steps), OBS_DIM))
-        obs[:, :3] = self.plant.measure(index)
+        obs[:, :3] = self.plant.measure(index, noise)
         obs[:, 3:] = ref
         return obs, ref
 
@@ -238,13 +270,18 @@ class TrackingCore:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """One control period for all envs: ``(obs, reward, terminated, truncated, info)``."""
         tau, theta, code = self.plant.step(action)
-        obs, ref = self.observe()
-        error = np.empty((self.n, 3))
-        tracking_cost, torque_cost, reward = np.empty(self.n), np.empty(self.n), np.empty(self.n)
-        _step_costs(
-            self.plant.q, ref, tau, self._torque_weights, self.error_scale**2,
-            self.error_cost_cap, error, tracking_cost, torque_cost, reward,
-        )  # fmt: skip
+        plant, n = self.plant, self.n
+        obs, error = np.empty((n, OBS_DIM)), np.empty((n, 3))
+        tracking_cost, torque_cost, reward = np.empty(n), np.empty(n), np.empty(n)
+        costs = (self._torque_weights, self.error_scale**2, self.error_cost_cap, error,
+                 tracking_cost, torque_cost, reward)  # fmt: skip
+        noise = plant.encoder_noise(plant.rows)
+        if not _observe_and_score(
+            plant.q, plant.steps, self.references.slot, self.references.stack,
+            plant.resolution, plant.noise_counts, noise, plant.config.quantize, obs, tau, *costs,
+        ):  # fmt: skip
+            obs, ref = self.observe(noise=noise)  # past the tables: the closed forms
+            _step_costs(plant.q, ref, tau, *costs)
         terminated = code != OK
         any_terminated = bool(terminated.any())
         terminal_cost = np.zeros(self.n)

@@ -388,7 +388,7 @@ class PlantBatch:
         self._sched[:, :, S_T] = np.inf
         self._tau_applied = np.zeros((n, 3))
         self._code = np.zeros(n, dtype=np.int8)
-        self._rows = np.arange(n)
+        self.rows = np.arange(n)  # every env's index
         self._limits = np.concatenate(
             [
                 self.tau_max, JOINT_LOWER, JOINT_UPPER,
@@ -486,19 +486,58 @@ class PlantBatch:
         )  # fmt: skip
         return self._tau_applied.copy(), self.theta.copy(), self._code.copy()
 
-    def measure(self, index: np.ndarray | None = None) -> np.ndarray:
+    def encoder_noise(self, envs: np.ndarray) -> np.ndarray:
+        """This reading's encoder noise [counts] of envs ``envs (k,)``, ``(k, 3)``, drawn from
+        each noisy env's own stream (so a batch equals single envs); ``(0, 3)`` when no env has
+        noise (nothing is drawn, and :func:`encoder_reading` reads none)."""
+        if not self._any_noise:
+            return _NO_NOISE
+        noise = np.zeros((len(envs), 3))
+        for j in np.flatnonzero(self.noise_counts[envs] > 0):
+            i = envs[j]
+            noise[j] = self.noise_counts[i] * self._noise_rngs[i].standard_normal(3)
+        return noise
+
+    def measure(
+        self, index: np.ndarray | None = None, noise: np.ndarray | None = None
+    ) -> np.ndarray:
         """Encoder reading of envs ``index`` (all when None), ``(k, 3)`` [rad]: the true angle
-        plus optional Gaussian noise (std in counts), rounded to whole counts when quantization
-        is on. Noise is drawn from each env's own stream, so a batch equals single envs."""
-        if index is None:
-            envs, counts = self._rows, self.q / self.resolution
-        else:
-            envs = np.asarray(index, dtype=np.int64)
-            counts = self.q[envs] / self.resolution
-        if self._any_noise:
-            for j in np.flatnonzero(self.noise_counts[envs] > 0):
-                i = envs[j]
-                counts[j] += self.noise_counts[i] * self._noise_rngs[i].standard_normal(3)
-        if self.config.quantize:
-            counts = np.rint(counts)
-        return counts * self.resolution
+        plus optional Gaussian noise (std in counts; ``noise``, the draw of
+        :meth:`encoder_noise` for these envs, if made already), rounded to whole counts when
+        quantization is on (:func:`encoder_reading`)."""
+        envs = self.rows if index is None else np.asarray(index, dtype=np.int64)
+        noise = self.encoder_noise(envs) if noise is None else noise
+        out = np.empty((len(envs), 3))
+        _read_encoders(
+            self.q, envs, self.resolution, self.noise_counts, noise, self.config.quantize, out
+        )
+        return out
+
+
+_NO_NOISE = np.zeros((0, 3))
+_NO_NOISE.flags.writeable = False
+
+
+@nb.njit(inline="always", **JIT)
+def encoder_reading(q, resolution, noise_std, noise, quantize):
+    """One encoder's reading [rad] of the true angle ``q`` [rad]: ``q / resolution`` counts,
+    plus ``noise`` [counts] where the env has noise (``noise_std`` > 0; without, nothing is
+    added, so a reading of −0.0 stays −0.0), rounded to whole counts (half to even) when
+    ``quantize``, times ``resolution`` [rad/count]."""
+    counts = q / resolution
+    if noise_std > 0.0:
+        counts += noise
+    if quantize:
+        counts = np.rint(counts)
+    return counts * resolution
+
+
+@nb.njit(**JIT)
+def _read_encoders(q, envs, resolution, noise_counts, noise, quantize, out):
+    """``out[j]`` := the encoder reading of env ``envs[j]`` (``noise`` row j, see
+    :meth:`PlantBatch.encoder_noise`)."""
+    for j in range(envs.shape[0]):
+        i = envs[j]
+        for c in range(3):
+            drawn = noise[j, c] if noise_counts[i] > 0.0 else 0.0
+            out[j, c] = encoder_reading(q[i, c], resolution[c], noise_counts[i], drawn, quantize)
