@@ -147,9 +147,10 @@ class ReferenceTables:
         """``(k, 9)``: ``[q_des, dq_des, ddq_des]`` of envs ``index`` (all if None) at
         ``steps·dt``; beyond the tables' horizon from the references' closed forms."""
         slots = self.slot if index is None else self.slot[index]
+        if steps.max() <= self.horizon:
+            return self.stack[slots, steps]
         rows = self.stack[slots, np.minimum(steps, self.horizon)]
-        beyond = steps > self.horizon
-        for j in np.flatnonzero(beyond):
+        for j in np.flatnonzero(steps > self.horizon):
             reference = self._references[slots[j]]
             rows[j] = np.concatenate(reference(steps[j : j + 1] * self.dt), axis=-1)[0]
         return rows
