@@ -8,11 +8,19 @@ import numpy as np
 import pytest
 
 from phantom_mmac.envs.core import (
+    C_COLS,
     ERROR_SCALE,
+    F_TERMINATED,
+    F_TRUNCATED,
+    S_REWARD,
+    S_ROWS,
+    S_T,
+    S_TERMINAL,
+    S_TORQUE,
+    S_TRACKING,
     TORQUE_WEIGHT,
     ReferenceTables,
-    _observe_and_score,
-    _step_costs,
+    _step_outputs,
 )
 from phantom_mmac.envs.dynamics import PhantomParameters, point_mass_theta
 from phantom_mmac.envs.episode import EpisodeFactory, PlantRandomization, _child
@@ -94,44 +102,52 @@ def test_build_many_equals_build_per_seed() -> None:
             np.testing.assert_array_equal(getattr(spec, name), getattr(one, name))
 
 
-def test_step_costs_equal_the_numpy_formulas_bit_for_bit() -> None:
-    """The fused reward pass gives what np.einsum gave (the previous code), errors of every
-    size from 1e-9 rad to past the cap included."""
-    rng = np.random.default_rng(70400)
-    n = 20000
-    q = rng.uniform(-1.0, 1.0, size=(n, 3))
-    ref = q[:, [0, 1, 2, 0, 1, 2, 0, 1, 2]] + rng.normal(size=(n, 9)) * 10.0 ** rng.uniform(
-        -9, 0, size=(n, 1)
-    )
-    tau = rng.uniform(-0.4, 0.4, size=(n, 3))
-    weights = TORQUE_WEIGHT / np.array([0.38, 0.32, 0.32]) ** 2
-    cap = 3 * (0.25 / ERROR_SCALE) ** 2
-    out = np.empty((n, 3)), np.empty(n), np.empty(n), np.empty(n)
-    _step_costs(q, ref, tau, weights, ERROR_SCALE**2, cap, *out)
-    error = q - ref[:, :3]
-    tracking = np.minimum(np.einsum("ij,ij->i", error, error) / ERROR_SCALE**2, cap)
-    torque = np.einsum("ij,ij,j->i", tau, tau, weights)
-    assert 0 < np.count_nonzero(tracking == cap) < n
-    np.testing.assert_array_equal(out[0], error)
-    np.testing.assert_array_equal(out[1], tracking)
-    np.testing.assert_array_equal(out[2], torque)
-    np.testing.assert_array_equal(out[3], -(tracking + torque))
-
-
 def _tables_of(references, horizon: int, dt: float) -> np.ndarray:
     """The reference tables as the step reads them, computed here: rows k·dt, k ≤ horizon."""
     t = np.arange(horizon + 1) * dt
     return np.stack([np.concatenate(r(t), axis=-1) for r in references])
 
 
+WEIGHTS = TORQUE_WEIGHT / np.array([0.38, 0.32, 0.32]) ** 2
+CAP = 3 * (0.25 / ERROR_SCALE) ** 2
+MAX_STEP_COST = CAP + 3 * TORQUE_WEIGHT
+
+
+def _step_outputs_by_name(observe, q, steps, code, slot, tables, noise_counts, noise, quantize,
+                          tau, length, max_steps, obs):  # fmt: skip
+    """The compiled pass's outputs by name (its return value as "ended"); q̇ and t made up,
+    and their copies checked."""
+    n = len(q)
+    dq, t = -2.0 * q, steps * 0.005
+    res = np.array(PlantConfig().encoder_resolution)
+    constants = np.concatenate(
+        [WEIGHTS, [ERROR_SCALE**2, CAP, length, max_steps, MAX_STEP_COST], res, [quantize]]
+    )
+    assert len(constants) == C_COLS
+    states, error = np.empty((2, n, 3)), np.empty((n, 3))
+    scalars, flags = np.empty((S_ROWS, n)), np.empty((2, n), dtype=bool)
+    ended = _step_outputs(observe, q, dq, t, steps, code, tau, slot, tables, noise_counts, noise,
+                          constants, obs, states, error, scalars, flags)  # fmt: skip
+    if ended >= 0:  # else nothing is written
+        np.testing.assert_array_equal(states[1], dq)
+        np.testing.assert_array_equal(scalars[S_T], t)
+    return {
+        "ended": ended, "q": states[0], "error": error, "tracking": scalars[S_TRACKING],
+        "torque": scalars[S_TORQUE], "reward": scalars[S_REWARD],
+        "terminal": scalars[S_TERMINAL], "terminated": flags[F_TERMINATED],
+        "truncated": flags[F_TRUNCATED],
+    }  # fmt: skip
+
+
 @pytest.mark.parametrize("quantize", [True, False])
-def test_observe_and_score_equals_the_numpy_formulas_bit_for_bit(quantize: bool) -> None:
-    """The fused observation and reward pass of a step is the encoder formula
-    rint(q / res + noise) · res, the table row and the costs of _step_costs, to the bit: angles
-    on exact half counts (rounded to even) and −0.0 included; noise added only where an env
-    has noise (−0.0 stays −0.0 without)."""
+def test_a_steps_outputs_equal_the_numpy_formulas_bit_for_bit(quantize: bool) -> None:
+    """The compiled pass of a step is the NumPy formulas the step used
+    before, to the bit: the encoder rint(q / res + noise) · res (half counts rounded to even,
+    noise only where an env has noise, so −0.0 stays −0.0), the table row, the costs in
+    np.einsum's summation order (errors of every size from 1e-9 rad to past the cap), the
+    terminal cost of a termination and the truncation."""
     rng = np.random.default_rng(70410)
-    n, horizon, dt = 3000, 50, 0.005
+    n, horizon, dt, length = 3000, 50, 0.005, 60
     res = np.array(PlantConfig().encoder_resolution)
     q = rng.uniform(-1.0, 1.0, size=(n, 3))
     q[:200] = (rng.integers(-2000, 2000, size=(200, 3)) + 0.5) * res  # half counts
@@ -140,35 +156,59 @@ def test_observe_and_score_equals_the_numpy_formulas_bit_for_bit(quantize: bool)
     noise_counts[200:205] = 0.0
     noise = noise_counts[:, None] * rng.standard_normal((n, 3))
     tables = _tables_of(REFERENCES[:3], horizon, dt)
+    tables[:, :, :3] = q[:1] + rng.normal(size=(3, horizon + 1, 3)) * 10.0 ** rng.uniform(
+        -9, 0, size=(3, horizon + 1, 1)
+    )  # references near q: errors of every size
     slot = rng.integers(0, 3, size=n)
     steps = rng.integers(0, horizon + 1, size=n)
+    code = np.where(rng.uniform(size=n) < 0.1, rng.integers(1, 4, size=n), 0).astype(np.int8)
     tau = rng.uniform(-0.4, 0.4, size=(n, 3))
-    weights = TORQUE_WEIGHT / np.array([0.38, 0.32, 0.32]) ** 2
-    cap = 3 * (0.25 / ERROR_SCALE) ** 2
-    obs = np.full((n, 12), np.nan)
-    out = np.empty((n, 3)), np.empty(n), np.empty(n), np.empty(n)
-    assert _observe_and_score(
-        q, steps, slot, tables, res, noise_counts, noise, quantize, obs, tau, weights,
-        ERROR_SCALE**2, cap, *out,
-    )  # fmt: skip
+    q[210:] = tables[slot[210:], steps[210:], :3] + rng.normal(size=(n - 210, 3)) * 10.0 ** (
+        rng.uniform(-9, 0, size=(n - 210, 1))
+    )
+
     counts = q / res
     noisy = noise_counts > 0
     counts[noisy] += noise[noisy]
-    expected = (np.rint(counts) if quantize else counts) * res
-    np.testing.assert_array_equal(obs[:, :3], expected)
+    ref = tables[slot, steps]
+    error = q - ref[:, :3]
+    tracking = np.minimum(np.einsum("ij,ij->i", error, error) / ERROR_SCALE**2, CAP)
+    torque = np.einsum("ij,ij,j->i", tau, tau, WEIGHTS)
+    terminated = code != 0
+    terminal = np.zeros(n)
+    terminal[terminated] = np.maximum(length - steps[terminated], 0) * MAX_STEP_COST
+    expected = {
+        "q": q, "error": error, "tracking": tracking, "torque": torque,
+        "reward": -(tracking + torque) - terminal, "terminal": terminal,
+        "terminated": terminated, "truncated": (steps >= 40) & ~terminated,
+    }  # fmt: skip
+    assert 0 < np.count_nonzero(tracking == CAP) < n
+    obs = np.full((n, 12), np.nan)
+    out = _step_outputs_by_name(True, q, steps, code, slot, tables, noise_counts, noise,
+                                quantize, tau, length, 40, obs)  # fmt: skip
+    np.testing.assert_array_equal(obs[:, :3], (np.rint(counts) if quantize else counts) * res)
     assert np.signbit(obs[200:205, :3]).all()  # −0.0 read without noise stays −0.0
-    np.testing.assert_array_equal(obs[:, 3:], tables[slot, steps])
-    costs = np.empty((n, 3)), np.empty(n), np.empty(n), np.empty(n)
-    _step_costs(q, tables[slot, steps], tau, weights, ERROR_SCALE**2, cap, *costs)
-    for got, want in zip(out, costs, strict=True):
-        np.testing.assert_array_equal(got, want)
-    # one env past the tables' horizon: False, and nothing written
-    steps[17] = horizon + 1
+    np.testing.assert_array_equal(obs[:, 3:], ref)
+    assert out["ended"] == np.count_nonzero(terminated)
+    for key, value in expected.items():
+        np.testing.assert_array_equal(out[key], value, err_msg=key)
+    # no episode length: nothing is truncated
+    out = _step_outputs_by_name(True, q, steps, code, slot, tables, noise_counts, noise,
+                                quantize, tau, length, -1, obs)  # fmt: skip
+    assert not out["truncated"].any()
+    # without observing: the given observation's reference (here: the one just written)
+    given = obs.copy()
+    out = _step_outputs_by_name(False, q, steps, code, slot, tables[:, :1], noise_counts,
+                                noise, quantize, tau, length, 40, obs)  # fmt: skip
+    np.testing.assert_array_equal(obs, given)
+    np.testing.assert_array_equal(out["reward"], expected["reward"])
+    # one env past the tables' horizon: −1, and nothing written
+    late = steps.copy()
+    late[17] = horizon + 1
     obs[:] = np.nan
-    assert not _observe_and_score(
-        q, steps, slot, tables, res, noise_counts, noise, quantize, obs, tau, weights,
-        ERROR_SCALE**2, cap, *out,
-    )  # fmt: skip
+    out = _step_outputs_by_name(True, q, late, code, slot, tables, noise_counts, noise,
+                                quantize, tau, length, 40, obs)  # fmt: skip
+    assert out["ended"] == -1
     assert np.isnan(obs).all()
 
 
@@ -199,3 +239,31 @@ def test_reference_tables_keep_every_envs_rows_through_growth_and_eviction() -> 
         owner = ref if i == 0 else kept[1]
         beyond = np.concatenate(owner(steps[i : i + 1] * dt), axis=-1)[0]
         np.testing.assert_array_equal(rows[i], beyond)
+
+
+def test_an_episode_without_length_steps_past_the_tables_on_the_closed_forms() -> None:
+    """duration=None tabulates 60 s of reference; later steps read the closed form. Under PD
+    control (no termination), the observation's reference part, the error and the reward past
+    12000 steps are those of the closed form at k·dt."""
+    import gymnasium as gym
+
+    from phantom_mmac.policies import make_policy
+
+    env = gym.make("PhantomTracking-v0", duration=None, disable_env_checker=True)
+    core = env.unwrapped.core
+    horizon, dt = core.references.horizon, core.plant.config.dt
+    policy = make_policy("pd")
+    obs, _ = env.reset(seed=70430)
+    reference = core.references._references[0]
+    for k in range(1, horizon + 6):
+        action, _ = policy.predict(obs)
+        obs, reward, terminated, truncated, info = env.step(action)
+        assert not (terminated or truncated)
+        if k >= horizon - 1:
+            want = np.concatenate(reference(np.array([k]) * dt), axis=-1)[0]
+            np.testing.assert_allclose(obs[3:], want, rtol=0, atol=1e-15)
+            np.testing.assert_array_equal(info["tracking_error"], info["q"] - obs[3:6])
+            e = info["tracking_error"]
+            cost = min(((e[0] ** 2 + e[2] ** 2) + e[1] ** 2) / ERROR_SCALE**2, CAP)
+            assert reward == -(cost + info["torque_cost"])
+    assert core.plant.steps[0] > horizon

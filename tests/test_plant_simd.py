@@ -399,3 +399,36 @@ def test_divergence_ends_the_episode_with_its_reason():
         ends[plant_math] = (k, info["termination_reason"])
     assert ends["simd"] == ends["libm"]
     assert ends["simd"][1] == "joint_limit_exceeded" and 40 < ends["simd"][0] < 80
+
+
+@nb.njit(cache=False)
+def _no_hint():
+    return None
+
+
+def test_the_sin_cos_table_is_read_lane_by_lane_with_the_same_numbers():
+    """The default lane kernel's sin/cos pass reads glibc's table lane by lane (the
+    prefer-no-gather hint: no gather instruction in its packed loop), and the same source
+    without the hint, which gathers on AVX-512, gives the same sines and cosines to the bit."""
+    cpuinfo = Path("/proc/cpuinfo")
+    flags = cpuinfo.read_text() if cpuinfo.exists() else ""
+    if not re.search(r"\bavx2\b", flags):
+        pytest.skip("no AVX2: the vector width to look for is unknown")
+    hinted = nb.njit(cache=False, error_model="numpy")(integrator_lanes._trig_lanes_py)
+    plain = nb.njit(cache=False, error_model="numpy")(
+        variant(integrator_lanes._trig_lanes_py, "_plain", prefer_no_gather=_no_hint)
+    )
+    rng = np.random.default_rng(72030)
+    lanes = integrator_lanes.LANES
+    trig = slice(integrator_lanes.TRIG * lanes, (integrator_lanes.COVERED + 1) * lanes)
+    for _ in range(200):
+        block = rng.uniform(-2.4, 2.4, size=integrator_lanes.BLOCK_SIZE)
+        a, b = block.copy(), block.copy()
+        hinted(a)
+        plain(b)
+        np.testing.assert_array_equal(a[trig], b[trig])
+    asm = next(iter(hinted.inspect_asm().values()))
+    assert re.search(r"vfn?m(add|sub)\d+pd\s+[^\n]*[yz]mm", asm)  # packed code
+    assert "gather" not in asm
+    if re.search(r"\bavx512f\b", flags):
+        assert "vgatherqpd" in next(iter(plain.inspect_asm().values()))

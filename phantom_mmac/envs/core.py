@@ -37,10 +37,27 @@ FAILURE_ERROR = 0.25  # rad: half the reference amplitude; beyond it tracking ha
 UNBOUNDED_EPISODE_STEPS = 4800
 
 
+# The step's compiled pass takes a few buffers, its constants in one array (the package's
+# kernels take at most 20 parameters, tests/test_signatures.py), and fills a few fresh arrays
+# whose rows are what the step returns (each row contiguous, a new array each step):
+# constants (C_COLS,): torque weights (3), error scale², cost cap, episode length [steps] for
+# the terminal cost, max steps (−1: none), cost bound per step, encoder resolution (3),
+# quantize (0/1)
+C_WEIGHTS, C_SCALE2, C_CAP, C_LENGTH, C_MAX_STEPS, C_STEP_COST, C_RESOLUTION, C_QUANTIZE = (
+    0, 3, 4, 5, 6, 7, 8, 11,
+)  # fmt: skip
+C_COLS = 12
+# scalars (S_ROWS, n): time [s], tracking cost, torque cost, reward, terminal cost
+S_T, S_TRACKING, S_TORQUE, S_REWARD, S_TERMINAL, S_ROWS = 0, 1, 2, 3, 4, 5
+# flags (2, n) bool: terminated, truncated; states (2, n, 3): q, q̇ (copies for info)
+F_TERMINATED, F_TRUNCATED = 0, 1
+
+
 @nb.njit(inline="always", **JIT)
-def _env_costs(i, q, ref, tau, torque_weights, scale2, cap, error, tracking, torque, reward):
-    """Env i's ``error[i] = q[i] − ref[i, :3]``, capped tracking cost Σ e² / ``scale2`` (at
-    most ``cap``), torque cost Σ ``torque_weights`` τ² and reward −(sum of both).
+def _env_costs(i, q, ref, tau, constants, error, scalars):
+    """Env i's ``error[i] = q[i] − ref[i, :3]``, capped tracking cost Σ e² / error scale² (at
+    most the cap), torque cost Σ weight τ² and reward −(sum of both), into ``scalars[:, i]``
+    (as ten NumPy calls they were a third of a single env's step).
 
     The sums are ordered as ``np.einsum`` orders them, which computed these terms before (so
     the rewards are the same to the bit; tests/test_env_fast_paths.py compares): the squared
@@ -48,49 +65,67 @@ def _env_costs(i, q, ref, tau, torque_weights, scale2, cap, error, tracking, tor
     the torque cost left to right."""
     e0, e1, e2 = q[i, 0] - ref[i, 0], q[i, 1] - ref[i, 1], q[i, 2] - ref[i, 2]
     error[i, 0], error[i, 1], error[i, 2] = e0, e1, e2
-    cost = ((e0 * e0 + e2 * e2) + e1 * e1) / scale2
+    cap = constants[C_CAP]
+    cost = ((e0 * e0 + e2 * e2) + e1 * e1) / constants[C_SCALE2]
     cost = cost if cost < cap else cap
     t0, t1, t2 = tau[i, 0], tau[i, 1], tau[i, 2]
-    effort = t0 * t0 * torque_weights[0] + t1 * t1 * torque_weights[1]
-    effort = effort + t2 * t2 * torque_weights[2]
-    tracking[i] = cost
-    torque[i] = effort
-    reward[i] = -(cost + effort)
+    effort = t0 * t0 * constants[C_WEIGHTS] + t1 * t1 * constants[C_WEIGHTS + 1]
+    effort = effort + t2 * t2 * constants[C_WEIGHTS + 2]
+    scalars[S_TRACKING, i] = cost
+    scalars[S_TORQUE, i] = effort
+    scalars[S_REWARD, i] = -(cost + effort)
 
 
-@nb.njit(**JIT)
-def _step_costs(q, ref, tau, torque_weights, scale2, cap, error, tracking, torque, reward):
-    """:func:`_env_costs` of every env, in one compiled pass instead of ten NumPy calls (a third
-    of a single env's step)."""
-    for i in range(q.shape[0]):
-        _env_costs(i, q, ref, tau, torque_weights, scale2, cap, error, tracking, torque, reward)
+@nb.njit(**JIT, error_model="numpy")  # its divisors are > 0: no zero-division branch
+def _step_outputs(observe, q, dq, t, steps, code, tau, slot, tables, noise_counts, noise,
+                  constants, obs, states, error, scalars, flags):  # fmt: skip
+    """Everything a step returns besides the plant's torque and θ, for every env in one pass
+    (the NumPy calls and temporaries it replaces were a sixth of a 4096-env step): with
+    ``observe``, the observation ``obs (n, 12)`` (:func:`~phantom_mmac.envs.plant.encoder_reading`
+    of ``q``, with ``noise`` [counts] where ``noise_counts`` > 0, and the reference row
+    ``tables[slot[i], steps[i]]``), else ``obs`` as given; then the step's end against the
+    reference in ``obs[:, 3:]`` (below). Returns the number of envs that terminated, or −1, with
+    nothing written, when observing and an env is past the tables' horizon (the caller then
+    fills ``obs`` from the references' closed forms and calls again without ``observe``).
 
-
-@nb.njit(**JIT)
-def _observe_and_score(
-    q, steps, slot, tables, resolution, noise_counts, noise, quantize, obs, tau,
-    torque_weights, scale2, cap, error, tracking, torque, reward,
-):  # fmt: skip
-    """What a step returns besides the plant's state, for every env in one pass: the
-    observation ``obs (n, 12)`` (:func:`~phantom_mmac.envs.plant.encoder_reading` of ``q``, the
-    reference row ``tables[slot[i], steps[i]]``) and :func:`_env_costs` against that reference
-    (the step's ten NumPy calls and three temporaries were a fifth of a 4096-env step).
-    Returns False, with nothing valid written, if an env is past the tables' horizon (the
-    caller then computes its reference from the closed form)."""
-    horizon = tables.shape[1] - 1
-    for i in range(q.shape[0]):
-        if steps[i] > horizon:
-            return False
+    After the observation, per env: copies of its state for ``info``, :func:`_env_costs`,
+    whether it terminated (``code`` not OK: then the cost bound per step for each step of the
+    episode's length it did not play, subtracted from its reward) or was truncated (the max
+    steps reached). (Written here, not as an inlined function of its own: numba's inlining
+    made that loop five times slower.)"""
+    n = q.shape[0]
+    if observe:
+        horizon = tables.shape[1] - 1
+        for i in range(n):
+            if steps[i] > horizon:
+                return -1
+    resolution, quantize = constants[C_RESOLUTION : C_RESOLUTION + 3], constants[C_QUANTIZE] > 0
+    length, max_steps = int(constants[C_LENGTH]), int(constants[C_MAX_STEPS])
     ref = obs[:, 3:]
-    for i in range(q.shape[0]):
+    ended = 0
+    for i in range(n):
+        if observe:
+            for c in range(3):
+                drawn = noise[i, c] if noise_counts[i] > 0.0 else 0.0
+                obs[i, c] = encoder_reading(
+                    q[i, c], resolution[c], noise_counts[i], drawn, quantize
+                )
+            row = tables[slot[i], steps[i]]
+            for c in range(9):
+                ref[i, c] = row[c]
         for c in range(3):
-            drawn = noise[i, c] if noise_counts[i] > 0.0 else 0.0
-            obs[i, c] = encoder_reading(q[i, c], resolution[c], noise_counts[i], drawn, quantize)
-        row = tables[slot[i], steps[i]]
-        for c in range(9):
-            ref[i, c] = row[c]
-        _env_costs(i, q, ref, tau, torque_weights, scale2, cap, error, tracking, torque, reward)
-    return True
+            states[0, i, c], states[1, i, c] = q[i, c], dq[i, c]
+        scalars[S_T, i] = t[i]
+        _env_costs(i, q, ref, tau, constants, error, scalars)
+        terminated = code[i] != OK
+        flags[F_TERMINATED, i] = terminated
+        flags[F_TRUNCATED, i] = not terminated and 0 <= max_steps <= steps[i]
+        scalars[S_TERMINAL, i] = 0.0
+        if terminated:
+            scalars[S_TERMINAL, i] = max(length - steps[i], 0) * constants[C_STEP_COST]
+            scalars[S_REWARD, i] -= scalars[S_TERMINAL, i]
+            ended += 1
+    return ended
 
 
 class ReferenceTables:
@@ -189,6 +224,13 @@ class TrackingCore:
         self._torque_weights = torque_weight / self.plant.tau_max**2
         self.error_cost_cap = 3 * (FAILURE_ERROR / error_scale) ** 2
         self.max_step_cost = self.error_cost_cap + 3 * torque_weight
+        length = self.max_steps if self.max_steps is not None else UNBOUNDED_EPISODE_STEPS
+        self._step_constants = np.concatenate([
+            self._torque_weights,
+            [error_scale**2, self.error_cost_cap, length,
+             -1 if self.max_steps is None else self.max_steps, self.max_step_cost],
+            self.plant.resolution, [1.0 if cfg.quantize else 0.0],
+        ])  # fmt: skip
 
     def reset_envs(
         self,
@@ -272,47 +314,32 @@ class TrackingCore:
         """One control period for all envs: ``(obs, reward, terminated, truncated, info)``."""
         tau, theta, code = self.plant.step(action)
         plant, n = self.plant, self.n
-        obs, error = np.empty((n, OBS_DIM)), np.empty((n, 3))
-        tracking_cost, torque_cost, reward = np.empty(n), np.empty(n), np.empty(n)
-        costs = (self._torque_weights, self.error_scale**2, self.error_cost_cap, error,
-                 tracking_cost, torque_cost, reward)  # fmt: skip
+        obs, states, error = np.empty((n, OBS_DIM)), np.empty((2, n, 3)), np.empty((n, 3))
+        scalars, flags = np.empty((S_ROWS, n)), np.empty((2, n), dtype=bool)
         noise = plant.encoder_noise(plant.rows)
-        if not _observe_and_score(
-            plant.q, plant.steps, self.references.slot, self.references.stack,
-            plant.resolution, plant.noise_counts, noise, plant.config.quantize, obs, tau, *costs,
-        ):  # fmt: skip
-            obs, ref = self.observe(noise=noise)  # past the tables: the closed forms
-            _step_costs(plant.q, ref, tau, *costs)
-        terminated = code != OK
-        any_terminated = bool(terminated.any())
-        terminal_cost = np.zeros(self.n)
-        if any_terminated:
-            length = self.max_steps if self.max_steps is not None else UNBOUNDED_EPISODE_STEPS
-            left = np.maximum(length - self.plant.steps[terminated], 0)
-            terminal_cost[terminated] = left * self.max_step_cost
-            reward -= terminal_cost
-        if self.max_steps is None:
-            truncated = np.zeros(self.n, dtype=bool)
-        else:
-            truncated = self.plant.steps >= self.max_steps
-            truncated &= ~terminated
-        info = self.info(tau, theta, error)
-        info["tracking_cost"] = tracking_cost
-        info["torque_cost"] = torque_cost
-        info["terminal_cost"] = terminal_cost
-        if any_terminated:
-            info["termination_reason"] = np.array(
-                [TERMINATION_REASONS.get(int(c), "") for c in code], dtype=object
-            )
-        return obs, reward, terminated, truncated, info
-
-    def info(self, tau: np.ndarray, theta: np.ndarray, error: np.ndarray) -> dict[str, np.ndarray]:
-        """Privileged truth for metrics (never for a controller)."""
-        return {
-            "q": self.plant.q.copy(),
-            "dq": self.plant.dq.copy(),
+        args = (
+            plant.q, plant.dq, plant.t, plant.steps, code, tau, self.references.slot,
+            self.references.stack, plant.noise_counts, noise, self._step_constants, obs, states,
+            error, scalars, flags,
+        )  # fmt: skip
+        ended = _step_outputs(True, *args)
+        if ended < 0:  # past the tables: the references' closed forms
+            obs[:] = self.observe(noise=noise)[0]
+            ended = _step_outputs(False, *args)
+        info = {
+            "q": states[0],
+            "dq": states[1],
             "tau": tau,
             "theta": theta,
             "tracking_error": error,
-            "t": self.plant.t.copy(),
+            "t": scalars[S_T],
+            "tracking_cost": scalars[S_TRACKING],
+            "torque_cost": scalars[S_TORQUE],
+            "terminal_cost": scalars[S_TERMINAL],
         }
+        if ended:
+            info["termination_reason"] = np.array(
+                [TERMINATION_REASONS.get(int(c), "") for c in code], dtype=object
+            )
+        reward, terminated, truncated = scalars[S_REWARD], flags[F_TERMINATED], flags[F_TRUNCATED]
+        return obs, reward, terminated, truncated, info

@@ -33,7 +33,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, variant
+from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, prefer_no_gather, variant
 from phantom_mmac.envs import dynamics, glibc_math, vector_math
 
 LANES = 8  # envs per block: one 8-wide (AVX-512) or two 4-wide (AVX2) vectors per value
@@ -135,6 +135,7 @@ def _trig_lanes_py(block):
     difference into the TRIG fields, as :func:`~phantom_mmac.envs.dynamics._accel`
     computes them: :mod:`.glibc_math` in a packed loop, then libm for a lane where that does
     not cover an angle (|angle| ≥ 2.43 rad; rare, a loop of tests)."""
+    prefer_no_gather()  # the table rows lane by lane
     for b in range(LANES):
         x1, x2 = block[Y1 * LANES + b], block[Y2 * LANES + b]
         s2, c2, covered2 = glibc_math.sincos(x1)
