@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from phantom_mmac.envs.core import (
+    _STEP_OUTPUTS,
     C_COLS,
     ERROR_SCALE,
     F_TERMINATED,
@@ -20,7 +21,6 @@ from phantom_mmac.envs.core import (
     S_TRACKING,
     TORQUE_WEIGHT,
     ReferenceTables,
-    _step_outputs,
 )
 from phantom_mmac.envs.dynamics import PhantomParameters, point_mass_theta
 from phantom_mmac.envs.episode import EpisodeFactory, PlantRandomization, _child
@@ -113,8 +113,8 @@ CAP = 3 * (0.25 / ERROR_SCALE) ** 2
 MAX_STEP_COST = CAP + 3 * TORQUE_WEIGHT
 
 
-def _step_outputs_by_name(observe, q, steps, code, slot, tables, noise_counts, noise, quantize,
-                          tau, length, max_steps, obs):  # fmt: skip
+def _step_outputs_by_name(kernel, observe, q, steps, code, slot, tables, noise_counts, noise,
+                          quantize, tau, length, max_steps, obs):  # fmt: skip
     """The compiled pass's outputs by name (its return value as "ended"); q̇ and t made up,
     and their copies checked."""
     n = len(q)
@@ -126,7 +126,7 @@ def _step_outputs_by_name(observe, q, steps, code, slot, tables, noise_counts, n
     assert len(constants) == C_COLS
     states, error = np.empty((2, n, 3)), np.empty((n, 3))
     scalars, flags = np.empty((S_ROWS, n)), np.empty((2, n), dtype=bool)
-    ended = _step_outputs(observe, q, dq, t, steps, code, tau, slot, tables, noise_counts, noise,
+    ended = kernel(observe, q, dq, t, steps, code, tau, slot, tables, noise_counts, noise,
                           constants, obs, states, error, scalars, flags)  # fmt: skip
     if ended >= 0:  # else nothing is written
         np.testing.assert_array_equal(states[1], dq)
@@ -140,11 +140,12 @@ def _step_outputs_by_name(observe, q, steps, code, slot, tables, noise_counts, n
 
 
 @pytest.mark.parametrize("quantize", [True, False])
-def test_a_steps_outputs_equal_the_numpy_formulas_bit_for_bit(quantize: bool) -> None:
-    """The compiled pass of a step is the NumPy formulas the step used
-    before, to the bit: the encoder rint(q / res + noise) · res (half counts rounded to even,
-    noise only where an env has noise, so −0.0 stays −0.0), the table row, the costs in
-    np.einsum's summation order (errors of every size from 1e-9 rad to past the cap), the
+@pytest.mark.parametrize("kernel", _STEP_OUTPUTS, ids=["serial", "parallel"])
+def test_a_steps_outputs_equal_the_numpy_formulas_bit_for_bit(kernel, quantize: bool) -> None:
+    """The compiled pass of a step (serial and on numba's threads) is the NumPy formulas the
+    step used before, to the bit: the encoder rint(q / res + noise) · res (half counts rounded
+    to even, noise only where an env has noise, so −0.0 stays −0.0), the table row, the costs
+    in np.einsum's summation order (errors of every size from 1e-9 rad to past the cap), the
     terminal cost of a termination and the truncation."""
     rng = np.random.default_rng(70410)
     n, horizon, dt, length = 3000, 50, 0.005, 60
@@ -184,7 +185,7 @@ def test_a_steps_outputs_equal_the_numpy_formulas_bit_for_bit(quantize: bool) ->
     }  # fmt: skip
     assert 0 < np.count_nonzero(tracking == CAP) < n
     obs = np.full((n, 12), np.nan)
-    out = _step_outputs_by_name(True, q, steps, code, slot, tables, noise_counts, noise,
+    out = _step_outputs_by_name(kernel, True, q, steps, code, slot, tables, noise_counts, noise,
                                 quantize, tau, length, 40, obs)  # fmt: skip
     np.testing.assert_array_equal(obs[:, :3], (np.rint(counts) if quantize else counts) * res)
     assert np.signbit(obs[200:205, :3]).all()  # −0.0 read without noise stays −0.0
@@ -193,12 +194,12 @@ def test_a_steps_outputs_equal_the_numpy_formulas_bit_for_bit(quantize: bool) ->
     for key, value in expected.items():
         np.testing.assert_array_equal(out[key], value, err_msg=key)
     # no episode length: nothing is truncated
-    out = _step_outputs_by_name(True, q, steps, code, slot, tables, noise_counts, noise,
+    out = _step_outputs_by_name(kernel, True, q, steps, code, slot, tables, noise_counts, noise,
                                 quantize, tau, length, -1, obs)  # fmt: skip
     assert not out["truncated"].any()
     # without observing: the given observation's reference (here: the one just written)
     given = obs.copy()
-    out = _step_outputs_by_name(False, q, steps, code, slot, tables[:, :1], noise_counts,
+    out = _step_outputs_by_name(kernel, False, q, steps, code, slot, tables[:, :1], noise_counts,
                                 noise, quantize, tau, length, 40, obs)  # fmt: skip
     np.testing.assert_array_equal(obs, given)
     np.testing.assert_array_equal(out["reward"], expected["reward"])
@@ -206,7 +207,7 @@ def test_a_steps_outputs_equal_the_numpy_formulas_bit_for_bit(quantize: bool) ->
     late = steps.copy()
     late[17] = horizon + 1
     obs[:] = np.nan
-    out = _step_outputs_by_name(True, q, late, code, slot, tables, noise_counts, noise,
+    out = _step_outputs_by_name(kernel, True, q, late, code, slot, tables, noise_counts, noise,
                                 quantize, tau, length, 40, obs)  # fmt: skip
     assert out["ended"] == -1
     assert np.isnan(obs).all()

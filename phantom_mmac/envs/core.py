@@ -23,7 +23,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from phantom_mmac._numba import JIT
+from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, variant
 from phantom_mmac.envs.episode import EpisodeFactory, EpisodeSpec, reference_option
 from phantom_mmac.envs.observation import OBS_DIM
 from phantom_mmac.envs.plant import OK, TERMINATION_REASONS, PlantBatch, encoder_reading
@@ -76,8 +76,7 @@ def _env_costs(i, q, ref, tau, constants, error, scalars):
     scalars[S_REWARD, i] = -(cost + effort)
 
 
-@nb.njit(**JIT, error_model="numpy")  # its divisors are > 0: no zero-division branch
-def _step_outputs(observe, q, dq, t, steps, code, tau, slot, tables, noise_counts, noise,
+def _step_outputs_py(observe, q, dq, t, steps, code, tau, slot, tables, noise_counts, noise,
                   constants, obs, states, error, scalars, flags):  # fmt: skip
     """Everything a step returns besides the plant's torque and θ, for every env in one pass
     (the NumPy calls and temporaries it replaces were a sixth of a 4096-env step): with
@@ -103,7 +102,7 @@ def _step_outputs(observe, q, dq, t, steps, code, tau, slot, tables, noise_count
     length, max_steps = int(constants[C_LENGTH]), int(constants[C_MAX_STEPS])
     ref = obs[:, 3:]
     ended = 0
-    for i in range(n):
+    for i in nb.prange(n):
         if observe:
             for c in range(3):
                 drawn = noise[i, c] if noise_counts[i] > 0.0 else 0.0
@@ -126,6 +125,15 @@ def _step_outputs(observe, q, dq, t, steps, code, tau, slot, tables, noise_count
             scalars[S_REWARD, i] -= scalars[S_TERMINAL, i]
             ended += 1
     return ended
+
+
+# serial for a few envs, over numba's threads from PARALLEL_MIN_BATCH envs: two compilations
+# (see _numba.entry_pair on why not one with a run-time flag); the divisors are > 0, so no
+# zero-division branch (error_model "numpy")
+_STEP_OUTPUTS = (
+    nb.njit(**JIT, error_model="numpy")(variant(_step_outputs_py, "_serial")),
+    nb.njit(**JIT, error_model="numpy", parallel=True)(variant(_step_outputs_py, "_parallel")),
+)
 
 
 class ReferenceTables:
@@ -322,10 +330,11 @@ class TrackingCore:
             self.references.stack, plant.noise_counts, noise, self._step_constants, obs, states,
             error, scalars, flags,
         )  # fmt: skip
-        ended = _step_outputs(True, *args)
+        kernel = _STEP_OUTPUTS[n >= PARALLEL_MIN_BATCH]  # the plant step started the threads
+        ended = kernel(True, *args)
         if ended < 0:  # past the tables: the references' closed forms
             obs[:] = self.observe(noise=noise)[0]
-            ended = _step_outputs(False, *args)
+            ended = kernel(False, *args)
         info = {
             "q": states[0],
             "dq": states[1],
