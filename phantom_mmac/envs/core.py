@@ -77,7 +77,7 @@ def _env_costs(i, q, ref, tau, constants, error, scalars):
 
 
 def _step_outputs_py(observe, q, dq, t, steps, code, tau, slot, tables, noise_counts, noise,
-                  constants, obs, states, error, scalars, flags):  # fmt: skip
+                     constants, obs, states, error, scalars, flags):  # fmt: skip
     """Everything a step returns besides the plant's torque and θ, for every env in one pass
     (the NumPy calls and temporaries it replaces were a sixth of a 4096-env step): with
     ``observe``, the observation ``obs (n, 12)`` (:func:`~phantom_mmac.envs.plant.encoder_reading`
@@ -105,9 +105,8 @@ def _step_outputs_py(observe, q, dq, t, steps, code, tau, slot, tables, noise_co
     for i in nb.prange(n):
         if observe:
             for c in range(3):
-                drawn = noise[i, c] if noise_counts[i] > 0.0 else 0.0
                 obs[i, c] = encoder_reading(
-                    q[i, c], resolution[c], noise_counts[i], drawn, quantize
+                    q[i, c], resolution[c], noise, i, c, noise_counts[i] > 0.0, quantize
                 )
             row = tables[slot[i], steps[i]]
             for c in range(9):
@@ -335,7 +334,7 @@ class TrackingCore:
         if ended < 0:  # past the tables: the references' closed forms
             obs[:] = self.observe(noise=noise)[0]
             ended = kernel(False, *args)
-        info = {
+        info = {  # the privileged truth, for metrics (never for a controller)
             "q": states[0],
             "dq": states[1],
             "tau": tau,

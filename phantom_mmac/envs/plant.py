@@ -519,14 +519,14 @@ _NO_NOISE.flags.writeable = False
 
 
 @nb.njit(inline="always", **JIT)
-def encoder_reading(q, resolution, noise_std, noise, quantize):
+def encoder_reading(q, resolution, noise, row, joint, noisy, quantize):
     """One encoder's reading [rad] of the true angle ``q`` [rad]: ``q / resolution`` counts,
-    plus ``noise`` [counts] where the env has noise (``noise_std`` > 0; without, nothing is
-    added, so a reading of −0.0 stays −0.0), rounded to whole counts (half to even) when
-    ``quantize``, times ``resolution`` [rad/count]."""
+    plus ``noise[row, joint]`` [counts] if ``noisy`` (without, nothing is added, so a reading of
+    −0.0 stays −0.0; a batch without noise passes a ``(0, 3)`` array), rounded to whole counts
+    (half to even) when ``quantize``, times ``resolution`` [rad/count]."""
     counts = q / resolution
-    if noise_std > 0.0:
-        counts += noise
+    if noisy:
+        counts += noise[row, joint]
     if quantize:
         counts = np.rint(counts)
     return counts * resolution
@@ -539,5 +539,6 @@ def _read_encoders(q, envs, resolution, noise_counts, noise, quantize, out):
     for j in range(envs.shape[0]):
         i = envs[j]
         for c in range(3):
-            drawn = noise[j, c] if noise_counts[i] > 0.0 else 0.0
-            out[j, c] = encoder_reading(q[i, c], resolution[c], noise_counts[i], drawn, quantize)
+            out[j, c] = encoder_reading(
+                q[i, c], resolution[c], noise, j, c, noise_counts[i] > 0.0, quantize
+            )
