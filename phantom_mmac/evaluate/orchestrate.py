@@ -3,10 +3,10 @@ of plants), played in this process, on a process pool or on a Dask distributed c
 merged back into one :class:`~phantom_mmac.evaluate.runner.RunResult` per run.
 
 A task is whole batches of the runner (``MAX_BATCH`` plants, the last one of a run the rest),
-the batches the process pool plays, so a task's size and the place it runs change the wall time
-only, never a number: the episodes are bit-identical whatever their batch, but some metrics
-are not (NumPy's summation order follows an array's shape: ``rms_error_norm_*`` of pd differ
-in the last bit between a batch of 1 and of 5 plants), so no task cuts a batch.
+the batches the process pool plays. A task's size and the place it runs change the wall time
+only, never a number (every episode and every metric is bit-identical whatever its batch,
+tested); no task cuts a batch because a smaller batch costs more per plant (the shared
+``STEP_SECONDS`` below).
 
 Batches per task on a cluster (:func:`cluster_task_size`), from the measured cost of a task,
 ``task_seconds = batches · steps · STEP_SECONDS + plants · steps · ENV_STEP_SECONDS``: one,
