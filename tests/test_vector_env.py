@@ -149,14 +149,15 @@ def test_default_autoreset_is_same_step_and_unknown_modes_are_refused() -> None:
         PhantomTrackingVectorEnv(2, autoreset_mode="bogus")
 
 
-def test_disabled_autoreset_resets_only_the_masked_envs() -> None:
+@pytest.mark.parametrize("noise", [0.0, 0.7])
+def test_disabled_autoreset_resets_only_the_masked_envs(noise: float) -> None:
     """DISABLED: step never resets; reset(options={"reset_mask": m}) restarts the envs of m
-    exactly as single envs restart, while the others' episodes go on untouched."""
+    exactly as single envs restart, while the others' episodes go on untouched: they return
+    their last observation, and with encoder noise nothing is drawn from their streams."""
     seed = 31
-    vec = _make_vec("PhantomTrackingRandomized-v0", duration=DURATION, autoreset_mode="disabled")
-    singles = [
-        gym.make("PhantomTrackingRandomized-v0", duration=DURATION).unwrapped for _ in range(N)
-    ]
+    kwargs = {"duration": DURATION, "encoder_noise": noise}
+    vec = _make_vec("PhantomTrackingRandomized-v0", autoreset_mode="disabled", **kwargs)
+    singles = [gym.make("PhantomTrackingRandomized-v0", **kwargs).unwrapped for _ in range(N)]
     obs, _ = vec.reset(seed=seed)
     for i, env in enumerate(singles):
         np.testing.assert_array_equal(obs[i], env.reset(seed=seed + i)[0])
@@ -164,9 +165,11 @@ def test_disabled_autoreset_resets_only_the_masked_envs() -> None:
     early = np.arange(N) < 2  # envs 0, 1 are restarted after 4 steps, the others run on
     for k in range(14):
         if k == 4:
+            last = obs.copy()
             obs, _ = vec.reset(options={"reset_mask": early})
             for i in np.flatnonzero(early):
                 np.testing.assert_array_equal(obs[i], singles[i].reset()[0])
+            np.testing.assert_array_equal(obs[~early], last[~early])
         if k == 10:  # envs 2… ended at step 10 and must be reset before stepping on
             with pytest.raises(RuntimeError, match="reset_mask"):
                 vec.step(actions[k])

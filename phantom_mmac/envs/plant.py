@@ -486,6 +486,11 @@ class PlantBatch:
         )  # fmt: skip
         return self._tau_applied.copy(), self.theta.copy(), self._code.copy()
 
+    @property
+    def has_noise(self) -> bool:
+        """Whether some env's encoder reading is noisy (each reading then draws)."""
+        return self._any_noise
+
     def encoder_noise(self, envs: np.ndarray) -> np.ndarray:
         """This reading's encoder noise [counts] of envs ``envs (k,)``, ``(k, 3)``, drawn from
         each noisy env's own stream (so a batch equals single envs); ``(0, 3)`` when no env has

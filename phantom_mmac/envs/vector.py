@@ -58,8 +58,8 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
     As the single env's, per env: ``reset(seed=s)`` seeds env i with ``s + i`` (or takes a list
     of N seeds), and ``reset(options=...)`` takes the single env's options for every env reset.
     ``options={"reset_mask": mask}`` (bool ``(N,)``) resets only the envs of ``mask`` (after
-    the first reset, which starts all); the others keep their state and return their current
-    observation.
+    the first reset, which starts all); the others keep their state and return their last
+    observation (their encoders are not read again, so noisy ones draw nothing).
 
     ## Episode End
     Per env, as the single env's: terminated on divergence, truncated after ``duration`` or
@@ -135,6 +135,7 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._options: dict[str, Any] | None = None
         self._started = False
+        self._last_obs: np.ndarray | None = None  # see _remember
 
     @property
     def autoreset_mode(self) -> AutoresetMode:
@@ -177,11 +178,18 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
         self._needs_reset[index] = False
         self._started = True
         if index.size < self.num_envs:  # a partial reset: the others' last observation
-            full = self._core.observe()[0]
+            full = self._core.observe()[0] if self._last_obs is None else self._last_obs.copy()
             full[index] = obs
             obs = full
             info = {k: _scatter(self.num_envs, index, v) for k, v in info.items()}
-        return obs, self._with_masks(info)
+        return self._remember(obs), self._with_masks(info)
+
+    def _remember(self, obs: np.ndarray) -> np.ndarray:
+        """``obs``, kept for a later partial reset if the encoders are noisy: reading them again
+        would draw from the other envs' noise streams (without noise, reading again gives the
+        same observation, and nothing is kept)."""
+        self._last_obs = obs.copy() if self._core.plant.has_noise else None
+        return obs
 
     def _reset_mask(self, mask: Any) -> np.ndarray:
         if mask is None:
@@ -242,7 +250,7 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
                 info["final_info"] = final_info
         else:
             self._needs_reset = terminated | truncated
-        return obs, reward, terminated, truncated, self._with_masks(info)
+        return self._remember(obs), reward, terminated, truncated, self._with_masks(info)
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         """One RGB frame ``(H, W, 3)`` uint8 per env (``render_mode="rgb_array"``)."""
