@@ -271,3 +271,29 @@ def test_vector_env_rejects_bad_kwargs_like_single_env() -> None:
             PhantomTrackingVectorEnv(2, **kwargs)
         with pytest.raises(ValueError, match=key):
             PhantomTrackingEnv(**kwargs)
+
+
+def test_a_partial_reset_that_turns_noise_on_draws_each_stream_once() -> None:
+    """A partial reset whose options give the reset envs encoder noise (none before): their
+    first observations and the steps after are those of single envs reset with the same
+    options (the vector env reads each reset env's encoders once), the others' unchanged."""
+    seed, noisy = 37, {"encoder_noise": 0.7}
+    vec = _make_vec("PhantomTrackingRandomized-v0", duration=DURATION, autoreset_mode="disabled")
+    singles = [
+        gym.make("PhantomTrackingRandomized-v0", duration=DURATION).unwrapped for _ in range(N)
+    ]
+    vec.reset(seed=seed)
+    for i, env in enumerate(singles):
+        env.reset(seed=seed + i)
+    actions = _actions(seed)
+    early = np.arange(N) < 2
+    for k in range(8):
+        if k == 3:
+            obs, _ = vec.reset(options={"reset_mask": early, **noisy})
+            for i in np.flatnonzero(early):
+                np.testing.assert_array_equal(obs[i], singles[i].reset(options=noisy)[0])
+        obs, reward, *_ = vec.step(actions[k])
+        for i, env in enumerate(singles):
+            o, r, *_ = env.step(actions[k, i])
+            np.testing.assert_array_equal(obs[i], o, err_msg=f"step {k} env {i}")
+            assert reward[i] == r

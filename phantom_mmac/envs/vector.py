@@ -178,16 +178,21 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
         self._needs_reset[index] = False
         self._started = True
         if index.size < self.num_envs:  # a partial reset: the others' last observation
-            full = self._core.observe()[0] if self._last_obs is None else self._last_obs.copy()
+            others = np.flatnonzero(~mask)
+            full = np.empty((self.num_envs, obs.shape[1]))
             full[index] = obs
+            if self._last_obs is None:  # no encoder was noisy: reading the others draws nothing
+                full[others] = self._core.observe(others)[0]
+            else:
+                full[others] = self._last_obs[others]
             obs = full
             info = {k: _scatter(self.num_envs, index, v) for k, v in info.items()}
         return self._remember(obs), self._with_masks(info)
 
     def _remember(self, obs: np.ndarray) -> np.ndarray:
-        """``obs``, kept for a later partial reset if the encoders are noisy: reading them again
-        would draw from the other envs' noise streams (without noise, reading again gives the
-        same observation, and nothing is kept)."""
+        """``obs``, kept for a later partial reset if some encoder is noisy: reading the envs
+        it does not reset again would draw from their noise streams (without noise, reading
+        again gives the same observation, and nothing is kept)."""
         self._last_obs = obs.copy() if self._core.plant.has_noise else None
         return obs
 
