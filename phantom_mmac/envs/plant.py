@@ -179,6 +179,7 @@ class PlantOutput(NamedTuple):
     """What the plant step returns, per env."""
 
     tau_applied: np.ndarray  # (n, 3) the torque that acted [N·m] (saturated, delayed)
+    theta_used: np.ndarray  # (n, 8) the plant θ during the period (SI)
     code: np.ndarray  # (n,) int8 OK or a key of TERMINATION_REASONS
 
 
@@ -253,12 +254,14 @@ def _plant_step_py(tau_cmd, state, episode, limits, out):
     tau_max, dt, n_sub = limits.tau_max, limits.dt, limits.n_substeps
     v_eps, bounds = limits.coulomb_velocity, limits.joint_limits
     max_speed, max_excess = limits.max_speed, limits.max_limit_excess
-    tau_out, code_out = out.tau_applied, out.code
+    tau_out, theta_out, code_out = out.tau_applied, out.theta_used, out.code
     for n in nb.prange(q.shape[0]):
         _actuate(
             n, tau_cmd, tau_max, delay_buf, delay, steps, t, sched_t, sched_theta, sched_visc,
             sched_coul, sched_next, theta, visc, coul, tau_out,
         )  # fmt: skip
+        for p in range(8):
+            theta_out[n, p] = theta[n, p]
         x0, x1, x2, v0, v1, v2 = rk4_env(
             q[n, 0], q[n, 1], q[n, 2], dq[n, 0], dq[n, 1], dq[n, 2],
             tau_out[n, 0] + disturbance[n, 0], tau_out[n, 1] + disturbance[n, 1],
@@ -280,7 +283,7 @@ def _plant_step_lanes_py(tau_cmd, state, episode, limits, out):
     tau_max, dt, n_sub = limits.tau_max, limits.dt, limits.n_substeps
     v_eps, bounds = limits.coulomb_velocity, limits.joint_limits
     max_speed, max_excess = limits.max_speed, limits.max_limit_excess
-    tau_out, code_out = out.tau_applied, out.code
+    tau_out, theta_out, code_out = out.tau_applied, out.theta_used, out.code
     n_envs = q.shape[0]
     for k in nb.prange((n_envs + LANES - 1) // LANES):
         block = np.empty(BLOCK_SIZE)
@@ -291,6 +294,8 @@ def _plant_step_lanes_py(tau_cmd, state, episode, limits, out):
                 start + b, tau_cmd, tau_max, delay_buf, delay, steps, t, sched_t, sched_theta,
                 sched_visc, sched_coul, sched_next, theta, visc, coul, tau_out,
             )  # fmt: skip
+            for p in range(8):
+                theta_out[start + b, p] = theta[start + b, p]
         for b in range(LANES):
             n = start + b if b < m else start  # a short block's other lanes copy its first env
             load_lane(
@@ -323,7 +328,7 @@ _PLANT_STEPS = {
 
 
 def _plant_entry_py(tau_cmd, q, dq, ints, params, delay_buf, sched, limits, n_substeps,
-                    tau_out, code):  # fmt: skip
+                    tau_out, theta_out, code):  # fmt: skip
     """``KERNEL`` (a compilation of :func:`_plant_step_py` or :func:`_plant_step_lanes_py`,
     bound by :func:`~phantom_mmac._numba.bind_entry`) on :class:`PlantBatch`'s buffers (see
     ``P_COLS``), made records of views here, outside the parallel kernel: made inside it,
@@ -343,7 +348,7 @@ def _plant_entry_py(tau_cmd, q, dq, ints, params, delay_buf, sched, limits, n_su
         n_substeps=n_substeps, joint_limits=limits[L_JOINT:L_VEPS], max_speed=limits[L_SPEED],
         max_limit_excess=limits[L_EXCESS],
     )  # fmt: skip
-    KERNEL(tau_cmd, state, episode, limits, PlantOutput(tau_out, code))  # noqa: F821
+    KERNEL(tau_cmd, state, episode, limits, PlantOutput(tau_out, theta_out, code))  # noqa: F821
 
 
 # (plant_math, kind) → entry, each bound to its own kernel, so that a plant compiles only the
@@ -386,8 +391,6 @@ class PlantBatch:
         self._delay_buf = np.zeros((n, config.max_delay + 1, 3))
         self._sched = np.zeros((n, 1, S_COLS))  # the payload/friction schedule (see S_COLS)
         self._sched[:, :, S_T] = np.inf
-        self._tau_applied = np.zeros((n, 3))
-        self._code = np.zeros(n, dtype=np.int8)
         self.rows = np.arange(n)  # every env's index
         self._limits = np.concatenate(
             [
@@ -480,11 +483,13 @@ class PlantBatch:
         kind = plant_kernel_kind(self.config.plant_math, self.n)
         if kind == "parallel":
             start_threads()
+        # fresh arrays, every entry written by the kernel: returned as they are, not copied
+        tau, theta, code = np.empty((self.n, 3)), np.empty((self.n, 8)), np.empty(self.n, np.int8)
         _PLANT_ENTRIES[self.config.plant_math, kind](
             tau_cmd, self.q, self.dq, self._ints, self._params, self._delay_buf, self._sched,
-            self._limits, self._n_substeps, self._tau_applied, self._code,
+            self._limits, self._n_substeps, tau, theta, code,
         )  # fmt: skip
-        return self._tau_applied.copy(), self.theta.copy(), self._code.copy()
+        return tau, theta, code
 
     @property
     def has_noise(self) -> bool:
