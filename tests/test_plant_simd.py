@@ -19,7 +19,7 @@ from plant_states import plant_at
 
 import phantom_mmac  # noqa: F401  (registers the envs)
 from phantom_mmac._numba import PARALLEL_MIN_BATCH, variant
-from phantom_mmac.envs import integrator, integrator_lanes, vector_math
+from phantom_mmac.envs import glibc_math, integrator, integrator_lanes, vector_math
 from phantom_mmac.envs.dynamics import NOMINAL_THETA, min_mass_eigenvalue_bound
 from phantom_mmac.envs.plant import PLANT_MATHS, PlantConfig
 from phantom_mmac.policies import make_policy
@@ -204,6 +204,44 @@ def test_lane_kernels_with_libm_are_the_default_kernel_to_the_bit(n, speed):
     _SIMD_SOURCE_ON_LIBM[n >= PARALLEL_MIN_BATCH](*args, 0.05, 0.005, 5, *source)
     np.testing.assert_array_equal(source[0], expected[0])
     np.testing.assert_array_equal(source[1], expected[1])
+
+
+def test_the_friction_saturation_bound_is_where_glibcs_tanh_is_one():
+    """Where every lane's stage velocities are at |v| ≥ _tanh_saturated_from(v_eps), the
+    default lane kernel takes the stage loop with tanh(v / v_eps) = ±1. The bound holds for
+    v_eps over eleven decades: at it and a few ulp above, the quotient is ≥ 22 and glibc's tanh
+    (glibc_math's, exact) is ±1 with the sign of v; and it is tight (within 2⁻³⁹ of 22 v_eps),
+    so that the fast loop is taken from 0.22 rad/s on at the default v_eps = 0.01 rad/s."""
+    rng = np.random.default_rng(72040)
+    for v_eps in 10.0 ** rng.uniform(-8.0, 3.0, size=2000):
+        bound = integrator_lanes._tanh_saturated_from(v_eps)
+        assert bound > 22.0 * v_eps and bound / v_eps < 22.0 * (1.0 + 2.0**-39)
+        for v in (bound, np.nextafter(bound, np.inf), bound * (1.0 + 2.0**-50)):
+            for sign in (1.0, -1.0):
+                assert abs(sign * v / v_eps) >= 22.0
+                assert glibc_math.tanh(sign * v / v_eps) == sign
+
+
+@pytest.mark.parametrize("n", [64, 300])
+def test_stages_beyond_the_friction_saturation_give_the_default_numbers(n):
+    """Blocks whose lanes all move fast (|q̇| ≥ 2 rad/s, either sign: their k1 stage, at least,
+    takes the ±1 loop), blocks with one slow lane (the full tanh loop), and lanes at the bound
+    itself give the default kernel's numbers to the bit. Serial (64) and parallel (300)."""
+    q, dq, tau, theta, viscous, coulomb = _random_batch(72041 + n, n, 1.0)
+    rng = np.random.default_rng(72043 + n)
+    dq = rng.choice([-1.0, 1.0], size=(n, 3)) * rng.uniform(2.0, 4.0, size=(n, 3))
+    lanes = integrator_lanes.LANES
+    bound = integrator_lanes._tanh_saturated_from(0.05)  # _period's v_eps
+    dq[lanes :: 3 * lanes, 1] = 0.3  # one slow lane in every third block from the second
+    dq[2 * lanes + 1, 2] = bound  # on the bound: still the fast loop
+    dq[5 * lanes + 2, 0] = -np.nextafter(bound, 0.0)  # just below it: the full loop
+    fast = (np.abs(dq[: n // lanes * lanes]) >= bound).reshape(-1, lanes * 3).all(axis=1)
+    assert 0 < np.count_nonzero(fast) < len(fast)
+    args = (q, dq, tau, theta, viscous, coulomb)
+    expected = _period(None, args)
+    got = _period("libm", args)
+    np.testing.assert_array_equal(got[0], expected[0])
+    np.testing.assert_array_equal(got[1], expected[1])
 
 
 def test_the_default_lane_kernel_is_packed_code_that_calls_libm_for_sin_and_cos_only():

@@ -64,7 +64,7 @@ _Q5 = float.fromhex("-0x1.afdb76e09c32dp-23")
 _K0_BELOW = _bits(0x3FD62E4300000000)  # ≈ ln 2 / 2
 _K1_BELOW = _bits(0x3FF0A2B200000000)  # ≈ 3 ln 2 / 2
 _TANH_SMALL = 2.0**-55  # tanh x = x below (glibc returns x (1 + x), the same number)
-_TANH_ONE = 22.0  # tanh x = ±1 from here (glibc: 1 − tiny)
+TANH_ONE = 22.0  # tanh x = ±1 from here, the sign of x (glibc: 1 − tiny)
 _ROUND = 1.5 * 2.0**52  # (k + _ROUND) holds the integer k in its low mantissa bits
 
 
@@ -132,7 +132,7 @@ def _expm1_fma(u):
 def tanh(x):
     """tanh x, bit for bit glibc's (FMA machines), for every float64 x."""
     a = abs(x)
-    regular = (a >= _TANH_SMALL) & (a < _TANH_ONE)  # False for NaN
+    regular = (a >= _TANH_SMALL) & (a < TANH_ONE)  # False for NaN
     a_in = a if regular else 1.0
     below_one = a_in < 1.0
     em = _expm1_fma(a_in * -2.0 if below_one else a_in + a_in)

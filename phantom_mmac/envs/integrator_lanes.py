@@ -16,7 +16,8 @@ transcription is exact, so the two plants differ by the math functions only.
 and its sin and cos are :mod:`~phantom_mmac.envs.glibc_math`'s (glibc's bits, packed code);
 each RK4 stage is split into a packed loop for the sines and cosines (and a loop that calls
 libm for the rare lane with an angle beyond ±2.43 rad) and a packed loop for the rest, the
-stage values waiting in the block in between.
+stage values waiting in the block in between. That loop comes in two copies: with glibc's tanh
+for the friction, and with ±1 for a stage whose lanes all move beyond tanh's saturation.
 
 Layout: a block of :data:`LANES` envs is one float64 array of ``N_FIELDS * LANES`` entries,
 field f of lane b at ``f * LANES + b`` (state, torque, θ, friction, the split kernel's stage
@@ -29,6 +30,8 @@ not depend on either (tested).
 """
 
 from __future__ import annotations
+
+import math
 
 import numba as nb
 import numpy as np
@@ -164,62 +167,116 @@ def _stage_accel_py(block, b, w0, w1, w2, v_eps):
     )  # fmt: skip
 
 
+def _k1_lanes_py(block, h, v_eps):
+    """RK4 stage k1 of every lane (at the sub-step's start: fields X, V, TRIG): its
+    accelerations and velocities start the sums S and P; k2's angles and velocities into Y, W."""
+    for b in range(LANES):
+        v0, v1, v2 = block[V0 * LANES + b], block[V1 * LANES + b], block[V2 * LANES + b]
+        a0, a1, a2 = _stage_accel(block, b, v0, v1, v2, v_eps)  # noqa: F821 (_stage_loops)
+        block[S * LANES + b], block[(S + 1) * LANES + b], block[(S + 2) * LANES + b] = \
+            a0, a1, a2  # fmt: skip
+        block[P * LANES + b], block[(P + 1) * LANES + b], block[(P + 2) * LANES + b] = \
+            v0, v1, v2  # fmt: skip
+        block[Y1 * LANES + b] = block[X1 * LANES + b] + 0.5 * h * v1
+        block[Y2 * LANES + b] = block[X2 * LANES + b] + 0.5 * h * v2
+        block[W * LANES + b] = v0 + 0.5 * h * a0
+        block[(W + 1) * LANES + b] = v1 + 0.5 * h * a1
+        block[(W + 2) * LANES + b] = v2 + 0.5 * h * a2
+
+
+def _k23_lanes_py(block, step, v_eps):
+    """RK4 stage k2 (``step`` = h / 2) or k3 (``step`` = h) of every lane (fields Y, W, TRIG):
+    added to the sums S and P with weight 2; the next stage's angles and velocities, ``step``
+    on from the sub-step's start, into Y, W."""
+    for b in range(LANES):
+        w0, w1, w2 = block[W * LANES + b], block[(W + 1) * LANES + b], \
+            block[(W + 2) * LANES + b]  # fmt: skip
+        a0, a1, a2 = _stage_accel(block, b, w0, w1, w2, v_eps)  # noqa: F821 (_stage_loops)
+        block[P * LANES + b] = block[P * LANES + b] + 2.0 * w0
+        block[(P + 1) * LANES + b] = block[(P + 1) * LANES + b] + 2.0 * w1
+        block[(P + 2) * LANES + b] = block[(P + 2) * LANES + b] + 2.0 * w2
+        block[S * LANES + b] = block[S * LANES + b] + 2.0 * a0
+        block[(S + 1) * LANES + b] = block[(S + 1) * LANES + b] + 2.0 * a1
+        block[(S + 2) * LANES + b] = block[(S + 2) * LANES + b] + 2.0 * a2
+        block[Y1 * LANES + b] = block[X1 * LANES + b] + step * w1
+        block[Y2 * LANES + b] = block[X2 * LANES + b] + step * w2
+        block[W * LANES + b] = block[V0 * LANES + b] + step * a0
+        block[(W + 1) * LANES + b] = block[V1 * LANES + b] + step * a1
+        block[(W + 2) * LANES + b] = block[V2 * LANES + b] + step * a2
+
+
+def _k4_lanes_py(block, h, v_eps):
+    """RK4 stage k4 of every lane (fields Y, W, TRIG), and the sub-step's result into X, V."""
+    for b in range(LANES):
+        w0, w1, w2 = block[W * LANES + b], block[(W + 1) * LANES + b], \
+            block[(W + 2) * LANES + b]  # fmt: skip
+        a0, a1, a2 = _stage_accel(block, b, w0, w1, w2, v_eps)  # noqa: F821 (_stage_loops)
+        block[X0 * LANES + b] = block[X0 * LANES + b] + h / 6.0 * (block[P * LANES + b] + w0)
+        block[X1 * LANES + b] = block[X1 * LANES + b] + h / 6.0 * (
+            block[(P + 1) * LANES + b] + w1)  # fmt: skip
+        block[X2 * LANES + b] = block[X2 * LANES + b] + h / 6.0 * (
+            block[(P + 2) * LANES + b] + w2)  # fmt: skip
+        block[V0 * LANES + b] = block[V0 * LANES + b] + h / 6.0 * (block[S * LANES + b] + a0)
+        block[V1 * LANES + b] = block[V1 * LANES + b] + h / 6.0 * (
+            block[(S + 1) * LANES + b] + a1)  # fmt: skip
+        block[V2 * LANES + b] = block[V2 * LANES + b] + h / 6.0 * (
+            block[(S + 2) * LANES + b] + a2)  # fmt: skip
+
+
+def _unit(x):
+    """glibc's tanh x where |x| ≥ 22: ±1, the sign of x."""
+    return math.copysign(1.0, x)
+
+
+def _tanh_saturated_from(v_eps):
+    """A speed [rad/s] from which tanh(v / v_eps) is ±1 (the sign of v) for certain: glibc's
+    tanh is ±1 from 22 on, and T = fl(fl(22 v_eps)(1 + 2⁻⁴⁰)) > 22 v_eps (each rounding
+    loses less than a factor 1 − 2⁻⁵³), so |v| ≥ T gives |v| / v_eps > 22 exactly, and the
+    rounded quotient is ≥ 22 too (rounding is monotone and 22 a double)."""
+    return glibc_math.TANH_ONE * v_eps * (1.0 + 2.0**-40)
+
+
+def _saturated(block, first, saturated_from):
+    """Whether the velocities of all lanes in the three fields from ``first`` on are at
+    |v| ≥ ``saturated_from`` (False for NaN): an early-exit scan, cheap either way."""
+    for f in range(3 * LANES):
+        if not abs(block[first * LANES + f]) >= saturated_from:
+            return False
+    return True
+
+
 def _rk4_lanes_split_py(block, v_eps, dt, n_sub):
     """:func:`_rk4_lanes_py` for the default plant: the same operations in the same order,
     with glibc's sin, cos and tanh (:mod:`.glibc_math`), so the same numbers as
     :func:`~phantom_mmac.envs.integrator.rk4_env`. Each RK4 stage is two passes over the
     lanes: :func:`_trig_lanes_py` for the stage's sines and cosines, then a packed loop for the
-    rest of the stage; the stage values wait in the block between them."""
+    rest of the stage; the stage values wait in the block between them. A stage whose
+    velocities are all beyond ``_tanh_saturated_from`` (every joint of every lane, a moving
+    arm: 31 % of the stages of the Monte Carlo's CAC episodes) takes a copy of its loop in which
+    the friction's tanh is ±1 (:func:`_unit`, the same numbers): the packed tanh computes every
+    branch of glibc's algorithm for every lane, 40 % of the kernel's time."""
     h = dt / n_sub
+    saturated_from = _tanh_saturated_from(v_eps)
     for _ in range(n_sub):
         for b in range(LANES):  # the angles where k1 is evaluated, the sub-step's start
             block[Y1 * LANES + b], block[Y2 * LANES + b] = block[X1 * LANES + b], \
                 block[X2 * LANES + b]  # fmt: skip
         _trig_lanes(block)
-        for b in range(LANES):  # k1
-            v0, v1, v2 = block[V0 * LANES + b], block[V1 * LANES + b], block[V2 * LANES + b]
-            a0, a1, a2 = _stage_accel(block, b, v0, v1, v2, v_eps)
-            block[S * LANES + b], block[(S + 1) * LANES + b], block[(S + 2) * LANES + b] = \
-                a0, a1, a2  # fmt: skip
-            block[P * LANES + b], block[(P + 1) * LANES + b], block[(P + 2) * LANES + b] = \
-                v0, v1, v2  # fmt: skip
-            block[Y1 * LANES + b] = block[X1 * LANES + b] + 0.5 * h * v1
-            block[Y2 * LANES + b] = block[X2 * LANES + b] + 0.5 * h * v2
-            block[W * LANES + b] = v0 + 0.5 * h * a0
-            block[(W + 1) * LANES + b] = v1 + 0.5 * h * a1
-            block[(W + 2) * LANES + b] = v2 + 0.5 * h * a2
+        if _saturated(block, V0, saturated_from):
+            _k1_lanes_unit(block, h, v_eps)
+        else:
+            _k1_lanes(block, h, v_eps)
         for step in (0.5 * h, h):  # k2 (its angles half a step on), k3 (a whole step on)
             _trig_lanes(block)
-            for b in range(LANES):
-                w0, w1, w2 = block[W * LANES + b], block[(W + 1) * LANES + b], \
-                    block[(W + 2) * LANES + b]  # fmt: skip
-                a0, a1, a2 = _stage_accel(block, b, w0, w1, w2, v_eps)
-                block[P * LANES + b] = block[P * LANES + b] + 2.0 * w0
-                block[(P + 1) * LANES + b] = block[(P + 1) * LANES + b] + 2.0 * w1
-                block[(P + 2) * LANES + b] = block[(P + 2) * LANES + b] + 2.0 * w2
-                block[S * LANES + b] = block[S * LANES + b] + 2.0 * a0
-                block[(S + 1) * LANES + b] = block[(S + 1) * LANES + b] + 2.0 * a1
-                block[(S + 2) * LANES + b] = block[(S + 2) * LANES + b] + 2.0 * a2
-                block[Y1 * LANES + b] = block[X1 * LANES + b] + step * w1
-                block[Y2 * LANES + b] = block[X2 * LANES + b] + step * w2
-                block[W * LANES + b] = block[V0 * LANES + b] + step * a0
-                block[(W + 1) * LANES + b] = block[V1 * LANES + b] + step * a1
-                block[(W + 2) * LANES + b] = block[V2 * LANES + b] + step * a2
+            if _saturated(block, W, saturated_from):
+                _k23_lanes_unit(block, step, v_eps)
+            else:
+                _k23_lanes(block, step, v_eps)
         _trig_lanes(block)
-        for b in range(LANES):  # k4, and the sub-step's result
-            w0, w1, w2 = block[W * LANES + b], block[(W + 1) * LANES + b], \
-                block[(W + 2) * LANES + b]  # fmt: skip
-            a0, a1, a2 = _stage_accel(block, b, w0, w1, w2, v_eps)
-            block[X0 * LANES + b] = block[X0 * LANES + b] + h / 6.0 * (block[P * LANES + b] + w0)
-            block[X1 * LANES + b] = block[X1 * LANES + b] + h / 6.0 * (
-                block[(P + 1) * LANES + b] + w1)  # fmt: skip
-            block[X2 * LANES + b] = block[X2 * LANES + b] + h / 6.0 * (
-                block[(P + 2) * LANES + b] + w2)  # fmt: skip
-            block[V0 * LANES + b] = block[V0 * LANES + b] + h / 6.0 * (block[S * LANES + b] + a0)
-            block[V1 * LANES + b] = block[V1 * LANES + b] + h / 6.0 * (
-                block[(S + 1) * LANES + b] + a1)  # fmt: skip
-            block[V2 * LANES + b] = block[V2 * LANES + b] + h / 6.0 * (
-                block[(S + 2) * LANES + b] + a2)  # fmt: skip
+        if _saturated(block, W, saturated_from):
+            _k4_lanes_unit(block, h, v_eps)
+        else:
+            _k4_lanes(block, h, v_eps)
 
 
 _accel_trig = nb.njit(inline="always", **_LANE_JIT)(_accel_trig_py)
@@ -229,14 +286,30 @@ _accel_lanes = nb.njit(inline="always", **_LANE_JIT)(_accel_lanes_py)
 # compiled six times, minutes each on a fresh machine. One call per block of lanes.
 rk4_lanes = nb.njit(**_LANE_JIT)(_rk4_lanes_py)
 _trig_lanes = nb.njit(**_LANE_JIT)(_trig_lanes_py)  # called, not inlined: compiled once
-_stage_accel = nb.njit(inline="always", **_LANE_JIT)(
-    variant(
-        _stage_accel_py, "_libm",
-        _accel_trig=nb.njit(inline="always", **_LANE_JIT)(
-            variant(_accel_trig_py, "_libm", _tanh=glibc_math.tanh)
-        ),
+_tanh_saturated_from = nb.njit(inline="always", **_LANE_JIT)(_tanh_saturated_from)
+_saturated = nb.njit(inline="always", **_LANE_JIT)(_saturated)
+
+
+def _stage_loops(suffix: str, tanh) -> tuple:
+    """The three stage loops of the default's lane kernel with the friction's ``tanh``."""
+    accel = nb.njit(inline="always", **_LANE_JIT)(
+        variant(
+            _stage_accel_py, suffix,
+            _accel_trig=nb.njit(inline="always", **_LANE_JIT)(
+                variant(_accel_trig_py, suffix, _tanh=tanh)
+            ),
+        )
+    )  # fmt: skip
+    return tuple(
+        nb.njit(inline="always", **_LANE_JIT)(variant(loop, suffix, _stage_accel=accel))
+        for loop in (_k1_lanes_py, _k23_lanes_py, _k4_lanes_py)
     )
-)  # fmt: skip
+
+
+_k1_lanes, _k23_lanes, _k4_lanes = _stage_loops("_libm", glibc_math.tanh)
+_k1_lanes_unit, _k23_lanes_unit, _k4_lanes_unit = _stage_loops(
+    "_unit", nb.njit(inline="always", **_LANE_JIT)(_unit)
+)
 rk4_lanes_split = nb.njit(**_LANE_JIT)(_rk4_lanes_split_py)
 
 
