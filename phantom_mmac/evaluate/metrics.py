@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from phantom_mmac.envs.dynamics import gravity
+from phantom_mmac.evaluate import reductions
 
 SATURATION_TOLERANCE = 1e-9  # N·m: |τ| this close to the limit counts as saturated
 # θ̂ has converged once ½θ̃ᵀΓ⁻¹θ̃ is below this share of its value after the first step
@@ -96,20 +97,10 @@ def _samples(x: np.ndarray, window: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(x[:, window])
 
 
-def _masked(x: np.ndarray, valid: np.ndarray) -> np.ma.MaskedArray:
-    mask = ~valid
-    if x.ndim == 3:
-        mask = np.broadcast_to(mask[..., None], x.shape)
-    return np.ma.masked_array(x, mask=mask)
-
-
-def _rms(x: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    out = np.sqrt(np.ma.mean(_masked(x, valid) ** 2, axis=1))
-    return np.ma.filled(out.astype(float), np.nan)
-
-
-def _peak(x: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    return np.ma.filled(np.ma.max(np.abs(_masked(x, valid)), axis=1).astype(float), np.nan)
+def _span(window: np.ndarray) -> slice:
+    """The steps of a window mask as a slice (the windows are intervals of the increasing t)."""
+    steps = np.flatnonzero(window)
+    return slice(int(steps[0]), int(steps[-1]) + 1) if len(steps) else slice(0, 0)
 
 
 def episode_metrics(
@@ -127,27 +118,27 @@ def episode_metrics(
     n = error.shape[0]
     window = t <= (period if period else t[-1]) + 1e-12
     last = t > (t[-1] - period) + 1e-12 if period else np.ones_like(window)
-    enorm = np.linalg.norm(error, axis=-1)
+    enorm = reductions.norms(error)
+    whole, first, last = slice(None), _span(window), _span(last)
     out: dict[str, np.ndarray] = {
-        "rms_error": _rms(error, valid),
-        "peak_error": _peak(error, valid),
-        "rms_error_transient": _rms(_samples(error, window), _samples(valid, window)),
-        "peak_error_transient": _peak(_samples(error, window), _samples(valid, window)),
-        "rms_error_norm": _rms(enorm, valid),
-        "rms_error_norm_transient": _rms(_samples(enorm, window), _samples(valid, window)),
-        "rms_error_norm_last_period": _rms(_samples(enorm, last), _samples(valid, last)),
+        "rms_error": reductions.rms(error, valid, whole),
+        "peak_error": reductions.peak(error, valid, whole),
+        "rms_error_transient": reductions.rms(error, valid, first),
+        "peak_error_transient": reductions.peak(error, valid, first),
+        "rms_error_norm": reductions.rms(enorm, valid, whole),
+        "rms_error_norm_transient": reductions.rms(enorm, valid, first),
+        "rms_error_norm_last_period": reductions.rms(enorm, valid, last),
     }
-    # np.where, not a product with the mask: excluded samples may hold NaN
-    out["effort"] = np.sum(np.where(valid, np.sum(tau**2, axis=-1), 0.0), axis=1) * dt
-    beyond = np.sum((tau - gravity(traces["q"], traces["theta"])) ** 2, axis=-1)
-    out["effort_beyond_gravity"] = np.sum(np.where(valid, beyond, 0.0), axis=1) * dt
-    out["peak_torque"] = _peak(tau, valid)
+    limit = np.asarray(traces["tau_max"]) - SATURATION_TOLERANCE
+    effort, beyond, jumps, at_limit = reductions.torque_sums(
+        tau, gravity(traces["q"], traces["theta"]), valid, limit
+    )
+    out["effort"] = effort * dt
+    out["effort_beyond_gravity"] = beyond * dt
+    out["peak_torque"] = reductions.peak(tau, valid, whole)
     steps_valid = np.maximum(valid.sum(axis=1), 1)
-    both = (valid[:, 1:] & valid[:, :-1])[..., None]
-    jumps = np.where(both, np.abs(np.diff(tau, axis=1)), 0.0)
-    out["torque_variation"] = jumps.sum(axis=1) / (steps_valid[:, None] * dt)
-    at_limit = np.abs(tau) >= np.asarray(traces["tau_max"]) - SATURATION_TOLERANCE
-    out["saturation_fraction"] = (at_limit & valid[..., None]).sum(axis=1) / steps_valid[:, None]
+    out["torque_variation"] = jumps / (steps_valid[:, None] * dt)
+    out["saturation_fraction"] = at_limit / steps_valid[:, None]
     switches = np.asarray(traces["switch_count"])
     count = np.where(valid, switches, 0).max(axis=1) if switches.size else np.zeros(n)
     out["switch_count"] = count.astype(float)
@@ -181,14 +172,10 @@ def parameter_energy(
     """½ θ̃ᵀ Γ⁻¹ θ̃ [J] per sample, ``(n, T)``, θ̃ = θ̂ − θ from ``theta_hat``, ``theta``
     ``(n, T, 8)`` (SI) and Γ ``(8, 8)``; with ``index`` only those parameters count (the block of
     Γ⁻¹ on them). NaN where θ̂ or Γ is NaN (a policy without an adaptive law)."""
-    err = np.asarray(theta_hat, dtype=float) - np.asarray(theta, dtype=float)
     if not np.isfinite(gamma).all():
-        return np.full(err.shape[:2], np.nan)
-    weight = np.linalg.inv(gamma)
-    if index is not None:
-        idx = list(index)
-        err, weight = err[..., idx], weight[np.ix_(idx, idx)]
-    return 0.5 * np.einsum("ntp,pq,ntq->nt", err, weight, err)
+        return np.full(np.shape(theta)[:2], np.nan)
+    index = tuple(range(np.shape(theta)[-1])) if index is None else index
+    return 0.5 * reductions.quadratic_forms(theta_hat, theta, np.linalg.inv(gamma), index)
 
 
 def convergence_time(
@@ -224,9 +211,10 @@ def _after_event(error, enorm, tau, energy, valid, t, dt, event_time) -> dict[st
     ok, tau_window = _samples(valid, window), _samples(tau, window)
     # unmasked NaN energy (a policy without an adaptive law) gives a NaN mean, as it should
     mean_energy = np.ma.masked_array(_samples(energy, window), ~ok).mean(axis=1)
+    span = _span(window)
     return {
-        "rms_error_after_event": _rms(_samples(error, window), ok),
-        "rms_error_norm_after_event": _rms(_samples(enorm, window), ok),
+        "rms_error_after_event": reductions.rms(error, valid, span),
+        "rms_error_norm_after_event": reductions.rms(enorm, valid, span),
         "effort_after_event": np.sum(np.where(ok, np.sum(tau_window**2, -1), 0.0), 1) * dt,
         "theta_error_after_event": np.ma.filled(mean_energy.astype(float), np.nan),
     }
