@@ -161,7 +161,7 @@ def _sincos_mismatches(x: np.ndarray, joint: bool) -> tuple[int, int, np.ndarray
 
 # where glibc's branches switch, and the table's rounding ties ((k + 1/2)/128 at x and at π/2 − x)
 _SINCOS_POINTS = [
-    0.126, glibc_math._TABLE_BELOW, glibc_math._SIN_TINY_BELOW, glibc_math._COS_TINY_BELOW,
+    0.126, glibc_math.TABLE_BELOW, glibc_math._SIN_TINY_BELOW, glibc_math._COS_TINY_BELOW,
     glibc_math.SINCOS_COVERED_BELOW, glibc_math._HP0, glibc_math._HP0 - 0.126,
     glibc_math._HP0 + 0.126, 0.0, 5e-324, 2.0**-1022,
     *[(k + 0.5) / 128.0 for k in range(110)],
@@ -184,6 +184,33 @@ def test_sin_and_cos_equal_to_libm_where_covered(joint):
     bad_s, bad_c, covered = _sincos_mismatches(x, joint)
     assert (bad_s, bad_c) == (0, 0)
     np.testing.assert_array_equal(covered, np.abs(x) < glibc_math.SINCOS_COVERED_BELOW)
+
+
+@nb.njit(error_model="numpy")
+def _packed_table(x, s, c):
+    for i in range(x.size):
+        s[i], c[i], _ = glibc_math.table_sin_cos(x[i])
+
+
+def test_the_table_branch_alone_is_sincos_and_sin_and_cos_on_its_range():
+    """table_sin_cos (the one branch the lane kernel computes for q3 − q2 where a whole block
+    takes it) equals both ports, hence glibc, on TABLE_FROM ≤ |x| < TABLE_BELOW: uniform
+    arguments, the range's ends and 300 floats inside each end, and every table tie in it."""
+    rng = np.random.default_rng(72044)
+    lo, hi = glibc_math.TABLE_FROM, glibc_math.TABLE_BELOW
+    x = np.concatenate([
+        rng.uniform(lo, hi, 1_000_000), [lo, np.nextafter(hi, 0.0)],
+        _neighbours([lo, hi, *[(k + 0.5) / 128.0 for k in range(17, 110)]], 300),
+    ])  # fmt: skip
+    x = x[(x >= lo) & (x < hi)]
+    x = np.concatenate([x, -x])
+    s, c = np.empty_like(x), np.empty_like(x)
+    _packed_table(x, s, c)
+    for joint in (True, False):
+        s_ref, c_ref = np.empty_like(x), np.empty_like(x)
+        _packed_sincos(x, s_ref, c_ref, np.empty(x.size, np.bool_), joint)
+        np.testing.assert_array_equal(s, s_ref)
+        np.testing.assert_array_equal(c, c_ref)
 
 
 def test_sincos_and_separate_sin_differ_at_table_ties():

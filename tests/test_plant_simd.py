@@ -244,6 +244,47 @@ def test_stages_beyond_the_friction_saturation_give_the_default_numbers(n):
     np.testing.assert_array_equal(got[1], expected[1])
 
 
+def test_a_block_takes_the_table_pass_exactly_where_every_difference_is_in_its_range():
+    """The dispatch's predicate at the ends of glibc's table range, either sign, and NaN: one
+    lane outside it sends the block to the pass with every branch."""
+    lanes = integrator_lanes.LANES
+    lo, hi = glibc_math.TABLE_FROM, glibc_math.TABLE_BELOW
+    cases = {lo: True, np.nextafter(lo, 0.0): False, np.nextafter(hi, 0.0): True, hi: False,
+             0.5: True, np.nan: False}  # fmt: skip
+    for difference, inside in cases.items():
+        for sign in (1.0, -1.0):
+            block = np.zeros(integrator_lanes.BLOCK_SIZE)
+            block[integrator_lanes.Y1 * lanes : (integrator_lanes.Y1 + 1) * lanes] = 0.25
+            block[integrator_lanes.Y2 * lanes : (integrator_lanes.Y2 + 1) * lanes] = 0.25 + 0.5
+            block[integrator_lanes.Y2 * lanes + 5] = 0.0
+            block[integrator_lanes.Y1 * lanes + 5] = -sign * difference  # lane 5's q3 − q2
+            assert integrator_lanes._differences_in_table(block) is inside
+
+
+@pytest.mark.parametrize("n", [64, 300])
+def test_stages_whose_differences_take_the_table_branch_give_the_default_numbers(n):
+    """Blocks whose q3 − q2 all lie in glibc's table range (the pass that computes only that
+    branch), blocks with one lane outside it, and lanes exactly at the range's ends give the
+    default kernel's numbers to the bit. Serial (64) and parallel (300)."""
+    q, dq, tau, theta, viscous, coulomb = _random_batch(72045 + n, n, 0.2)
+    rng = np.random.default_rng(72047 + n)
+    lo, hi = glibc_math.TABLE_FROM, glibc_math.TABLE_BELOW
+    q[:, 2] = q[:, 1] + rng.choice([-1.0, 1.0], n) * rng.uniform(0.3, 0.7, n)
+    lanes = integrator_lanes.LANES
+    q[lanes :: 3 * lanes, 2] = q[lanes :: 3 * lanes, 1] + 0.12  # Taylor's range, near its end
+    q[2 * lanes, 1], q[2 * lanes, 2] = 0.0, lo  # at the range's start
+    q[4 * lanes + 3, 1], q[4 * lanes + 3, 2] = 0.0, -np.nextafter(hi, 0.0)  # just inside its end
+    q[5 * lanes + 1, 1], q[5 * lanes + 1, 2] = 0.0, hi  # just outside
+    d = np.abs(q[: n // lanes * lanes, 2] - q[: n // lanes * lanes, 1]).reshape(-1, lanes)
+    table = ((d >= lo) & (d < hi)).all(axis=1)
+    assert 0 < np.count_nonzero(table) < len(table)
+    args = (q, dq, tau, theta, viscous, coulomb)
+    expected = _period(None, args)
+    got = _period("libm", args)
+    np.testing.assert_array_equal(got[0], expected[0])
+    np.testing.assert_array_equal(got[1], expected[1])
+
+
 def test_the_default_lane_kernel_is_packed_code_that_calls_libm_for_sin_and_cos_only():
     """The default plant's lane kernel: its stage loops are packed code (divisions on ymm or
     zmm registers: the solve and glibc_math's tanh) and only sin and cos are libm calls (for
@@ -452,9 +493,12 @@ def test_the_sin_cos_table_is_read_lane_by_lane_with_the_same_numbers():
     flags = cpuinfo.read_text() if cpuinfo.exists() else ""
     if not re.search(r"\bavx2\b", flags):
         pytest.skip("no AVX2: the vector width to look for is unknown")
-    hinted = nb.njit(cache=False, error_model="numpy")(integrator_lanes._trig_lanes_py)
+    source, difference = integrator_lanes._trig_lanes_py, glibc_math.sin_and_cos
+    hinted = nb.njit(cache=False, error_model="numpy")(
+        variant(source, "_hinted", _difference_sin_cos=difference)
+    )
     plain = nb.njit(cache=False, error_model="numpy")(
-        variant(integrator_lanes._trig_lanes_py, "_plain", prefer_no_gather=_no_hint)
+        variant(source, "_plain", prefer_no_gather=_no_hint, _difference_sin_cos=difference)
     )
     rng = np.random.default_rng(72030)
     lanes = integrator_lanes.LANES

@@ -163,11 +163,12 @@ _S4 = float.fromhex("0x1.71de27b9a7ed9p-19")
 _S5 = float.fromhex("-0x1.addffc2fcdf59p-26")
 _HP0 = float.fromhex("0x1.921fb54442d18p+0")  # π/2 in two parts
 _HP1 = float.fromhex("0x1.1a62633145c07p-54")
-_TAYLOR_BELOW = 0.126
+TABLE_FROM = 0.126  # |x| from here to TABLE_BELOW: sin and cos from the table at x alone
+_TAYLOR_BELOW = TABLE_FROM
 # __sin/__cos branch on the high word of |x|, as comparisons of |x| with the first float above
 _SIN_TINY_BELOW = _bits(0x3E50000000000000)  # 2⁻²⁶: sin x = x
 _COS_TINY_BELOW = _bits(0x3E40000000000000)  # 2⁻²⁷: cos x = 1
-_TABLE_BELOW = _bits(0x3FEB600000000000)  # 0.85546875: the table at x, above at π/2 − |x|
+TABLE_BELOW = _bits(0x3FEB600000000000)  # 0.85546875: the table at x, above at π/2 − |x|
 SINCOS_COVERED_BELOW = _bits(0x400368FD00000000)  # ≈ 2.426265: above, glibc reduces x mod π/2
 
 
@@ -228,7 +229,7 @@ def _sin_cos(x, joint):
     covered = ax < SINCOS_COVERED_BELOW  # False for NaN
     x = x if covered else 0.5  # keeps the table index in range
     ax = abs(x)
-    near = ax < _TABLE_BELOW
+    near = ax < TABLE_BELOW
     # |x| ≥ 0.8555: sin x = ±cos(π/2 − |x|), cos x = sin(π/2 − |x|), π/2 in two parts
     y = _HP0 - ax
     a = y + _HP1
@@ -260,3 +261,11 @@ def sincos(x):
 def sin_and_cos(x):
     """:func:`sincos` as glibc's separate ``sin(x)`` and ``cos(x)`` (see :func:`_sin_cos`)."""
     return _sin_cos(x, False)
+
+
+@nb.njit(inline="always", **JIT)
+def table_sin_cos(x):
+    """:func:`sincos` and :func:`sin_and_cos` (they agree there) for
+    :data:`TABLE_FROM` ≤ |x| < :data:`TABLE_BELOW`, where glibc takes sin and cos from its table
+    at x (no Taylor branch, no π/2 − |x|): the one branch of :func:`_sin_cos` computed."""
+    return _do_sin(x, 0.0), _do_cos(x, 0.0), True

@@ -16,8 +16,11 @@ transcription is exact, so the two plants differ by the math functions only.
 and its sin and cos are :mod:`~phantom_mmac.envs.glibc_math`'s (glibc's bits, packed code);
 each RK4 stage is split into a packed loop for the sines and cosines (and a loop that calls
 libm for the rare lane with an angle beyond ±2.43 rad) and a packed loop for the rest, the
-stage values waiting in the block in between. That loop comes in two copies: with glibc's tanh
-for the friction, and with ±1 for a stage whose lanes all move beyond tanh's saturation.
+stage values waiting in the block in between. Both come in two copies, picked per block and
+stage by a scan of its lanes: the sin/cos pass computing every branch for q3 − q2, or only the
+table branch where every lane's q3 − q2 takes it; the stage loop with glibc's tanh for the
+friction, or with ±1 where every lane moves beyond tanh's saturation. The same numbers either
+way, as the copies compute the branch the full code would select.
 
 Layout: a block of :data:`LANES` envs is one float64 array of ``N_FIELDS * LANES`` entries,
 field f of lane b at ``f * LANES + b`` (state, torque, θ, friction, the split kernel's stage
@@ -143,7 +146,7 @@ def _trig_lanes_py(block):
         x1, x2 = block[Y1 * LANES + b], block[Y2 * LANES + b]
         s2, c2, covered2 = glibc_math.sincos(x1)
         s3, c3, covered3 = glibc_math.sincos(x2)
-        s32, c32, covered32 = glibc_math.sin_and_cos(x2 - x1)
+        s32, c32, covered32 = _difference_sin_cos(x2 - x1)  # noqa: F821 (a variant's)
         block[TRIG * LANES + b], block[(TRIG + 1) * LANES + b] = s2, c2
         block[(TRIG + 2) * LANES + b], block[(TRIG + 3) * LANES + b] = s3, c3
         block[(TRIG + 4) * LANES + b], block[(TRIG + 5) * LANES + b] = s32, c32
@@ -155,6 +158,28 @@ def _trig_lanes_py(block):
             block[(TRIG + 2) * LANES + b], block[(TRIG + 3) * LANES + b] = dynamics._sincos(x2)
             block[(TRIG + 4) * LANES + b], block[(TRIG + 5) * LANES + b] = \
                 dynamics._sin_and_cos(x2 - x1)  # fmt: skip
+
+
+def _differences_in_table(block):
+    """Whether every lane's q3 − q2 of the stage (fields Y2 − Y1, as the pass computes it)
+    lies where glibc's sin and cos are its table at x alone (glibc_math.table_sin_cos): in the
+    Monte Carlo's episodes and the benchmark's, nearly every block (the coupling limits keep
+    q3 − q2 within 0.47–1.11 rad there)."""
+    for b in range(LANES):
+        d = abs(block[Y2 * LANES + b] - block[Y1 * LANES + b])
+        if not (d >= glibc_math.TABLE_FROM and d < glibc_math.TABLE_BELOW):  # NaN: not
+            return False
+    return True
+
+
+def _stage_trig_py(block):
+    """The stage's sines and cosines (:func:`_trig_lanes_py`), from the pass whose q3 − q2
+    computes only the table branch where every lane's difference takes it (1.14× the kernel on
+    the benchmark's states: ``sin_and_cos`` computes three branches and two table rows)."""
+    if _differences_in_table(block):
+        _trig_lanes_table(block)
+    else:
+        _trig_lanes(block)
 
 
 def _stage_accel_py(block, b, w0, w1, w2, v_eps):
@@ -261,18 +286,18 @@ def _rk4_lanes_split_py(block, v_eps, dt, n_sub):
         for b in range(LANES):  # the angles where k1 is evaluated, the sub-step's start
             block[Y1 * LANES + b], block[Y2 * LANES + b] = block[X1 * LANES + b], \
                 block[X2 * LANES + b]  # fmt: skip
-        _trig_lanes(block)
+        _stage_trig(block)
         if _saturated(block, V0, saturated_from):
             _k1_lanes_unit(block, h, v_eps)
         else:
             _k1_lanes(block, h, v_eps)
         for step in (0.5 * h, h):  # k2 (its angles half a step on), k3 (a whole step on)
-            _trig_lanes(block)
+            _stage_trig(block)
             if _saturated(block, W, saturated_from):
                 _k23_lanes_unit(block, step, v_eps)
             else:
                 _k23_lanes(block, step, v_eps)
-        _trig_lanes(block)
+        _stage_trig(block)
         if _saturated(block, W, saturated_from):
             _k4_lanes_unit(block, h, v_eps)
         else:
@@ -285,7 +310,15 @@ _accel_lanes = nb.njit(inline="always", **_LANE_JIT)(_accel_lanes_py)
 # use it (the period kernels, the plant's step; serial and parallel): inlined into each, it was
 # compiled six times, minutes each on a fresh machine. One call per block of lanes.
 rk4_lanes = nb.njit(**_LANE_JIT)(_rk4_lanes_py)
-_trig_lanes = nb.njit(**_LANE_JIT)(_trig_lanes_py)  # called, not inlined: compiled once
+# the sin/cos passes: called, not inlined (compiled once each)
+_trig_lanes = nb.njit(**_LANE_JIT)(
+    variant(_trig_lanes_py, "_any", _difference_sin_cos=glibc_math.sin_and_cos)
+)
+_trig_lanes_table = nb.njit(**_LANE_JIT)(
+    variant(_trig_lanes_py, "_table", _difference_sin_cos=glibc_math.table_sin_cos)
+)
+_differences_in_table = nb.njit(inline="always", **_LANE_JIT)(_differences_in_table)
+_stage_trig = nb.njit(inline="always", **_LANE_JIT)(_stage_trig_py)
 _tanh_saturated_from = nb.njit(inline="always", **_LANE_JIT)(_tanh_saturated_from)
 _saturated = nb.njit(inline="always", **_LANE_JIT)(_saturated)
 
