@@ -222,6 +222,14 @@ def test_the_friction_saturation_bound_is_where_glibcs_tanh_is_one():
                 assert glibc_math.tanh(sign * v / v_eps) == sign
 
 
+def _assert_default_lane_kernel_is_the_default(args) -> None:
+    """One period of ``args`` by the default's lane kernel equals the env-by-env kernel's."""
+    expected = _period(None, args)
+    got = _period("libm", args)
+    np.testing.assert_array_equal(got[0], expected[0])
+    np.testing.assert_array_equal(got[1], expected[1])
+
+
 @pytest.mark.parametrize("n", [64, 300])
 def test_stages_beyond_the_friction_saturation_give_the_default_numbers(n):
     """Blocks whose lanes all move fast (|q̇| ≥ 2 rad/s, either sign: their k1 stage, at least,
@@ -237,11 +245,7 @@ def test_stages_beyond_the_friction_saturation_give_the_default_numbers(n):
     dq[5 * lanes + 2, 0] = -np.nextafter(bound, 0.0)  # just below it: the full loop
     fast = (np.abs(dq[: n // lanes * lanes]) >= bound).reshape(-1, lanes * 3).all(axis=1)
     assert 0 < np.count_nonzero(fast) < len(fast)
-    args = (q, dq, tau, theta, viscous, coulomb)
-    expected = _period(None, args)
-    got = _period("libm", args)
-    np.testing.assert_array_equal(got[0], expected[0])
-    np.testing.assert_array_equal(got[1], expected[1])
+    _assert_default_lane_kernel_is_the_default((q, dq, tau, theta, viscous, coulomb))
 
 
 def test_a_block_takes_the_table_pass_exactly_where_every_difference_is_in_its_range():
@@ -278,11 +282,7 @@ def test_stages_whose_differences_take_the_table_branch_give_the_default_numbers
     d = np.abs(q[: n // lanes * lanes, 2] - q[: n // lanes * lanes, 1]).reshape(-1, lanes)
     table = ((d >= lo) & (d < hi)).all(axis=1)
     assert 0 < np.count_nonzero(table) < len(table)
-    args = (q, dq, tau, theta, viscous, coulomb)
-    expected = _period(None, args)
-    got = _period("libm", args)
-    np.testing.assert_array_equal(got[0], expected[0])
-    np.testing.assert_array_equal(got[1], expected[1])
+    _assert_default_lane_kernel_is_the_default((q, dq, tau, theta, viscous, coulomb))
 
 
 def test_the_default_lane_kernel_is_packed_code_that_calls_libm_for_sin_and_cos_only():

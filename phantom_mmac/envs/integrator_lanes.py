@@ -160,7 +160,7 @@ def _trig_lanes_py(block):
                 dynamics._sin_and_cos(x2 - x1)  # fmt: skip
 
 
-def _differences_in_table(block):
+def _differences_in_table_py(block):
     """Whether every lane's q3 − q2 of the stage (fields Y2 − Y1, as the pass computes it)
     lies where glibc's sin and cos are its table at x alone (glibc_math.table_sin_cos): in the
     Monte Carlo's episodes and the benchmark's, nearly every block (the coupling limits keep
@@ -174,8 +174,8 @@ def _differences_in_table(block):
 
 def _stage_trig_py(block):
     """The stage's sines and cosines (:func:`_trig_lanes_py`), from the pass whose q3 − q2
-    computes only the table branch where every lane's difference takes it (1.14× the kernel on
-    the benchmark's states: ``sin_and_cos`` computes three branches and two table rows)."""
+    computes only the table branch where every lane's difference takes it (the kernel 1.08–1.19×
+    on the benchmark's states: ``sin_and_cos`` computes three branches and two table rows)."""
     if _differences_in_table(block):
         _trig_lanes_table(block)
     else:
@@ -248,12 +248,12 @@ def _k4_lanes_py(block, h, v_eps):
             block[(S + 2) * LANES + b] + a2)  # fmt: skip
 
 
-def _unit(x):
+def _unit_py(x):
     """glibc's tanh x where |x| ≥ 22: ±1, the sign of x."""
     return math.copysign(1.0, x)
 
 
-def _tanh_saturated_from(v_eps):
+def _tanh_saturated_from_py(v_eps):
     """A speed [rad/s] from which tanh(v / v_eps) is ±1 (the sign of v) for certain: glibc's
     tanh is ±1 from 22 on, and T = fl(fl(22 v_eps)(1 + 2⁻⁴⁰)) > 22 v_eps (each rounding
     loses less than a factor 1 − 2⁻⁵³), so |v| ≥ T gives |v| / v_eps > 22 exactly, and the
@@ -261,7 +261,7 @@ def _tanh_saturated_from(v_eps):
     return glibc_math.TANH_ONE * v_eps * (1.0 + 2.0**-40)
 
 
-def _saturated(block, first, saturated_from):
+def _saturated_py(block, first, saturated_from):
     """Whether the velocities of all lanes in the three fields from ``first`` on are at
     |v| ≥ ``saturated_from`` (False for NaN): an early-exit scan, cheap either way."""
     for f in range(3 * LANES):
@@ -274,11 +274,11 @@ def _rk4_lanes_split_py(block, v_eps, dt, n_sub):
     """:func:`_rk4_lanes_py` for the default plant: the same operations in the same order,
     with glibc's sin, cos and tanh (:mod:`.glibc_math`), so the same numbers as
     :func:`~phantom_mmac.envs.integrator.rk4_env`. Each RK4 stage is two passes over the
-    lanes: :func:`_trig_lanes_py` for the stage's sines and cosines, then a packed loop for the
+    lanes: :func:`_stage_trig_py` for the stage's sines and cosines, then a packed loop for the
     rest of the stage; the stage values wait in the block between them. A stage whose
-    velocities are all beyond ``_tanh_saturated_from`` (every joint of every lane, a moving
+    velocities are all beyond :func:`_tanh_saturated_from_py` (every joint of every lane, a moving
     arm: 31 % of the stages of the Monte Carlo's CAC episodes) takes a copy of its loop in which
-    the friction's tanh is ±1 (:func:`_unit`, the same numbers): the packed tanh computes every
+    the friction's tanh is ±1 (:func:`_unit_py`, the same numbers): the packed tanh computes every
     branch of glibc's algorithm for every lane, 40 % of the kernel's time."""
     h = dt / n_sub
     saturated_from = _tanh_saturated_from(v_eps)
@@ -317,10 +317,10 @@ _trig_lanes = nb.njit(**_LANE_JIT)(
 _trig_lanes_table = nb.njit(**_LANE_JIT)(
     variant(_trig_lanes_py, "_table", _difference_sin_cos=glibc_math.table_sin_cos)
 )
-_differences_in_table = nb.njit(inline="always", **_LANE_JIT)(_differences_in_table)
+_differences_in_table = nb.njit(inline="always", **_LANE_JIT)(_differences_in_table_py)
 _stage_trig = nb.njit(inline="always", **_LANE_JIT)(_stage_trig_py)
-_tanh_saturated_from = nb.njit(inline="always", **_LANE_JIT)(_tanh_saturated_from)
-_saturated = nb.njit(inline="always", **_LANE_JIT)(_saturated)
+_tanh_saturated_from = nb.njit(inline="always", **_LANE_JIT)(_tanh_saturated_from_py)
+_saturated = nb.njit(inline="always", **_LANE_JIT)(_saturated_py)
 
 
 def _stage_loops(suffix: str, tanh) -> tuple:
@@ -341,7 +341,7 @@ def _stage_loops(suffix: str, tanh) -> tuple:
 
 _k1_lanes, _k23_lanes, _k4_lanes = _stage_loops("_libm", glibc_math.tanh)
 _k1_lanes_unit, _k23_lanes_unit, _k4_lanes_unit = _stage_loops(
-    "_unit", nb.njit(inline="always", **_LANE_JIT)(_unit)
+    "_unit", nb.njit(inline="always", **_LANE_JIT)(_unit_py)
 )
 rk4_lanes_split = nb.njit(**_LANE_JIT)(_rk4_lanes_split_py)
 
