@@ -7,7 +7,7 @@ sum over axis 1 of an ``(n, T, 3)`` array adds the samples one after the other, 
 over the last axis of an ``(n, T)`` array is NumPy's pairwise summation (:func:`_pairwise_sum`);
 ``einsum("ntp,pq,ntq->nt")`` adds ``(e_p W_pq) e_q`` with p outer and q inner, from 0.0. Taking
 these from a compiled loop instead of NumPy's machinery makes a batch's metrics about 5× faster
-(they were a fifth of a Monte-Carlo run) and fixes the numbers independently of NumPy's version.
+(they were a fifth of a Monte-Carlo run) and fixes these sums' order whatever NumPy's version.
 
 Samples are selected by a window of steps ``[lo, hi)`` (the metrics' windows are contiguous)
 and by ``valid (n, T)``; an invalid sample adds nothing, and neither does a square that is not
