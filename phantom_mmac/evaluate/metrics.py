@@ -117,9 +117,9 @@ def episode_metrics(
     error, tau, valid = traces["error"], traces["tau"], traces["valid"].astype(bool)
     n = error.shape[0]
     window = t <= (period if period else t[-1]) + 1e-12
-    last = t > (t[-1] - period) + 1e-12 if period else np.ones_like(window)
+    last_window = t > (t[-1] - period) + 1e-12 if period else np.ones_like(window)
     enorm = reductions.norms(error)
-    whole, first, last = slice(None), _span(window), _span(last)
+    whole, first, last = slice(None), _span(window), _span(last_window)
     out: dict[str, np.ndarray] = {
         "rms_error": reductions.rms(error, valid, whole),
         "peak_error": reductions.peak(error, valid, whole),

@@ -86,6 +86,13 @@ def _pairwise_sum(a, n):
     return values[0]
 
 
+@nb.njit(inline="always", **JIT)
+def _root_mean(total, count):
+    """√(total / count) as np.ma's mean and sqrt gave it: NaN without samples or if not finite."""
+    root = math.sqrt(total * 1.0 / count) if count else math.nan
+    return root if math.isfinite(root) else math.nan
+
+
 @nb.njit(**JIT)
 def _rms_joints(x, valid, lo, hi, out):
     """``out (n, 3)`` := the RMS over the valid samples of steps [lo, hi) of ``x (n, T, 3)``;
@@ -98,8 +105,7 @@ def _rms_joints(x, valid, lo, hi, out):
                 if valid[i, t] and math.isfinite(square):
                     total += square
                     count += 1
-            root = math.sqrt(total * 1.0 / count) if count else math.nan
-            out[i, j] = root if math.isfinite(root) else math.nan
+            out[i, j] = _root_mean(total, count)
 
 
 @nb.njit(**JIT)
@@ -114,8 +120,7 @@ def _rms_scalar(x, valid, lo, hi, out):
             squares[t - lo] = square if keep else 0.0
             count += keep
         total = _pairwise_sum(squares, hi - lo)
-        root = math.sqrt(total * 1.0 / count) if count else math.nan
-        out[i] = root if math.isfinite(root) else math.nan
+        out[i] = _root_mean(total, count)
 
 
 @nb.njit(**JIT)
