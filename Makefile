@@ -35,7 +35,6 @@ $(STAMP_BENCH): $(STAMP_TEST)
 
 bench: $(STAMP_BENCH)
 	$(BIN)/python benchmarks/bench_env.py
-	$(BIN)/python benchmarks/bench_plant_simd.py
 	$(BIN)/python benchmarks/bench_cluster.py
 	$(BIN)/python benchmarks/bench_sweep.py
 	$(BIN)/python benchmarks/bench_policies.py

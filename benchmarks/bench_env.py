@@ -1,8 +1,8 @@
-"""Throughput of PhantomTracking-v0 against Gymnasium reference envs, in one process.
+"""Throughput of PhantomTracking-v1 against Gymnasium reference envs, in one process.
 
 Rows, each printed with its ratio to MuJoCo's ``Reacher-v5`` and its target:
 
-- ``reset()`` of ``gym.make("PhantomTracking-v0")`` [µs] (target: at most 3× Reacher-v5's);
+- ``reset()`` of ``gym.make("PhantomTracking-v1")`` [µs] (target: at most 3× Reacher-v5's);
 - steps/s under uniformly random torques of ±0.02 N·m, resetting when an episode ends (the arm
   falls within ≈ 56 steps, as under an untrained agent; target ≥ 1.0× Reacher-v5 under its own
   random actions, 50-step episodes);
@@ -42,7 +42,7 @@ def recorded_pd_torques(steps: int) -> np.ndarray:
     Replayed on the same deterministic plant they give the same bounded trajectory, so the
     benchmark measures stepping (random torques would send the arm into its limits and measure
     resets instead)."""
-    env = gym.make("PhantomTracking-v0", duration=None)
+    env = gym.make("PhantomTracking-v1", duration=None)
     kp, kd = np.array([0.75, 1.2, 1.2]), np.array([0.5, 0.8, 0.8])
     obs, _ = env.reset(seed=0)
     q_prev = obs[:3].copy()
@@ -112,7 +112,7 @@ def interleaved(a: Callable[[], float], b: Callable[[], float], pairs: int):
 
 def vector_env_rate(n: int, steps: int, repeats: int, torques: np.ndarray) -> float:
     """Median instance-steps/s of the native vector env with N plants, replaying ``torques``."""
-    env = gym.make_vec("PhantomTracking-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    env = gym.make_vec("PhantomTracking-v1", num_envs=n, vectorization_mode="vector_entry_point")
     actions = np.ascontiguousarray(np.broadcast_to(torques[:steps, None, :], (steps, n, 3)))
     env.reset(seed=0)
     for k in range(5):
@@ -144,15 +144,15 @@ def main() -> None:
     random_torques = rng.uniform(-RANDOM_TORQUE, RANDOM_TORQUE, size=(steps, 3))
     torques = recorded_pd_torques(steps)
     rows = [
-        ("reset()", resetting("PhantomTracking-v0", 500), resetting(REFERENCE, 500), "µs",
+        ("reset()", resetting("PhantomTracking-v1", 500), resetting(REFERENCE, 500), "µs",
          f"<= {RESET_TARGET:g}"),
         (f"random ±{RANDOM_TORQUE} N·m, with resets",
-         stepping("PhantomTracking-v0", random_torques, steps), reacher_steps, "steps/s",
+         stepping("PhantomTracking-v1", random_torques, steps), reacher_steps, "steps/s",
          f">= {RANDOM_TARGET:g}"),
-        ("recorded PD torques", stepping("PhantomTracking-v0", torques, steps), reacher_steps,
+        ("recorded PD torques", stepping("PhantomTracking-v1", torques, steps), reacher_steps,
          "steps/s", f">= {PD_TARGET:g}"),
     ]  # fmt: skip
-    print(f"{'PhantomTracking-v0 (gym.make)':34s} {'phantom':>11s} {REFERENCE:>11s}  unit"
+    print(f"{'PhantomTracking-v1 (gym.make)':34s} {'phantom':>11s} {REFERENCE:>11s}  unit"
           f"      ratio  target")  # fmt: skip
     for name, phantom, reference, unit, target in rows:
         p, r, ratio = interleaved(phantom, reference, pairs)

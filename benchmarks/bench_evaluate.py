@@ -9,17 +9,12 @@ The reference run, in the same process, steps the same number of env-steps with 
 through the same vector env, so the printed overhead ratio says how much the controllers,
 recording and metrics cost on top of the plant.
 
-    python benchmarks/bench_evaluate.py [--quick] [--workers K] [--plant-math simd]
-
-``--plant-math simd`` plays ``randomized`` on the SIMD plant (``PlantConfig.plant_math``; its
-numbers differ from the default's at the rounding level, so it is an option, not the default
-evaluate): what the Monte Carlo costs when the plant's libm calls are out of the way.
+    python benchmarks/bench_evaluate.py [--quick] [--workers K]
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import statistics
 import time
 
@@ -27,7 +22,6 @@ import gymnasium as gym
 import numpy as np
 
 import phantom_mmac  # noqa: F401
-from phantom_mmac.envs.plant import PLANT_MATHS
 from phantom_mmac.evaluate.orchestrate import run_all
 from phantom_mmac.evaluate.scenarios import DEFAULT_SCENARIOS, SCENARIOS
 
@@ -35,7 +29,7 @@ from phantom_mmac.evaluate.scenarios import DEFAULT_SCENARIOS, SCENARIOS
 def env_only_seconds(n_envs: int, n_steps: int, repeats: int) -> float:
     """Seconds to step ``repeats`` batches of ``n_envs`` plants for ``n_steps`` with τ = 0."""
     env = gym.make_vec(
-        "PhantomTracking-v0",
+        "PhantomTracking-v1",
         num_envs=n_envs,
         vectorization_mode="vector_entry_point",
         duration=None,
@@ -77,13 +71,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="100 randomized plants, not 1000")
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--plant-math", choices=PLANT_MATHS, default="libm",
-                        help="the plant of the randomized Monte Carlo (default libm)")
     args = parser.parse_args()
     randomized = SCENARIOS["randomized"]
-    if args.plant_math != "libm":
-        kwargs = {**dict(randomized.env_kwargs), "plant_math": args.plant_math}
-        randomized = dataclasses.replace(randomized, env_kwargs=kwargs)
 
     # what `phantom-mmac evaluate` runs by default (the opt-in conditions map is not in it)
     default = [SCENARIOS[name] for name in DEFAULT_SCENARIOS if name != "randomized"]
@@ -111,7 +100,7 @@ def main() -> None:
         f"-> evaluate/env-only = {t_default / ref:.1f} (with {args.workers} workers)"
     )
     print(
-        f"randomized ({args.plant_math} plant), {n_plants} plants x {len(mc)} policies: "
+        f"randomized, {n_plants} plants x {len(mc)} policies: "
         f"{t_random:7.1f} s, {steps_random:,} env-steps; target {target_random:.0f} s -> ratio "
         f"{t_random / target_random:.2f}"
     )

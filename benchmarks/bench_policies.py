@@ -1,6 +1,6 @@
 """Per-step cost of every fixed policy, single env and batched, in one process.
 
-Observation sequences are recorded once from ``PhantomTracking-v0``'s vector env (nominal plant,
+Observation sequences are recorded once from ``PhantomTracking-v1``'s vector env (nominal plant,
 a little initial-state noise so the envs differ) under CAC. Each policy is then replayed on
 them: a warm-up part (long enough for Alg. 2's excitation gate to open, so its search runs in
 the timed part) and a timed part, replayed ``--repeats`` times from a copy of the warmed-up

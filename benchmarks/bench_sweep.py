@@ -1,7 +1,7 @@
 """``phantom-mmac sweep`` in this process against ``--scheduler local`` (a LocalCluster of 2
 worker processes, one trial each at a time), on the same tiny trials, in one run.
 
-Each sweep runs ``--trials`` trials of SAC on PhantomResidual-v0 (2 envs, 0.25 s episodes,
+Each sweep runs ``--trials`` trials of SAC on PhantomResidual-v1 (2 envs, 0.25 s episodes,
 ``--timesteps`` steps, 2 held-out plants) into a fresh folder. The in-process sweep runs after
 a warm-up sweep (torch and SB3 already imported, as in a long sweep); the cluster sweep's wall
 time includes starting the cluster and each worker's first import of torch and SB3, which is

@@ -1,10 +1,10 @@
-"""Training throughput on PhantomResidual-v0: the batched VecEnv against DummyVecEnv, in one run.
+"""Training throughput on PhantomResidual-v1: the batched VecEnv against DummyVecEnv, in one run.
 
 For PPO and SAC with the shipped hyperparameters (configs/residual_<algo>.yaml) at 8 envs,
 measures timesteps/s of ``model.learn`` over
 
 * the batched ``TaskVecEnv`` (8 plants and the base controller stepped as one batch), and
-* ``DummyVecEnv`` of 8 single ``gym.make("PhantomResidual-v0")`` envs (same wrappers),
+* ``DummyVecEnv`` of 8 single ``gym.make("PhantomResidual-v1")`` envs (same wrappers),
 
 and the time of env stepping alone for the same number of steps (zero residual), to estimate
 the env's share of the training time. Targets: batched ≥ 2× faster than DummyVecEnv, and env
@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
-import phantom_mmac.train  # noqa: F401  (registers PhantomResidual-v0)
+import phantom_mmac.train  # noqa: F401  (registers PhantomResidual-v1)
 from phantom_mmac.train import config as cfg
 from phantom_mmac.train.sb3_setup import algo_kwargs, make_vec_env, normalized
 from phantom_mmac.train.tasks import RESIDUAL_TASK
@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     budget = {"ppo": 8192, "sac": 2048} if args.quick else {"ppo": 32768, "sac": 8192}
 
-    print(f"PhantomResidual-v0, {N_ENVS} envs, shipped configs, torch threads 1")
+    print(f"PhantomResidual-v1, {N_ENVS} envs, shipped configs, torch threads 1")
     header = f"{'algo':<5}{'VecEnv':<10}{'train steps/s':>15}{'env steps/s':>14}{'env share':>11}"
     print(header)
     summary = []

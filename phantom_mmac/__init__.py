@@ -1,7 +1,7 @@
 """phantom_mmac: an open testbed for adaptive and learning control of the PHANToM Premium 1.5A.
 
-Importing the package registers the Gymnasium ids ``PhantomTracking-v0`` and
-``PhantomTrackingRandomized-v0``.
+Importing the package registers the Gymnasium ids ``PhantomTracking-v1`` and
+``PhantomTrackingRandomized-v1``.
 """
 
 from gymnasium.envs.registration import register, registry
@@ -18,8 +18,8 @@ from phantom_mmac.envs import (
 __version__ = "0.1.0"
 
 _ENV_IDS = {
-    "PhantomTracking-v0": {},
-    "PhantomTrackingRandomized-v0": {"randomize": True},
+    "PhantomTracking-v1": {},
+    "PhantomTrackingRandomized-v1": {"randomize": True},
 }
 for _env_id, _kwargs in _ENV_IDS.items():
     if _env_id not in registry:
@@ -32,7 +32,7 @@ for _env_id, _kwargs in _ENV_IDS.items():
             kwargs=_kwargs,
         )
 
-# The RL tasks' ids (PhantomResidual-v0, ...): registration imports neither torch nor SB3.
+# The RL tasks' ids (PhantomResidual-v1, ...): registration imports neither torch nor SB3.
 from phantom_mmac.train import register_envs  # noqa: E402
 
 register_envs()

@@ -1,6 +1,5 @@
 """How the package compiles its kernels, in one place: the numba options, the batch size above
-which a kernel runs on all cores, serial/parallel copies of one source under two names, and the
-code generation hint of the lane kernels."""
+which a kernel runs on all cores, and serial/parallel copies of one source under two names."""
 
 from __future__ import annotations
 
@@ -8,40 +7,13 @@ import types
 from collections.abc import Callable
 
 import numba as nb
-from numba import types as nb_types
-from numba.extending import intrinsic
 
 # cache: compiled once per machine; nogil: other threads run meanwhile; no fastmath, so the
-# compiler keeps IEEE operation order and every result is the same to the bit everywhere.
+# compiler keeps IEEE operation order and contracts no multiply-add into an FMA: every result is
+# the same to the bit on every IEEE-754 machine, with or without FMA or wide vectors.
 JIT = {"cache": True, "nogil": True, "fastmath": False}
 
 PARALLEL_MIN_BATCH = 256  # envs; below this, thread hand-off costs more than it saves
-
-
-@intrinsic
-def prefer_no_gather(typingctx):
-    """Called in a kernel's body: LLVM compiles that function (the one being lowered, so the
-    caller of an inlined helper) with the tuning flag ``prefer-no-gather``, the compiler's CPU
-    and features otherwise unchanged. A packed loop that reads a table at per-lane indices (the
-    sin/cos table of :mod:`~phantom_mmac.envs.glibc_math`) or rows of per-env arrays then loads
-    each lane's value instead of using a gather instruction: on this project's AMD Zen 4 cores
-    an 8-lane gather costs more than 8 loads and inserts, and on Intel cores with the 2023
-    "Downfall" microcode gathers are slow too. The code computes the same numbers either way
-    (only how values reach the registers changes); the lane kernel of the default plant ran
-    1.14× faster (docs/architecture.md, "Where the time goes"). Without numba's feature string
-    (an internal of its CPU code generator) the hint is left out and nothing else changes."""
-
-    def codegen(context, builder, signature, args):
-        features = getattr(context.codegen(), "_tm_features", None)
-        if features is not None:
-            # a string attribute, which llvmlite's attribute set does not list: added as the set
-            set.add(
-                builder.function.attributes,
-                f'"target-features"="{features},+prefer-no-gather"',
-            )
-        return context.get_dummy_value()
-
-    return nb_types.none(), codegen
 
 
 def variant(func: Callable, suffix: str, **names: Callable) -> Callable:

@@ -493,7 +493,7 @@ BAD_RESET_OPTIONS = [
 @pytest.mark.parametrize("key, value", BAD_RESET_OPTIONS, ids=[
     f"{k}={v!r}"[:40] for k, v in BAD_RESET_OPTIONS])
 def test_bad_reset_option_is_a_value_error_naming_the_key(key, value):
-    env = gym.make("PhantomTracking-v0")
+    env = gym.make("PhantomTracking-v1")
     with pytest.raises(ValueError) as info:
         env.reset(seed=0, options={key: value})
     assert f"'{key}" in str(info.value) or f"{key}." in str(info.value), str(info.value)

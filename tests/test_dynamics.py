@@ -395,7 +395,7 @@ def test_parallel_and_serial_kernels_bit_identical() -> None:
     visc = rng.uniform(0, 1e-3, size=(n, 3))
     coul = rng.uniform(0, 0.02, size=(n, 3))
     outs = []
-    for kernel in (integrator._rk4_period_serial, integrator._rk4_period_parallel):
+    for kernel in (integrator._period_serial, integrator._period_parallel):
         q_out, dq_out = np.empty_like(q), np.empty_like(q)
         kernel(q, dq, tau, th, visc, coul, 0.01, 0.005, 5, q_out, dq_out)
         outs.append((q_out, dq_out))
@@ -611,5 +611,5 @@ def test_regressor_and_trig_returns_the_regressor_and_its_trigonometry():
     expected = np.stack(
         [np.sin(q2), np.cos(q2), np.sin(q3), np.cos(q3), np.sin(q2 - q3), np.cos(q2 - q3)], -1
     )
-    np.testing.assert_allclose(trig, expected, rtol=0, atol=4e-16)  # libm vs NumPy: ≤ 1 ulp
+    np.testing.assert_allclose(trig, expected, rtol=0, atol=5e-16)  # each ≤ 1 ulp of exact
     np.testing.assert_array_equal(regressor_trig(q), trig)

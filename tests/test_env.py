@@ -1,4 +1,4 @@
-"""Tests of ``PhantomTracking-v0`` (``phantom_mmac.envs.tracking``): the Gymnasium contract, the
+"""Tests of ``PhantomTracking-v1`` (``phantom_mmac.envs.tracking``): the Gymnasium contract, the
 observation layout, the physics of one step against independent integrations, reward, seeding,
 episode end, reset options and rendering.
 """
@@ -49,7 +49,7 @@ def _gravity_hold(info: dict, kp: float = 1.0, kd: float = 0.05) -> np.ndarray:
 # --------------------------------------------------------------------------------------
 # Gymnasium / SB3 contract
 # --------------------------------------------------------------------------------------
-@pytest.mark.parametrize("env_id", ["PhantomTracking-v0", "PhantomTrackingRandomized-v0"])
+@pytest.mark.parametrize("env_id", ["PhantomTracking-v1", "PhantomTrackingRandomized-v1"])
 def test_env_checkers(env_id: str) -> None:
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -257,9 +257,9 @@ def _rollout(env, seed, actions, options=None):
 @pytest.mark.parametrize(
     ("env_id", "kwargs"),
     [
-        ("PhantomTracking-v0", {}),
-        ("PhantomTracking-v0", {"encoder_noise": 2.0}),
-        ("PhantomTrackingRandomized-v0", {"encoder_noise": 1.0}),
+        ("PhantomTracking-v1", {}),
+        ("PhantomTracking-v1", {"encoder_noise": 2.0}),
+        ("PhantomTrackingRandomized-v1", {"encoder_noise": 1.0}),
     ],
 )
 def test_same_seed_same_trajectory(env_id: str, kwargs: dict) -> None:
@@ -289,7 +289,7 @@ def test_encoder_noise_is_noise_in_counts() -> None:
 
 
 def test_randomized_env_draws_different_plants_per_seed() -> None:
-    env = gym.make("PhantomTrackingRandomized-v0").unwrapped
+    env = gym.make("PhantomTrackingRandomized-v1").unwrapped
     thetas = np.array([env.reset(seed=s)[1]["theta"] for s in range(8)])
     assert len({tuple(t) for t in thetas}) == 8
     # each θ is a valid (positive definite) plant and near the nominal one (±20 % masses,
@@ -302,8 +302,8 @@ def test_randomized_env_draws_different_plants_per_seed() -> None:
 def test_plant_stream_independent_of_noise_and_actions() -> None:
     # "episode k is the same for every policy": the plant drawn for a seed does not depend on
     # the noise setting, nor on what the policy did in earlier episodes.
-    quiet = gym.make("PhantomTrackingRandomized-v0").unwrapped
-    noisy = gym.make("PhantomTrackingRandomized-v0", encoder_noise=4.0).unwrapped
+    quiet = gym.make("PhantomTrackingRandomized-v1").unwrapped
+    noisy = gym.make("PhantomTrackingRandomized-v1", encoder_noise=4.0).unwrapped
     th_q = [quiet.reset(seed=42)[1]["theta"]]
     th_n = [noisy.reset(seed=42)[1]["theta"]]
     for a in _actions(1, 5):
@@ -320,7 +320,7 @@ def test_plant_stream_independent_of_noise_and_actions() -> None:
 # --------------------------------------------------------------------------------------
 def test_default_episode_truncates_at_24_s() -> None:
     # both the registered env (TimeLimit 4800) and the bare env (its own duration = 24 s)
-    wrapped, bare = gym.make("PhantomTracking-v0"), _env()
+    wrapped, bare = gym.make("PhantomTracking-v1"), _env()
     for env in (wrapped, bare):
         env.reset(seed=0, options={"theta": NO_GRAVITY_THETA})
     for k in range(1, 4801):
@@ -332,7 +332,7 @@ def test_default_episode_truncates_at_24_s() -> None:
 
 
 def test_duration_sets_truncation() -> None:
-    env = gym.make("PhantomTracking-v0", duration=1.0)
+    env = gym.make("PhantomTracking-v1", duration=1.0)
     env.reset(seed=0, options={"theta": NO_GRAVITY_THETA})
     flags = [env.step(np.zeros(3))[3] for _ in range(200)]
     assert flags == [False] * 199 + [True]

@@ -10,8 +10,8 @@ import pytest
 import phantom_mmac  # noqa: F401  (registers the ids)
 from phantom_mmac.policies import make_policy
 
-IDS = ("PhantomTracking-v0", "PhantomTrackingRandomized-v0", "PhantomResidual-v0",
-       "PhantomSwitching-v0")  # fmt: skip
+IDS = ("PhantomTracking-v1", "PhantomTrackingRandomized-v1", "PhantomResidual-v1",
+       "PhantomSwitching-v1")  # fmt: skip
 TRACKING_IDS = IDS[:2]
 DT = 0.005
 
@@ -46,7 +46,7 @@ def test_duration_is_the_one_owner_of_the_episode_length(env_id, duration):
     steps = round(duration / DT)
     env = gym.make(env_id, duration=duration)
     # the switching task's step is one decision of 10 control steps
-    per_step = 10 if env_id == "PhantomSwitching-v0" else 1
+    per_step = 10 if env_id == "PhantomSwitching-v1" else 1
     assert env.spec.max_episode_steps == steps // per_step
     if env_id in TRACKING_IDS:
         obs, _ = env.reset(seed=0)
@@ -63,14 +63,14 @@ def test_duration_is_the_one_owner_of_the_episode_length(env_id, duration):
 
 @pytest.mark.parametrize("duration", [10.0, 30.0])
 def test_vector_env_episode_length_follows_duration(duration):
-    vec = gym.make_vec("PhantomTracking-v0", num_envs=2, vectorization_mode="vector_entry_point",
+    vec = gym.make_vec("PhantomTracking-v1", num_envs=2, vectorization_mode="vector_entry_point",
                        duration=duration)  # fmt: skip
     assert vec.unwrapped.core.max_steps == round(duration / DT)
     assert vec.spec.max_episode_steps == round(duration / DT)
 
 
 def test_an_explicit_time_limit_of_the_caller_stays():
-    env = gym.make("PhantomTracking-v0", max_episode_steps=100)
+    env = gym.make("PhantomTracking-v1", max_episode_steps=100)
     assert env.spec.max_episode_steps == 100
 
 
@@ -85,7 +85,7 @@ def _fresh_returns(n_episodes: int, seeds: list[int]) -> np.ndarray:
     """Episode k of env i in its own fresh single env and a new policy: (n_envs, n_episodes)."""
     out = np.zeros((len(seeds), n_episodes))
     for i, seed in enumerate(seeds):
-        env = gym.make("PhantomTrackingRandomized-v0", duration=EPISODE)
+        env = gym.make("PhantomTrackingRandomized-v1", duration=EPISODE)
         env.reset(seed=seed)
         for k in range(n_episodes):  # the env's k-th episode, each played by a new policy
             obs, _ = env.reset() if k else env.reset(seed=seed)
@@ -108,7 +108,7 @@ def test_one_policy_object_over_episodes_of_a_single_env():
     """The README quick start run twice with one policy object: the second episode must not
     inherit the first's controller state (policy.reset() after env.reset())."""
     fresh = _fresh_returns(2, [SEED])[0]
-    env = gym.make("PhantomTrackingRandomized-v0", duration=EPISODE)
+    env = gym.make("PhantomTrackingRandomized-v1", duration=EPISODE)
     policy = make_policy("cac")
     returns = []
     for k in range(2):
@@ -127,7 +127,7 @@ def test_vector_env_loop_gives_every_episode_as_a_fresh_env(mode):
     n, n_episodes = 3, 3
     seeds = [SEED + i for i in range(n)]
     fresh = _fresh_returns(n_episodes, seeds)
-    vec = gym.make_vec("PhantomTrackingRandomized-v0", num_envs=n, duration=EPISODE,
+    vec = gym.make_vec("PhantomTrackingRandomized-v1", num_envs=n, duration=EPISODE,
                        vectorization_mode="vector_entry_point", autoreset_mode=mode)  # fmt: skip
     policy = make_policy("cac")
     obs, _ = vec.reset(seed=SEED)
@@ -175,12 +175,23 @@ def test_falling_scores_below_every_fixed_controllers_full_episode():
     """Zero torque falls (the first round paid it −18,922 for 57 steps, above full episodes of
     pd, cac_ofb and both Algorithm 1 variants). Now the divergence pays the per-step bound for
     every step left, which no full episode can undercut: its steps each cost at most that."""
-    fall, steps, info = _episode("PhantomTracking-v0")
+    fall, steps, info = _episode("PhantomTracking-v1")
     assert steps < 100 and info["termination_reason"]
     cap = 3 * (0.25 / 0.02) ** 2 + 3 * 0.01  # the largest cost of one step
     assert info["terminal_cost"] == pytest.approx((4800 - steps) * cap, rel=1e-12)
     for name in ("pd", "cac_ofb", "mm_prerouted", "mm_prerouted_ofb"):
-        full, n, last = _episode("PhantomTracking-v0", make_policy(name))
+        full, n, last = _episode("PhantomTracking-v1", make_policy(name))
         assert n == 4800 and last["terminal_cost"] == 0.0
         assert fall < full
         assert full >= -4800 * cap  # every full episode lies within the bound
+
+
+@pytest.mark.parametrize(
+    "name", ["PhantomTracking", "PhantomTrackingRandomized", "PhantomResidual", "PhantomSwitching"]
+)
+def test_the_v0_ids_are_deprecated_in_favour_of_v1(name: str) -> None:
+    """v1 changed every trajectory (the portable plant math) and the code behind v0's numbers
+    is gone, so v0 is not registered: Gymnasium's DeprecatedEnv names the version to use."""
+    assert f"{name}-v1" in gym.registry and f"{name}-v0" not in gym.registry
+    with pytest.raises(gym.error.DeprecatedEnv, match=f"{name}-v1"):
+        gym.make(f"{name}-v0")

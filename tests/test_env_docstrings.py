@@ -6,7 +6,7 @@ The constructors pass ``**kwargs`` on (env → task → ``build_core`` → ``Pla
 constructor accepts is the union of the parameters along that chain, the first link naming a
 parameter setting its default (``ResidualTask``'s ``randomize=True`` over the tracking env's
 ``False``). A table may end with a ``**kwargs`` row, "every other argument of
-``PhantomTracking-v0``": then the keywords it passes on must be exactly those of the tracking
+``PhantomTracking-v1``": then the keywords it passes on must be exactly those of the tracking
 env's table that it does not list itself, with that table's defaults.
 """
 

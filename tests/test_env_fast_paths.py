@@ -250,7 +250,7 @@ def test_an_episode_without_length_steps_past_the_tables_on_the_closed_forms() -
 
     from phantom_mmac.policies import make_policy
 
-    env = gym.make("PhantomTracking-v0", duration=None, disable_env_checker=True)
+    env = gym.make("PhantomTracking-v1", duration=None, disable_env_checker=True)
     core = env.unwrapped.core
     horizon, dt = core.references.horizon, core.plant.config.dt
     policy = make_policy("pd")

@@ -83,7 +83,7 @@ def test_friction_schedule_scales_the_episodes_own_friction() -> None:
 
 def test_vector_env_with_a_friction_schedule_equals_single_envs() -> None:
     options = {"friction_schedule": [(0.05, 3.0)], "payload_schedule": [(0.1, 0.05)]}
-    vec = gym.make_vec("PhantomTracking-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    vec = gym.make_vec("PhantomTracking-v1", num_envs=3, vectorization_mode="vector_entry_point")
     vec.reset(seed=[5, 6, 7], options=options)
     actions = np.random.default_rng(1).uniform(-0.05, 0.05, size=(40, 3, 3))
     got = np.array([vec.step(a)[4]["q"] for a in actions])

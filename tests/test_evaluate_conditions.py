@@ -145,7 +145,7 @@ def test_friction_choices_equal_an_env_built_with_that_friction():
         options = dict(axis.choice(label).env_options)
         q = []
         for env_kwargs, opts in ((kwargs, None), ({}, options)):
-            env = gym.make("PhantomTracking-v0", duration=0.1, **env_kwargs)
+            env = gym.make("PhantomTracking-v1", duration=0.1, **env_kwargs)
             policy = make_policy("cac")
             obs, _ = env.reset(seed=0, options=opts)
             trace = []

@@ -1,4 +1,4 @@
-"""The controllers on the real PhantomTracking-v0 (nominal plant, θ̂(0) = 0, paper reference)."""
+"""The controllers on the real PhantomTracking-v1 (nominal plant, θ̂(0) = 0, paper reference)."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ def build(name: str):
 
 def play(policy, seed: int = 0, **env_kwargs) -> dict[str, np.ndarray]:
     """One episode with our own loop: per-step true tracking error (n, 3), rewards, the policy."""
-    env = gym.make("PhantomTracking-v0", **env_kwargs)
+    env = gym.make("PhantomTracking-v1", **env_kwargs)
     obs, _ = env.reset(seed=seed)
     errors, rewards = [], []
     start = True
@@ -76,7 +76,7 @@ def test_computed_torque_tracks_to_the_encoder_scale():
     assert np.all(np.abs(clean).max(axis=0) < 8 * res)
     assert np.all(np.sqrt(np.mean(clean**2, axis=0)) < 2 * res)
 
-    env = gym.make("PhantomTracking-v0")
+    env = gym.make("PhantomTracking-v1")
     coulomb = np.asarray(env.unwrapped.core.plant.config.coulomb)
     env.close()
     q_des, _, _ = make_reference()(np.arange(PER_PERIOD) * DT)
@@ -135,7 +135,7 @@ def test_evaluate_policy_runs_and_matches_our_loop(name):
     SB3's DummyVecEnv keeps rewards in a float32 buffer and sums them in float64, so our
     return is summed the same way; then the two agree to rounding (the actions are equal)."""
     seed = 7
-    vec = DummyVecEnv([lambda: gym.make("PhantomTracking-v0", duration=2.0)])
+    vec = DummyVecEnv([lambda: gym.make("PhantomTracking-v1", duration=2.0)])
     vec.seed(seed)
     mean, std = evaluate_policy(build(name), vec, n_eval_episodes=1, warn=False)
     ours = play(build(name), seed=seed, duration=2.0)["reward"]

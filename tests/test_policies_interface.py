@@ -257,6 +257,6 @@ def test_valid_override_forms_are_accepted():
 
 def test_published_torque_limits_match_the_env():
     """TAU_LIMITS (what a policy may know from the data sheet) are the env's saturation."""
-    env = gym.make("PhantomTracking-v0")
+    env = gym.make("PhantomTracking-v1")
     np.testing.assert_array_equal(env.action_space.high, TAU_LIMITS)
     env.close()

@@ -1,6 +1,6 @@
 """The compiled controllers against a plain NumPy formulation of the same equations.
 
-``mm_instant``, ``mm_instant_ofb`` and ``cac`` run in closed loop on ``PhantomTracking-v0`` for a
+``mm_instant``, ``mm_instant_ofb`` and ``cac`` run in closed loop on ``PhantomTracking-v1`` for a
 24 s nominal episode and a randomized one; the observations they saw are then replayed through
 :class:`Reference`, written here from the equations alone (docs/controllers.md,
 docs/model.md): the regressor from the inertia matrix's coefficient matrices and
@@ -191,7 +191,7 @@ class Reference:
 
 def play(name: str, randomize: bool, **overrides) -> dict[str, np.ndarray]:
     """One 24 s episode of the package's policy: observations, torques, diagnostics."""
-    env = gym.make("PhantomTracking-v0", randomize=randomize)
+    env = gym.make("PhantomTracking-v1", randomize=randomize)
     obs, _ = env.reset(seed=11)
     policy = make_policy(name, **overrides)
     record: dict[str, list] = {"obs": [], "tau": []}

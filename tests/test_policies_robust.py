@@ -73,7 +73,7 @@ def closed_loop(name: str, seeds: list[int], steps: int, **overrides) -> dict[st
     before and after each step's reset (two-phase steps), θ_LS, σ, switch counts and the
     plants' θ at the start (a payload step comes at 6–18 s, after the 6 s played here)."""
     env = gym.make_vec(
-        "PhantomTrackingRandomized-v0", num_envs=len(seeds), vectorization_mode="vector_entry_point"
+        "PhantomTrackingRandomized-v1", num_envs=len(seeds), vectorization_mode="vector_entry_point"
     )
     obs, info = env.reset(seed=seeds)
     theta = info["theta"].copy()

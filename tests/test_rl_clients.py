@@ -18,8 +18,8 @@ import yaml
 import phantom_mmac  # noqa: F401  (registers the ids)
 from phantom_mmac.envs.reference import make_reference
 
-IDS = ("PhantomTracking-v0", "PhantomTrackingRandomized-v0", "PhantomResidual-v0",
-       "PhantomSwitching-v0")  # fmt: skip
+IDS = ("PhantomTracking-v1", "PhantomTrackingRandomized-v1", "PhantomResidual-v1",
+       "PhantomSwitching-v1")  # fmt: skip
 ZOO = Path(phantom_mmac.__file__).parent / "train" / "zoo"
 DT = 0.005
 SHORT = 0.1  # s: 20 control steps, 2 decisions of the switching task
@@ -49,7 +49,7 @@ def test_zoo_files_cover_every_id_where_the_algorithm_applies():
             ("ppo", "sac", "td3")}  # fmt: skip
     assert keys["ppo"] == set(IDS)
     continuous = {i for i in IDS if isinstance(gym.make(i).action_space, gym.spaces.Box)}
-    assert continuous == set(IDS) - {"PhantomSwitching-v0"}
+    assert continuous == set(IDS) - {"PhantomSwitching-v1"}
     assert keys["sac"] == keys["td3"] == continuous
 
 
@@ -57,14 +57,14 @@ def test_rl_zoo3_trains_ppo_on_the_tracking_id(tmp_path):
     """2048 steps of PPO on 2 envs with the shipped file: the zoo uses its hyperparameters
     (the command-line -params win), normalises as the file says, and the normaliser has seen
     every observation: one per env and step, plus the first reset's (count starts at 1e-4)."""
-    run = _zoo_train(tmp_path, "ppo", "PhantomTracking-v0", 2048,
+    run = _zoo_train(tmp_path, "ppo", "PhantomTracking-v1", 2048,
                      "n_envs:2", "n_steps:512", "batch_size:128")  # fmt: skip
-    shipped = yaml.safe_load((ZOO / "ppo.yml").read_text())["PhantomTracking-v0"]
-    used = _saved_hyperparams(run, "PhantomTracking-v0")
+    shipped = yaml.safe_load((ZOO / "ppo.yml").read_text())["PhantomTracking-v1"]
+    used = _saved_hyperparams(run, "PhantomTracking-v1")
     for key in ("gamma", "gae_lambda", "learning_rate", "clip_range", "policy_kwargs"):
         assert used[key] == shipped[key], key
     assert (used["n_envs"], used["n_steps"]) == (2, 512)
-    with open(run / "PhantomTracking-v0" / "vecnormalize.pkl", "rb") as f:
+    with open(run / "PhantomTracking-v1" / "vecnormalize.pkl", "rb") as f:
         norm = pickle.load(f)  # noqa: S301  (written by the zoo run above)
     assert norm.norm_obs and norm.norm_reward
     assert norm.obs_rms.count == pytest.approx(2048 + 2 + 1e-4, abs=1e-6)
@@ -77,7 +77,7 @@ def test_rl_zoo3_trains_ppo_on_the_tracking_id(tmp_path):
 
     rng = np.random.default_rng(40_002)
     obs = norm.obs_rms.mean + np.sqrt(norm.obs_rms.var) * rng.normal(0.0, 3.0, (6, 12))
-    model = PPO.load(run / "PhantomTracking-v0.zip", device="cpu")
+    model = PPO.load(run / "PhantomTracking-v1.zip", device="cpu")
     expected, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
     action, _ = load_learned_policy("zoo", run).predict(obs)
     np.testing.assert_array_equal(action, expected.astype(np.float64))
@@ -87,9 +87,9 @@ def test_rl_zoo3_trains_sac_on_the_residual_id(tmp_path):
     """SAC on the residual task: a saved model whose actions stay in the task's [-1, 1]."""
     from stable_baselines3 import SAC
 
-    run = _zoo_train(tmp_path, "sac", "PhantomResidual-v0", 600,
+    run = _zoo_train(tmp_path, "sac", "PhantomResidual-v1", 600,
                      "n_envs:2", "learning_starts:200", "gradient_steps:1")  # fmt: skip
-    model = SAC.load(run / "PhantomResidual-v0.zip", device="cpu")
+    model = SAC.load(run / "PhantomResidual-v1.zip", device="cpu")
     assert model.num_timesteps >= 600
     obs = np.zeros((5, *model.observation_space.shape), dtype=np.float32)
     action, _ = model.predict(obs, deterministic=True)
@@ -109,7 +109,7 @@ def test_torchrl_gym_env_specs_and_rollout(env_id):
     check_env_specs(env)
     env.set_seed(0)
     td = env.rollout(100)
-    expected = round(SHORT / DT) // (10 if env_id == "PhantomSwitching-v0" else 1)
+    expected = round(SHORT / DT) // (10 if env_id == "PhantomSwitching-v1" else 1)
     assert td.batch_size[0] == expected
     assert bool(td["next", "done"][-1]) and not td["next", "done"][:-1].any()
     if env_id.startswith("PhantomTracking"):

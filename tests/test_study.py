@@ -71,7 +71,7 @@ def test_the_keys_are_the_scenario_fields():
 def test_a_minimal_study_takes_the_scenario_defaults():
     (sc,) = parse_study({"scenarios": [{"name": "s", "runs": [{"policy": "cac"}]}]})
     assert sc == Scenario("s", "", (Run("cac", "cac"),))
-    assert (sc.env_id, sc.duration, sc.n_seeds, sc.seed_base) == ("PhantomTracking-v0", 24.0, 1, 0)
+    assert (sc.env_id, sc.duration, sc.n_seeds, sc.seed_base) == ("PhantomTracking-v1", 24.0, 1, 0)
 
 
 def test_every_key_survives_the_trip_to_yaml_and_back(tmp_path):
@@ -80,7 +80,7 @@ def test_every_key_survives_the_trip_to_yaml_and_back(tmp_path):
     sc = Scenario(
         name="all_keys",
         description="every key away from its default",
-        env_id="PhantomTrackingRandomized-v0",
+        env_id="PhantomTrackingRandomized-v1",
         env_kwargs={"encoder_noise": 1e-5, "tau_max": [0.3, 0.3, 0.3]},
         reset_options={"payload_schedule": [(2.0, 0.01), (3.0, 0.02)]},
         duration=4.5,
@@ -120,7 +120,7 @@ def test_the_example_of_the_docs_reads_as_it_says(tmp_path, monkeypatch):
     (sc,) = load_study(path)
     assert (sc.name, sc.env_id, sc.duration, sc.n_seeds, sc.seed_base, sc.event_time) == (
         "payload_30g",
-        "PhantomTrackingRandomized-v0",
+        "PhantomTrackingRandomized-v1",
         16.0,
         4,
         30000,
@@ -246,7 +246,7 @@ BAD_STUDIES = {
     "unknown env": (
         _study(*GOOD_RUNS, scenario="    env_id: CartPole-v1\n"),
         "study {path}: scenarios[0].env_id: unknown env 'CartPole-v1'; accepted: "
-        "PhantomTracking-v0, PhantomTrackingRandomized-v0",
+        "PhantomTracking-v1, PhantomTrackingRandomized-v1",
     ),
     "too many seeds": (
         _study(*GOOD_RUNS, scenario="    n_seeds: 10001\n"),

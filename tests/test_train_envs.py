@@ -1,4 +1,4 @@
-"""PhantomResidual-v0 and the SB3 VecEnv over the batched tasks."""
+"""PhantomResidual-v1 and the SB3 VecEnv over the batched tasks."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import phantom_mmac  # noqa: F401  (registers the tracking ids)
-import phantom_mmac.train  # noqa: F401  (registers PhantomResidual-v0)
+import phantom_mmac.train  # noqa: F401  (registers PhantomResidual-v1)
 from phantom_mmac.policies import make_policy
 from phantom_mmac.train.residual import OBS_DIM, ResidualTask
 
@@ -29,7 +29,7 @@ SHORT = 0.1  # s: 20-step episodes, so a few steps cross several resets
 def test_registration_imports_no_torch():
     code = (
         "import sys, gymnasium as gym, phantom_mmac.train;"
-        "gym.make('PhantomResidual-v0').reset(seed=0);"
+        "gym.make('PhantomResidual-v1').reset(seed=0);"
         "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
@@ -38,7 +38,7 @@ def test_registration_imports_no_torch():
 def test_check_env_gymnasium_and_sb3():
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make("PhantomResidual-v0", duration=SHORT)
+    env = gym.make("PhantomResidual-v1", duration=SHORT)
     assert env.observation_space.shape == (OBS_DIM,)
     assert env.observation_space.dtype == np.float32
     assert env.action_space == gym.spaces.Box(-1, 1, (3,), np.float32)
@@ -53,8 +53,8 @@ def test_zero_residual_is_the_base_controller(randomize):
     """Zero action: the same torques and the same trajectory as the base policy on the
     tracking env itself, over an episode end and the next episode."""
     seed, n_steps = 3, 45
-    residual = gym.make("PhantomResidual-v0", duration=SHORT, randomize=randomize)
-    tracking = gym.make("PhantomTracking-v0", duration=SHORT, randomize=randomize)
+    residual = gym.make("PhantomResidual-v1", duration=SHORT, randomize=randomize)
+    tracking = gym.make("PhantomTracking-v1", duration=SHORT, randomize=randomize)
     base = make_policy("mm_instant")
     residual.reset(seed=seed)
     obs, _ = tracking.reset(seed=seed)
@@ -77,9 +77,9 @@ def test_zero_residual_is_the_base_controller(randomize):
 @pytest.mark.parametrize(
     "env_id, factory, kwargs",
     [
-        ("PhantomResidual-v0", residual_vec_env, {"duration": SHORT}),
-        ("PhantomResidual-v0", residual_vec_env, {"duration": SHORT, "base": "cac_ofb"}),
-        ("PhantomTracking-v0", tracking_vec_env, {"duration": SHORT, "randomize": True}),
+        ("PhantomResidual-v1", residual_vec_env, {"duration": SHORT}),
+        ("PhantomResidual-v1", residual_vec_env, {"duration": SHORT, "base": "cac_ofb"}),
+        ("PhantomTracking-v1", tracking_vec_env, {"duration": SHORT, "randomize": True}),
     ],
 )
 def test_vec_env_equals_dummy_vec_env(env_id, factory, kwargs):
@@ -132,7 +132,7 @@ def test_residual_task_rejects_bad_input():
 
 
 def test_residual_action_is_clipped_and_scaled():
-    env = gym.make("PhantomResidual-v0", duration=SHORT, residual_bound=[0.01, 0.02, 0.03])
+    env = gym.make("PhantomResidual-v1", duration=SHORT, residual_bound=[0.01, 0.02, 0.03])
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([5.0, -0.5, 0.0], dtype=np.float32))
     np.testing.assert_allclose(info["residual_torque"], [0.01, -0.01, 0.0])

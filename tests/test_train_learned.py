@@ -35,7 +35,7 @@ def saved_agent(tmp_path_factory):
 
 def test_learned_policy_acts_as_in_its_env(saved_agent):
     """On the tracking env, the loaded policy applies the torques the agent applies in
-    PhantomResidual-v0 (bit for bit, across an episode end)."""
+    PhantomResidual-v1 (bit for bit, across an episode end)."""
     path, model = saved_agent
     policy = load_learned_policy("residual", path)
     assert isinstance(policy, LearnedResidualPolicy)

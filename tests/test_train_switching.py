@@ -1,4 +1,4 @@
-"""PhantomSwitching-v0: spaces, both baselines inside its action space, batch = single envs,
+"""PhantomSwitching-v1: spaces, both baselines inside its action space, batch = single envs,
 a train smoke run and the saved agent as a policy."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import yaml
 from vec_env_checks import assert_same_step
 
 import phantom_mmac  # noqa: F401  (registers the tracking ids)
-import phantom_mmac.train  # noqa: F401  (registers PhantomSwitching-v0)
+import phantom_mmac.train  # noqa: F401  (registers PhantomSwitching-v1)
 from phantom_mmac.policies import make_policy
 from phantom_mmac.train import ENV_IDS
 from phantom_mmac.train.switching import (
@@ -269,7 +269,7 @@ def test_train_smoke_run_and_evaluate(tmp_path, algo):
 
 def test_saved_agent_acts_as_in_its_env(tmp_path):
     """The loaded agent on the tracking env applies the torques it applies in
-    PhantomSwitching-v0 (its resets included), across an episode end."""
+    PhantomSwitching-v1 (its resets included), across an episode end."""
     import torch
     from stable_baselines3 import PPO
 

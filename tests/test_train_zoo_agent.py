@@ -24,7 +24,7 @@ from phantom_mmac.evaluate.claims import compare_smaller  # noqa: E402
 from phantom_mmac.train.agents import load_learned_policy  # noqa: E402
 from phantom_mmac.train.zoo_agent import ZooPolicy, zoo_label, zoo_run  # noqa: E402
 
-ENV_ID = "PhantomTrackingRandomized-v0"
+ENV_ID = "PhantomTrackingRandomized-v1"
 ALGOS = {"ppo": PPO, "sac": SAC, "td3": TD3}
 
 
@@ -109,8 +109,8 @@ def _folder_with(tmp_path: Path, algo: str, files: list[str]) -> Path:
     [
         ("ppo", [f"{ENV_ID}/vecnormalize.pkl"], "", "holds no .zip"),
         ("ppo", [f"{ENV_ID}.zip"], f"{ENV_ID}/vecnormalize.pkl", "not found"),
-        ("ppo", ["PhantomResidual-v0.zip", "PhantomResidual-v0/vecnormalize.pkl"], "",
-         "PhantomResidual-v0.zip"),
+        ("ppo", ["PhantomResidual-v1.zip", "PhantomResidual-v1/vecnormalize.pkl"], "",
+         "PhantomResidual-v1.zip"),
         ("dqn", [f"{ENV_ID}.zip", f"{ENV_ID}/vecnormalize.pkl"], "", "'dqn'"),
     ],
 )  # fmt: skip

@@ -36,13 +36,13 @@ def _assert_info_row(vec_info: dict, i: int, single_info: dict, keys=INFO_KEYS) 
 
 
 CASES = [
-    ("PhantomTracking-v0", {}, None),
-    ("PhantomTrackingRandomized-v0", {}, None),
-    ("PhantomTracking-v0", {"encoder_noise": 2.0}, None),
-    ("PhantomTrackingRandomized-v0", {"encoder_noise": 1.5}, {"delay": 1, "payload": 0.02}),
+    ("PhantomTracking-v1", {}, None),
+    ("PhantomTrackingRandomized-v1", {}, None),
+    ("PhantomTracking-v1", {"encoder_noise": 2.0}, None),
+    ("PhantomTrackingRandomized-v1", {"encoder_noise": 1.5}, {"delay": 1, "payload": 0.02}),
     # a reference given as a dict: each autoreset builds a new reference object (and table)
     (
-        "PhantomTracking-v0",
+        "PhantomTracking-v1",
         {},
         {"reference": {"kind": "sinusoid", "amplitude": 0.2, "frequency_hz": 2.0}},
     ),  # fmt: skip
@@ -91,11 +91,11 @@ def test_next_step_autoreset_matches_single_envs(env_id, kwargs, options) -> Non
     assert not terminated.any()
 
 
-def _same_step_vec(env_id="PhantomTracking-v0", **kwargs):
+def _same_step_vec(env_id="PhantomTracking-v1", **kwargs):
     return _make_vec(env_id, duration=DURATION, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
 
 
-def _check_same_step(vec, env_id="PhantomTracking-v0", **kwargs) -> None:
+def _check_same_step(vec, env_id="PhantomTracking-v1", **kwargs) -> None:
     seed = 77
     singles = [gym.make(env_id, duration=DURATION, **kwargs).unwrapped for _ in range(N)]
     obs, _ = vec.reset(seed=seed)
@@ -138,13 +138,13 @@ def test_same_step_autoreset_matches_single_envs() -> None:
     ],
 )
 def test_autoreset_mode_accepts_documented_strings(name: str, mode: AutoresetMode) -> None:
-    vec = _make_vec("PhantomTracking-v0", duration=DURATION, autoreset_mode=name)
+    vec = _make_vec("PhantomTracking-v1", duration=DURATION, autoreset_mode=name)
     assert vec.metadata["autoreset_mode"] is mode
     assert vec.unwrapped.autoreset_mode is mode
 
 
 def test_default_autoreset_is_same_step_and_unknown_modes_are_refused() -> None:
-    assert _make_vec("PhantomTracking-v0").unwrapped.autoreset_mode is AutoresetMode.SAME_STEP
+    assert _make_vec("PhantomTracking-v1").unwrapped.autoreset_mode is AutoresetMode.SAME_STEP
     with pytest.raises(ValueError, match="autoreset_mode"):
         PhantomTrackingVectorEnv(2, autoreset_mode="bogus")
 
@@ -156,8 +156,8 @@ def test_disabled_autoreset_resets_only_the_masked_envs(noise: float) -> None:
     their last observation, and with encoder noise nothing is drawn from their streams."""
     seed = 31
     kwargs = {"duration": DURATION, "encoder_noise": noise}
-    vec = _make_vec("PhantomTrackingRandomized-v0", autoreset_mode="disabled", **kwargs)
-    singles = [gym.make("PhantomTrackingRandomized-v0", **kwargs).unwrapped for _ in range(N)]
+    vec = _make_vec("PhantomTrackingRandomized-v1", autoreset_mode="disabled", **kwargs)
+    singles = [gym.make("PhantomTrackingRandomized-v1", **kwargs).unwrapped for _ in range(N)]
     obs, _ = vec.reset(seed=seed)
     for i, env in enumerate(singles):
         np.testing.assert_array_equal(obs[i], env.reset(seed=seed + i)[0])
@@ -193,8 +193,8 @@ def test_step_before_reset_is_a_clear_error() -> None:
 
 
 def test_list_of_seeds_equals_int_seed() -> None:
-    a = _make_vec("PhantomTrackingRandomized-v0", encoder_noise=1.0)
-    b = _make_vec("PhantomTrackingRandomized-v0", encoder_noise=1.0)
+    a = _make_vec("PhantomTrackingRandomized-v1", encoder_noise=1.0)
+    b = _make_vec("PhantomTrackingRandomized-v1", encoder_noise=1.0)
     oa, ia = a.reset(seed=5)
     ob, ib = b.reset(seed=[5 + i for i in range(N)])
     np.testing.assert_array_equal(oa, ob)
@@ -214,7 +214,7 @@ def _assert_masks(info: dict) -> None:
 
 
 def test_info_masks_every_key_including_termination() -> None:
-    vec = _make_vec("PhantomTracking-v0", autoreset_mode="next_step")
+    vec = _make_vec("PhantomTracking-v1", autoreset_mode="next_step")
     _, info = vec.reset(seed=0, options={"theta": NOMINAL_THETA * 1e-3})
     _assert_masks(info)
     assert set(INFO_KEYS) <= set(info)
@@ -250,7 +250,7 @@ def test_info_masks_every_key_including_termination() -> None:
     ids=["(N,2)", "(3,)", "(N-1,3)", "(N,3,1)", "nan", "inf"],
 )
 def test_bad_actions_raise(action) -> None:
-    vec = _make_vec("PhantomTracking-v0")
+    vec = _make_vec("PhantomTracking-v1")
     vec.reset(seed=0)
     with pytest.raises(ValueError, match="action"):
         vec.step(action)
@@ -262,7 +262,7 @@ def test_bad_num_envs_raises(num_envs) -> None:
         PhantomTrackingVectorEnv(num_envs)
     if num_envs == 0:
         with pytest.raises(ValueError, match="num_envs"):
-            _make_vec("PhantomTracking-v0", n=0)
+            _make_vec("PhantomTracking-v1", n=0)
 
 
 def test_vector_env_rejects_bad_kwargs_like_single_env() -> None:
@@ -278,9 +278,9 @@ def test_a_partial_reset_that_turns_noise_on_draws_each_stream_once() -> None:
     first observations and the steps after are those of single envs reset with the same
     options (the vector env reads each reset env's encoders once), the others' unchanged."""
     seed, noisy = 37, {"encoder_noise": 0.7}
-    vec = _make_vec("PhantomTrackingRandomized-v0", duration=DURATION, autoreset_mode="disabled")
+    vec = _make_vec("PhantomTrackingRandomized-v1", duration=DURATION, autoreset_mode="disabled")
     singles = [
-        gym.make("PhantomTrackingRandomized-v0", duration=DURATION).unwrapped for _ in range(N)
+        gym.make("PhantomTrackingRandomized-v1", duration=DURATION).unwrapped for _ in range(N)
     ]
     vec.reset(seed=seed)
     for i, env in enumerate(singles):

@@ -10,7 +10,7 @@ scenarios:
   description: Theorem 2 against CAC and Theorem 3 against CAOFB (paired, same settings on both sides)
     over the choices the paper leaves open, one at a time around the paper's setting plus the slices
     gate x Gamma and forgetting x payload step (docs/conditions_map.md); the nominal plant.
-  env_id: PhantomTracking-v0
+  env_id: PhantomTracking-v1
   duration: 24.0
   n_seeds: 1
   seed_base: 0
@@ -277,10 +277,10 @@ scenarios:
 - name: conditions_map_randomized
   description: Theorem 2 against CAC and Theorem 3 against CAOFB (paired, same settings on both sides)
     over the choices the paper leaves open, one at a time around the paper's setting plus the slices
-    gate x Gamma and forgetting x payload step (docs/conditions_map.md); 20 plants drawn as PhantomTrackingRandomized-v0
+    gate x Gamma and forgetting x payload step (docs/conditions_map.md); 20 plants drawn as PhantomTrackingRandomized-v1
     draws them, without its random payload step (the map's payload step is a choice of its own), seeds
     of their own.
-  env_id: PhantomTrackingRandomized-v0
+  env_id: PhantomTrackingRandomized-v1
   reset_options:
     payload_schedule: []
   duration: 24.0

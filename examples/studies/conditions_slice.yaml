@@ -9,7 +9,7 @@ scenarios:
 - name: conditions_slice
   description: 'The part of the conditions map in the default run, on the nominal plant: paper; gate=identified
     1e-5; gamma=x10; step=+50 g; forgetting=1, step=+50 g. The full map: --scenario conditions_map.'
-  env_id: PhantomTracking-v0
+  env_id: PhantomTracking-v1
   duration: 24.0
   n_seeds: 1
   seed_base: 0

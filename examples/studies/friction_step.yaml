@@ -9,7 +9,7 @@ scenarios:
 - name: friction_step
   description: 'A sudden friction change: viscous and Coulomb friction x3 at t = 12 s (friction is
     outside the controllers'' 8-parameter model), nominal plant, the adaptive policies of payload_step.'
-  env_id: PhantomTracking-v0
+  env_id: PhantomTracking-v1
   reset_options:
     friction_schedule:
     - [12.0, 3.0]

@@ -9,7 +9,7 @@ scenarios:
 - name: gain_reduction
   description: 'The claim that switching needs smaller gains: CAC at the paper''s Gamma against mm_instant
     at Gamma/10 and Gamma/100, and both with K_P, K_D halved.'
-  env_id: PhantomTracking-v0
+  env_id: PhantomTracking-v1
   duration: 24.0
   n_seeds: 1
   seed_base: 0

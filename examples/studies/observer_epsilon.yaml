@@ -9,7 +9,7 @@ scenarios:
 - name: observer_epsilon
   description: 'CAOFB with eps from 0.03 to 0.06 (the paper: 0.05 works, 0.04 goes unbounded on the
     robot), with both observer discretisations, without and with a one-sample actuation delay.'
-  env_id: PhantomTracking-v0
+  env_id: PhantomTracking-v1
   duration: 24.0
   n_seeds: 1
   seed_base: 0

@@ -9,7 +9,7 @@ scenarios:
 - name: paper_output_feedback
   description: 'Figs. 5-7: the same experiment with the high-gain observer (H1 = 15, H2 = 5, eps =
     0.05) and Gamma = I in mN m units; CAOFB against Theorem 3 (mm_instant_ofb).'
-  env_id: PhantomTracking-v0
+  env_id: PhantomTracking-v1
   duration: 24.0
   n_seeds: 1
   seed_base: 0

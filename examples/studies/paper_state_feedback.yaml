@@ -11,7 +11,7 @@ scenarios:
   description: 'Figs. 2-4: filtered square wave on all joints, nominal plant, theta_hat(0) = 0, paper
     gains, backward-difference velocity; CAC against Theorem 2 (mm_instant), with PD and computed
     torque (true nominal theta) as lower and upper references, and Algorithm 1.'
-  env_id: PhantomTracking-v0
+  env_id: PhantomTracking-v1
   duration: 24.0
   n_seeds: 1
   seed_base: 0

@@ -9,7 +9,7 @@ scenarios:
 - name: payload_step
   description: A sudden tip payload of +50 g at t = 12 s (chosen so that joint 2 keeps torque headroom),
     all adaptive policies.
-  env_id: PhantomTracking-v0
+  env_id: PhantomTracking-v1
   reset_options:
     payload_schedule:
     - [12.0, 0.05]

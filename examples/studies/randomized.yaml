@@ -8,10 +8,10 @@
 
 scenarios:
 - name: randomized
-  description: Monte Carlo over plants drawn as PhantomTrackingRandomized-v0 draws them (masses and
+  description: Monte Carlo over plants drawn as PhantomTrackingRandomized-v1 draws them (masses and
     inertias +-20 %, tip mass 35-65 g, payload 0-50 g, friction x0.5-2, and with probability 1/2 a
     payload step); the same seeds for every policy.
-  env_id: PhantomTrackingRandomized-v0
+  env_id: PhantomTrackingRandomized-v1
   duration: 24.0
   n_seeds: 50
   seed_base: 10000

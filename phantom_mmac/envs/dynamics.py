@@ -27,7 +27,24 @@ import numba as nb
 import numpy as np
 
 from phantom_mmac._numba import JIT
-from phantom_mmac.envs import glibc_math
+from phantom_mmac.envs import portable_math
+from phantom_mmac.envs.lane_block import (
+    BLOCK_SIZE,
+    COUL,
+    LANE_JIT,
+    LANES,
+    T0,
+    T1,
+    T2,
+    TH,
+    VISC,
+    Y1,
+    Y2,
+    A,
+    W,
+    lane_of,
+    load_lane,
+)
 
 THETA_NAMES: tuple[str, ...] = tuple(f"theta{i}" for i in range(1, 9))
 THETA_MEANINGS: tuple[str, ...] = (
@@ -49,8 +66,8 @@ GRAVITY = 9.81  # m/s²
 # --------------------------------------------------------------------------------------
 @nb.njit(inline="always", **JIT)
 def _mass_into(q, th, out):
-    c2 = math.cos(q[1])
-    s3 = math.sin(q[2])
+    c2 = portable_math.cos(q[1])
+    s3 = portable_math.sin(q[2])
     out[0, 0] = th[0] + th[1] * c2 * c2 + (th[2] + th[4]) * s3 * s3 + 2.0 * th[5] * c2 * s3
     out[0, 1] = 0.0
     out[0, 2] = 0.0
@@ -58,18 +75,18 @@ def _mass_into(q, th, out):
     out[2, 0] = 0.0
     out[1, 1] = th[3]
     out[2, 2] = th[4]
-    m23 = th[5] * math.sin(q[2] - q[1])
+    m23 = th[5] * portable_math.sin(q[2] - q[1])
     out[1, 2] = m23
     out[2, 1] = m23
 
 
 @nb.njit(inline="always", **JIT)
 def _coriolis_into(q, dq, th, out):
-    s2, c2 = math.sin(q[1]), math.cos(q[1])
-    s3, c3 = math.sin(q[2]), math.cos(q[2])
+    s2, c2 = portable_math.sincos(q[1])
+    s3, c3 = portable_math.sincos(q[2])
     a = s2 * (th[1] * c2 + th[5] * s3)  # ∂M11/∂q2 = −2a
     b = c3 * (th[5] * c2 + (th[2] + th[4]) * s3)  # ∂M11/∂q3 = 2b
-    c23 = th[5] * math.cos(q[1] - q[2])
+    c23 = th[5] * portable_math.cos(q[1] - q[2])
     out[0, 0] = -dq[1] * a + dq[2] * b
     out[0, 1] = -dq[0] * a
     out[0, 2] = dq[0] * b
@@ -85,14 +102,10 @@ def _coriolis_into(q, dq, th, out):
 def _regressor_trig(q):
     """The sines and cosines the regressor needs: (sin q2, cos q2, sin q3, cos q3,
     sin(q2 − q3), cos(q2 − q3)); computed once per q by callers assembling several regressors."""
-    return (
-        math.sin(q[1]),
-        math.cos(q[1]),
-        math.sin(q[2]),
-        math.cos(q[2]),
-        math.sin(q[1] - q[2]),
-        math.cos(q[1] - q[2]),
-    )
+    s2, c2 = portable_math.sincos(q[1])
+    s3, c3 = portable_math.sincos(q[2])
+    s23, c23 = portable_math.sincos(q[1] - q[2])
+    return s2, c2, s3, c3, s23, c23
 
 
 @nb.njit(inline="always", **JIT)
@@ -153,66 +166,59 @@ def _kinetic_gradient_into(q, v, out, unit, zero, y_c):
     _kinetic_gradient_from_trig(_regressor_trig(q), v, out, unit, zero, y_c)
 
 
-# The scalar kernels call these three (compiled once each) rather than inlining them: inlined
-# into every RK4 stage of every kernel, the branch-free code took numba minutes to compile.
-@nb.njit(**JIT)
-def _sincos(x):
-    """(sin x, cos x) [x in rad] as glibc's ``sincos``: :mod:`.glibc_math`'s code, libm's where
-    that does not cover x (|x| ≥ 2.43 rad, inf, NaN)."""
-    s, c, covered = glibc_math.sincos(x)
-    if not covered:
-        s, c = math.sin(x), math.cos(x)
-    return s, c
-
-
-@nb.njit(**JIT)
-def _sin_and_cos(x):
-    """:func:`_sincos` as glibc's separate ``sin`` and ``cos``."""
-    s, c, covered = glibc_math.sin_and_cos(x)
-    if not covered:
-        s, c = math.sin(x), math.cos(-x)  # two arguments: LLVM does not merge them into sincos
-    return s, c
-
-
-@nb.njit(**JIT)
-def _tanh(x):
-    """glibc's tanh x (:mod:`.glibc_math`)."""
-    return glibc_math.tanh(x)
-
-
-@nb.njit(inline="always", **JIT)
-def _accel(x1, x2, v0, v1, v2, t0, t1, t2, th, visc, coul, v_eps):
-    """q̈ = M⁻¹(τ − C q̇ − G − friction) as three floats, at the angles ``x1, x2`` = q[1], q[2]
-    (q̈ does not depend on q[0]), velocities ``v0 … v2`` and torques ``t0 … t2``; M is block
-    diagonal (1) ⊕ (2×2), solved in closed form. Scalars in and out, so an integrator keeps its
-    whole state in registers. sin, cos and tanh are glibc's bits from
-    :mod:`~phantom_mmac.envs.glibc_math` (compiled once and called; the same functions on the
-    default plant's SIMD lanes)."""
-    s2, c2 = _sincos(x1)
-    s3, c3 = _sincos(x2)
-    s32, c32 = _sin_and_cos(x2 - x1)  # cos is even: cos(x1 − x2) = cos(x2 − x1) exactly
-    a = s2 * (th[1] * c2 + th[5] * s3)
-    b = c3 * (th[5] * c2 + (th[2] + th[4]) * s3)
-    c23 = th[5] * c32
-    m11 = th[0] + th[1] * c2 * c2 + (th[2] + th[4]) * s3 * s3 + 2.0 * th[5] * c2 * s3
-    m23 = th[5] * s32
-    # C q̇ with the Christoffel C of _coriolis_into, expanded.
-    h0 = -2.0 * v0 * v1 * a + 2.0 * v0 * v2 * b
+@nb.njit(inline="always", **LANE_JIT)
+def _accel_lane(block, b, x1, x2, v0, v1, v2, inv_v_eps):
+    """q̈ = M⁻¹(τ − C q̇ − G − friction) of lane b of ``block`` (θ, torque and friction read
+    from it) as three floats [rad/s²], at the angles ``x1, x2`` = q[1], q[2] [rad] (q̈ does not
+    depend on q[0]) and velocities ``v0 … v2`` [rad/s]; ``inv_v_eps`` [s/rad] is 1 / the width
+    of the smooth Coulomb term. M is block diagonal (1) ⊕ (2×2), solved in closed form.
+    Branch-free (sin, cos and tanh from :mod:`.portable_math`), so a loop over the lanes is
+    packed code."""
+    th0, th1, th2, th3 = block[TH * LANES + b], block[(TH + 1) * LANES + b], \
+        block[(TH + 2) * LANES + b], block[(TH + 3) * LANES + b]  # fmt: skip
+    th4, th5, th6, th7 = block[(TH + 4) * LANES + b], block[(TH + 5) * LANES + b], \
+        block[(TH + 6) * LANES + b], block[(TH + 7) * LANES + b]  # fmt: skip
+    s2, c2 = portable_math.sincos(x1)
+    s3, c3 = portable_math.sincos(x2)
+    # sin and cos of q3 − q2 by the difference identities: a third of the trigonometry saved,
+    # at an absolute error of a few ulp (the coupling limits keep q3 − q2 away from 0)
+    s32 = s3 * c2 - c3 * s2
+    c32 = c3 * c2 + s3 * s2
+    a = s2 * (th1 * c2 + th5 * s3)
+    b_ = c3 * (th5 * c2 + (th2 + th4) * s3)
+    c23 = th5 * c32
+    m11 = th0 + th1 * c2 * c2 + (th2 + th4) * s3 * s3 + 2.0 * th5 * c2 * s3
+    m23 = th5 * s32
+    # C q̇ with the Christoffel C of _coriolis_into, expanded
+    h0 = -2.0 * v0 * v1 * a + 2.0 * v0 * v2 * b_
     h1 = v0 * v0 * a + c23 * v2 * v2
-    h2 = -v0 * v0 * b - c23 * v1 * v1
-    r0 = t0 - h0 - visc[0] * v0 - coul[0] * _tanh(v0 / v_eps)
-    r1 = t1 - h1 - th[6] * c2 - visc[1] * v1 - coul[1] * _tanh(v1 / v_eps)
-    r2 = t2 - h2 - th[7] * s3 - visc[2] * v2 - coul[2] * _tanh(v2 / v_eps)
-    det = th[3] * th[4] - m23 * m23
-    return r0 / m11, (th[4] * r1 - m23 * r2) / det, (th[3] * r2 - m23 * r1) / det
+    h2 = -v0 * v0 * b_ - c23 * v1 * v1
+    r0 = block[T0 * LANES + b] - h0 - block[VISC * LANES + b] * v0 \
+        - block[COUL * LANES + b] * portable_math.tanh(v0 * inv_v_eps)  # fmt: skip
+    r1 = block[T1 * LANES + b] - h1 - th6 * c2 - block[(VISC + 1) * LANES + b] * v1 \
+        - block[(COUL + 1) * LANES + b] * portable_math.tanh(v1 * inv_v_eps)  # fmt: skip
+    r2 = block[T2 * LANES + b] - h2 - th7 * s3 - block[(VISC + 2) * LANES + b] * v2 \
+        - block[(COUL + 2) * LANES + b] * portable_math.tanh(v2 * inv_v_eps)  # fmt: skip
+    inv_det = 1.0 / (th3 * th4 - m23 * m23)
+    return r0 / m11, (th4 * r1 - m23 * r2) * inv_det, (th3 * r2 - m23 * r1) * inv_det
 
 
-@nb.njit(inline="always", **JIT)
-def _accel_into(q, dq, tau, th, visc, coul, v_eps, out):
-    """:func:`_accel` of one env's arrays ``q, dq, tau (3,)`` into ``out (3,)``."""
-    out[0], out[1], out[2] = _accel(
-        q[1], q[2], dq[0], dq[1], dq[2], tau[0], tau[1], tau[2], th, visc, coul, v_eps
-    )
+# Compiled once and called (four times per RK4 sub-step): inlined into each stage, the four
+# copies of the branch-free math made the RK4 a single loop that took LLVM 20 s to compile.
+@nb.njit(**LANE_JIT)
+def accel_lanes(block, v_eps):
+    """The accelerations of every lane of ``block`` (:mod:`.lane_block`) at its stage angles
+    ``Y1, Y2`` and velocities ``W`` into the fields ``A`` [rad/s²]; ``v_eps`` [rad/s] is the
+    width of the smooth Coulomb term. The one formula of the forward dynamics: the plant's RK4
+    evaluates its stages with it and :func:`forward_dynamics` calls it too."""
+    inv_v_eps = 1.0 / v_eps  # multiplications in the lane loop, not divisions
+    for b in range(LANES):
+        a0, a1, a2 = _accel_lane(
+            block, b, block[Y1 * LANES + b], block[Y2 * LANES + b], block[W * LANES + b],
+            block[(W + 1) * LANES + b], block[(W + 2) * LANES + b], inv_v_eps,
+        )  # fmt: skip
+        block[A * LANES + b], block[(A + 1) * LANES + b], block[(A + 2) * LANES + b] = \
+            a0, a1, a2  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------
@@ -254,10 +260,22 @@ def _kinetic_gradient_batch(q, v, out):
         _kinetic_gradient_into(q[n], v[n], out[n], unit, zero, y_c)
 
 
-@nb.njit(**JIT)
+@nb.njit(**LANE_JIT)
 def _accel_batch(q, dq, tau, th, visc, coul, v_eps, out):
-    for n in range(q.shape[0]):
-        _accel_into(q[n], dq[n], tau[n], th[n], visc[n], coul[n], v_eps, out[n])
+    n_envs = q.shape[0]
+    block = np.empty(BLOCK_SIZE)
+    for start in range(0, n_envs, LANES):
+        for b in range(LANES):
+            n = lane_of(start, b, n_envs)
+            load_lane(block, b, q[n], dq[n], tau[n, 0], tau[n, 1], tau[n, 2], th[n], visc[n],
+                      coul[n])  # fmt: skip
+            block[Y1 * LANES + b], block[Y2 * LANES + b] = q[n, 1], q[n, 2]
+            for j in range(3):
+                block[(W + j) * LANES + b] = dq[n, j]
+        accel_lanes(block, v_eps)
+        for b in range(min(LANES, n_envs - start)):
+            for j in range(3):
+                out[start + b, j] = block[(A + j) * LANES + b]
 
 
 # --------------------------------------------------------------------------------------

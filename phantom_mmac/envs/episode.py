@@ -35,7 +35,7 @@ RESET_OPTION_KEYS = (
 
 @dataclasses.dataclass(frozen=True)
 class PlantRandomization:
-    """Distribution of plants for ``PhantomTrackingRandomized-v0`` (all draws independent).
+    """Distribution of plants for ``PhantomTrackingRandomized-v1`` (all draws independent).
 
     Every mass and inertia of :class:`PhantomParameters` (and the COM offsets l5, l6) is scaled
     by U(1 − ``scale``, 1 + ``scale``); link lengths are kept (geometry is known well). The tip

@@ -1,17 +1,11 @@
 """Fixed-step RK4 integration of the PHANToM plant over one zero-order-hold control period.
 
-One source, compiled twice: serially (one env, small batches: no thread start-up cost) and
-with ``prange`` over the batch (thousands of envs on all cores). Both call the same inlined
-acceleration kernel as :func:`phantom_mmac.envs.dynamics.forward_dynamics`.
-
-This kernel steps env by env; the default plant uses it for batches of a few envs, and for
-larger ones :func:`~phantom_mmac.envs.integrator_lanes.rk4_lanes_split`, the same operations on
-SIMD lanes of envs with the same numbers. 9 of the acceleration's operations are math calls
-(sin, cos of q2, q3 and q3 − q2, tanh of the three speeds), 180 per control step, most of its
-time (docs/architecture.md, "Where the time goes"): they are
-:mod:`~phantom_mmac.envs.glibc_math`'s, glibc's own bits as branch-free code (libm itself for
-angles beyond ±2.43 rad). The option ``plant_math="simd"`` uses vectorizable functions of its
-own (:mod:`~phantom_mmac.envs.vector_math`), with other numbers at the rounding level.
+One RK4, written once (:func:`rk4_lanes`), on SIMD lanes of envs (:mod:`.lane_block`): the
+plant step (``plant.py``) and :func:`rk4_period` call the same compiled function for one env
+and for thousands, so an env's numbers depend neither on the batch size nor on its lane. Its
+stages are :func:`~phantom_mmac.envs.dynamics.accel_lanes`, the forward dynamics, whose sin, cos
+and tanh are :mod:`~phantom_mmac.envs.portable_math`'s: plain float64 arithmetic without
+contraction, so every IEEE-754 machine computes the same bits (docs/model.md §6.5).
 """
 
 from __future__ import annotations
@@ -19,54 +13,107 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, variant
-from phantom_mmac.envs.dynamics import _accel, _flatten
+from phantom_mmac._numba import PARALLEL_MIN_BATCH, variant
+from phantom_mmac.envs.dynamics import _flatten, accel_lanes
+from phantom_mmac.envs.lane_block import (
+    BLOCK_SIZE,
+    LANE_JIT,
+    LANES,
+    V0,
+    V1,
+    V2,
+    X0,
+    X1,
+    X2,
+    Y1,
+    Y2,
+    A,
+    P,
+    S,
+    W,
+    lane_of,
+    lane_state,
+    load_lane,
+)
 
 
-@nb.njit(inline="always", **JIT)
-def rk4_env(x0, x1, x2, v0, v1, v2, t0, t1, t2, th, visc, coul, v_eps, dt, n_sub):
-    """One env's angles ``x0 … x2`` [rad] and velocities ``v0 … v2`` [rad/s] after ``dt`` [s]
-    of ``n_sub`` RK4 steps under the constant torque ``t0 … t2`` [N·m], as a 6-tuple.
+@nb.njit(inline="always", **LANE_JIT)
+def _at(block, field, b):
+    """Field ``field`` of lane b (:mod:`.lane_block`)."""
+    return block[field * LANES + b]
 
-    The state lives in scalars (registers) and the stages are written out per joint: no
-    scratch array, no allocation. The arithmetic is the array form's, operation for operation
-    (k2 and k3 from the half-step states, x advanced by the weighted stage velocities), so the
-    numbers are the same to the bit."""
+
+@nb.njit(inline="always", **LANE_JIT)
+def _set(block, field, b, value):
+    """Field ``field`` of lane b := ``value``."""
+    block[field * LANES + b] = value
+
+
+# Compiled once, as a function of its own, and called by every kernel that integrates (one call
+# per block): inlined into each of them, it would be compiled once per caller.
+@nb.njit(**LANE_JIT)
+def rk4_lanes(block, v_eps, dt, n_sub):
+    """All :data:`~.lane_block.LANES` lanes of ``block`` through ``n_sub`` RK4 steps of
+    ``dt / n_sub`` [s] under their constant torques; ``v_eps`` [rad/s] is the width of the
+    smooth Coulomb term. Classical RK4: k2 and k3 from the half-step states, k4 from the whole
+    step, the angles advanced by the weighted stage velocities. Each stage is one call of
+    :func:`~phantom_mmac.envs.dynamics.accel_lanes` on the stage's angles and velocities (fields
+    Y, W) and a packed loop over the lanes that adds its result to the sums S (accelerations)
+    and P (velocities), weights 1 2 2 1, and sets the next stage's Y and W."""
     h = dt / n_sub
     for _ in range(n_sub):
-        a0, a1, a2 = _accel(x1, x2, v0, v1, v2, t0, t1, t2, th, visc, coul, v_eps)  # k1
-        s0, s1, s2 = a0, a1, a2  # Σ of the stage accelerations, weights 1 2 2 1
-        p0, p1, p2 = v0, v1, v2  # Σ of the stage velocities
-        y1, y2 = x1 + 0.5 * h * v1, x2 + 0.5 * h * v2  # q̈ needs no q[0]
-        w0, w1, w2 = v0 + 0.5 * h * a0, v1 + 0.5 * h * a1, v2 + 0.5 * h * a2
-        a0, a1, a2 = _accel(y1, y2, w0, w1, w2, t0, t1, t2, th, visc, coul, v_eps)  # k2
-        p0, p1, p2 = p0 + 2.0 * w0, p1 + 2.0 * w1, p2 + 2.0 * w2
-        s0, s1, s2 = s0 + 2.0 * a0, s1 + 2.0 * a1, s2 + 2.0 * a2
-        y1, y2 = x1 + 0.5 * h * w1, x2 + 0.5 * h * w2
-        w0, w1, w2 = v0 + 0.5 * h * a0, v1 + 0.5 * h * a1, v2 + 0.5 * h * a2
-        a0, a1, a2 = _accel(y1, y2, w0, w1, w2, t0, t1, t2, th, visc, coul, v_eps)  # k3
-        p0, p1, p2 = p0 + 2.0 * w0, p1 + 2.0 * w1, p2 + 2.0 * w2
-        s0, s1, s2 = s0 + 2.0 * a0, s1 + 2.0 * a1, s2 + 2.0 * a2
-        y1, y2 = x1 + h * w1, x2 + h * w2
-        w0, w1, w2 = v0 + h * a0, v1 + h * a1, v2 + h * a2
-        a0, a1, a2 = _accel(y1, y2, w0, w1, w2, t0, t1, t2, th, visc, coul, v_eps)  # k4
-        x0, x1, x2 = x0 + h / 6.0 * (p0 + w0), x1 + h / 6.0 * (p1 + w1), x2 + h / 6.0 * (p2 + w2)
-        v0, v1, v2 = v0 + h / 6.0 * (s0 + a0), v1 + h / 6.0 * (s1 + a1), v2 + h / 6.0 * (s2 + a2)
-    return x0, x1, x2, v0, v1, v2
+        for b in range(LANES):  # k1 at the sub-step's start
+            _set(block, Y1, b, _at(block, X1, b))
+            _set(block, Y2, b, _at(block, X2, b))
+            for j in range(3):
+                _set(block, W + j, b, _at(block, V0 + j, b))
+        accel_lanes(block, v_eps)
+        for b in range(LANES):  # k2's point: half a step on with k1
+            for j in range(3):
+                _set(block, S + j, b, _at(block, A + j, b))
+                _set(block, P + j, b, _at(block, V0 + j, b))
+            _set(block, Y1, b, _at(block, X1, b) + 0.5 * h * _at(block, V1, b))
+            _set(block, Y2, b, _at(block, X2, b) + 0.5 * h * _at(block, V2, b))
+            for j in range(3):
+                _set(block, W + j, b, _at(block, V0 + j, b) + 0.5 * h * _at(block, A + j, b))
+        for step in (0.5 * h, h):  # k2, then k3; the next point half a step, then a step on
+            accel_lanes(block, v_eps)
+            for b in range(LANES):
+                for j in range(3):
+                    _set(block, P + j, b, _at(block, P + j, b) + 2.0 * _at(block, W + j, b))
+                    _set(block, S + j, b, _at(block, S + j, b) + 2.0 * _at(block, A + j, b))
+                _set(block, Y1, b, _at(block, X1, b) + step * _at(block, W + 1, b))
+                _set(block, Y2, b, _at(block, X2, b) + step * _at(block, W + 2, b))
+                for j in range(3):
+                    _set(block, W + j, b, _at(block, V0 + j, b) + step * _at(block, A + j, b))
+        accel_lanes(block, v_eps)  # k4
+        for b in range(LANES):
+            for j in range(3):
+                _set(block, X0 + j, b, _at(block, X0 + j, b)
+                     + h / 6.0 * (_at(block, P + j, b) + _at(block, W + j, b)))  # fmt: skip
+                _set(block, V0 + j, b, _at(block, V0 + j, b)
+                     + h / 6.0 * (_at(block, S + j, b) + _at(block, A + j, b)))  # fmt: skip
 
 
-def _rk4_period_py(q, dq, tau, th, visc, coul, v_eps, dt, n_sub, q_out, dq_out):
-    for n in nb.prange(q.shape[0]):
-        x0, x1, x2, v0, v1, v2 = rk4_env(
-            q[n, 0], q[n, 1], q[n, 2], dq[n, 0], dq[n, 1], dq[n, 2],
-            tau[n, 0], tau[n, 1], tau[n, 2], th[n], visc[n], coul[n], v_eps, dt, n_sub,
-        )  # fmt: skip
-        q_out[n, 0], q_out[n, 1], q_out[n, 2] = x0, x1, x2
-        dq_out[n, 0], dq_out[n, 1], dq_out[n, 2] = v0, v1, v2
+def _period_py(q, dq, tau, th, visc, coul, v_eps, dt, n_sub, q_out, dq_out):
+    """The batch block by block: into a block's lanes, through :func:`rk4_lanes`, back out."""
+    n_envs = q.shape[0]
+    for k in nb.prange((n_envs + LANES - 1) // LANES):
+        block = np.empty(BLOCK_SIZE)
+        start = k * LANES
+        for b in range(LANES):
+            n = lane_of(start, b, n_envs)
+            load_lane(block, b, q[n], dq[n], tau[n, 0], tau[n, 1], tau[n, 2], th[n], visc[n],
+                      coul[n])  # fmt: skip
+        rk4_lanes(block, v_eps, dt, n_sub)
+        for b in range(min(LANES, n_envs - start)):
+            x0, x1, x2, v0, v1, v2 = lane_state(block, b)
+            q_out[start + b, 0], q_out[start + b, 1], q_out[start + b, 2] = x0, x1, x2
+            dq_out[start + b, 0], dq_out[start + b, 1], dq_out[start + b, 2] = v0, v1, v2
 
 
-_rk4_period_serial = nb.njit(**JIT)(variant(_rk4_period_py, "_serial"))
-_rk4_period_parallel = nb.njit(parallel=True, **JIT)(variant(_rk4_period_py, "_parallel"))
+_period_serial = nb.njit(**LANE_JIT)(variant(_period_py, "_serial"))
+_period_parallel = nb.njit(parallel=True, **LANE_JIT)(variant(_period_py, "_parallel"))
 
 
 def rk4_period_into(
@@ -87,7 +134,7 @@ def rk4_period_into(
     All arrays C-contiguous float64: ``q, dq, tau, viscous, coulomb, q_out, dq_out (N, 3)``,
     ``theta (N, 8)``. ``n_substeps`` RK4 steps of ``dt / n_substeps``. Writes the results into
     ``q_out, dq_out`` (which may alias ``q, dq``)."""
-    kernel = _rk4_period_parallel if q.shape[0] >= PARALLEL_MIN_BATCH else _rk4_period_serial
+    kernel = _period_parallel if q.shape[0] >= PARALLEL_MIN_BATCH else _period_serial
     kernel(q, dq, tau, theta, viscous, coulomb, coulomb_velocity, dt, n_substeps, q_out, dq_out)
 
 

@@ -1,4 +1,4 @@
-"""Layout of the encoder-only observation of ``PhantomTracking-v0``.
+"""Layout of the encoder-only observation of ``PhantomTracking-v1``.
 
 ``obs = [q_enc (3), q_des (3), dq_des (3), ddq_des (3)]``, float64, shape ``(..., 12)``:
 measured (quantized) joint angles [rad], and the reference angle [rad], velocity [rad/s]

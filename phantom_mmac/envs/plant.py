@@ -18,20 +18,20 @@ import numba as nb
 import numpy as np
 
 from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, bind_entry, start_threads, variant
-from phantom_mmac.envs.integrator import rk4_env
-from phantom_mmac.envs.integrator_lanes import (
-    BLOCK_SIZE,
-    LANES,
-    lane_state,
-    load_lane,
-    rk4_lanes,
-    rk4_lanes_split,
-)
+from phantom_mmac.envs.integrator import rk4_lanes
 from phantom_mmac.envs.kinematics import (
     COUPLING_MAX_Q2_MINUS_Q3,
     COUPLING_MAX_Q3_MINUS_Q2,
     JOINT_LOWER,
     JOINT_UPPER,
+)
+from phantom_mmac.envs.lane_block import (
+    BLOCK_SIZE,
+    LANE_JIT,
+    LANES,
+    lane_of,
+    lane_state,
+    load_lane,
 )
 
 # HEDM-5500 encoders, 1024 CPR (4096 counts/rev in quadrature), cable ratios 13.3 / 11.2 / 11.2
@@ -47,10 +47,6 @@ TERMINATION_REASONS = {
     RUNAWAY_SPEED: "runaway_speed",
     JOINT_LIMIT: "joint_limit_exceeded",
 }
-# sin, cos and tanh of the RK4: glibc's, as glibc_math's code (the default; env by env or on
-# SIMD lanes of envs, the same numbers), or vector_math's on SIMD lanes (faster; its numbers
-# differ from libm's at the rounding level, docs/model.md §6.5)
-PLANT_MATHS = ("libm", "simd")
 
 
 SCALAR_FIELDS = (
@@ -64,12 +60,6 @@ class PlantConfig:
 
     ``viscous`` [N·m·s/rad] and ``coulomb`` [N·m] are the MAHI-lab simulation placeholders
     (docs/model.md §6.4: not identified values); ``friction=False`` removes both.
-    ``plant_math`` is the sin, cos and tanh of the RK4 (:data:`PLANT_MATHS`): ``"libm"``, the
-    default (glibc's sin, cos and tanh as :mod:`~phantom_mmac.envs.glibc_math`; a
-    batch of :data:`LIBM_LANES_MIN_BATCH` envs or more steps on SIMD lanes of envs, with the
-    same numbers), or ``"simd"``, the RK4 on SIMD lanes with
-    :mod:`~phantom_mmac.envs.vector_math`'s functions (faster; other numbers, at the rounding
-    level: docs/model.md §6.5).
     """
 
     dt: float = 0.005  # control period [s] (the paper's 200 Hz)
@@ -86,7 +76,6 @@ class PlantConfig:
     max_delay: int = 8  # largest actuation delay [samples] an episode may ask for
     max_speed: float = 50.0  # [rad/s] beyond this the episode is a runaway
     max_limit_excess: float = 0.5  # [rad] beyond the joint/coupling limits the episode ends
-    plant_math: str = "libm"  # one of PLANT_MATHS
 
     def __post_init__(self) -> None:
         def check(name: str, ok: bool, accepted: str) -> None:
@@ -116,11 +105,6 @@ class PlantConfig:
         check("max_delay", int(self.max_delay) == self.max_delay >= 0, "an integer >= 0")
         check("max_speed", self.max_speed > 0, "> 0 rad/s")
         check("max_limit_excess", self.max_limit_excess > 0, "> 0 rad")
-        check(
-            "plant_math",
-            isinstance(self.plant_math, str) and self.plant_math in PLANT_MATHS,
-            f"one of {list(PLANT_MATHS)}",
-        )
 
 
 # The plant step's arguments, grouped and named. The compiled step is handed the per-env data
@@ -240,41 +224,13 @@ def _accept(
 
 
 def _plant_step_py(tau_cmd, state, episode, limits, out):
-    """One control period of every env under ``tau_cmd (n, 3)`` [N·m], fused: saturation,
-    whole-sample delay, payload and friction schedule, disturbance, RK4 under zero-order hold,
+    """One control period of every env under ``tau_cmd (n, 3)`` [N·m], fused, block by block
+    of :data:`~.lane_block.LANES` envs: saturation, whole-sample delay, payload and friction
+    schedule, disturbance, RK4 under zero-order hold (:func:`~.integrator.rk4_lanes`),
     divergence checks (see :meth:`PlantBatch.step`), on a :class:`PlantState`,
     :class:`PlantEpisode`, :class:`PlantLimits` and :class:`PlantOutput`."""
     # the fields as locals before the loop: reached through a record inside the parallel loop
     # (the records passed to _actuate and _accept), stores into t were lost (numba 0.68)
-    q, dq, t, steps, theta = state.q, state.dq, state.t, state.steps, state.theta
-    visc, coul, sched_next = state.viscous, state.coulomb, state.sched_next
-    delay_buf, delay, disturbance = state.delay_buf, episode.delay, episode.disturbance
-    sched_t, sched_theta = episode.sched_t, episode.sched_theta
-    sched_visc, sched_coul = episode.sched_viscous, episode.sched_coulomb
-    tau_max, dt, n_sub = limits.tau_max, limits.dt, limits.n_substeps
-    v_eps, bounds = limits.coulomb_velocity, limits.joint_limits
-    max_speed, max_excess = limits.max_speed, limits.max_limit_excess
-    tau_out, theta_out, code_out = out.tau_applied, out.theta_used, out.code
-    for n in nb.prange(q.shape[0]):
-        _actuate(
-            n, tau_cmd, tau_max, delay_buf, delay, steps, t, sched_t, sched_theta, sched_visc,
-            sched_coul, sched_next, theta, visc, coul, tau_out,
-        )  # fmt: skip
-        for p in range(8):
-            theta_out[n, p] = theta[n, p]
-        x0, x1, x2, v0, v1, v2 = rk4_env(
-            q[n, 0], q[n, 1], q[n, 2], dq[n, 0], dq[n, 1], dq[n, 2],
-            tau_out[n, 0] + disturbance[n, 0], tau_out[n, 1] + disturbance[n, 1],
-            tau_out[n, 2] + disturbance[n, 2], theta[n], visc[n], coul[n], v_eps, dt, n_sub,
-        )  # fmt: skip
-        _accept(n, x0, x1, x2, v0, v1, v2, q, dq, steps, t, dt, bounds, max_speed, max_excess,
-                code_out)  # fmt: skip
-
-
-def _plant_step_lanes_py(tau_cmd, state, episode, limits, out):
-    """:func:`_plant_step_py` with the RK4 on SIMD lanes of envs (``plant_math="simd"``,
-    :mod:`~phantom_mmac.envs.integrator_lanes`), block by block."""
-    # the fields as locals before the loop (see _plant_step_py)
     q, dq, t, steps, theta = state.q, state.dq, state.t, state.steps, state.theta
     visc, coul, sched_next = state.viscous, state.coulomb, state.sched_next
     delay_buf, delay, disturbance = state.delay_buf, episode.delay, episode.disturbance
@@ -297,7 +253,7 @@ def _plant_step_lanes_py(tau_cmd, state, episode, limits, out):
             for p in range(8):
                 theta_out[start + b, p] = theta[start + b, p]
         for b in range(LANES):
-            n = start + b if b < m else start  # a short block's other lanes copy its first env
+            n = lane_of(start, b, n_envs)
             load_lane(
                 block, b, q[n], dq[n], tau_out[n, 0] + disturbance[n, 0],
                 tau_out[n, 1] + disturbance[n, 1], tau_out[n, 2] + disturbance[n, 2], theta[n],
@@ -310,29 +266,19 @@ def _plant_step_lanes_py(tau_cmd, state, episode, limits, out):
                     max_excess, code_out)  # fmt: skip
 
 
-_LANES_JIT = {**JIT, "error_model": "numpy"}  # the lane kernels' (no zero-division branch)
-# the plant step env by env (a few envs), or block by block on lanes: serial or on all cores
+# the plant step serially (up to PARALLEL_MIN_BATCH envs) or over blocks on all cores
 _PLANT_STEPS = {
-    ("libm", "env"): nb.njit(inline="always", **JIT)(variant(_plant_step_py, "_serial")),
-    ("libm", "lanes"): nb.njit(**_LANES_JIT)(
-        variant(_plant_step_lanes_py, "_libm_serial", rk4_lanes=rk4_lanes_split)
-    ),
-    ("libm", "parallel"): nb.njit(parallel=True, **_LANES_JIT)(
-        variant(_plant_step_lanes_py, "_libm_parallel", rk4_lanes=rk4_lanes_split)
-    ),
-    ("simd", "lanes"): nb.njit(**_LANES_JIT)(variant(_plant_step_lanes_py, "_serial")),
-    ("simd", "parallel"): nb.njit(parallel=True, **_LANES_JIT)(
-        variant(_plant_step_lanes_py, "_parallel")
-    ),
+    "serial": nb.njit(**LANE_JIT)(variant(_plant_step_py, "_serial")),
+    "parallel": nb.njit(parallel=True, **LANE_JIT)(variant(_plant_step_py, "_parallel")),
 }
 
 
 def _plant_entry_py(tau_cmd, q, dq, ints, params, delay_buf, sched, limits, n_substeps,
                     tau_out, theta_out, code):  # fmt: skip
-    """``KERNEL`` (a compilation of :func:`_plant_step_py` or :func:`_plant_step_lanes_py`,
-    bound by :func:`~phantom_mmac._numba.bind_entry`) on :class:`PlantBatch`'s buffers (see
-    ``P_COLS``), made records of views here, outside the parallel kernel: made inside it,
-    numba's parallel pass lost the stores into arrays the loop never reads (``out.code``)."""
+    """``KERNEL`` (a compilation of :func:`_plant_step_py`, bound by
+    :func:`~phantom_mmac._numba.bind_entry`) on :class:`PlantBatch`'s buffers (see ``P_COLS``),
+    made records of views here, outside the parallel kernel: made inside it, numba's parallel
+    pass lost the stores into arrays the loop never reads (``out.code``)."""
     state = PlantState(
         q=q, dq=dq, t=params[:, P_T], steps=ints[:, I_STEPS], theta=params[:, P_THETA:P_VISCOUS],
         viscous=params[:, P_VISCOUS:P_COULOMB], coulomb=params[:, P_COULOMB:P_DISTURBANCE],
@@ -351,21 +297,9 @@ def _plant_entry_py(tau_cmd, q, dq, ints, params, delay_buf, sched, limits, n_su
     KERNEL(tau_cmd, state, episode, limits, PlantOutput(tau_out, theta_out, code))  # noqa: F821
 
 
-# (plant_math, kind) → entry, each bound to its own kernel, so that a plant compiles only the
-# kernels its batch sizes use; the env-by-env libm kernel is inlined (a single env's step is a
-# few µs), the lane kernels are called, so that they keep their own ``error_model``.
-_PLANT_ENTRIES = {key: bind_entry(_plant_entry_py, kernel) for key, kernel in _PLANT_STEPS.items()}
-# envs from which the default plant steps on lanes: a block always computes all LANES lanes, so
-# up to 3 envs step faster env by env (PlantBatch.step, 2026-12-20: 1 env 7.0 µs env by env and
-# 14.2 µs on lanes; 3 envs 13.8 and 14.5; 4 envs 17.6 and 14.7; 8 envs 32.3 and 14.8)
-LIBM_LANES_MIN_BATCH = 4
-
-
-def plant_kernel_kind(plant_math: str, n: int) -> str:
-    """Which compilation steps ``n`` envs: "env" (env by env), "lanes" or "parallel"."""
-    if n >= PARALLEL_MIN_BATCH:
-        return "parallel"
-    return "lanes" if plant_math == "simd" or n >= LIBM_LANES_MIN_BATCH else "env"
+# kind → entry, each bound to its own kernel: the serial path stays free of the threading layer
+# (docs/architecture.md, "Kernels take named records")
+_PLANT_ENTRIES = {kind: bind_entry(_plant_entry_py, k) for kind, k in _PLANT_STEPS.items()}
 
 
 _VIEW_NAMES = ("theta", "viscous", "coulomb", "disturbance", "t", "steps", "delay")
@@ -480,12 +414,12 @@ class PlantBatch:
         (``OK`` or a key of ``TERMINATION_REASONS``). A non-finite result is rejected: those
         envs keep their previous state, so NaN never enters the state."""
         tau_cmd = np.ascontiguousarray(tau_cmd, dtype=np.float64)
-        kind = plant_kernel_kind(self.config.plant_math, self.n)
+        kind = "parallel" if self.n >= PARALLEL_MIN_BATCH else "serial"
         if kind == "parallel":
             start_threads()
         # fresh arrays, every entry written by the kernel: returned as they are, not copied
         tau, theta, code = np.empty((self.n, 3)), np.empty((self.n, 8)), np.empty(self.n, np.int8)
-        _PLANT_ENTRIES[self.config.plant_math, kind](
+        _PLANT_ENTRIES[kind](
             tau_cmd, self.q, self.dq, self._ints, self._params, self._delay_buf, self._sched,
             self._limits, self._n_substeps, tau, theta, code,
         )  # fmt: skip

@@ -1,4 +1,4 @@
-"""``PhantomTracking-v0``: joint-space tracking on the simulated PHANToM Premium 1.5A.
+"""``PhantomTracking-v1``: joint-space tracking on the simulated PHANToM Premium 1.5A.
 
 :class:`PhantomTrackingEnv` (its docstring is the env's specification: spaces, reward, starting
 state, episode end, arguments, version history) and what it shares with the vector env
@@ -199,7 +199,7 @@ class EpisodeLengthSpec:
 
 
 class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
-    r"""``PhantomTracking-v0``: joint-space tracking on the simulated PHANToM Premium 1.5A.
+    r"""``PhantomTracking-v1``: joint-space tracking on the simulated PHANToM Premium 1.5A.
 
     ## Description
     The paper's experiment (Islam et al., section 3): the three joints of the PHANToM follow a
@@ -208,7 +208,7 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
     a 50 g gimbal/stylus tip mass, joint friction outside the model form, torque saturation at
     the continuous limits and encoder quantization (docs/model.md); it is integrated with
     ``n_substeps`` RK4 sub-steps under a zero-order hold of ``dt`` (5 sub-steps of 1 ms under
-    5 ms by default). ``PhantomTrackingRandomized-v0`` is this env with ``randomize=True``;
+    5 ms by default). ``PhantomTrackingRandomized-v1`` is this env with ``randomize=True``;
     :class:`~phantom_mmac.envs.vector.PhantomTrackingVectorEnv` is N of them stepped together.
 
     ## Action Space
@@ -292,7 +292,7 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
     ```python
     import gymnasium as gym
     import phantom_mmac
-    env = gym.make("PhantomTracking-v0", duration=30.0, encoder_noise=1.0)
+    env = gym.make("PhantomTracking-v1", duration=30.0, encoder_noise=1.0)
     ```
 
     | Parameter | Type | Default | Description |
@@ -322,7 +322,6 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
     | `max_delay` | **int** | `8` | the largest `delay` allowed [steps] |
     | `max_speed` | **float** | `50.0` | joint speed [rad/s] that terminates |
     | `max_limit_excess` | **float** | `0.5` | excess past the limits [rad] that terminates |
-    | `plant_math` | **str** | `"libm"` | `"simd"`: SIMD RK4, other roundings (model.md §6.5) |
 
     ``render_mode="rgb_array"`` draws the arm and the reference as a ghost, one frame per step
     (``render_fps``: 1 / ``dt``, rounded); ``"human"`` shows them in a matplotlib window.
@@ -331,18 +330,24 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
     filtered at ω_n = 2 rad/s; a name or a dict as ``make_reference`` takes them.
     ``randomize``: True is ``PlantRandomization()``, a dict its fields. ``tau_max``: the motors'
     continuous torque × cable ratio. ``encoder_resolution``: 2π / (4096 × the gear ratios 13.3,
-    11.2, 11.2). The last 14 arguments are the fields of
+    11.2, 11.2). The last 13 arguments are the fields of
     :class:`~phantom_mmac.envs.plant.PlantConfig`.
 
     An unknown keyword raises ``TypeError`` naming it (:class:`UnexpectedArgumentError`, also
     a ``ValueError``), a value out of range ``ValueError`` naming the argument.
 
     ## Version History
-    The package is unreleased, so the ids change in place (no -v1 yet):
-
-    * v0, fourth round: ``plant_math`` (default ``"libm"``, numbers unchanged); ``"simd"`` runs
-      the RK4 on SIMD lanes of envs with its own sin, cos and tanh, whose numbers differ from
-      the default's at the rounding level.
+    * v1: one portable plant math. The RK4 runs on SIMD lanes of envs for every batch size
+      (one env included), its sin, cos and tanh are
+      :mod:`~phantom_mmac.envs.portable_math`'s (plain float64 arithmetic, the same bits on every
+      IEEE-754 machine) instead of glibc's, and so are the sines and cosines of the
+      controllers' regressors; the option ``plant_math`` is gone. Every trajectory changes at
+      the rounding level (≤ 2 ulp per function call), and with it every reported number once
+      (docs/model.md §6.5 gives the measured effect). ``PhantomTracking-v0`` and the other
+      -v0 ids are no longer registered: Gymnasium raises ``DeprecatedEnv`` pointing to -v1,
+      since the code that made v0's numbers is gone.
+    * v0, fourth round: ``plant_math`` (default ``"libm"``, numbers unchanged); ``"simd"`` ran
+      the RK4 on SIMD lanes of envs with its own sin, cos and tanh.
     * v0, third round: the joint velocity is ``dq`` everywhere (``info["dq"]``, the reset option
       ``initial_state={"q", "dq"}``; it was ``qd``, too close to the desired position ``q_d``, now
       ``q_des`` in the code and ``"q_des"`` in evaluate's traces). Numbers unchanged.

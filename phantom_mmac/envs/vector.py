@@ -27,13 +27,13 @@ AUTORESET_MODES = {
 
 
 class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
-    r"""``PhantomTracking-v0`` over ``num_envs`` plants, stepped by one compiled call.
+    r"""``PhantomTracking-v1`` over ``num_envs`` plants, stepped by one compiled call.
 
     ## Description
     The task of :class:`~phantom_mmac.envs.tracking.PhantomTrackingEnv` (the same plant,
     reference, reward and episode end) for N envs at once, the batch axis first:
-    ``gym.make_vec("PhantomTracking-v0", num_envs=N, vectorization_mode="vector_entry_point")``
-    builds it (``PhantomTrackingRandomized-v0`` with ``randomize=True``). The same functions run
+    ``gym.make_vec("PhantomTracking-v1", num_envs=N, vectorization_mode="vector_entry_point")``
+    builds it (``PhantomTrackingRandomized-v1`` with ``randomize=True``). The same functions run
     for n = 1 and n = N, so env i seeded with ``seed + i`` produces the same numbers as a
     single ``PhantomTrackingEnv`` reset with that seed, to the bit. From 256 envs on, the plant
     step runs in parallel over numba's threads.
@@ -85,7 +85,7 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
     | `max_episode_steps` | **int or None** | `None` | a limit [steps] shorter than `duration` |
     | `autoreset_mode` | **AutoresetMode or str** | `AutoresetMode.SAME_STEP` | see Episode End |
     | `render_mode` | **str or None** | `None` | `"rgb_array"`: one frame per env |
-    | `**kwargs` | | | every other argument of `PhantomTracking-v0`, with its default |
+    | `**kwargs` | | | every other argument of `PhantomTracking-v1`, with its default |
 
     ``autoreset_mode`` also takes the names ``"same_step"``, ``"next_step"`` and
     ``"disabled"``. ``render()`` then returns a tuple of N RGB frames ``(H, W, 3)`` uint8, each
@@ -94,7 +94,7 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
     whose ``"human"`` the vector env does not offer).
 
     ## Version History
-    The id is ``PhantomTracking-v0``'s (its Version History); for this class:
+    The id is ``PhantomTracking-v1``'s (its Version History); for this class:
 
     * v0, second round: ``same_step`` autoreset by default (was ``next_step``), ``disabled``
       supported, ``render_mode="rgb_array"`` (the first round did not render).

@@ -323,7 +323,7 @@ FORGETTING = "forgetting 1/s"
 SETTINGS_LEGEND = (
     "Settings: *nominal plant* = the published PHANToM parameters with a 50 g tip (one "
     "episode: the plant and the reference are deterministic); *randomized plants* = "
-    "PhantomTrackingRandomized-v0 on the held-out seeds; *state feedback* = backward-difference "
+    "PhantomTrackingRandomized-v1 on the held-out seeds; *state feedback* = backward-difference "
     "velocity, Γ = 500·I (mN·m units); *observer* = the high-gain observer (3), ε = 0.05, "
     "Γ = I; *gate=wellposed* = Algorithm 2 uses θ_LS as soon as ξ is invertible (the default, "
     "the paper's reading); *gate=identified* = only once ξ passes an excitation test (a "

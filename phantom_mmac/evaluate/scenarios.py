@@ -63,7 +63,7 @@ class Scenario:
     name: str
     description: str
     runs: tuple[Run, ...]
-    env_id: str = "PhantomTracking-v0"
+    env_id: str = "PhantomTracking-v1"
     env_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     reset_options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     duration: float = 24.0
@@ -239,11 +239,11 @@ GAIN_REDUCTION = Scenario(
 RANDOMIZED = Scenario(
     name="randomized",
     description=(
-        "Monte Carlo over plants drawn as PhantomTrackingRandomized-v0 draws them (masses and "
+        "Monte Carlo over plants drawn as PhantomTrackingRandomized-v1 draws them (masses and "
         "inertias +-20 %, tip mass 35-65 g, payload 0-50 g, friction x0.5-2, and with "
         "probability 1/2 a payload step); the same seeds for every policy."
     ),
-    env_id="PhantomTrackingRandomized-v0",
+    env_id="PhantomTrackingRandomized-v1",
     n_seeds=50,
     # held out from training: `train` seeds its envs 0..n_envs-1 and evaluates on 1e6+, 2e6+
     seed_base=HELD_OUT_SEED_BASE,
@@ -275,10 +275,10 @@ CONDITIONS_MAP_RANDOMIZED = Scenario(
     name="conditions_map_randomized",
     description=(
         f"{_CONDITIONS_TEXT}; {conditions.RANDOMIZED_PLANTS} plants drawn as "
-        "PhantomTrackingRandomized-v0 draws them, without its random payload step (the map's "
+        "PhantomTrackingRandomized-v1 draws them, without its random payload step (the map's "
         "payload step is a choice of its own), seeds of their own."
     ),
-    env_id="PhantomTrackingRandomized-v0",
+    env_id="PhantomTrackingRandomized-v1",
     reset_options={"payload_schedule": []},
     n_seeds=conditions.RANDOMIZED_PLANTS,
     seed_base=conditions.RANDOMIZED_SEED_BASE,

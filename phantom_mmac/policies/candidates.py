@@ -150,7 +150,7 @@ def _lowest(cost: np.ndarray, index: np.ndarray, k: int) -> tuple[np.ndarray, np
     return np.take_along_axis(cost, order, axis=1), np.take_along_axis(index, order, axis=1)
 
 
-@nb.njit(inline="always", **JIT)
+@nb.njit(**JIT)
 def grid_nearest_into(values, offsets, inv_step, target, theta_out, p):
     """Nearest grid point to ``target (p,)`` under any diagonal metric: per coordinate the
     nearest value (equidistant: the lower one). Writes the point into ``theta_out (p,)`` and
@@ -186,7 +186,7 @@ def grid_nearest_into(values, offsets, inv_step, target, theta_out, p):
     return flat
 
 
-@nb.njit(inline="always", **JIT)
+@nb.njit(**JIT)
 def grid_nearest_lanes(m, targets, values, offsets, inv_step, theta_out, flat_out, exact, p):
     """:func:`grid_nearest_into` for lanes 0 … m−1 at once, as SIMD code over the lanes.
 

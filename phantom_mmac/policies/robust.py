@@ -34,7 +34,7 @@ So a reset moves θ̂ only along the parameters whose bound guarantees it moves 
 plant (when the bound holds), by the grid value that gains most under the bound: κ = 0 is
 Algorithm 2's rule applied per coordinate; a large κ leaves CAC alone. Defaults
 (:data:`DEFAULT_CONFIDENCE`) were chosen by measurement on tuning seeds 40000–40099 of
-``PhantomTrackingRandomized-v0`` (docs/controllers.md, "mm_robust").
+``PhantomTrackingRandomized-v1`` (docs/controllers.md, "mm_robust").
 
 Bookkeeping: the candidate a reset chose is, per parameter, the grid value nearest the
 shrunk target m_j (below); it becomes the active candidate, and a change of it is a switch.

@@ -8,10 +8,10 @@ else: the env modules load on ``gym.make``, torch and Stable-Baselines3 only wit
 
 from gymnasium.envs.registration import register, registry
 
-RESIDUAL_ENV_ID = "PhantomResidual-v0"
+RESIDUAL_ENV_ID = "PhantomResidual-v1"
 ENV_IDS = {
     RESIDUAL_ENV_ID: "phantom_mmac.train.residual:PhantomResidualEnv",
-    "PhantomSwitching-v0": "phantom_mmac.train.switching:PhantomSwitchingEnv",
+    "PhantomSwitching-v1": "phantom_mmac.train.switching:PhantomSwitchingEnv",
 }
 
 

@@ -91,7 +91,7 @@ class LearnedResidualPolicy(AgentOnController):
     """A residual agent with its base controller: ``τ = τ_base + b ⊙ clip(a, −1, 1)``.
 
     Per step the base controller (its own per-env state) gives τ_base [N·m] and its estimates;
-    they form the agent's observation exactly as in ``PhantomResidual-v0``, so the agent acts
+    they form the agent's observation exactly as in ``PhantomResidual-v1``, so the agent acts
     as it did in training. ``predict`` takes ``deterministic`` to the SB3 model (default True).
 
     Args:
@@ -156,7 +156,7 @@ class SwitchingAgentPolicy(AgentOnController):
 
     Per control step the controller takes in the measurement (``prepare``); at the decision
     steps of each env's episode (k = 0, k_d, 2·k_d, … with k_d = ``decision_steps``) the agent
-    gets the observation of ``PhantomSwitching-v0`` and its choice is applied exactly as in the
+    gets the observation of ``PhantomSwitching-v1`` and its choice is applied exactly as in the
     env; then the controller acts. So the agent acts as it did in training.
 
     Args:

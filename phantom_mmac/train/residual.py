@@ -1,4 +1,4 @@
-"""``PhantomResidual-v0``: learn a small torque added to a fixed controller's.
+"""``PhantomResidual-v1``: learn a small torque added to a fixed controller's.
 
 :class:`PhantomResidualEnv` (its docstring is the env's specification: spaces, reward, starting
 state, episode end, arguments, version history) and the batched task behind it
@@ -97,7 +97,7 @@ class ResidualTask(BatchedTask):
         residual_bound: b [N·m], scalar or (3,).
         residual_weight: penalty weight on Σ a², ≥ 0.
         randomize: plant randomization (default on); the tracking env's argument.
-        **env_kwargs: the other ``PhantomTracking-v0`` arguments.
+        **env_kwargs: the other ``PhantomTracking-v1`` arguments.
     """
 
     def __init__(
@@ -172,13 +172,13 @@ class ResidualTask(BatchedTask):
 
 
 class PhantomResidualEnv(TaskEnv):
-    r"""``PhantomResidual-v0``: learn a small torque added to a fixed controller's.
+    r"""``PhantomResidual-v1``: learn a small torque added to a fixed controller's.
 
     ## Description
     Each step the base controller (default ``mm_instant``, Algorithm 2; any fixed policy of
     :func:`~phantom_mmac.policies.make_policy` by name, with overrides) computes its torque
     τ_base from the encoder-only observation; the agent adds a residual, and the sum goes to
-    the plant (``PhantomTracking-v0``), which saturates it at τ_max:
+    the plant (``PhantomTracking-v1``), which saturates it at τ_max:
     ``τ = sat(τ_base + b ⊙ a)``, a ∈ [−1, 1]³, b the residual bound [N·m]. The default plant
     is the randomized one (``randomize=True``), so an agent must generalise;
     ``randomize=False`` gives the nominal plant. The batched form, N envs as arrays, is
@@ -222,7 +222,7 @@ class PhantomResidualEnv(TaskEnv):
     measurement. ``reset(options=...)`` takes the tracking env's options.
 
     ## Episode End
-    As ``PhantomTracking-v0``: terminated on divergence; truncated after ``duration`` (default
+    As ``PhantomTracking-v1``: terminated on divergence; truncated after ``duration`` (default
     24 s, 4800 steps) or ``max_episode_steps``, the length ``env.spec.max_episode_steps``
     reports.
 
@@ -230,7 +230,7 @@ class PhantomResidualEnv(TaskEnv):
     ```python
     import gymnasium as gym
     import phantom_mmac.train
-    env = gym.make("PhantomResidual-v0", base="cac", residual_bound=0.1)
+    env = gym.make("PhantomResidual-v1", base="cac", residual_bound=0.1)
     ```
 
     | Parameter | Type | Default | Description |
@@ -241,12 +241,12 @@ class PhantomResidualEnv(TaskEnv):
     | `residual_bound` | **float or (3,)** | `0.05` | b [N·m], > 0 |
     | `residual_weight` | **float** | `0.1` | weight of Σ a² in the reward, ≥ 0 |
     | `randomize` | **bool, PlantRandomization or dict** | `True` | as the tracking env's |
-    | `**kwargs` | | | every other argument of `PhantomTracking-v0`, with its default |
+    | `**kwargs` | | | every other argument of `PhantomTracking-v1`, with its default |
 
     ## Version History
     The package is unreleased, so the id changes in place (no -v1 yet):
 
-    * v0, third round: ``info["dq"]`` (was ``qd``), as ``PhantomTracking-v0``'s. Numbers
+    * v0, third round: ``info["dq"]`` (was ``qd``), as ``PhantomTracking-v1``'s. Numbers
       unchanged.
     * v0, second round: ``render_mode="rgb_array"`` (the first round did not render);
       ``env.spec.max_episode_steps`` reports the episode length the env enforces; stepping

@@ -1,4 +1,4 @@
-"""``PhantomSwitching-v0``: learn Algorithm 2's switching choices.
+"""``PhantomSwitching-v1``: learn Algorithm 2's switching choices.
 
 :class:`PhantomSwitchingEnv` (its docstring is the env's specification: spaces, reward,
 starting state, episode end, arguments, version history), the batched task behind it
@@ -27,7 +27,7 @@ from phantom_mmac.train.task import (
     TrackingTask,
 )
 
-ENV_ID = "PhantomSwitching-v0"  # registered by phantom_mmac.train (its ENV_IDS)
+ENV_ID = "PhantomSwitching-v1"  # registered by phantom_mmac.train (its ENV_IDS)
 OBS_LAYOUT = "switching-v1"
 CONTROLLERS = ("mm_instant", "mm_instant_ofb")
 DEFAULT_CONTROLLER = "mm_instant"
@@ -121,7 +121,7 @@ class SwitchingTask(BatchedTask):
         decision_steps: k, control steps per decision, ≥ 1.
         n_candidates: K, candidates offered per decision, ≥ 1.
         randomize: plant randomization (default on); the tracking env's argument.
-        **env_kwargs: the other ``PhantomTracking-v0`` arguments.
+        **env_kwargs: the other ``PhantomTracking-v1`` arguments.
     """
 
     def __init__(
@@ -281,7 +281,7 @@ def _merge_rows(into: dict[str, np.ndarray], new: Mapping[str, np.ndarray], rows
 
 
 class PhantomSwitchingEnv(TaskEnv):
-    r"""``PhantomSwitching-v0``: learn Algorithm 2's switching choices.
+    r"""``PhantomSwitching-v1``: learn Algorithm 2's switching choices.
 
     ## Description
     The controller is the paper's instantaneous multiple-model scheme (``mm_instant``,
@@ -343,7 +343,7 @@ class PhantomSwitchingEnv(TaskEnv):
     the tracking env's options.
 
     ## Episode End
-    As ``PhantomTracking-v0``: terminated on divergence, truncated after ``duration`` (default
+    As ``PhantomTracking-v1``: terminated on divergence, truncated after ``duration`` (default
     24 s: 480 decisions of 50 ms) or ``max_episode_steps`` control steps.
     ``env.spec.max_episode_steps`` counts decisions. An episode that ends inside a decision
     ends there (its last decision is shorter); with SB3's autoreset the next one starts at the
@@ -353,7 +353,7 @@ class PhantomSwitchingEnv(TaskEnv):
     ```python
     import gymnasium as gym
     import phantom_mmac.train
-    env = gym.make("PhantomSwitching-v0", decision_steps=1, n_candidates=4)
+    env = gym.make("PhantomSwitching-v1", decision_steps=1, n_candidates=4)
     ```
 
     | Parameter | Type | Default | Description |
@@ -364,12 +364,12 @@ class PhantomSwitchingEnv(TaskEnv):
     | `decision_steps` | **int** | `10` | k, control steps per decision, ≥ 1 |
     | `n_candidates` | **int** | `8` | K, candidates offered, 1 … the set's size |
     | `randomize` | **bool, PlantRandomization or dict** | `True` | as the tracking env's |
-    | `**kwargs` | | | every other argument of `PhantomTracking-v0`, with its default |
+    | `**kwargs` | | | every other argument of `PhantomTracking-v1`, with its default |
 
     ## Version History
     The package is unreleased, so the id changes in place (no -v1 yet):
 
-    * v0, third round: ``info["dq"]`` (was ``qd``), as ``PhantomTracking-v0``'s. Numbers
+    * v0, third round: ``info["dq"]`` (was ``qd``), as ``PhantomTracking-v1``'s. Numbers
       unchanged.
     * v0, second round: ``render_mode="rgb_array"`` (the first round did not render);
       ``env.spec.max_episode_steps`` counts decisions (480 per 24 s episode); stepping before
@@ -383,7 +383,7 @@ class PhantomSwitchingEnv(TaskEnv):
 
 
 def switching_vec_env(num_envs: int, seed: int | None = None, **env_kwargs: Any) -> Any:
-    """``PhantomSwitching-v0`` over ``num_envs`` plants as an SB3 VecEnv (seeded if ``seed``);
+    """``PhantomSwitching-v1`` over ``num_envs`` plants as an SB3 VecEnv (seeded if ``seed``);
     the train package's :class:`~phantom_mmac.train.vec_env.TaskVecEnv` (imports SB3)."""
     from phantom_mmac.train.vec_env import TaskVecEnv
 

@@ -94,7 +94,7 @@ class BatchedTask(ABC):
 
 
 class TrackingTask(BatchedTask):
-    """``PhantomTracking-v0`` over N plants (keyword arguments are that env's), with the seeding
+    """``PhantomTracking-v1`` over N plants (keyword arguments are that env's), with the seeding
     of :class:`~phantom_mmac.envs.tracking.PhantomTrackingEnv`. Info arrays: the env's truth
     (``q``, ``dq``, ``tau``, ``theta``, ``tracking_error``, ``t``), after a step also
     ``tracking_cost``, ``torque_cost`` and, when some env terminated, ``termination_reason``."""

@@ -99,7 +99,7 @@ class TaskVecEnv(VecEnv):
 
 
 def tracking_vec_env(num_envs: int, seed: int | None = None, **env_kwargs: Any) -> TaskVecEnv:
-    """``PhantomTracking-v0`` over ``num_envs`` plants as an SB3 VecEnv (seeded if ``seed``)."""
+    """``PhantomTracking-v1`` over ``num_envs`` plants as an SB3 VecEnv (seeded if ``seed``)."""
     venv = TaskVecEnv(TrackingTask(num_envs, **env_kwargs))
     if seed is not None:
         venv.seed(seed)
@@ -107,7 +107,7 @@ def tracking_vec_env(num_envs: int, seed: int | None = None, **env_kwargs: Any) 
 
 
 def residual_vec_env(num_envs: int, seed: int | None = None, **env_kwargs: Any) -> TaskVecEnv:
-    """``PhantomResidual-v0`` over ``num_envs`` plants as an SB3 VecEnv (seeded if ``seed``)."""
+    """``PhantomResidual-v1`` over ``num_envs`` plants as an SB3 VecEnv (seeded if ``seed``)."""
     venv = TaskVecEnv(ResidualTask(num_envs, **env_kwargs))
     if seed is not None:
         venv.seed(seed)

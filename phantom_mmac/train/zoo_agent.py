@@ -6,7 +6,7 @@ hyperparameter files ``train/zoo/*.yml`` always normalise), beside ``config.yml`
 ``args.yml``. :func:`load_zoo_policy` makes such a folder a policy that plays the agent's
 torques, batched over envs like every controller::
 
-    policy = load_zoo_policy("logs/ppo/PhantomTrackingRandomized-v0_1")
+    policy = load_zoo_policy("logs/ppo/PhantomTrackingRandomized-v1_1")
     action, _ = policy.predict(obs, episode_start=starts)  # obs (n, 12) -> torques (n, 3) N·m
 
 At test time the observation statistics are frozen (the policy never updates them) and no
@@ -30,7 +30,7 @@ from phantom_mmac.policies.presets import CONTROL_PERIOD
 from phantom_mmac.train.metadata import PolicyPredictor, normalize_observation
 
 #: the ids whose action is the joint torque itself [N·m]
-TORQUE_ENV_IDS = ("PhantomTracking-v0", "PhantomTrackingRandomized-v0")
+TORQUE_ENV_IDS = ("PhantomTracking-v1", "PhantomTrackingRandomized-v1")
 #: the algorithms of the shipped zoo files that act on a continuous torque
 ZOO_ALGORITHMS = ("ppo", "sac", "td3")
 
@@ -53,7 +53,7 @@ class ZooRun:
 
 
 def zoo_label(folder: str | Path) -> str:
-    """``zoo:<algo>/<run folder name>``, e.g. ``zoo:ppo/PhantomTrackingRandomized-v0_1``: the
+    """``zoo:<algo>/<run folder name>``, e.g. ``zoo:ppo/PhantomTrackingRandomized-v1_1``: the
     zoo numbers runs per algorithm, so the algorithm is needed to tell runs apart."""
     folder = Path(folder).resolve()
     return f"zoo:{folder.parent.name}/{folder.name}"

@@ -44,7 +44,8 @@ class PaperPrediction:
         self._y_prev[...] = sig.y
 
 
-@nb.njit(inline="always", **JIT)
+# called, not inlined: one compilation serves every kernel that builds the rows
+@nb.njit(**JIT)
 def _momentum_rows_env(
     trig, dq, tau, fresh, bandwidth, keep, half_gain, mom, tau_filt, n, y_out, mg, yk, unit,
     zero, y_c,

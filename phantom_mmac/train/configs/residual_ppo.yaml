@@ -1,11 +1,11 @@
-# PhantomResidual-v0 with PPO: the defaults of `phantom-mmac train --task residual --algo ppo`.
+# PhantomResidual-v1 with PPO: the defaults of `phantom-mmac train --task residual --algo ppo`.
 # Keys: docs/training.md. A user --config file overrides any subset of them.
 total_timesteps: 500000     # environment steps over all envs (PPO rounds up to whole rollouts)
 n_envs: 8                   # plants stepped together (one batched call)
 seed: 0                     # training env i uses root seed seed + i; also seeds torch/numpy
 torch_threads: 1            # the machine has 2 cores; one for the simulation, one for torch
 device: cpu
-env:                        # keyword arguments of PhantomResidual-v0
+env:                        # keyword arguments of PhantomResidual-v1
   base: mm_instant          # base controller (Algorithm 2)
   base_overrides: {}
   randomize: true           # randomized plants: the agent must generalise

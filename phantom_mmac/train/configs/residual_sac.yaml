@@ -1,11 +1,11 @@
-# PhantomResidual-v0 with SAC: the defaults of `phantom-mmac train --task residual --algo sac`.
+# PhantomResidual-v1 with SAC: the defaults of `phantom-mmac train --task residual --algo sac`.
 # Keys: docs/training.md. A user --config file overrides any subset of them.
 total_timesteps: 200000     # environment steps over all envs
 n_envs: 8                   # plants stepped together (one batched call)
 seed: 0                     # training env i uses root seed seed + i; also seeds torch/numpy
 torch_threads: 1
 device: cpu
-env:                        # keyword arguments of PhantomResidual-v0
+env:                        # keyword arguments of PhantomResidual-v1
   base: mm_instant
   base_overrides: {}
   randomize: true

@@ -1,11 +1,11 @@
-# PhantomResidual-v0 with TD3: the defaults of `phantom-mmac train --task residual --algo td3`.
+# PhantomResidual-v1 with TD3: the defaults of `phantom-mmac train --task residual --algo td3`.
 # Keys: docs/training.md. A user --config file overrides any subset of them.
 total_timesteps: 200000
 n_envs: 8
 seed: 0
 torch_threads: 1
 device: cpu
-env:                        # keyword arguments of PhantomResidual-v0
+env:                        # keyword arguments of PhantomResidual-v1
   base: mm_instant
   base_overrides: {}
   randomize: true

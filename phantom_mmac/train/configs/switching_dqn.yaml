@@ -1,4 +1,4 @@
-# PhantomSwitching-v0 with DQN: the defaults of `phantom-mmac train --task switching --algo dqn`.
+# PhantomSwitching-v1 with DQN: the defaults of `phantom-mmac train --task switching --algo dqn`.
 # Keys: docs/training.md and docs/switching_task.md. A user --config file overrides any subset.
 # A timestep is one decision (decision_steps control steps, 50 ms); an episode is 480 of them.
 total_timesteps: 200000     # decisions over all envs
@@ -6,7 +6,7 @@ n_envs: 8                   # plants stepped together (one batched call)
 seed: 0                     # training env i uses root seed seed + i; also seeds torch/numpy
 torch_threads: 1
 device: cpu
-env:                        # keyword arguments of PhantomSwitching-v0
+env:                        # keyword arguments of PhantomSwitching-v1
   controller: mm_instant_ofb  # Algorithm 2 on the observer (Theorem 3): there resets matter
                             # most (4.5x smaller error than CAOFB); state feedback:
                             # switching_dqn_sf.yaml

@@ -1,4 +1,4 @@
-# PhantomSwitching-v0 with PPO: the defaults of `phantom-mmac train --task switching --algo ppo`.
+# PhantomSwitching-v1 with PPO: the defaults of `phantom-mmac train --task switching --algo ppo`.
 # Keys: docs/training.md and docs/switching_task.md. A user --config file overrides any subset.
 # A timestep is one decision (decision_steps control steps, 50 ms); an episode is 480 of them.
 total_timesteps: 300000     # decisions over all envs (≈ 80 episodes per env; PPO rounds up)
@@ -6,7 +6,7 @@ n_envs: 8                   # plants stepped together (one batched call)
 seed: 0                     # training env i uses root seed seed + i; also seeds torch/numpy
 torch_threads: 1            # the machine has 2 cores; one for the simulation, one for torch
 device: cpu
-env:                        # keyword arguments of PhantomSwitching-v0
+env:                        # keyword arguments of PhantomSwitching-v1
   controller: mm_instant_ofb  # Algorithm 2 on the observer (Theorem 3): there resets matter
                             # most (4.5x smaller error than CAOFB); state feedback:
                             # switching_dqn_sf.yaml

@@ -1,11 +1,11 @@
 # rl-zoo3 hyperparameters of PPO for the phantom_mmac ids (Stable-Baselines3 2.x):
-#   python -m rl_zoo3.train --algo ppo --env PhantomTracking-v0 --gym-packages phantom_mmac \
+#   python -m rl_zoo3.train --algo ppo --env PhantomTracking-v1 --gym-packages phantom_mmac \
 #       -conf phantom_mmac/train/zoo/ppo.yml
-# Episodes are 4800 control steps (24 s at 5 ms; PhantomSwitching-v0: 480 decisions of 50 ms):
+# Episodes are 4800 control steps (24 s at 5 ms; PhantomSwitching-v1: 480 decisions of 50 ms):
 # gamma = 0.99 looks ~100 steps (0.5 s) ahead, about the tracking loop's settling time, and
 # n_steps spans 1024 steps per env, a fifth of an episode, so advantages see whole transients.
 # Rewards are normalised (VecNormalize): a step costs up to 469, a fall up to 2.2e6.
-PhantomTracking-v0: &tracking
+PhantomTracking-v1: &tracking
   n_envs: 8
   n_timesteps: !!float 2e6
   policy: MlpPolicy
@@ -23,15 +23,15 @@ PhantomTracking-v0: &tracking
   # explores inside the limits instead of sitting on them
   policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
-PhantomTrackingRandomized-v0: *tracking
+PhantomTrackingRandomized-v1: *tracking
 
-PhantomResidual-v0:
+PhantomResidual-v1:
   <<: *tracking
   n_timesteps: !!float 1e6
   # actions are residuals in [-1, 1] (× 0.05 N·m): start small, around the base controller
   policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
-PhantomSwitching-v0:
+PhantomSwitching-v1:
   n_envs: 8
   n_timesteps: !!float 2e5
   policy: MlpPolicy

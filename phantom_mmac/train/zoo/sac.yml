@@ -1,9 +1,9 @@
 # rl-zoo3 hyperparameters of SAC for the continuous-action phantom_mmac ids:
-#   python -m rl_zoo3.train --algo sac --env PhantomTracking-v0 --gym-packages phantom_mmac \
+#   python -m rl_zoo3.train --algo sac --env PhantomTracking-v1 --gym-packages phantom_mmac \
 #       -conf phantom_mmac/train/zoo/sac.yml
 # Episodes are 4800 steps; gamma = 0.99 (a ~0.5 s horizon). Observations are normalised; the
 # replay buffer keeps raw rewards, so they are normalised too (a fall costs up to 2.2e6).
-PhantomTracking-v0: &tracking
+PhantomTracking-v1: &tracking
   n_envs: 8
   n_timesteps: !!float 1e6
   policy: MlpPolicy
@@ -19,9 +19,9 @@ PhantomTracking-v0: &tracking
   ent_coef: auto
   policy_kwargs: "dict(net_arch=[64, 64])"
 
-PhantomTrackingRandomized-v0: *tracking
+PhantomTrackingRandomized-v1: *tracking
 
-PhantomResidual-v0:
+PhantomResidual-v1:
   <<: *tracking
   n_timesteps: !!float 2e5
   learning_starts: 2000

@@ -1,16 +1,16 @@
-"""sin, cos and tanh as branch-free numba code that LLVM vectorizes: the plant's ``"simd"`` math.
+"""sin, cos and tanh in plain float64 arithmetic: the same bits on every IEEE-754 machine.
 
-A loop that calls libm's scalar ``sin``, ``cos``, ``tanh`` cannot be vectorized, and those
-calls are most of the plant's time (docs/architecture.md, "Where the time goes"). These
-functions are inlined into their caller (``inline="always"``) and contain no branch, no call
-and no integer conversion, only float arithmetic, comparisons that become selects, and two
-bit casts; so a loop over lanes of envs that calls them becomes packed (ymm/zmm) code.
+The plant's RK4 and the controllers' regressors take their sines, cosines and tanh from here,
+not from the platform's libm, whose results differ between libraries, versions and CPUs by an
+ulp here and there: written as additions, multiplications, divisions, comparisons and two bit
+casts, each rounded once (numba compiles without fast-math, so nothing is reordered or fused
+into an FMA), these give one result everywhere (tests/test_reproducibility.py compiles them for
+a CPU without FMA or AVX and compares). They are inlined into their caller and contain no
+branch and no call, so a loop over lanes of envs that calls them becomes packed (ymm/zmm) code.
 
-They round differently from glibc (as SVML and libmvec do), which is why they are a named
-option of the plant (``plant_math="simd"``) and not its default. Accuracy, measured against
-glibc over dense grids in ``tests/test_plant_simd.py``:
+Accuracy, measured against exact values (mpmath) and NumPy in tests/test_portable_math.py:
 
-* :func:`sincos` (and :func:`sin`, :func:`cos`): ≤ 1 ulp of glibc's result for
+* :func:`sincos` (and :func:`sin`, :func:`cos`): < 1 ulp from the exact value for
   |x| ≤ 2²⁰·π/2 ≈ 1.6·10⁶ rad. The reduction is fdlibm's three-stage Cody–Waite
   (``__ieee754_rem_pio2``, medium range, all three stages always: π/2 to 151 bits, so the
   reduced argument r ∈ [−π/4, π/4] carries a correction term and is good to well below an
@@ -18,7 +18,7 @@ glibc over dense grids in ``tests/test_plant_simd.py``:
   and ``__kernel_cos`` (each < 1 ulp on [−π/4, π/4] with the correction term). Beyond that
   range, and for ±inf or NaN, the result is NaN: there is no accurate reduction there, and the
   plant only meets such angles in a stage of a step that has already diverged (its state is
-  then rejected as non-finite).
+  then rejected as non-finite, and the episode ends with that reason).
 * :func:`tanh`: ≤ 2 ulp for every finite x. With y = −2|x| and e^y = 2^k (1 + p(r)),
   k = round(y/ln 2), r = y − k ln 2 (ln 2 in two parts, |r| ≤ ln 2 / 2) and p the Taylor
   polynomial of expm1 to degree 13 (its first neglected term is < 0.1 ulp),
