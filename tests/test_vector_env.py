@@ -113,8 +113,9 @@ def _check_same_step(vec, env_id="PhantomTracking-v1", **kwargs) -> None:
                 # the last observation of the episode is kept, the reset one is returned
                 assert info["_final_obs"][i]
                 np.testing.assert_array_equal(info["final_obs"][i], o)
+                assert info["_final_info"][i] and info["final_info"]["_q"][i]
                 for key in ("q", "dq", "tau", "theta"):
-                    np.testing.assert_array_equal(info["final_info"][i][key], inf[key])
+                    np.testing.assert_array_equal(info["final_info"][key][i], inf[key])
                 o, inf = env.reset()
                 _assert_info_row(info, i, inf)
             else:

@@ -66,8 +66,7 @@ GRAVITY = 9.81  # m/s²
 # --------------------------------------------------------------------------------------
 @nb.njit(inline="always", **JIT)
 def _mass_into(q, th, out):
-    c2 = portable_math.cos(q[1])
-    s3 = portable_math.sin(q[2])
+    _, c2, s3, _, s23, _ = _regressor_trig(q)
     out[0, 0] = th[0] + th[1] * c2 * c2 + (th[2] + th[4]) * s3 * s3 + 2.0 * th[5] * c2 * s3
     out[0, 1] = 0.0
     out[0, 2] = 0.0
@@ -75,18 +74,17 @@ def _mass_into(q, th, out):
     out[2, 0] = 0.0
     out[1, 1] = th[3]
     out[2, 2] = th[4]
-    m23 = th[5] * portable_math.sin(q[2] - q[1])
+    m23 = -th[5] * s23  # θ6 sin(q3 − q2): sin is odd to the bit
     out[1, 2] = m23
     out[2, 1] = m23
 
 
 @nb.njit(inline="always", **JIT)
 def _coriolis_into(q, dq, th, out):
-    s2, c2 = portable_math.sincos(q[1])
-    s3, c3 = portable_math.sincos(q[2])
+    s2, c2, s3, c3, _, cos23 = _regressor_trig(q)
     a = s2 * (th[1] * c2 + th[5] * s3)  # ∂M11/∂q2 = −2a
     b = c3 * (th[5] * c2 + (th[2] + th[4]) * s3)  # ∂M11/∂q3 = 2b
-    c23 = th[5] * portable_math.cos(q[1] - q[2])
+    c23 = th[5] * cos23
     out[0, 0] = -dq[1] * a + dq[2] * b
     out[0, 1] = -dq[0] * a
     out[0, 2] = dq[0] * b
@@ -98,10 +96,13 @@ def _coriolis_into(q, dq, th, out):
     out[2, 2] = 0.0
 
 
-@nb.njit(inline="always", **JIT)
+# Called, not inlined: the branch-free sin and cos cost LLVM about a second per inlined copy,
+# and every kernel of M, C and the regressors would carry three.
+@nb.njit(**JIT)
 def _regressor_trig(q):
     """The sines and cosines the regressor needs: (sin q2, cos q2, sin q3, cos q3,
-    sin(q2 − q3), cos(q2 − q3)); computed once per q by callers assembling several regressors."""
+    sin(q2 − q3), cos(q2 − q3)) of ``q (3,)`` [rad] (:mod:`.portable_math`); computed once per q
+    by callers assembling several regressors."""
     s2, c2 = portable_math.sincos(q[1])
     s3, c3 = portable_math.sincos(q[2])
     s23, c23 = portable_math.sincos(q[1] - q[2])

@@ -66,8 +66,9 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
     ``max_episode_steps``. What follows depends on ``autoreset_mode``:
 
     - ``same_step`` (default): an env whose episode ends is reset in the same step; the returned
-      observation is the new episode's first, the last one is in ``info["final_obs"]`` (and its
-      info in ``info["final_info"]``). This is SB3's convention, so the loop ``episode_start =
+      observation is the new episode's first, the last one is in ``info["final_obs"]`` (an object
+      array, None for the envs that go on) and its info in ``info["final_info"]`` (Gymnasium's
+      layout: a dict of arrays over all envs, each key ``k`` with its mask ``"_k"``). This is SB3's convention, so the loop ``episode_start =
       terminated | truncated`` (of the previous step) gives a stateful controller every episode
       exactly as a fresh single env does.
     - ``next_step``: the step after an episode ends only resets that env (its action is ignored,
@@ -244,10 +245,14 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
             idx = np.flatnonzero(terminated | truncated)
             if idx.size:
                 final_obs = np.full(self.num_envs, None, dtype=object)
-                final_info = np.full(self.num_envs, None, dtype=object)
                 for i in idx:
                     final_obs[i] = obs[i].copy()
-                    final_info[i] = {k: np.copy(v[i]) for k, v in info.items()}
+                # Gymnasium's layout: the ended episodes' info as arrays over all envs, each key
+                # with its mask (what SyncVectorEnv builds env by env, here in one copy per key)
+                ended = np.zeros(self.num_envs, dtype=bool)
+                ended[idx] = True
+                final_info = {k: np.copy(v) for k, v in info.items()}
+                final_info.update({"_" + k: ended for k in info})
                 obs[idx], reset_info = self._reset_index(idx)
                 for key, value in reset_info.items():
                     info[key][idx] = value
@@ -274,8 +279,10 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
         for key, value in info.items():
             if key == "termination_reason":
                 out["_" + key] = value != ""
-            elif key in ("final_obs", "final_info"):
+            elif key == "final_obs":
                 out["_" + key] = np.array([v is not None for v in value], dtype=bool)
+            elif key == "final_info":
+                out["_" + key] = value["_q"]
             else:
                 out["_" + key] = everywhere
         return out
