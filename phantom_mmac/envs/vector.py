@@ -68,9 +68,9 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
     - ``same_step`` (default): an env whose episode ends is reset in the same step; the returned
       observation is the new episode's first, the last one is in ``info["final_obs"]`` (an object
       array, None for the envs that go on) and its info in ``info["final_info"]`` (Gymnasium's
-      layout: a dict of arrays over all envs, each key ``k`` with its mask ``"_k"``). This is SB3's convention, so the loop ``episode_start =
-      terminated | truncated`` (of the previous step) gives a stateful controller every episode
-      exactly as a fresh single env does.
+      layout: a dict of arrays over all envs, each key ``k`` with its mask ``"_k"``). This is
+      SB3's convention, so the loop ``episode_start = terminated | truncated`` (of the previous
+      step) gives a stateful controller every episode exactly as a fresh single env does.
     - ``next_step``: the step after an episode ends only resets that env (its action is ignored,
       reward 0) and returns the new episode's first observation. A stateful controller then
       needs ``episode_start`` on the observation that step returns: ``episode_start = done`` of
