@@ -3,12 +3,15 @@
 Each episode is played once to its end; an env that diverges is not reset (its later samples
 are marked invalid), and a policy that outputs a non-finite torque for an env is treated as a
 divergence of that env ("controller_non_finite"), so one bad episode never stops the others.
+A plug-in policy (a run with a ``factory``) that raises, or returns no ``(n, 3)`` torques,
+ends that run's episodes at that step with the reason ``policy_error: <exception>``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -38,16 +41,51 @@ class RunResult:
     wall_time: float
 
 
+POLICY_ERROR = "policy_error"  # the termination reason of a plug-in that failed, its prefix
+
+
 def build_policy(run: Run, dt: float) -> Any:
-    """The policy of a run: a fixed controller by name, or a learned agent from its path."""
-    if run.model_path is not None:
+    """The policy of a run: its factory's, a fixed controller by name, or a learned agent
+    from its path."""
+    if run.factory is not None:
+        policy = run.factory()
+    elif run.model_path is not None:
         from phantom_mmac.train.agents import load_learned_policy
 
         policy = load_learned_policy(run.policy, run.model_path)
     else:
         policy = make_policy(run.policy, dt=dt, **dict(run.overrides))
-    policy.check_finite = False  # play() marks a non-finite torque as that env's divergence
+    if run.factory is None or hasattr(policy, "check_finite"):  # a plug-in's own object else
+        policy.check_finite = False  # play() marks a non-finite torque as that env's divergence
     return policy
+
+
+def policy_error(err: BaseException) -> str:
+    """The termination reason of a plug-in policy that raised ``err``: one line."""
+    lines = str(err).strip().splitlines()
+    return f"{POLICY_ERROR}: {type(err).__name__}" + (f": {lines[0][:200]}" if lines else "")
+
+
+def _guarded(plugin: bool, fn: Callable[..., Any], *args: Any) -> tuple[Any, str | None]:
+    """``(fn(*args), None)``; for a plug-in's run an exception is ``(None, reason)`` instead,
+    so that it ends that run's episodes and not the evaluation."""
+    if not plugin:
+        return fn(*args), None
+    try:
+        return fn(*args), None
+    except Exception as err:
+        return None, policy_error(err)
+
+
+def actions(policy: Any, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
+    """The policy's torques for ``obs (n, 12)``, as a fresh float64 ``(n, 3)`` array."""
+    action, _ = policy.predict(obs, episode_start=episode_start, deterministic=True)
+    return np.array(action, dtype=np.float64, copy=True).reshape(len(obs), 3)
+
+
+def diagnostics(policy: Any) -> dict[str, np.ndarray]:
+    """The policy's per-env internals after a step (``Policy.diagnostics``), {} without."""
+    return policy.diagnostics() if hasattr(policy, "diagnostics") else {}
 
 
 def adaptation_gain(policy: Any) -> np.ndarray:
@@ -73,7 +111,10 @@ def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.n
     )
     options = {**dict(scenario.reset_options), **dict(run.env_options)}
     obs, info = env.reset(seed=seeds, options=options or None)
-    policy = build_policy(run, env.dt)
+    # a plug-in that raises (or returns no (n, 3) torques) ends its episodes where it does:
+    # the reason is recorded and the samples before it are kept
+    plugin = run.factory is not None
+    policy, failure = _guarded(plugin, build_policy, run, env.dt)
     n_steps = int(env.core.max_steps)
     tr = {
         "t": np.arange(1, n_steps + 1) * env.dt,
@@ -94,10 +135,11 @@ def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.n
     alive = np.ones(n, dtype=bool)
     reasons = [""] * n
     episode_start = np.ones(n, dtype=bool)
-    for k in range(n_steps):
-        action, _ = policy.predict(obs, episode_start=episode_start, deterministic=True)
+    for k in range(0 if failure else n_steps):
+        action, failure = _guarded(plugin, actions, policy, obs, episode_start)
+        if failure:
+            break
         episode_start[:] = False
-        action = np.array(action, dtype=np.float64, copy=True).reshape(n, 3)
         finite = np.isfinite(action)
         if not finite.all():  # rare: the common step pays one check
             bad = alive & ~finite.all(axis=1)
@@ -113,7 +155,9 @@ def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.n
         tr["q_des"][:, k] = obs[:, 3:6]
         tr["tau"][:, k] = info["tau"]
         tr["theta"][:, k] = info["theta"]
-        diag = policy.diagnostics() if hasattr(policy, "diagnostics") else {}
+        diag, failure = _guarded(plugin, diagnostics, policy)
+        if failure:
+            break
         if "theta_hat" in diag:
             tr["theta_hat"][:, k] = diag["theta_hat"]
         if "active_candidate" in diag:
@@ -130,6 +174,10 @@ def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.n
         if not alive.any():
             break
     env.close()
+    if failure is not None:
+        for i in np.flatnonzero(alive):
+            reasons[i] = failure
+            tr["diverged"][i] = True
     return tr, reasons
 
 

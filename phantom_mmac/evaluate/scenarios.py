@@ -8,7 +8,7 @@ scenario plays the same seeds, so run k and run j face the same plants.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -43,6 +43,10 @@ class Run:
     overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     env_options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     model_path: str | None = None  # learned policies: the saved model the user named
+    # a policy from anywhere (evaluate.policy_sources): a zero-argument callable that builds
+    # the run's policy instead of ``policy`` / ``model_path`` (``policy`` then says what it is);
+    # a failure of that policy ends the run's episodes, not the evaluation (runner.play)
+    factory: Callable[[], Any] | None = None
 
     def __post_init__(self) -> None:
         for name in ("overrides", "env_options"):

@@ -73,6 +73,19 @@ POLICY_NAMES: tuple[str, ...] = (
     "mm_robust",
     "mm_robust_ofb",
 )
+#: one line per name, for listings (the table of the module docstring in words)
+POLICY_DESCRIPTIONS: dict[str, str] = {
+    "pd": "PD on a backward-difference velocity",
+    "computed_torque": "computed torque with a given plant theta (the ideal reference)",
+    "cac": "certainty-equivalence adaptive control (CAC), backward-difference velocity",
+    "cac_ofb": "CAC with the high-gain observer (output feedback, CAOFB)",
+    "mm_prerouted": "CAC + 4 candidate models, Algorithm 1 (t_d = 3 ms)",
+    "mm_prerouted_ofb": "CAC + 5 candidate models, Algorithm 1, high-gain observer (t_d = 5 ms)",
+    "mm_instant": "CAC + instantaneous switching, Algorithm 2 (Theorem 2, t_d = 3 ms)",
+    "mm_instant_ofb": "Algorithm 2 with the high-gain observer (Theorem 3, t_d = 5 ms)",
+    "mm_robust": "CAC + robust per-parameter resets (beyond the paper)",
+    "mm_robust_ofb": "robust per-parameter resets with the high-gain observer (beyond the paper)",
+}
 VELOCITY_SOURCES = ("backward_difference", "observer")
 DEFAULT_DECAY_RATE = 0.0  # Alg. 1 tests V̇ ≤ k_f as the paper's step C states (see docs)
 
@@ -410,6 +423,7 @@ def make_policy(name: str, dt: float = presets.CONTROL_PERIOD, **overrides: Any)
 
 __all__ = [
     "ACCEPTED_OVERRIDES",
+    "POLICY_DESCRIPTIONS",
     "POLICY_NAMES",
     "VELOCITY_SOURCES",
     "make_policy",
