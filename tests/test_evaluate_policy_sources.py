@@ -102,7 +102,7 @@ def sb3_zips(tmp_path_factory):
     torch.set_num_threads(1)
     folder = tmp_path_factory.mktemp("sb3")
     paths = {}
-    for name, env_id in (("torque", "PhantomTracking-v0"), ("pendulum", "Pendulum-v1")):
+    for name, env_id in (("torque", "PhantomTracking-v1"), ("pendulum", "Pendulum-v1")):
         env = gym.make(env_id)
         PPO("MlpPolicy", env, n_steps=64, batch_size=64, seed=0, device="cpu").save(
             folder / f"{name}.zip"
@@ -115,7 +115,7 @@ def test_a_plain_sb3_zip_plays_as_its_model_predicts(sb3_zips):
     from stable_baselines3 import PPO
 
     source = ps.resolve(f"sb3:ppo:{sb3_zips['torque']}")
-    policy = ps.checked_policy(source, "PhantomTracking-v0")
+    policy = ps.checked_policy(source, "PhantomTracking-v1")
     obs = np.random.default_rng(1).normal(size=(5, 12))
     want, _ = PPO.load(sb3_zips["torque"], device="cpu").predict(obs, deterministic=True)
     got, state = policy.predict(obs, None, np.ones(5, dtype=bool), True)
@@ -126,7 +126,7 @@ def test_a_plain_sb3_zip_plays_as_its_model_predicts(sb3_zips):
 def test_an_sb3_zip_of_other_spaces_is_refused_in_one_line(sb3_zips):
     spec = f"sb3:ppo:{sb3_zips['pendulum']}"
     with pytest.raises(ps.PolicySpecError) as caught:
-        ps.checked_policy(ps.resolve(spec), "PhantomTracking-v0")
+        ps.checked_policy(ps.resolve(spec), "PhantomTracking-v1")
     message = str(caught.value)
     assert message.startswith(f"policy {spec}: its observation space Box(")
     assert "(3,)" in message and "(12,)" in message and "\n" not in message

@@ -149,13 +149,13 @@ def test_well_behaved_policies_pass_as_objects_and_factories(policy):
     check_policy(policy, steps=STEPS)
     check_policy(policy, n_envs=2, steps=STEPS, seed=5)
     check_policy(
-        policy, "PhantomTracking-v0", steps=STEPS, env_kwargs={"initial_state_noise": 0.01}
+        policy, "PhantomTracking-v1", steps=STEPS, env_kwargs={"initial_state_noise": 0.01}
     )
 
 
 def test_identical_envs_would_make_the_batch_check_vacuous():
-    with pytest.raises(ValueError, match="envs of PhantomTracking-v0 played identical episodes"):
-        check_policy(Spring(), "PhantomTracking-v0", steps=STEPS)
+    with pytest.raises(ValueError, match="envs of PhantomTracking-v1 played identical episodes"):
+        check_policy(Spring(), "PhantomTracking-v1", steps=STEPS)
 
 
 def test_a_policy_that_cannot_be_copied_needs_a_factory():

@@ -37,7 +37,7 @@ from phantom_mmac.policies.base import N_JOINTS
 from phantom_mmac.policies.presets import CONTROL_PERIOD
 
 # every env of the batch its own plant, so that the batch check compares different episodes
-DEFAULT_ENV_ID = "PhantomTrackingRandomized-v0"
+DEFAULT_ENV_ID = "PhantomTrackingRandomized-v1"
 # Batch and single-env torques may differ by a float32 network's blocked sums (a few ulps of
 # float32), never by more than this: far below the encoder's resolution in torque terms.
 DEFAULT_RTOL = 1e-6
