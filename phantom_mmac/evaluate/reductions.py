@@ -1,17 +1,23 @@
 """Compiled reductions over the samples of recorded traces, for :mod:`.metrics`.
 
-Each one computes what a NumPy expression over a whole trace batch computed before it, in the
-same order of operations, so the metrics are the same numbers to the bit (tests compare them
-with the NumPy expressions, NaN, inf and empty windows included). The orders are NumPy 2's: a
-sum over axis 1 of an ``(n, T, 3)`` array adds the samples one after the other, from 0.0; a sum
-over the last axis of an ``(n, T)`` array is NumPy's pairwise summation (:func:`_pairwise_sum`);
-``einsum("ntp,pq,ntq->nt")`` adds ``(e_p W_pq) e_q`` with p outer and q inner, from 0.0. Taking
-these from a compiled loop instead of NumPy's machinery makes a batch's metrics about 5× faster
-(they were a fifth of a Monte-Carlo run) and fixes these sums' order whatever NumPy's version.
+Every result of an episode depends only on that episode's own samples, added in the order of
+its steps by plain IEEE-754 operations (no fastmath, no FMA contraction): an episode's metrics
+are the same bits alone or at any position of any batch, and on any IEEE-754 machine.
+
+The sums over the steps of an episode (the RMS's squares, the effort, the total variation) are
+compensated (:func:`_two_sum`): each addition's rounding error is computed exactly and the
+errors are added apart, then to the sum at the end (Neumaier's scheme; Sum2 in Ogita, Rump and
+Oishi, "Accurate sum and dot product", SIAM J. Sci. Comput. 26, 2005). The result is as
+accurate as if summed in twice the working precision and then rounded: for N terms of sum s,
+|error| ≤ u·|s| + γ²_{N−1}·Σ|xᵢ| with u = 2⁻⁵³ and γ_k = k·u / (1 − k·u). These sums' terms are
+never negative, so that is about one rounding, for any trace length (a plain running sum's bound
+grows as N·u). The few-term sums within one sample (‖e‖² over 3 joints, eᵀWe over 8 × 8
+parameters) are plain running sums from 0.0 in index order.
 
 Samples are selected by a window of steps ``[lo, hi)`` (the metrics' windows are contiguous)
-and by ``valid (n, T)``; an invalid sample adds nothing, and neither does a square that is not
-finite (as ``np.ma.power`` masked it).
+and by ``valid (n, T)``; an invalid sample adds nothing, and in an RMS neither does a square
+that is not finite (a NaN, infinite or overflowing sample is an outlier the RMS leaves out;
+the peak reports it).
 """
 
 from __future__ import annotations
@@ -23,110 +29,50 @@ import numpy as np
 
 from phantom_mmac._numba import JIT
 
-_PAIRWISE_BLOCK = 128  # NumPy's PW_BLOCKSIZE: below it, eight running sums; above, halves
+
+@nb.njit(inline="always", **JIT)
+def _two_sum(total, error, x):
+    """``(total + x rounded, error + that addition's exact rounding error)``: one step of the
+    compensated sum (Knuth's TwoSum: exact for any operands' order of magnitude, no branch)."""
+    s = total + x
+    z = s - total
+    return s, error + ((total - (s - z)) + (x - z))
 
 
 @nb.njit(inline="always", **JIT)
-def _pairwise_block(a, lo, n):
-    """NumPy's pairwise sum of ``a[lo:lo + n]`` for n ≤ 128 (``pairwise_sum`` in its
-    loops_utils): eight running sums, combined as a tree, then the rest one by one."""
-    if n < 8:
-        res = 0.0
-        for i in range(n):
-            res += a[lo + i]
-        return res
-    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-    i = 8
-    while i < n - n % 8:
-        r0 += a[lo + i]
-        r1 += a[lo + i + 1]
-        r2 += a[lo + i + 2]
-        r3 += a[lo + i + 3]
-        r4 += a[lo + i + 4]
-        r5 += a[lo + i + 5]
-        r6 += a[lo + i + 6]
-        r7 += a[lo + i + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        res += a[lo + i]
-        i += 1
-    return res
-
-
-@nb.njit(**JIT)
-def _pairwise_sum(a, n):
-    """NumPy's pairwise sum of ``a[:n]``: above 128 values, the sum of the two halves (the
-    first rounded down to a multiple of 8), recursively. The recursion runs on explicit stacks
-    (numba's cache does not reload recursive functions: a crash)."""
-    los, ns, stages = np.empty(64, np.int64), np.empty(64, np.int64), np.empty(64, np.int64)
-    values = np.empty(64)
-    top, n_values = 0, 0
-    los[0], ns[0], stages[0] = 0, n, 0
-    while top >= 0:
-        lo, m = los[top], ns[top]
-        half = m // 2 - (m // 2) % 8
-        if m <= _PAIRWISE_BLOCK:
-            values[n_values] = _pairwise_block(a, lo, m)
-            n_values += 1
-            top -= 1
-        elif stages[top] == 0:  # the first half next
-            stages[top] = 1
-            top += 1
-            los[top], ns[top], stages[top] = lo, half, 0
-        elif stages[top] == 1:  # then the second
-            stages[top] = 2
-            top += 1
-            los[top], ns[top], stages[top] = lo + half, m - half, 0
-        else:  # both summed: their sum replaces them
-            n_values -= 1
-            values[n_values - 1] = values[n_values - 1] + values[n_values]
-            top -= 1
-    return values[0]
+def _finish(total, error):
+    """The compensated sum's value: ``total`` corrected by the summed errors. Once the running
+    total is infinite or NaN the errors are NaN (inf − inf) and the total alone is the result
+    (an infinite or NaN sum, as a plain sum gives it)."""
+    return total + error if math.isfinite(total) else total
 
 
 @nb.njit(inline="always", **JIT)
 def _root_mean(total, count):
-    """√(total / count) as np.ma's mean and sqrt gave it: NaN without samples or if not finite."""
-    root = math.sqrt(total * 1.0 / count) if count else math.nan
+    """√(total / count): NaN without samples, or if the sum of squares overflowed."""
+    root = math.sqrt(total / count) if count else math.nan
     return root if math.isfinite(root) else math.nan
 
 
 @nb.njit(**JIT)
 def _rms_joints(x, valid, lo, hi, out):
-    """``out (n, 3)`` := the RMS over the valid samples of steps [lo, hi) of ``x (n, T, 3)``;
-    NaN where none, or where the result is not finite (as ``np.ma.sqrt`` masked it)."""
+    """``out (n, J)`` := per joint, the RMS over the valid samples of steps [lo, hi) of
+    ``x (n, T, J)`` whose square is finite; NaN where there are none (:func:`_root_mean`)."""
     for i in range(x.shape[0]):
         for j in range(x.shape[2]):
-            total, count = 0.0, 0
+            total, error, count = 0.0, 0.0, 0
             for t in range(lo, hi):
                 square = x[i, t, j] * x[i, t, j]
                 if valid[i, t] and math.isfinite(square):
-                    total += square
+                    total, error = _two_sum(total, error, square)
                     count += 1
-            out[i, j] = _root_mean(total, count)
-
-
-@nb.njit(**JIT)
-def _rms_scalar(x, valid, lo, hi, out):
-    """``out (n,)`` := :func:`_rms_joints` for ``x (n, T)``, summed pairwise."""
-    squares = np.empty(hi - lo)
-    for i in range(x.shape[0]):
-        count = 0
-        for t in range(lo, hi):
-            square = x[i, t] * x[i, t]
-            keep = valid[i, t] and math.isfinite(square)
-            squares[t - lo] = square if keep else 0.0
-            count += keep
-        total = _pairwise_sum(squares, hi - lo)
-        out[i] = _root_mean(total, count)
+            out[i, j] = _root_mean(_finish(total, error), count)
 
 
 @nb.njit(**JIT)
 def _peak_joints(x, valid, lo, hi, out):
-    """``out (n, 3)`` := max |x| over the valid samples of steps [lo, hi) of ``x (n, T, 3)``
-    (NaN if one is NaN, or if there is none). A maximum does not depend on the order."""
+    """``out (n, J)`` := max |x| over the valid samples of steps [lo, hi) of ``x (n, T, J)``;
+    NaN if one of them is NaN, or if there is none."""
     for i in range(x.shape[0]):
         for j in range(x.shape[2]):
             peak, any_valid = -math.inf, False
@@ -143,9 +89,11 @@ def _peak_joints(x, valid, lo, hi, out):
 
 @nb.njit(**JIT)
 def _quadratic_forms(estimate, truth, weight, index, out):
-    """``out (n, T)`` := eᵀ W e per sample with e = ``estimate − truth`` (both ``(n, T, P)``),
-    over the parameters ``index`` and ``weight (P, P)``, in einsum's order; each sample's sum
-    runs on its own, so the loop over the samples is the inner one (packed code)."""
+    """``out (n, T)`` := eᵀ W e per sample with e = ``estimate − truth`` (both ``(n, T, P)``)
+    over the parameters ``index`` and ``weight (P, P)``: per sample, the terms (e_p W_pq) e_q
+    added from 0.0, p outer and q inner in the order of ``index``. The samples' sums are
+    independent, so the loop over the samples is the inner one (the compiler packs it into
+    vector instructions without reordering any one sum)."""
     parameters = np.empty((estimate.shape[2], estimate.shape[1]))
     for i in range(estimate.shape[0]):
         for t in range(estimate.shape[1]):
@@ -162,7 +110,8 @@ def _quadratic_forms(estimate, truth, weight, index, out):
 
 @nb.njit(**JIT)
 def _norms(x, out):
-    """``out (n, T)`` := ‖x‖ per sample of ``x (n, T, 3)``, as ``np.linalg.norm(x, axis=-1)``."""
+    """``out (n, T)`` := ‖x‖ per sample of ``x (n, T, J)``: √ of the squares added from 0.0
+    (infinite where a square overflows)."""
     for i in range(x.shape[0]):
         for t in range(x.shape[1]):
             total = 0.0
@@ -173,35 +122,38 @@ def _norms(x, out):
 
 @nb.njit(**JIT)
 def _torque_sums(tau, gravity_torque, valid, limit, effort, beyond, jumps, at_limit):
-    """Per episode of ``tau (n, T, 3)`` [N·m]: ``effort (n,)`` := Σ ‖τ‖² and ``beyond (n,)`` :=
-    Σ ‖τ − gravity_torque‖² over the valid samples; ``jumps (n, 3)`` := Σ |Δτ| over the steps
-    between two valid samples; ``at_limit (n, 3)`` := the valid samples with
-    |τ| ≥ ``limit (3,)``."""
+    """Per episode of ``tau (n, T, 3)`` [N·m], compensated sums over its steps:
+    ``effort (n,)`` := Σ ‖τ‖² and ``beyond (n,)`` := Σ ‖τ − gravity_torque‖² over the valid
+    samples; ``jumps (n, 3)`` := Σ |Δτ| over the steps between two valid samples;
+    ``at_limit (n, 3)`` := the number of valid samples with |τ| ≥ ``limit (3,)``. A NaN or
+    infinite τ makes its sums NaN or infinite."""
     n_steps = tau.shape[1]
-    squares, beyond_squares = np.empty(n_steps), np.empty(n_steps)
     for i in range(tau.shape[0]):
+        total, error, total_beyond, error_beyond = 0.0, 0.0, 0.0, 0.0
         for t in range(n_steps):
-            total, total_beyond = 0.0, 0.0
-            for j in range(3):
-                total += tau[i, t, j] * tau[i, t, j]
-                d = tau[i, t, j] - gravity_torque[i, t, j]
-                total_beyond += d * d
-            squares[t] = total if valid[i, t] else 0.0
-            beyond_squares[t] = total_beyond if valid[i, t] else 0.0
-        effort[i] = _pairwise_sum(squares, n_steps)
-        beyond[i] = _pairwise_sum(beyond_squares, n_steps)
+            if valid[i, t]:
+                square, square_beyond = 0.0, 0.0
+                for j in range(3):
+                    square += tau[i, t, j] * tau[i, t, j]
+                    d = tau[i, t, j] - gravity_torque[i, t, j]
+                    square_beyond += d * d
+                total, error = _two_sum(total, error, square)
+                total_beyond, error_beyond = _two_sum(total_beyond, error_beyond, square_beyond)
+        effort[i] = _finish(total, error)
+        beyond[i] = _finish(total_beyond, error_beyond)
         for j in range(3):
-            total, count = 0.0, 0
+            total, error, count = 0.0, 0.0, 0
             for t in range(n_steps - 1):
-                total += abs(tau[i, t + 1, j] - tau[i, t, j]) if valid[i, t] and valid[i, t + 1] \
-                    else 0.0  # fmt: skip
+                if valid[i, t] and valid[i, t + 1]:
+                    total, error = _two_sum(total, error, abs(tau[i, t + 1, j] - tau[i, t, j]))
             for t in range(n_steps):
                 count += valid[i, t] and abs(tau[i, t, j]) >= limit[j]
-            jumps[i, j], at_limit[i, j] = total, count
+            jumps[i, j], at_limit[i, j] = _finish(total, error), count
 
 
 def norms(x: np.ndarray) -> np.ndarray:
-    """‖x‖ per sample of ``x (n, T, 3)``, ``(n, T)``."""
+    """‖x‖ per sample of ``x (n, T, 3)`` (any unit), ``(n, T)`` in that unit; infinite where a
+    component's square overflows."""
     out = np.empty(x.shape[:2])
     _norms(np.ascontiguousarray(x, dtype=float), out)
     return out
@@ -210,8 +162,10 @@ def norms(x: np.ndarray) -> np.ndarray:
 def torque_sums(
     tau: np.ndarray, gravity_torque: np.ndarray, valid: np.ndarray, limit: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(Σ‖τ‖² (n,), Σ‖τ − G‖² (n,), Σ|Δτ| (n, 3), samples at the limit (n, 3))`` over the
-    valid samples of ``tau (n, T, 3)`` (see :func:`_torque_sums`)."""
+    """``(Σ‖τ‖² (n,) [N²·m²], Σ‖τ − G‖² (n,) [N²·m²], Σ|Δτ| (n, 3) [N·m], samples at the limit
+    (n, 3) int)`` over the valid samples of ``tau (n, T, 3)`` [N·m], with ``gravity_torque``
+    G ``(n, T, 3)`` [N·m], ``valid (n, T)`` and ``limit (3,)`` [N·m] (see :func:`_torque_sums`).
+    An episode without valid samples gives 0 everywhere."""
     n = tau.shape[0]
     effort, beyond = np.empty(n), np.empty(n)
     jumps, at_limit = np.empty((n, 3)), np.empty((n, 3), dtype=np.int64)
@@ -223,26 +177,26 @@ def torque_sums(
 
 
 def rms(x: np.ndarray, valid: np.ndarray, window: slice) -> np.ndarray:
-    """RMS over the valid samples in ``window`` (of axis 1) of ``x (n, T, 3)`` or ``(n, T)``,
-    ``(n, 3)`` or ``(n,)``; NaN where there are none."""
+    """RMS over the valid samples in ``window`` (of axis 1, the steps) of ``x (n, T, 3)`` or
+    ``(n, T)``, ``(n, 3)`` or ``(n,)`` in the unit of ``x``, with ``valid (n, T)``. Samples whose
+    square is not finite are left out; NaN where no sample is left (an empty window, an episode
+    without valid samples there) or where the sum of squares overflows."""
     lo, hi, _ = window.indices(x.shape[1])
     x, valid = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(valid, dtype=bool)
-    if x.ndim == 3:
-        out = np.empty((x.shape[0], x.shape[2]))
-        _rms_joints(x, valid, lo, max(lo, hi), out)
-    else:
-        out = np.empty(x.shape[0])
-        _rms_scalar(x, valid, lo, max(lo, hi), out)
-    return out
+    joints = x.reshape(x.shape[0], x.shape[1], -1)  # (n, T) as one joint: a view
+    out = np.empty((x.shape[0], joints.shape[2]))
+    _rms_joints(joints, valid, lo, max(lo, hi), out)
+    return out if x.ndim == 3 else out[:, 0]
 
 
 def peak(x: np.ndarray, valid: np.ndarray, window: slice) -> np.ndarray:
-    """max |x| over the valid samples in ``window`` of ``x (n, T, 3)``, ``(n, 3)``; NaN where
-    there are none."""
+    """max |x| over the valid samples in ``window`` (of axis 1) of ``x (n, T, 3)``, ``(n, 3)``
+    in the unit of ``x``, with ``valid (n, T)``; NaN where one of them is NaN or there is
+    none."""
     lo, hi, _ = window.indices(x.shape[1])
     out = np.empty((x.shape[0], x.shape[2]))
     _peak_joints(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(valid, dtype=bool),
-                 lo, max(lo, hi), out)  # fmt: skip
+          lo, max(lo, hi), out)  # fmt: skip
     return out
 
 
@@ -250,7 +204,8 @@ def quadratic_forms(
     estimate: np.ndarray, truth: np.ndarray, weight: np.ndarray, index: tuple[int, ...]
 ) -> np.ndarray:
     """eᵀ W e per sample, ``(n, T)``, with e = ``estimate − truth`` (both ``(n, T, P)``) over
-    the parameters ``index`` and the rows and columns ``index`` of ``weight (P, P)``."""
+    the parameters ``index`` and the rows and columns ``index`` of ``weight (P, P)`` (units:
+    those of eᵀWe, e.g. J for θ̃ in SI and W = Γ⁻¹). See :func:`_quadratic_forms` for the order."""
     out = np.empty(estimate.shape[:2])
     _quadratic_forms(
         np.ascontiguousarray(estimate, dtype=float), np.ascontiguousarray(truth, dtype=float),
