@@ -142,11 +142,11 @@ def _step_outputs_by_name(kernel, observe, q, steps, code, slot, tables, noise_c
 @pytest.mark.parametrize("quantize", [True, False])
 @pytest.mark.parametrize("kernel", _STEP_OUTPUTS, ids=["serial", "parallel"])
 def test_a_steps_outputs_equal_the_numpy_formulas_bit_for_bit(kernel, quantize: bool) -> None:
-    """The compiled pass of a step (serial and on numba's threads) is the NumPy formulas the
-    step used before, to the bit: the encoder rint(q / res + noise) · res (half counts rounded
+    """The compiled pass of a step (serial and on numba's threads) gives the numbers of these
+    NumPy formulas to the bit: the encoder rint(q / res + noise) · res (half counts rounded
     to even, noise only where an env has noise, so −0.0 stays −0.0), the table row, the costs
-    in np.einsum's summation order (errors of every size from 1e-9 rad to past the cap), the
-    terminal cost of a termination and the truncation."""
+    summed over the joints left to right (errors of every size from 1e-9 rad to past the cap),
+    the terminal cost of a termination and the truncation."""
     rng = np.random.default_rng(70410)
     n, horizon, dt, length = 3000, 50, 0.005, 60
     res = np.array(PlantConfig().encoder_resolution)
@@ -173,8 +173,10 @@ def test_a_steps_outputs_equal_the_numpy_formulas_bit_for_bit(kernel, quantize: 
     counts[noisy] += noise[noisy]
     ref = tables[slot, steps]
     error = q - ref[:, :3]
-    tracking = np.minimum(np.einsum("ij,ij->i", error, error) / ERROR_SCALE**2, CAP)
-    torque = np.einsum("ij,ij,j->i", tau, tau, WEIGHTS)
+    squares = error * error
+    tracking = np.minimum((squares[:, 0] + squares[:, 1] + squares[:, 2]) / ERROR_SCALE**2, CAP)
+    weighted = tau * tau * WEIGHTS
+    torque = weighted[:, 0] + weighted[:, 1] + weighted[:, 2]
     terminated = code != 0
     terminal = np.zeros(n)
     terminal[terminated] = np.maximum(length - steps[terminated], 0) * MAX_STEP_COST
@@ -265,6 +267,6 @@ def test_an_episode_without_length_steps_past_the_tables_on_the_closed_forms() -
             np.testing.assert_allclose(obs[3:], want, rtol=0, atol=1e-15)
             np.testing.assert_array_equal(info["tracking_error"], info["q"] - obs[3:6])
             e = info["tracking_error"]
-            cost = min(((e[0] ** 2 + e[2] ** 2) + e[1] ** 2) / ERROR_SCALE**2, CAP)
+            cost = min((e[0] ** 2 + e[1] ** 2 + e[2] ** 2) / ERROR_SCALE**2, CAP)
             assert reward == -(cost + info["torque_cost"])
     assert core.plant.steps[0] > horizon

@@ -59,14 +59,12 @@ def _env_costs(i, q, ref, tau, constants, error, scalars):
     most the cap), torque cost Σ weight τ² and reward −(sum of both), into ``scalars[:, i]``
     (as ten NumPy calls they were a third of a single env's step).
 
-    The sums are ordered as ``np.einsum`` orders them, which computed these terms before (so
-    the rewards are the same to the bit; tests/test_env_fast_paths.py compares): the squared
-    error as (e0² + e2²) + e1² (its two-lane SIMD loop with the third term in the first lane),
-    the torque cost left to right."""
+    Both sums run over the joints in order, left to right; a single env and every lane of the
+    vector env run this code, so their rewards are the same bits (tests/test_vector_env.py)."""
     e0, e1, e2 = q[i, 0] - ref[i, 0], q[i, 1] - ref[i, 1], q[i, 2] - ref[i, 2]
     error[i, 0], error[i, 1], error[i, 2] = e0, e1, e2
     cap = constants[C_CAP]
-    cost = ((e0 * e0 + e2 * e2) + e1 * e1) / constants[C_SCALE2]
+    cost = (e0 * e0 + e1 * e1 + e2 * e2) / constants[C_SCALE2]
     cost = cost if cost < cap else cap
     t0, t1, t2 = tau[i, 0], tau[i, 1], tau[i, 2]
     effort = t0 * t0 * constants[C_WEIGHTS] + t1 * t1 * constants[C_WEIGHTS + 1]
