@@ -1,7 +1,7 @@
 """Compiled reductions over the samples of recorded traces, for :mod:`.metrics`.
 
 Every result of an episode depends only on that episode's own samples, added in the order of
-its steps by plain IEEE-754 operations (no fastmath, no FMA contraction): an episode's metrics
+its steps by plain IEEE-754 operations (no fastmath, no FMA contraction): an episode's results
 are the same bits alone or at any position of any batch, and on any IEEE-754 machine.
 
 The sums over the steps of an episode (the RMS's squares, the effort, the total variation) are
