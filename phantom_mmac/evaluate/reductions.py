@@ -6,13 +6,14 @@ are the same bits alone or at any position of any batch, and on any IEEE-754 mac
 
 The sums over the steps of an episode (the RMS's squares, the effort, the total variation) are
 compensated (:func:`_two_sum`): each addition's rounding error is computed exactly and the
-errors are added apart, then to the sum at the end (Neumaier's scheme; Sum2 in Ogita, Rump and
-Oishi, "Accurate sum and dot product", SIAM J. Sci. Comput. 26, 2005). The result is as
-accurate as if summed in twice the working precision and then rounded: for N terms of sum s,
-|error| ≤ u·|s| + γ²_{N−1}·Σ|xᵢ| with u = 2⁻⁵³ and γ_k = k·u / (1 − k·u). These sums' terms are
-never negative, so that is about one rounding, for any trace length (a plain running sum's bound
-grows as N·u). The few-term sums within one sample (‖e‖² over 3 joints, eᵀWe over 8 × 8
-parameters) are plain running sums from 0.0 in index order.
+errors are added apart, then to the sum at the end (Neumaier's scheme, with Knuth's TwoSum for
+the errors: Sum2 in Ogita, Rump and Oishi, "Accurate sum and dot product", SIAM J. Sci. Comput.
+26, 2005). The result is as accurate as if summed in twice the working precision and then
+rounded: for N terms of sum s, |error| ≤ u·|s| + γ²_{N−1}·Σ|xᵢ| with u = 2⁻⁵³ and
+γ_k = k·u / (1 − k·u). These sums' terms are never negative, so that is about one rounding for
+any trace length (a plain running sum's bound grows as N·u). The few-term sums within one
+sample (‖e‖² over 3 joints, eᵀWe over 8 × 8 parameters) are plain running sums from 0.0 in
+index order.
 
 Samples are selected by a window of steps ``[lo, hi)`` (the metrics' windows are contiguous)
 and by ``valid (n, T)``; an invalid sample adds nothing, and in an RMS neither does a square
@@ -33,7 +34,8 @@ from phantom_mmac._numba import JIT
 @nb.njit(inline="always", **JIT)
 def _two_sum(total, error, x):
     """``(total + x rounded, error + that addition's exact rounding error)``: one step of the
-    compensated sum (Knuth's TwoSum: exact for any operands' order of magnitude, no branch)."""
+    compensated sum (Knuth's TwoSum: exact for operands of any magnitude, no branch). Exact
+    only if the operations run as written: the JIT options allow no fastmath reassociation."""
     s = total + x
     z = s - total
     return s, error + ((total - (s - z)) + (x - z))
