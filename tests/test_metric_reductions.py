@@ -139,7 +139,7 @@ def test_rms_is_within_a_few_roundings_of_the_exact_sum(steps):
     traces with NaN, inf, overflowing squares, invalid tails and an episode never valid. Error
     bound 6u: the compensated sum is within u + γ²_{T−1} ≈ u of the exact sum of the squares and
     fsum within ½u; the division adds u and the root halves all that and adds u, on each side
-    (≈ 4.3u together; with a plain running sum the bound would be T·u/2, 1.2e-13 at 4800)."""
+    (under 4u together; with a plain running sum the bound would be T·u/2, 2.7e-13 at 4800)."""
     rng = np.random.default_rng(RNG_SEED + 10 + steps)
     x, valid = _traces(rng, 12, steps)
     windows = [slice(None), slice(0, steps // 3 + 1), slice(steps // 2, steps)]
