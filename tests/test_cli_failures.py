@@ -332,7 +332,7 @@ def test_a_signal_while_writing_takes_effect_once_the_folder_is_whole(tmp_path, 
 
 def test_evaluate_interrupted_before_a_run_finished_leaves_no_run_folder(tmp_path, monkeypatch,
                                                                         capsys):
-    from phantom_mmac.cli import Interrupted
+    from phantom_mmac._runtime import Interrupted
 
     def interrupted(*args):
         raise Interrupted(signal.SIGINT)

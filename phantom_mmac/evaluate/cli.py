@@ -38,7 +38,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from phantom_mmac.cli import FolderError, Interrupted, make_folder, stop_on_signals
+from phantom_mmac._runtime import FolderError, Interrupted, make_folder, stop_on_signals
 from phantom_mmac.cluster import ClusterError, add_scheduler_arguments, open_client
 from phantom_mmac.evaluate.claims import evaluate_claims
 from phantom_mmac.evaluate.orchestrate import ClusterLost, n_cluster_workers, run_all

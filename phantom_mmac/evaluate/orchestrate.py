@@ -26,7 +26,7 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from multiprocessing import get_context
 from typing import Any
 
-from phantom_mmac.cli import Interrupted, ignore_stop_signals
+from phantom_mmac._runtime import Interrupted, ignore_stop_signals
 from phantom_mmac.cluster import scheduler_lost
 from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult, run_scenario_run
 from phantom_mmac.evaluate.scenarios import Run, Scenario
@@ -244,7 +244,7 @@ def run_all(
     Without ``client`` on ``workers`` processes, ``MAX_BATCH`` plants per task; with a
     ``distributed.Client`` on its cluster, sized by :func:`cluster_task_sizes` unless
     ``sizes`` (plants per task by scenario name) is given. The progress bar counts tasks as
-    they finish. An :class:`~phantom_mmac.cli.Interrupted` raised meanwhile, or a
+    they finish. An :class:`~phantom_mmac._runtime.Interrupted` raised meanwhile, or a
     :class:`ClusterLost`, carries the runs whose every task finished as its ``finished``
     attribute (same order); the tasks still out are ended."""
     from tqdm import tqdm

@@ -21,8 +21,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
+from phantom_mmac._runtime import Interrupted, stop_on_signals
 from phantom_mmac._validate import integer
-from phantom_mmac.cli import Interrupted, stop_on_signals
 from phantom_mmac.train.runner import Run
 from phantom_mmac.train.tasks import TASKS, TrainError
 

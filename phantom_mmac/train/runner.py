@@ -19,7 +19,7 @@ arguments come from :mod:`~phantom_mmac.train.sb3_setup`, the saved agents' file
 :mod:`~phantom_mmac.train.agent_files`, ``final_eval.json`` from
 :mod:`~phantom_mmac.train.final_eval`.
 
-A process owns its run folder while it works in it (:class:`~phantom_mmac.cli.FolderLock` on
+A process owns its run folder while it works in it (:class:`~phantom_mmac._runtime.FolderLock` on
 ``RUN/.lock``): a second ``train`` into the same folder is refused before it writes anything.
 A run interrupted before its first checkpoint is resumed from step 0 with its saved config.
 """
@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from phantom_mmac._io import TMP_FILE_PATTERN, atomic_write, provenance, write_json
-from phantom_mmac.cli import FolderError, FolderLock, check_folder, in_use, make_folder
+from phantom_mmac._runtime import FolderError, FolderLock, check_folder, in_use, make_folder
 from phantom_mmac.train import config as cfg
 from phantom_mmac.train.agent_files import agent_metadata, save_agent
 from phantom_mmac.train.checkpoints import Checkpoints
@@ -160,7 +160,7 @@ class Run:
     ) -> dict[str, Any]:
         """Train to ``total_timesteps`` (from the latest checkpoint if ``resume``), save the
         final model, evaluate; returns the final evaluation. ``callbacks``: extra SB3 callbacks.
-        A ``KeyboardInterrupt`` (or :class:`~phantom_mmac.cli.Interrupted`) propagates and
+        A ``KeyboardInterrupt`` (or :class:`~phantom_mmac._runtime.Interrupted`) propagates and
         leaves the last checkpoint as it was; the run folder is released either way."""
         try:
             return self._train(resume, quiet, callbacks)

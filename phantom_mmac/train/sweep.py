@@ -43,8 +43,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from phantom_mmac._io import atomic_write, write_json
-from phantom_mmac._validate import integer
-from phantom_mmac.cli import (
+from phantom_mmac._runtime import (
     FolderError,
     FolderLock,
     Interrupted,
@@ -52,6 +51,7 @@ from phantom_mmac.cli import (
     make_folder,
     stop_on_signals,
 )
+from phantom_mmac._validate import integer
 from phantom_mmac.train import config as cfg
 from phantom_mmac.train.sweep_config import load_sweep
 from phantom_mmac.train.sweep_report import best_row, write_report

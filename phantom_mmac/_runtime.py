@@ -1,0 +1,174 @@
+"""What the commands share at run time: stopping on SIGINT/SIGTERM (:class:`Interrupted`, exit
+130/143), claiming an output folder (:func:`make_folder`, :class:`FolderLock`) and the one-line
+error of a bad command line (:class:`CliError`).
+
+A leaf: it imports no module of the package, so the commands and the modules below them can all
+use it without importing the command dispatcher (:mod:`phantom_mmac.cli`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived: the command stops with exit status ``128 + signal number``
+    (130, 143). A BaseException like KeyboardInterrupt, so no ``except Exception`` swallows it."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+    @property
+    def status(self) -> int:
+        return 128 + self.signum
+
+
+class _Stopper:
+    """The handler of SIGINT and SIGTERM: raises :class:`Interrupted`, or, inside
+    :meth:`deferred`, remembers the signal and raises it when the block ends."""
+
+    def __init__(self) -> None:
+        self.depth = 0
+        self.pending: int | None = None
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        if self.depth:
+            self.pending = self.pending or signum
+            return
+        raise Interrupted(signum)
+
+    @contextlib.contextmanager
+    def deferred(self) -> Iterator[None]:
+        """Signals wait until the block is done (a file set is written whole, then we stop)."""
+        self.depth += 1
+        try:
+            yield
+        finally:
+            self.depth -= 1
+        if not self.depth and self.pending is not None:
+            signum, self.pending = self.pending, None
+            raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[_Stopper]:
+    """Inside the block SIGINT and SIGTERM raise :class:`Interrupted` (the previous handlers
+    come back afterwards). Outside the main thread, where Python cannot install handlers,
+    the handlers stay as they are and ``deferred`` still works."""
+    stopper = _Stopper()
+    if threading.current_thread() is not threading.main_thread():
+        yield stopper
+        return
+    previous = {s: signal.signal(s, stopper) for s in STOP_SIGNALS}
+    try:
+        yield stopper
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def ignore_stop_signals() -> None:
+    """For worker processes: Ctrl-C reaches the whole process group, but only the parent
+    decides what an interruption means (it keeps what finished and ends the workers)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class FolderError(Exception):
+    """An output folder that cannot be made, written, or is in use: one line, exit 2."""
+
+
+def check_folder(folder: Path, flag: str) -> None:
+    """FolderError (naming ``flag``) if :func:`make_folder` could not make ``folder``: it is a
+    file, lies under a file, or its nearest existing parent is not writable. Creates nothing."""
+    if folder.exists() and not folder.is_dir():
+        raise FolderError(f"{flag} {folder}: exists and is not a folder")
+    parent = folder.absolute()
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise FolderError(f"{flag} {folder}: a parent of it is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise FolderError(f"{flag} {folder}: {parent} is not writable")
+
+
+def make_folder(folder: Path, flag: str) -> bool:
+    """Create ``folder`` and its parents if needed; True if this call created it (exactly one
+    of several racing processes gets True). FolderError naming ``flag`` if it is a file, lies
+    under a file, or cannot be created or written."""
+    created = True
+    try:
+        folder.mkdir(parents=True)
+    except FileExistsError:
+        if not folder.is_dir():
+            raise FolderError(f"{flag} {folder}: exists and is not a folder") from None
+        created = False
+    except NotADirectoryError:
+        raise FolderError(f"{flag} {folder}: a parent of it is a file, not a folder") from None
+    except OSError as err:
+        raise FolderError(f"{flag} {folder}: cannot create it ({err.strerror})") from None
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise FolderError(f"{flag} {folder}: not writable")
+    return created
+
+
+def in_use(folder: Path, flag: str, owner: str) -> str:
+    """The message for a folder another process owns."""
+    return f"{flag} {folder}: in use by another run (process {owner}); nothing written"
+
+
+class FolderLock:
+    """An exclusive claim on ``folder``: ``fcntl.flock`` on ``folder/.lock``, which holds the
+    owner's pid. The kernel releases it when the owner exits, even on SIGKILL, so a lock is
+    never stale; the file itself stays (removing it would let two processes lock two inodes)."""
+
+    NAME = ".lock"
+
+    def __init__(self, folder: Path, flag: str) -> None:
+        import fcntl
+
+        self.path = folder / self.NAME
+        try:
+            self._fd: int | None = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as err:
+            why = err.strerror
+            raise FolderError(f"{flag} {folder}: cannot create {self.NAME} ({why})") from None
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            owner = os.pread(self._fd, 32, 0).decode(errors="replace").strip() or "?"
+            self.release()
+            raise FolderError(in_use(folder, flag, owner)) from None
+        os.ftruncate(self._fd, 0)
+        os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
+
+    @classmethod
+    def owner(cls, folder: Path) -> str | None:
+        """The pid written by the process that holds ``folder``'s lock, None if none does."""
+        import fcntl
+
+        try:
+            fd = os.open(folder / cls.NAME, os.O_RDONLY)
+        except OSError:
+            return None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            return None
+        except BlockingIOError:
+            return os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+        finally:
+            os.close(fd)  # drops the shared lock taken if no one held it
+
+    def release(self) -> None:
+        """Give the folder up (closing the descriptor drops the lock)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
