@@ -12,9 +12,11 @@ import contextlib
 import os
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
+
+import filelock
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -126,49 +128,71 @@ def in_use(folder: Path, flag: str, owner: str) -> str:
 
 
 class FolderLock:
-    """An exclusive claim on ``folder``: ``fcntl.flock`` on ``folder/.lock``, which holds the
-    owner's pid. The kernel releases it when the owner exits, even on SIGKILL, so a lock is
-    never stale; the file itself stays (removing it would let two processes lock two inodes)."""
+    """An exclusive claim on ``folder``: an operating-system lock on ``folder/.lock`` (filelock's
+    native lock, ``flock`` on POSIX), the file holding the owner's pid. The system drops the lock
+    when the owner exits, even on SIGKILL, so a lock is never stale; no soft lock (a marker
+    file), which a killed owner would leave behind. The file itself stays: removing it would let
+    two processes lock two inodes."""
 
     NAME = ".lock"
 
     def __init__(self, folder: Path, flag: str) -> None:
-        import fcntl
-
         self.path = folder / self.NAME
+        self._lock: filelock.BaseFileLock | None = _os_lock(self.path, on_acquired=_write_pid)
         try:
-            self._fd: int | None = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            self._lock.acquire(blocking=False)
+        except filelock.Timeout:
+            self._lock = None
+            raise FolderError(in_use(folder, flag, _recorded_pid(self.path))) from None
         except OSError as err:
+            self._lock = None
             why = err.strerror
             raise FolderError(f"{flag} {folder}: cannot create {self.NAME} ({why})") from None
-        try:
-            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            owner = os.pread(self._fd, 32, 0).decode(errors="replace").strip() or "?"
-            self.release()
-            raise FolderError(in_use(folder, flag, owner)) from None
-        os.ftruncate(self._fd, 0)
-        os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
 
     @classmethod
     def owner(cls, folder: Path) -> str | None:
         """The pid written by the process that holds ``folder``'s lock, None if none does."""
-        import fcntl
-
+        path = folder / cls.NAME
+        if not path.is_file():
+            return None  # no lock file: nobody ever claimed it (and the probe must not make one)
+        probe = _os_lock(path)
         try:
-            fd = os.open(folder / cls.NAME, os.O_RDONLY)
+            probe.acquire(blocking=False)
+        except filelock.Timeout:
+            return _recorded_pid(path)
         except OSError:
             return None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-            return None
-        except BlockingIOError:
-            return os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
-        finally:
-            os.close(fd)  # drops the shared lock taken if no one held it
+        probe.release()
+        return None
 
     def release(self) -> None:
-        """Give the folder up (closing the descriptor drops the lock)."""
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
+        """Give the folder up."""
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
+
+
+def _os_lock(path: Path, on_acquired: Callable[[int], None] | None = None) -> filelock.FileLock:
+    # thread_local=False: the claim belongs to the process, whichever thread releases it
+    return filelock.FileLock(
+        path,
+        thread_local=False,
+        fallback_to_soft=False,
+        preserve_lock_file=True,
+        on_acquired=on_acquired,
+    )
+
+
+def _write_pid(fd: int) -> None:
+    """Replace the lock file's content by this process's pid (``fd``: the locked file)."""
+    os.ftruncate(fd, 0)
+    os.lseek(fd, 0, os.SEEK_SET)
+    os.write(fd, f"{os.getpid()}\n".encode())
+
+
+def _recorded_pid(path: Path) -> str:
+    """The pid the lock's owner wrote, "?" if it cannot be read (yet)."""
+    try:
+        return path.read_text(errors="replace").strip() or "?"
+    except OSError:
+        return "?"
