@@ -44,6 +44,16 @@ class ClusterError(Exception):
     ``--scheduler tcp://10.0.0.5:8786: no scheduler answered within 10 s``."""
 
 
+class SchedulerLost(Exception):
+    """The cluster's scheduler went away, or left no worker, while work was out: the command
+    keeps what had finished and exits with :attr:`status`."""
+
+    status = 1
+
+    def __init__(self, message: str = "the scheduler went away") -> None:
+        super().__init__(message)
+
+
 def scheduler_address(text: str) -> str:
     """``text`` if it is ``local`` or ``tcp://HOST:PORT`` / ``tls://HOST:PORT`` (argparse type)."""
     if text == LOCAL:

@@ -39,9 +39,14 @@ from pathlib import Path
 from typing import Any
 
 from phantom_mmac._runtime import FolderError, Interrupted, make_folder, stop_on_signals
-from phantom_mmac.cluster import ClusterError, add_scheduler_arguments, open_client
+from phantom_mmac.cluster import (
+    ClusterError,
+    SchedulerLost,
+    add_scheduler_arguments,
+    open_client,
+)
 from phantom_mmac.evaluate.claims import evaluate_claims
-from phantom_mmac.evaluate.orchestrate import ClusterLost, n_cluster_workers, run_all
+from phantom_mmac.evaluate.orchestrate import n_cluster_workers, run_all
 from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult
 from phantom_mmac.evaluate.scenarios import (
     DEFAULT_SCENARIOS,
@@ -335,7 +340,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except ClusterError as exc:  # the scheduler went away before a run finished
         print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return ClusterLost.status
+        return SchedulerLost.status
     except Interrupted as stop:
         message = f"{PROG}: interrupted by {stop} before a run finished; nothing written"
         print(message, file=sys.stderr)
@@ -359,7 +364,7 @@ def _write(
     args: argparse.Namespace,  # with ``workers`` as used
     argv: Sequence[str] | None,
     started: _dt.datetime,
-    interrupted: Interrupted | ClusterLost | None,
+    interrupted: Interrupted | SchedulerLost | None,
 ) -> tuple[list[Scenario], list]:
     """Judge the claims and write the run folder; after an interruption only the finished runs
     (and their scenarios), marked incomplete. Returns the scenarios written and the claims."""
@@ -405,10 +410,10 @@ def _write(
     return scenarios, claims
 
 
-def stopped_by(stop: Interrupted | ClusterLost, scheduler: str | None) -> tuple[str, str]:
+def stopped_by(stop: Interrupted | SchedulerLost, scheduler: str | None) -> tuple[str, str]:
     """What ended an evaluation early: as said on stderr and in report.md, and as
     ``config.interrupted_by`` (the signal's name, or the lost scheduler)."""
-    if isinstance(stop, ClusterLost):
+    if isinstance(stop, SchedulerLost):
         return f"--scheduler {scheduler}: lost the scheduler", f"lost scheduler {scheduler}"
     return f"interrupted by {stop}", str(stop)
 
@@ -470,11 +475,11 @@ def _evaluate(argv: Sequence[str] | None, stopper: Any) -> int:
         out_dir = new_run_folder(args.out, started)
         try:
             results = run_all(scenarios, args.seeds, args.workers, args.quiet, client)
-        except (Interrupted, ClusterLost) as stop:
+        except (Interrupted, SchedulerLost) as stop:
             results = getattr(stop, "finished", [])
             if not results:
                 out_dir.rmdir()  # ours and still empty
-                if isinstance(stop, ClusterLost):
+                if isinstance(stop, SchedulerLost):
                     what = stopped_by(stop, args.scheduler)[0]
                     raise ClusterError(f"{what} before a run finished; nothing written") from None
                 raise

@@ -27,7 +27,7 @@ from multiprocessing import get_context
 from typing import Any
 
 from phantom_mmac._runtime import Interrupted, ignore_stop_signals
-from phantom_mmac.cluster import scheduler_lost
+from phantom_mmac.cluster import SchedulerLost, scheduler_lost
 from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult, run_scenario_run
 from phantom_mmac.evaluate.scenarios import Run, Scenario
 
@@ -46,17 +46,6 @@ SCHEDULER_SHARE = 0.01
 # a task that raises on a worker runs again up to this many times (the tasks of a worker
 # that dies the scheduler reassigns by itself, up to distributed.scheduler.allowed-failures)
 RETRIES = 2
-
-
-class ClusterLost(Exception):
-    """The cluster's scheduler went away while tasks were out: ``finished`` holds the runs
-    whose every task had come back (scenario and run order)."""
-
-    status = 1  # the exit status of evaluate after writing them
-
-    def __init__(self) -> None:
-        super().__init__("the scheduler went away")
-        self.finished: list[RunResult] = []
 
 
 @dataclasses.dataclass(frozen=True)
@@ -206,7 +195,7 @@ def _as_finished(futures: list[Any]) -> Iterator[RunResult]:
             result = future.result()
         except Exception as exc:
             if scheduler_lost(exc):
-                raise ClusterLost() from None
+                raise SchedulerLost() from None
             raise
         future.release()  # the worker may forget it: it is ours now
         yield result
@@ -219,7 +208,7 @@ def _on_cluster(tasks: list[Task], client: Any) -> Iterator[Iterable[RunResult]]
     futures = client.map(run_task_on_one_thread, tasks, retries=RETRIES, pure=False)
     try:
         yield _as_finished(futures)
-    except ClusterLost:
+    except SchedulerLost:
         raise  # nobody left to cancel them with
     except BaseException:
         client.cancel(futures)
@@ -245,8 +234,8 @@ def run_all(
     ``distributed.Client`` on its cluster, sized by :func:`cluster_task_sizes` unless
     ``sizes`` (plants per task by scenario name) is given. The progress bar counts tasks as
     they finish. An :class:`~phantom_mmac._runtime.Interrupted` raised meanwhile, or a
-    :class:`ClusterLost`, carries the runs whose every task finished as its ``finished``
-    attribute (same order); the tasks still out are ended."""
+    :class:`~phantom_mmac.cluster.SchedulerLost`, carries the runs whose every task finished
+    as its ``finished`` attribute (same order); the tasks still out are ended."""
     from tqdm import tqdm
 
     if sizes is None and client is not None:
@@ -260,7 +249,7 @@ def run_all(
             for res in results:
                 collected.add(res)
                 bar.update()
-    except (Interrupted, ClusterLost) as stop:
+    except (Interrupted, SchedulerLost) as stop:
         stop.finished = collected.finished()
         raise
     finally:

@@ -52,6 +52,7 @@ from phantom_mmac._runtime import (
     stop_on_signals,
 )
 from phantom_mmac._validate import integer
+from phantom_mmac.cluster import SchedulerLost
 from phantom_mmac.train import config as cfg
 from phantom_mmac.train.sweep_config import load_sweep
 from phantom_mmac.train.sweep_report import best_row, write_report
@@ -82,10 +83,6 @@ NO_WORKER_TIMEOUT = 120.0
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-class SchedulerLost(Exception):
-    """The cluster's scheduler went away while trials ran (exit 1)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -136,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     except SchedulerLost as err:
         assert sweeper is not None
         print(f"{PROG}: {err}; {sweeper.continue_hint()}", file=sys.stderr)
-        return 1
+        return err.status
     except (Interrupted, KeyboardInterrupt) as stop:
         name = str(stop) if isinstance(stop, Interrupted) else "SIGINT"
         status = stop.status if isinstance(stop, Interrupted) else 130
