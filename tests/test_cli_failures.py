@@ -228,10 +228,10 @@ def test_trace_bytes_per_step_is_what_the_runner_holds():
     import dataclasses
 
     from phantom_mmac.evaluate import runner
-    from phantom_mmac.evaluate.scenarios import SCENARIOS, Run
+    from phantom_mmac.evaluate.scenarios import SCENARIOS, PolicyRun
 
     sc = dataclasses.replace(SCENARIOS["paper_state_feedback"], duration=0.05)
-    tr, _ = runner.play(sc, Run("pd", "pd"), [0, 1])
+    tr, _ = runner.play(sc, PolicyRun("pd", "pd"), [0, 1])
     per_step = [v for v in tr.values() if v.ndim >= 2 and v.shape[:2] == (2, 10)]
     assert sum(v.nbytes for v in per_step) / (2 * 10) == evaluate_cli.TRACE_BYTES_PER_STEP
 
@@ -541,7 +541,7 @@ def test_euler_observer_epsilon_bound_is_the_stability_boundary(h1, h2):
 
 def test_policies_refuse_an_unstable_epsilon_and_non_finite_torques():
     from phantom_mmac.evaluate.runner import build_policy
-    from phantom_mmac.evaluate.scenarios import SCENARIOS, Run
+    from phantom_mmac.evaluate.scenarios import SCENARIOS, PolicyRun
     from phantom_mmac.policies.registry import make_policy
     from phantom_mmac.train.agents import AgentOnController
 
@@ -564,7 +564,7 @@ def test_policies_refuse_an_unstable_epsilon_and_non_finite_torques():
         tau, _ = policy.predict(obs, episode_start=[True, True])
     assert np.isfinite(tau[0]).all() and not np.isfinite(tau[1]).all()
     # evaluation asks for the raw torque (it marks that env diverged), for agents too
-    assert build_policy(Run("cac", "cac"), DT).check_finite is False
+    assert build_policy(PolicyRun("cac", "cac"), DT).check_finite is False
     agent = AgentOnController(model=None, controller=make_policy("cac"))
     agent.check_finite = False
     assert agent.controller.check_finite is False

@@ -28,7 +28,7 @@ from phantom_mmac.evaluate.scenarios import (
     PAYLOAD_STEP_KG,
     PAYLOAD_STEP_TIME,
     SCENARIOS,
-    Run,
+    PolicyRun,
 )
 from phantom_mmac.policies import make_policy, presets
 
@@ -167,7 +167,7 @@ def test_scenarios_play_the_cells_runs():
         for cell in cells:
             for feedback in PAIRS:
                 for spec in pair_specs(cell, feedback):
-                    assert Run(**spec) in sc.runs, (sc.name, spec["label"])
+                    assert PolicyRun(**spec) in sc.runs, (sc.name, spec["label"])
 
 
 def test_the_slice_is_part_of_the_map():

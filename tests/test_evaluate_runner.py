@@ -14,7 +14,7 @@ from phantom_mmac.evaluate.scenarios import (
     PAPER_STATE_FEEDBACK,
     RANDOMIZED,
     SCENARIOS,
-    Run,
+    PolicyRun,
     default_run,
 )
 
@@ -94,7 +94,7 @@ def test_seed_subset_plays_the_same_episode():
 def test_run_scenario_run_batches_and_keeps_traces(monkeypatch):
     monkeypatch.setattr(runner, "MAX_BATCH", 2)
     sc = dataclasses.replace(PAPER_STATE_FEEDBACK, duration=0.25)
-    res = runner.run_scenario_run(sc, Run("pd", "pd"), [0, 1, 2], keep_traces=1)
+    res = runner.run_scenario_run(sc, PolicyRun("pd", "pd"), [0, 1, 2], keep_traces=1)
     assert res.seeds == [0, 1, 2]
     for name, (per_joint, _, _) in METRICS.items():
         assert res.metrics[name].shape == ((3, 3) if per_joint else (3,)), name
@@ -114,7 +114,7 @@ def _runaway(duration: float):
 
 
 def test_env_divergence_is_recorded():
-    res = runner.run_scenario_run(_runaway(0.05), Run("pd", "pd"), [0])
+    res = runner.run_scenario_run(_runaway(0.05), PolicyRun("pd", "pd"), [0])
     assert res.termination_reasons == ["runaway_speed"]
     assert res.metrics["diverged"][0] == 1.0
     assert res.metrics["diverged_time"][0] <= 2 * DT
@@ -137,22 +137,22 @@ class _NaNAfter:
 def test_non_finite_controller_output_is_a_divergence_of_that_env_only(monkeypatch):
     monkeypatch.setattr(runner, "build_policy", lambda run, dt: _NaNAfter(30))
     sc = dataclasses.replace(PAPER_STATE_FEEDBACK, duration=0.25)
-    tr, reasons = runner.play(sc, Run("pd", "pd"), [0, 1])
+    tr, reasons = runner.play(sc, PolicyRun("pd", "pd"), [0, 1])
     assert reasons == ["controller_non_finite", ""]
     assert tr["valid"][0, :30].all() and not tr["valid"][0, 30:].any()
     assert tr["valid"][1].all()
-    res = runner.run_scenario_run(sc, Run("pd", "pd"), [0, 1])
+    res = runner.run_scenario_run(sc, PolicyRun("pd", "pd"), [0, 1])
     np.testing.assert_array_equal(res.metrics["diverged"], [1.0, 0.0])
 
 
 def test_divergence_on_the_last_step_is_flagged():
-    res = runner.run_scenario_run(_runaway(DT), Run("pd", "pd"), [0])  # a one-step episode
+    res = runner.run_scenario_run(_runaway(DT), PolicyRun("pd", "pd"), [0])  # a one-step episode
     assert res.termination_reasons == ["runaway_speed"]
     assert res.metrics["diverged"][0] == 1.0
 
 
 def test_diverged_time_is_when_the_env_terminated():
-    res = runner.run_scenario_run(_runaway(0.05), Run("pd", "pd"), [0])
+    res = runner.run_scenario_run(_runaway(0.05), PolicyRun("pd", "pd"), [0])
     assert res.metrics["diverged_time"][0] == pytest.approx(DT)
 
 

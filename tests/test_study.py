@@ -17,7 +17,7 @@ import yaml
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.envs.episode import RESET_OPTION_KEYS
 from phantom_mmac.evaluate import cli
-from phantom_mmac.evaluate.scenarios import SCENARIOS, Run, Scenario
+from phantom_mmac.evaluate.scenarios import SCENARIOS, PolicyRun, Scenario
 from phantom_mmac.evaluate.study import (
     BUILTIN_FILES,
     SCENARIO_KEYS,
@@ -70,7 +70,7 @@ def test_the_keys_are_the_scenario_fields():
 
 def test_a_minimal_study_takes_the_scenario_defaults():
     (sc,) = parse_study({"scenarios": [{"name": "s", "runs": [{"policy": "cac"}]}]})
-    assert sc == Scenario("s", "", (Run("cac", "cac"),))
+    assert sc == Scenario("s", "", (PolicyRun("cac", "cac"),))
     assert (sc.env_id, sc.duration, sc.n_seeds, sc.seed_base) == ("PhantomTracking-v0", 24.0, 1, 0)
 
 
@@ -90,9 +90,13 @@ def test_every_key_survives_the_trip_to_yaml_and_back(tmp_path):
         event_time=2.0,
         keep_traces=2,
         runs=(
-            Run("cac Γ/10", "cac", {"gamma": 0.1 / 3, "kp": [1.0, 2.0, 3.0]}, {"delay": 1}),
-            Run("ct", "computed_torque", {"theta": tuple(1.5 * float(v) for v in NOMINAL_THETA)}),
-            Run("agent", "residual", env_options={"encoder_noise": 0.0}, model_path=str(model)),
+            PolicyRun("cac Γ/10", "cac", {"gamma": 0.1 / 3, "kp": [1.0, 2.0, 3.0]}, {"delay": 1}),
+            PolicyRun(
+                "ct", "computed_torque", {"theta": tuple(1.5 * float(v) for v in NOMINAL_THETA)}
+            ),
+            PolicyRun(
+                "agent", "residual", env_options={"encoder_noise": 0.0}, model_path=str(model)
+            ),
         ),
     )
     d = scenario_dict(sc)
@@ -128,7 +132,7 @@ def test_the_example_of_the_docs_reads_as_it_says(tmp_path, monkeypatch):
     )
     assert sc.seeds() == [30000, 30001, 30002, 30003]
     assert sc.reset_options == {"payload_schedule": ((8.0, 0.03),)}
-    assert sc.runs[2] == Run("mm_instant forgetting=1/s", "mm_instant", {"forgetting": 1.0})
+    assert sc.runs[2] == PolicyRun("mm_instant forgetting=1/s", "mm_instant", {"forgetting": 1.0})
     assert sc.runs[3].env_options == {"delay": 1} and sc.runs[3].overrides == {}
     agent = sc.runs[4]
     assert (agent.policy, agent.model_path) == (

@@ -19,7 +19,7 @@ from phantom_mmac.train.agents import load_learned_policy  # noqa: E402
 from phantom_mmac.train.checkpoints import Checkpoints  # noqa: E402
 from phantom_mmac.train.cli import main  # noqa: E402
 from phantom_mmac.train.config import algorithm_class  # noqa: E402
-from phantom_mmac.train.runner import Run  # noqa: E402
+from phantom_mmac.train.runner import TrainingRun  # noqa: E402
 
 # Small and fast: 2 envs, 50-step episodes, frequent evaluations and checkpoints.
 TINY = {
@@ -110,10 +110,10 @@ class Capture(BaseCallback):
 def test_resume_continues_the_interrupted_run_exactly(tmp_path, algo):
     total = {"total_timesteps": 1024}
     config = tiny_config(tmp_path, algo)
-    whole = Run.create("residual", algo, config, total, tmp_path / "whole")
+    whole = TrainingRun.create("residual", algo, config, total, tmp_path / "whole")
     whole.train(quiet=True)
 
-    cut = Run.create("residual", algo, config, total, tmp_path / "cut")
+    cut = TrainingRun.create("residual", algo, config, total, tmp_path / "cut")
     with pytest.raises(KeyboardInterrupt):
         cut.train(quiet=True, callbacks=[Interrupt(at=700)])
     saved = cut.checkpoints.latest()
@@ -122,7 +122,7 @@ def test_resume_continues_the_interrupted_run_exactly(tmp_path, algo):
     cls = algorithm_class(algo)
     checkpoint = cls.load(saved / "model.zip")
     capture = Capture()
-    Run.open(tmp_path / "cut").train(resume=True, quiet=True, callbacks=[capture])
+    TrainingRun.open(tmp_path / "cut").train(resume=True, quiet=True, callbacks=[capture])
     assert capture.start_timesteps == checkpoint.num_timesteps < 700
     params = checkpoint.policy.state_dict()
     assert all(torch.equal(capture.start_params[k], params[k]) for k in params)

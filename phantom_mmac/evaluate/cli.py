@@ -52,7 +52,7 @@ from phantom_mmac.evaluate.scenarios import (
     DEFAULT_SCENARIOS,
     SCENARIO_GROUPS,
     SCENARIOS,
-    Run,
+    PolicyRun,
     Scenario,
     default_run,
 )
@@ -189,7 +189,7 @@ def build_parser(prog: str = "phantom-mmac evaluate") -> OneLineParser:
     return p
 
 
-def parse_policies(specs: Sequence[str]) -> list[Run]:
+def parse_policies(specs: Sequence[str]) -> list[PolicyRun]:
     runs = []
     for spec in specs:
         name, _, path = spec.partition(":")
@@ -206,7 +206,7 @@ def parse_policies(specs: Sequence[str]) -> list[Run]:
                 from phantom_mmac.train.zoo_agent import zoo_label
 
                 label = zoo_label(model)
-            runs.append(Run(label, name, model_path=str(model)))
+            runs.append(PolicyRun(label, name, model_path=str(model)))
         elif name in POLICY_NAMES:
             runs.append(default_run(name))
         elif name in LEARNED_KINDS:
@@ -219,7 +219,7 @@ def parse_policies(specs: Sequence[str]) -> list[Run]:
     return runs
 
 
-def check_agent(run: Run) -> None:
+def check_agent(run: PolicyRun) -> None:
     """CliError unless the learned agent of ``run`` can be loaded: its metadata names the
     run's task and the current observation layout, and its zip is whole (table of contents,
     SB3's members, every member's CRC). Nothing is unpickled here."""
@@ -255,7 +255,9 @@ def with_shipped_agents(sc: Scenario) -> Scenario:
     comparison scenarios), when the ``rl`` extra is installed."""
     if sc.name not in LEARNED_SCENARIOS or not rl_available():
         return sc
-    shipped = tuple(Run(path.stem, kind, model_path=str(path)) for kind, path in shipped_agents())
+    shipped = tuple(
+        PolicyRun(path.stem, kind, model_path=str(path)) for kind, path in shipped_agents()
+    )
     return sc.with_runs(sc.runs + shipped)
 
 

@@ -257,7 +257,7 @@ def _merged(parts: Iterable[Mapping[str, Any]], what: str) -> dict[str, Any]:
 
 def pair_specs(cell: Cell, feedback: str) -> tuple[dict[str, Any], dict[str, Any]]:
     """The two runs of ``cell`` for ``feedback`` ("state" or "output") as keyword arguments of
-    ``scenarios.Run``: (Algorithm 2, its CAC). Both get the same CAC settings and reset
+    ``scenarios.PolicyRun``: (Algorithm 2, its CAC). Both get the same CAC settings and reset
     options; Algorithm 2 gets its own overrides on top."""
     if feedback not in PAIRS:
         raise ValueError(f"feedback must be one of {list(PAIRS)}, got {feedback!r}")

@@ -29,7 +29,7 @@ from typing import Any
 from phantom_mmac._runtime import Interrupted, ignore_stop_signals
 from phantom_mmac.cluster import SchedulerLost, scheduler_lost
 from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult, run_scenario_run
-from phantom_mmac.evaluate.scenarios import Run, Scenario
+from phantom_mmac.evaluate.scenarios import PolicyRun, Scenario
 
 CONTROL_PERIOD = 0.005  # s: one env step
 # The cost model of a task (benchmarks/bench_cluster.py measures it): core seconds of one
@@ -54,7 +54,7 @@ class Task:
     scenario's traces."""
 
     scenario: Scenario
-    run: Run
+    run: PolicyRun
     seeds: list[int]
     first: bool
 

@@ -16,7 +16,7 @@ import numpy as np
 
 import phantom_mmac  # noqa: F401  (registers the env ids)
 from phantom_mmac.evaluate.metrics import episode_metrics
-from phantom_mmac.evaluate.scenarios import Run, Scenario
+from phantom_mmac.evaluate.scenarios import PolicyRun, Scenario
 from phantom_mmac.policies.registry import make_policy
 
 # episodes per batch: bounds the trace memory (≈1.3 MB per 24 s episode, 665 MB a batch). Larger
@@ -38,7 +38,7 @@ class RunResult:
     wall_time: float
 
 
-def build_policy(run: Run, dt: float) -> Any:
+def build_policy(run: PolicyRun, dt: float) -> Any:
     """The policy of a run: a fixed controller by name, or a learned agent from its path."""
     if run.model_path is not None:
         from phantom_mmac.train.agents import load_learned_policy
@@ -58,7 +58,9 @@ def adaptation_gain(policy: Any) -> np.ndarray:
     return np.array(gain.matrix) if gain is not None else np.full((8, 8), np.nan)
 
 
-def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.ndarray], list[str]]:
+def play(
+    scenario: Scenario, run: PolicyRun, seeds: list[int]
+) -> tuple[dict[str, np.ndarray], list[str]]:
     """Play the episodes of ``seeds``; returns full traces (see metrics.py) and, per episode,
     the termination reason ("" when it ran to the end)."""
     n = len(seeds)
@@ -134,7 +136,7 @@ def play(scenario: Scenario, run: Run, seeds: list[int]) -> tuple[dict[str, np.n
 
 
 def run_scenario_run(
-    scenario: Scenario, run: Run, seeds: list[int], keep_traces: int | None = None
+    scenario: Scenario, run: PolicyRun, seeds: list[int], keep_traces: int | None = None
 ) -> RunResult:
     """Play ``run`` on ``seeds`` (in batches of at most MAX_BATCH) and compute its metrics."""
     keep = scenario.keep_traces if keep_traces is None else keep_traces

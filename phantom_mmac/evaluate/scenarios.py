@@ -35,8 +35,10 @@ def canonical(value: Any) -> Any:
 
 
 @dataclasses.dataclass(frozen=True)
-class Run:
-    """One policy configuration inside a scenario."""
+class PolicyRun:
+    """One run of a scenario: the policy it plays (a fixed controller by name with its
+    ``overrides``, or a learned agent from ``model_path``), under ``label``, with its
+    ``env_options``."""
 
     label: str
     policy: str
@@ -62,7 +64,7 @@ class Run:
 class Scenario:
     name: str
     description: str
-    runs: tuple[Run, ...]
+    runs: tuple[PolicyRun, ...]
     env_id: str = "PhantomTracking-v0"
     env_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     reset_options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
@@ -81,7 +83,7 @@ class Scenario:
     def seeds(self, n_seeds: int | None = None) -> list[int]:
         return [self.seed_base + i for i in range(n_seeds or self.n_seeds)]
 
-    def with_runs(self, runs: tuple[Run, ...]) -> Scenario:
+    def with_runs(self, runs: tuple[PolicyRun, ...]) -> Scenario:
         return dataclasses.replace(self, runs=runs)
 
     def describe(self) -> dict[str, Any]:
@@ -102,9 +104,9 @@ _NOMINAL = tuple(float(v) for v in NOMINAL_THETA)
 _GAMMA_SF = float(presets.GAMMA_STATE_FEEDBACK[0, 0])
 
 
-def default_run(name: str) -> Run:
+def default_run(name: str) -> PolicyRun:
     """The run of a fixed policy by name with the scenario-independent defaults."""
-    return Run(name, name, {"theta": _NOMINAL} if name == "computed_torque" else {})
+    return PolicyRun(name, name, {"theta": _NOMINAL} if name == "computed_torque" else {})
 
 
 # +50 g: with +100 g, joint 2's gravity torque (≈0.30 N·m) would sit at its 0.32 N·m limit
@@ -123,13 +125,13 @@ PAPER_STATE_FEEDBACK = Scenario(
         "computed torque (true nominal theta) as lower and upper references, and Algorithm 1."
     ),
     runs=(
-        Run("pd", "pd"),
-        Run("computed_torque", "computed_torque", {"theta": _NOMINAL}),
-        Run("cac", "cac"),
-        Run("mm_instant", "mm_instant"),
-        Run("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),
-        Run("mm_prerouted", "mm_prerouted"),
-        Run("mm_robust", "mm_robust"),  # beyond the paper (docs/controllers.md)
+        PolicyRun("pd", "pd"),
+        PolicyRun("computed_torque", "computed_torque", {"theta": _NOMINAL}),
+        PolicyRun("cac", "cac"),
+        PolicyRun("mm_instant", "mm_instant"),
+        PolicyRun("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),
+        PolicyRun("mm_prerouted", "mm_prerouted"),
+        PolicyRun("mm_robust", "mm_robust"),  # beyond the paper (docs/controllers.md)
     ),
 )
 
@@ -140,10 +142,10 @@ PAPER_OUTPUT_FEEDBACK = Scenario(
         "eps = 0.05) and Gamma = I in mN m units; CAOFB against Theorem 3 (mm_instant_ofb)."
     ),
     runs=(
-        Run("cac_ofb", "cac_ofb"),
-        Run("mm_instant_ofb", "mm_instant_ofb"),
-        Run("mm_prerouted_ofb", "mm_prerouted_ofb"),
-        Run("mm_robust_ofb", "mm_robust_ofb"),  # beyond the paper (docs/controllers.md)
+        PolicyRun("cac_ofb", "cac_ofb"),
+        PolicyRun("mm_instant_ofb", "mm_instant_ofb"),
+        PolicyRun("mm_prerouted_ofb", "mm_prerouted_ofb"),
+        PolicyRun("mm_robust_ofb", "mm_robust_ofb"),  # beyond the paper (docs/controllers.md)
     ),
 )
 
@@ -156,7 +158,7 @@ OBSERVER_EPSILON = Scenario(
         "delay."
     ),
     runs=tuple(
-        Run(
+        PolicyRun(
             f"cac_ofb eps={eps:g} {disc} delay={delay}",
             "cac_ofb",
             # the study includes Euler's unstable ε (< 0.03665 s, see HighGainObserver)
@@ -178,14 +180,14 @@ PAYLOAD_STEP = Scenario(
     reset_options={"payload_schedule": [(PAYLOAD_STEP_TIME, PAYLOAD_STEP_KG)]},
     event_time=PAYLOAD_STEP_TIME,
     runs=(
-        Run("cac", "cac"),
-        Run("mm_instant", "mm_instant"),
-        Run("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),
+        PolicyRun("cac", "cac"),
+        PolicyRun("mm_instant", "mm_instant"),
+        PolicyRun("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),
         # claim 9 with a regression that forgets pre-change data (a departure from the paper)
-        Run("mm_instant forgetting=1/s", "mm_instant", {"forgetting": 1.0}),
-        Run("mm_prerouted", "mm_prerouted"),
-        Run("cac_ofb", "cac_ofb"),
-        Run("mm_instant_ofb", "mm_instant_ofb"),
+        PolicyRun("mm_instant forgetting=1/s", "mm_instant", {"forgetting": 1.0}),
+        PolicyRun("mm_prerouted", "mm_prerouted"),
+        PolicyRun("cac_ofb", "cac_ofb"),
+        PolicyRun("mm_instant_ofb", "mm_instant_ofb"),
     ),
 )
 
@@ -199,11 +201,11 @@ FRICTION_STEP = Scenario(
     reset_options={"friction_schedule": [(FRICTION_STEP_TIME, FRICTION_STEP_FACTOR)]},
     event_time=FRICTION_STEP_TIME,
     runs=(
-        Run("cac", "cac"),
-        Run("mm_instant", "mm_instant"),
-        Run("mm_prerouted", "mm_prerouted"),
-        Run("cac_ofb", "cac_ofb"),
-        Run("mm_instant_ofb", "mm_instant_ofb"),
+        PolicyRun("cac", "cac"),
+        PolicyRun("mm_instant", "mm_instant"),
+        PolicyRun("mm_prerouted", "mm_prerouted"),
+        PolicyRun("cac_ofb", "cac_ofb"),
+        PolicyRun("mm_instant_ofb", "mm_instant_ofb"),
     ),
 )
 
@@ -214,16 +216,16 @@ GAIN_REDUCTION = Scenario(
         "mm_instant at Gamma/10 and Gamma/100, and both with K_P, K_D halved."
     ),
     runs=(
-        Run("cac Gamma", "cac"),
-        Run("cac Gamma/10", "cac", {"gamma": _GAMMA_SF / 10}),
-        Run("mm_instant Gamma/10", "mm_instant", {"gamma": _GAMMA_SF / 10}),
-        Run("mm_instant Gamma/100", "mm_instant", {"gamma": _GAMMA_SF / 100}),
-        Run(
+        PolicyRun("cac Gamma", "cac"),
+        PolicyRun("cac Gamma/10", "cac", {"gamma": _GAMMA_SF / 10}),
+        PolicyRun("mm_instant Gamma/10", "mm_instant", {"gamma": _GAMMA_SF / 10}),
+        PolicyRun("mm_instant Gamma/100", "mm_instant", {"gamma": _GAMMA_SF / 100}),
+        PolicyRun(
             "cac Kp,Kd/2",
             "cac",
             {"kp": (np.diag(presets.KP) / 2).tolist(), "kd": (np.diag(presets.KD) / 2).tolist()},
         ),
-        Run(
+        PolicyRun(
             "mm_instant Kp,Kd/2 Gamma/10",
             "mm_instant",
             {
@@ -250,13 +252,13 @@ RANDOMIZED = Scenario(
     keep_traces=0,
     # claim 1 under both gates here too
     runs=tuple(default_run(name) for name in POLICY_NAMES)
-    + (Run("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),),
+    + (PolicyRun("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),),
 )
 
 
 
-def _conditions_runs(cells: tuple[conditions.Cell, ...]) -> tuple[Run, ...]:
-    return tuple(Run(**spec) for spec in conditions.run_specs(cells))
+def _conditions_runs(cells: tuple[conditions.Cell, ...]) -> tuple[PolicyRun, ...]:
+    return tuple(PolicyRun(**spec) for spec in conditions.run_specs(cells))
 
 
 _CONDITIONS_TEXT = (

@@ -42,7 +42,7 @@ from phantom_mmac._io import atomic_write, jsonable
 from phantom_mmac._validate import integer, real_scalar
 from phantom_mmac.envs.episode import RESET_OPTION_KEYS
 from phantom_mmac.evaluate.cli import LEARNED_SCENARIOS, MAX_SEEDS, CliError, parse_policies
-from phantom_mmac.evaluate.scenarios import SCENARIO_GROUPS, SCENARIOS, Run, Scenario
+from phantom_mmac.evaluate.scenarios import SCENARIO_GROUPS, SCENARIOS, PolicyRun, Scenario
 from phantom_mmac.policies.registry import ACCEPTED_OVERRIDES, make_policy
 from phantom_mmac.train.config import read_yaml
 from phantom_mmac.train.tasks import TrainError
@@ -207,7 +207,7 @@ def _scenario_fields(path: str, raw: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _run(path: str, raw: Any) -> Run:
+def _run(path: str, raw: Any) -> PolicyRun:
     """One run: the policy by name or ``kind:PATH`` (as ``--policy``), checked but not built."""
     raw = _mapping(path, raw, RUN_KEYS)
     spec = _string(f"{path}.policy", raw.get("policy"))
@@ -300,7 +300,7 @@ def _check_options(path: str, j: int, sc: Scenario, env: Any) -> None:
         raise _AtKey(where + (f".{key}" if key else ""), rest) from None
 
 
-def _check_policy(path: str, run: Run, dt: float) -> None:
+def _check_policy(path: str, run: PolicyRun, dt: float) -> None:
     """Build the fixed policy of ``run`` once (learned agents: evaluate checks their files)."""
     if run.model_path is not None:
         return
@@ -400,7 +400,7 @@ def select(
 # --------------------------------------------------------------------------------------------
 # The inverse: scenarios as study files.
 # --------------------------------------------------------------------------------------------
-def run_dict(run: Run) -> dict[str, Any]:
+def run_dict(run: PolicyRun) -> dict[str, Any]:
     """``run`` as its study mapping (empty overrides and options left out)."""
     policy = run.policy if run.model_path is None else f"{run.policy}:{run.model_path}"
     if run.model_path is not None and run.overrides:

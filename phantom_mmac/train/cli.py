@@ -23,7 +23,7 @@ from typing import NoReturn
 
 from phantom_mmac._runtime import Interrupted, stop_on_signals
 from phantom_mmac._validate import integer
-from phantom_mmac.train.runner import Run
+from phantom_mmac.train.runner import TrainingRun
 from phantom_mmac.train.tasks import TASKS, TrainError
 
 PROG = "phantom-mmac train"
@@ -118,7 +118,7 @@ def _run(args: argparse.Namespace) -> int:
             if fixed:
                 flag = "--" + fixed[0].replace("_", "-")
                 raise TrainError(f"{flag} cannot be changed when resuming a run")
-            training = Run.open(args.resume)
+            training = TrainingRun.open(args.resume)
             for flag, value, actual in (
                 ("--task", args.task, training.spec.name),
                 ("--algo", args.algo, training.algo),
@@ -131,7 +131,7 @@ def _run(args: argparse.Namespace) -> int:
         else:
             if args.task is None or args.algo is None:
                 raise TrainError("--task and --algo are required (or --resume RUN_DIR)")
-            training = Run.create(
+            training = TrainingRun.create(
                 args.task, args.algo, args.config, config_overrides(args), args.out
             )
         run_folder = training.folder

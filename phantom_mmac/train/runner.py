@@ -54,7 +54,7 @@ if TYPE_CHECKING:  # torch and SB3 load only when training starts
     from stable_baselines3.common.base_class import BaseAlgorithm
 
 
-class Run:
+class TrainingRun:
     """One run folder: its task, algorithm and resolved config, and the training loop."""
 
     def __init__(self, folder: Path, task: str, algo: str, config: Mapping[str, Any]) -> None:
@@ -94,7 +94,7 @@ class Run:
         user_config: str | Path | None,
         overrides: Mapping[str, Any],
         out: str | Path | None,
-    ) -> Run:
+    ) -> TrainingRun:
         """A new run: checks task/algo compatibility and the config, makes the folder."""
         spec = get_task(task)
         check_algorithm(spec, algo)
@@ -131,7 +131,7 @@ class Run:
         return run
 
     @classmethod
-    def open(cls, folder: str | Path) -> Run:
+    def open(cls, folder: str | Path) -> TrainingRun:
         """An existing run folder (for ``--resume``)."""
         folder = Path(folder)
         if not (folder / "config.yaml").is_file():

@@ -4,8 +4,8 @@
                        [--out DIR] [--scheduler ADDRESS [--workers K]] [--quiet]
 
 The sweep file (:mod:`phantom_mmac.train.sweep_config`) holds the base training config, the
-search space and the objective. Each trial is a ``train`` run (:meth:`Run.create` and
-:meth:`Run.train`, nothing reimplemented) into its own folder of the sweep folder::
+search space and the objective. Each trial is a ``train`` run (:meth:`TrainingRun.create` and
+:meth:`TrainingRun.train`, nothing reimplemented) into its own folder of the sweep folder::
 
     SWEEP/
       study.db             the Optuna storage (default; --storage: any Optuna RDB URL)
@@ -155,7 +155,7 @@ def run_trial(task: str, algo: str, overlay: Mapping[str, Any], folder: str) -> 
     next to it as ``<folder>.yaml``); returns ``{"final_eval": final_eval.json, "seconds":
     wall time}``. A folder an earlier attempt of the same trial left (a worker that died) is
     removed first, unless a live process still owns it."""
-    from phantom_mmac.train.runner import Run
+    from phantom_mmac.train.runner import TrainingRun
 
     path = Path(folder)
     if path.exists():
@@ -166,7 +166,7 @@ def run_trial(task: str, algo: str, overlay: Mapping[str, Any], folder: str) -> 
     overlay_file = path.with_suffix(".yaml")
     atomic_write(overlay_file, cfg.dump(overlay))
     start = time.perf_counter()
-    result = Run.create(task, algo, overlay_file, {}, path).train(quiet=True)
+    result = TrainingRun.create(task, algo, overlay_file, {}, path).train(quiet=True)
     return {"final_eval": result, "seconds": time.perf_counter() - start}
 
 
