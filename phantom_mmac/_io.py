@@ -1,4 +1,5 @@
-"""Files the package writes: atomic writes, JSON, and the provenance record of a result.
+"""Files the package writes: atomic writes, JSON, and the provenance record of a result; and
+the one reader of the YAML files it is given (train configs, sweep files, studies).
 
 One implementation for the evaluate run folder, the train run folder and the shipped agents,
 so every file is written the same way: to a temporary file next to it, flushed to disk, given
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 TMP_FILE_PATTERN = ".*.tmp-*"
 """Glob of :func:`atomic_write`'s temporary files (what a killed process can leave behind)."""
@@ -135,3 +137,61 @@ def provenance() -> dict[str, str | bool | None]:
     except (OSError, subprocess.SubprocessError):
         out["git_revision"] = out["git_dirty"] = None
     return out
+
+
+# A complete shipped config is ~2 kB and 3 levels deep (policy_kwargs.net_arch.pi); these
+# limits are far above any real config and keep parsing, merging and checking cheap and flat
+# (PyYAML composes recursively: a few thousand levels exhaust Python's stack).
+MAX_CONFIG_BYTES = 1 << 20
+MAX_CONFIG_DEPTH = 16
+
+
+def _nesting_depth(text: str) -> int:
+    """Deepest nesting of mappings and sequences in ``text``, from PyYAML's event stream (its
+    parser keeps an explicit stack, so this never recurses)."""
+    depth = deepest = 0
+    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        if isinstance(event, yaml.MappingStartEvent | yaml.SequenceStartEvent):
+            depth += 1
+            deepest = max(deepest, depth)
+        elif isinstance(event, yaml.MappingEndEvent | yaml.SequenceEndEvent):
+            depth -= 1
+    return deepest
+
+
+def _yaml_problem(err: yaml.YAMLError) -> str:
+    """PyYAML's error as one line: what is wrong and where (its own text spans four lines)."""
+    problem = getattr(err, "problem", None)
+    mark = getattr(err, "problem_mark", None)
+    if problem is None or mark is None:
+        return str(err).splitlines()[0]
+    return f"{problem} at line {mark.line + 1}, column {mark.column + 1}"
+
+
+def read_yaml(path: str | Path, what: str = "config") -> dict[str, Any]:
+    """A YAML mapping from ``path`` (safe_load); ValueError if missing, unparsable, not a map,
+    larger than :data:`MAX_CONFIG_BYTES` or nested deeper than :data:`MAX_CONFIG_DEPTH`, its
+    message calling the file ``what`` ("config", "study")."""
+    try:
+        size = Path(path).stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ValueError(f"{what} {path} is {size} bytes; at most {MAX_CONFIG_BYTES} are read")
+        text = Path(path).read_text()
+    except OSError as err:
+        raise ValueError(f"cannot read {what} {path}: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{what} {path} is not UTF-8 text: {err.reason}") from None
+    try:
+        depth = _nesting_depth(text)
+        if depth > MAX_CONFIG_DEPTH:
+            raise ValueError(
+                f"{what} {path} nests {depth} levels deep; at most {MAX_CONFIG_DEPTH} are allowed"
+            )
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ValueError(f"{what} {path} is not valid YAML: {_yaml_problem(err)}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ValueError(f"{what} {path} must be a mapping of keys, got {type(data).__name__}")
+    return data

@@ -78,6 +78,10 @@ def stop_on_signals() -> Iterator[_Stopper]:
             signal.signal(s, handler)
 
 
+class CliError(Exception):
+    """A bad command line: reported as one line, exit status 2."""
+
+
 def ignore_stop_signals() -> None:
     """For worker processes: Ctrl-C reaches the whole process group, but only the parent
     decides what an interruption means (it keeps what finished and ends the workers)."""

@@ -22,7 +22,8 @@ import yaml
 
 import phantom_mmac  # noqa: F401  (registers the env ids)
 from phantom_mmac.evaluate import cli as evaluate_cli
-from phantom_mmac.evaluate.cli import MAX_SEEDS, usable_cores
+from phantom_mmac.evaluate.cli import usable_cores
+from phantom_mmac.evaluate.scenarios import MAX_SEEDS
 from phantom_mmac.pretrained import PRETRAINED_DIR, rl_available
 
 REPO = Path(__file__).resolve().parents[1]

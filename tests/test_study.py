@@ -17,7 +17,7 @@ import yaml
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.envs.episode import RESET_OPTION_KEYS
 from phantom_mmac.evaluate import cli
-from phantom_mmac.evaluate.scenarios import SCENARIOS, PolicyRun, Scenario
+from phantom_mmac.evaluate.scenarios import SCENARIOS, PolicyRun, Scenario, parse_policies
 from phantom_mmac.evaluate.study import (
     BUILTIN_FILES,
     SCENARIO_KEYS,
@@ -145,7 +145,7 @@ def test_a_learned_agent_gets_the_label_the_command_line_gives_it(tmp_path):
     model = tmp_path / "best.zip"
     model.write_bytes(b"")
     (sc,) = parse_study({"scenarios": [{"name": "s", "runs": [{"policy": f"switching:{model}"}]}]})
-    (from_cli,) = cli.parse_policies([f"switching:{model}"])
+    (from_cli,) = parse_policies([f"switching:{model}"])
     assert sc.runs == (from_cli,) and from_cli.label == "switching:best"
 
 

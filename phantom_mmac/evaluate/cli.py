@@ -32,13 +32,11 @@ import datetime as _dt
 import math
 import os
 import sys
-import zipfile
-import zlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from phantom_mmac._runtime import FolderError, Interrupted, make_folder, stop_on_signals
+from phantom_mmac._runtime import CliError, FolderError, Interrupted, make_folder, stop_on_signals
 from phantom_mmac.cluster import (
     ClusterError,
     SchedulerLost,
@@ -50,35 +48,24 @@ from phantom_mmac.evaluate.orchestrate import n_cluster_workers, run_all
 from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult
 from phantom_mmac.evaluate.scenarios import (
     DEFAULT_SCENARIOS,
+    LEARNED_SCENARIOS,
+    MAX_SEEDS,
     SCENARIO_GROUPS,
     SCENARIOS,
     PolicyRun,
     Scenario,
-    default_run,
+    parse_policies,
 )
 from phantom_mmac.policies.registry import POLICY_NAMES
 from phantom_mmac.pretrained import rl_available, shipped_agents
 
-LEARNED_KINDS = ("residual", "switching", "zoo")
 MIN_DURATION = 0.005  # s: one control period
 MAX_DURATION = 86_400.0  # s: one day, 17.28 M control steps
-# Scenario seed ranges start 10000 apart (paper 0, held-out 10000, conditions 20000): with at
-# most this many, a scenario never plays the seeds of the next block.
-MAX_SEEDS = 10_000
 PROG = "phantom-mmac evaluate"
 # Bytes per episode and control step of the traces runner.play holds for a batch: 28 float64
 # (error, q, q_des, tau: 3 each; theta, theta_hat: 8 each), 2 int64 (active_candidate,
 # switch_count) and 1 bool (valid).
 TRACE_BYTES_PER_STEP = 28 * 8 + 2 * 8 + 1
-# members every Stable-Baselines3 model zip has (SB3 save_to_zip_file)
-SB3_MEMBERS = ("data", "policy.pth")
-# where the shipped agents join a default run: the paper's experiment and the held-out plants
-LEARNED_SCENARIOS = ("paper_state_feedback", "randomized")
-
-
-class CliError(Exception):
-    """A bad command line: reported as one line, exit status 2."""
-
 
 class OneLineParser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # argparse prints usage + message; we want one line
@@ -189,65 +176,18 @@ def build_parser(prog: str = "phantom-mmac evaluate") -> OneLineParser:
     return p
 
 
-def parse_policies(specs: Sequence[str]) -> list[PolicyRun]:
-    runs = []
-    for spec in specs:
-        name, _, path = spec.partition(":")
-        if path:
-            if name not in LEARNED_KINDS:
-                raise CliError(f"--policy {spec}: a model path goes with {LEARNED_KINDS}")
-            model = Path(path)
-            is_zoo = name == "zoo"  # an rl-zoo3 run folder (train/zoo_agent.py), not a file
-            if not (model.is_dir() if is_zoo else model.is_file()) or not os.access(model, os.R_OK):
-                kind = "folder" if is_zoo else "file"
-                raise CliError(f"--policy {spec}: cannot read model {kind} {path}")
-            label = f"{name}:{model.stem}"
-            if is_zoo:
-                from phantom_mmac.train.zoo_agent import zoo_label
-
-                label = zoo_label(model)
-            runs.append(PolicyRun(label, name, model_path=str(model)))
-        elif name in POLICY_NAMES:
-            runs.append(default_run(name))
-        elif name in LEARNED_KINDS:
-            raise CliError(f"--policy {name} needs a model path: {name}:PATH")
-        else:
-            raise CliError(
-                f"--policy {spec}: unknown policy; accepted: {', '.join(POLICY_NAMES)}, "
-                f"or {'/'.join(LEARNED_KINDS)}:PATH"
-            )
-    return runs
-
-
 def check_agent(run: PolicyRun) -> None:
-    """CliError unless the learned agent of ``run`` can be loaded: its metadata names the
-    run's task and the current observation layout, and its zip is whole (table of contents,
-    SB3's members, every member's CRC). Nothing is unpickled here."""
-    from phantom_mmac.train.metadata import check_metadata, read_metadata
-    from phantom_mmac.train.tasks import get_task
-
+    """CliError unless the learned agent of ``run`` can be loaded (the rl extra is installed,
+    :func:`~phantom_mmac.train.agents.check_saved_agent` passes). Nothing is unpickled here."""
     what = f"--policy {run.policy}:{run.model_path}"
     if not rl_available():
         raise CliError(f"{what}: learned agents need the 'rl' extra (torch, stable_baselines3)")
-    model = Path(str(run.model_path))
-    try:
-        if run.policy == "zoo":  # no metadata: the folder's files, then its zip as below
-            from phantom_mmac.train.zoo_agent import zoo_run
+    from phantom_mmac.train.agents import check_saved_agent
 
-            model = zoo_run(model).model
-        else:
-            check_metadata(read_metadata(model), run.policy, get_task(run.policy).obs_layout, model)
-        with zipfile.ZipFile(model) as archive:
-            missing = [m for m in SB3_MEMBERS if m not in archive.namelist()]
-            broken = archive.testzip()
+    try:
+        check_saved_agent(run.policy, str(run.model_path))
     except ValueError as err:
         raise CliError(f"{what}: {err}") from None
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as err:
-        raise CliError(f"{what}: {model} is not a readable zip ({err})") from None
-    if missing:
-        raise CliError(f"{what}: {model} is not a Stable-Baselines3 model (no {missing[0]})")
-    if broken is not None:
-        raise CliError(f"{what}: {model} is corrupt ({broken} fails its checksum)")
 
 
 def with_shipped_agents(sc: Scenario) -> Scenario:

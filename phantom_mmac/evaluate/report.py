@@ -276,7 +276,7 @@ FROM_SCRATCH_REFERENCES = ("pd", "cac", "mm_instant")
 def agent_base(model_path: str) -> str:
     """The fixed controller an agent builds on (its metadata's base or controller): the
     Algorithm 2 variant the agent has to beat."""
-    from phantom_mmac.train.metadata import read_metadata
+    from phantom_mmac.train.agents import read_metadata
 
     meta = read_metadata(model_path)
     return str(meta.get("base") or meta.get("controller") or BASELINE_FOR_AGENTS)

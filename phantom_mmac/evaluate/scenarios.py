@@ -8,12 +8,15 @@ scenario plays the same seeds, so run k and run j face the same plants.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from phantom_mmac._io import jsonable
+from phantom_mmac._runtime import CliError
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.evaluate import conditions
 from phantom_mmac.policies import presets
@@ -21,6 +24,13 @@ from phantom_mmac.policies.registry import POLICY_NAMES
 
 REFERENCE_PERIOD = 8.0  # s, the paper's square wave
 HELD_OUT_SEED_BASE = 10_000
+# Scenario seed ranges start 10000 apart (paper 0, held-out 10000, conditions 20000): with at
+# most this many, a scenario never plays the seeds of the next block.
+MAX_SEEDS = 10_000
+#: the policies given by a model path (``KIND:PATH``): learned agents
+LEARNED_KINDS = ("residual", "switching", "zoo")
+# where the shipped agents join a default run: the paper's experiment and the held-out plants
+LEARNED_SCENARIOS = ("paper_state_feedback", "randomized")
 
 
 def canonical(value: Any) -> Any:
@@ -107,6 +117,37 @@ _GAMMA_SF = float(presets.GAMMA_STATE_FEEDBACK[0, 0])
 def default_run(name: str) -> PolicyRun:
     """The run of a fixed policy by name with the scenario-independent defaults."""
     return PolicyRun(name, name, {"theta": _NOMINAL} if name == "computed_torque" else {})
+
+
+def parse_policies(specs: Sequence[str]) -> list[PolicyRun]:
+    """The runs of ``--policy`` specs (``NAME`` or ``KIND:PATH``, the syntax of a study's
+    ``policy`` key too); CliError ("--policy SPEC: ...") for an unknown policy or an
+    unreadable model path. A learned agent's files are checked later (evaluate's
+    ``check_agent``)."""
+    runs = []
+    for spec in specs:
+        name, _, path = spec.partition(":")
+        if path:
+            if name not in LEARNED_KINDS:
+                raise CliError(f"--policy {spec}: a model path goes with {LEARNED_KINDS}")
+            model = Path(path)
+            is_zoo = name == "zoo"  # an rl-zoo3 run folder (train/zoo_agent.py), not a file
+            if not (model.is_dir() if is_zoo else model.is_file()) or not os.access(model, os.R_OK):
+                kind = "folder" if is_zoo else "file"
+                raise CliError(f"--policy {spec}: cannot read model {kind} {path}")
+            from phantom_mmac.train.agents import agent_label
+
+            runs.append(PolicyRun(agent_label(name, model), name, model_path=str(model)))
+        elif name in POLICY_NAMES:
+            runs.append(default_run(name))
+        elif name in LEARNED_KINDS:
+            raise CliError(f"--policy {name} needs a model path: {name}:PATH")
+        else:
+            raise CliError(
+                f"--policy {spec}: unknown policy; accepted: {', '.join(POLICY_NAMES)}, "
+                f"or {'/'.join(LEARNED_KINDS)}:PATH"
+            )
+    return runs
 
 
 # +50 g: with +100 g, joint 2's gravity torque (≈0.30 N·m) would sit at its 0.32 N·m limit

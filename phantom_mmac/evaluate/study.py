@@ -38,14 +38,20 @@ import numpy as np
 import yaml
 
 import phantom_mmac  # noqa: F401  (registers the env ids)
-from phantom_mmac._io import atomic_write, jsonable
+from phantom_mmac._io import atomic_write, jsonable, read_yaml
+from phantom_mmac._runtime import CliError
 from phantom_mmac._validate import integer, real_scalar
 from phantom_mmac.envs.episode import RESET_OPTION_KEYS
-from phantom_mmac.evaluate.cli import LEARNED_SCENARIOS, MAX_SEEDS, CliError, parse_policies
-from phantom_mmac.evaluate.scenarios import SCENARIO_GROUPS, SCENARIOS, PolicyRun, Scenario
+from phantom_mmac.evaluate.scenarios import (
+    LEARNED_SCENARIOS,
+    MAX_SEEDS,
+    SCENARIO_GROUPS,
+    SCENARIOS,
+    PolicyRun,
+    Scenario,
+    parse_policies,
+)
 from phantom_mmac.policies.registry import ACCEPTED_OVERRIDES, make_policy
-from phantom_mmac.train.config import read_yaml
-from phantom_mmac.train.tasks import TrainError
 
 #: a scenario's name is part of file names in the run folder (traces/<name>__<label>.npz)
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
@@ -373,7 +379,7 @@ def load_study(path: str | Path) -> list[Scenario]:
     or unreadable file, invalid YAML, an unknown key, a bad value, an unknown policy or env."""
     try:
         data = read_yaml(path, what="study")
-    except TrainError as err:
+    except ValueError as err:
         raise StudyError(str(err)) from None
     try:
         return parse_study(data)

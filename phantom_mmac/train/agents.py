@@ -16,10 +16,16 @@ arbitrary code. Load only files you trained yourself, were given by someone you 
 ship with this package — never a file from an untrusted source.
 
 Stable-Baselines3 and torch are imported only when a model is loaded (the ``rl`` extra).
+
+This module is what the ``evaluate`` side uses of ``train``: :func:`load_learned_policy`, and,
+before anything is loaded, :func:`agent_label`, :func:`check_saved_agent` and
+:func:`read_metadata` (a saved agent's metadata, from :mod:`phantom_mmac.train.metadata`).
 """
 
 from __future__ import annotations
 
+import zipfile
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -49,7 +55,10 @@ from phantom_mmac.train.switching import (
     validate_switching_action,
 )
 from phantom_mmac.train.tasks import get_task
-from phantom_mmac.train.zoo_agent import load_zoo_policy
+from phantom_mmac.train.zoo_agent import load_zoo_policy, zoo_label, zoo_run
+
+#: members every Stable-Baselines3 model zip has (SB3 save_to_zip_file)
+SB3_MEMBERS = ("data", "policy.pth")
 
 
 class AgentOnController(Policy):
@@ -256,3 +265,31 @@ def load_learned_policy(kind: str, path: str | Path, device: str = "cpu") -> Pol
             f"metadata ({meta.get('obs_dim')},)"
         )
     return AGENT_POLICIES[kind].from_metadata(model, meta)
+
+
+def agent_label(kind: str, path: str | Path) -> str:
+    """The run label of the agent of task ``kind`` at ``path``: ``kind:<file stem>``, or for an
+    rl-zoo3 run folder ``zoo:<algo>/<folder>`` (:func:`~phantom_mmac.train.zoo_agent.zoo_label`)."""
+    return zoo_label(path) if kind == "zoo" else f"{kind}:{Path(path).stem}"
+
+
+def check_saved_agent(kind: str, path: str | Path) -> None:
+    """``ValueError`` unless :func:`load_learned_policy` can load ``path`` as an agent of
+    ``kind``: its metadata names the task and the current observation layout (a zoo folder: its
+    files), and its zip is whole (table of contents, SB3's members, every member's CRC).
+    Nothing is unpickled."""
+    model = Path(path)
+    if kind == "zoo":  # no metadata: the folder's files, then its zip as below
+        model = zoo_run(model).model
+    else:
+        check_metadata(read_metadata(model), kind, get_task(kind).obs_layout, model)
+    try:
+        with zipfile.ZipFile(model) as archive:
+            missing = [m for m in SB3_MEMBERS if m not in archive.namelist()]
+            broken = archive.testzip()
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as err:
+        raise ValueError(f"{model} is not a readable zip ({err})") from None
+    if missing:
+        raise ValueError(f"{model} is not a Stable-Baselines3 model (no {missing[0]})")
+    if broken is not None:
+        raise ValueError(f"{model} is corrupt ({broken} fails its checksum)")

@@ -22,6 +22,7 @@ from typing import Any
 
 import yaml
 
+from phantom_mmac import _io
 from phantom_mmac.train.tasks import TrainError
 
 ALGORITHMS = ("ppo", "sac", "td3", "dqn")
@@ -137,62 +138,12 @@ def shipped_config_path(task: str, algo: str) -> Path:
     return path
 
 
-# A complete shipped config is ~2 kB and 3 levels deep (policy_kwargs.net_arch.pi); these
-# limits are far above any real config and keep parsing, merging and checking cheap and flat
-# (PyYAML composes recursively: a few thousand levels exhaust Python's stack).
-MAX_CONFIG_BYTES = 1 << 20
-MAX_CONFIG_DEPTH = 16
-
-
-def _nesting_depth(text: str) -> int:
-    """Deepest nesting of mappings and sequences in ``text``, from PyYAML's event stream (its
-    parser keeps an explicit stack, so this never recurses)."""
-    depth = deepest = 0
-    for event in yaml.parse(text, Loader=yaml.SafeLoader):
-        if isinstance(event, yaml.MappingStartEvent | yaml.SequenceStartEvent):
-            depth += 1
-            deepest = max(deepest, depth)
-        elif isinstance(event, yaml.MappingEndEvent | yaml.SequenceEndEvent):
-            depth -= 1
-    return deepest
-
-
-def _yaml_problem(err: yaml.YAMLError) -> str:
-    """PyYAML's error as one line: what is wrong and where (its own text spans four lines)."""
-    problem = getattr(err, "problem", None)
-    mark = getattr(err, "problem_mark", None)
-    if problem is None or mark is None:
-        return str(err).splitlines()[0]
-    return f"{problem} at line {mark.line + 1}, column {mark.column + 1}"
-
-
 def read_yaml(path: str | Path, what: str = "config") -> dict[str, Any]:
-    """A YAML mapping from ``path`` (safe_load); TrainError if missing, unparsable, not a map,
-    larger than :data:`MAX_CONFIG_BYTES` or nested deeper than :data:`MAX_CONFIG_DEPTH`, its
-    message calling the file ``what`` ("config", "study")."""
+    """:func:`phantom_mmac._io.read_yaml`, its ValueError a TrainError (one line, exit 2)."""
     try:
-        size = Path(path).stat().st_size
-        if size > MAX_CONFIG_BYTES:
-            raise TrainError(f"{what} {path} is {size} bytes; at most {MAX_CONFIG_BYTES} are read")
-        text = Path(path).read_text()
-    except OSError as err:
-        raise TrainError(f"cannot read {what} {path}: {err.strerror}") from None
-    except UnicodeDecodeError as err:
-        raise TrainError(f"{what} {path} is not UTF-8 text: {err.reason}") from None
-    try:
-        depth = _nesting_depth(text)
-        if depth > MAX_CONFIG_DEPTH:
-            raise TrainError(
-                f"{what} {path} nests {depth} levels deep; at most {MAX_CONFIG_DEPTH} are allowed"
-            )
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise TrainError(f"{what} {path} is not valid YAML: {_yaml_problem(err)}") from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise TrainError(f"{what} {path} must be a mapping of keys, got {type(data).__name__}")
-    return data
+        return _io.read_yaml(path, what)
+    except ValueError as err:
+        raise TrainError(str(err)) from None
 
 
 def merge(base: Mapping[str, Any], overlay: Mapping[str, Any]) -> dict[str, Any]:
