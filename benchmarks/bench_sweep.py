@@ -23,7 +23,7 @@ from pathlib import Path
 
 import yaml
 
-from phantom_mmac.train.sweep import main
+from phantom_mmac.cli import main
 
 SWEEP = {
     "task": "residual",
@@ -56,7 +56,8 @@ def sweep(folder: Path, trials: int, timesteps: int, *extra: str) -> float:
     """Wall time [s] of one sweep of ``trials`` trials into ``folder``."""
     config = folder / "bench.yaml"
     config.write_text(yaml.safe_dump(SWEEP))
-    argv = ["--config", str(config), "--trials", str(trials), "--timesteps", str(timesteps)]
+    argv = ["sweep", "--config", str(config), "--trials", str(trials)]
+    argv += ["--timesteps", str(timesteps)]
     start = time.perf_counter()
     status = main([*argv, "--out", str(folder / "out"), "--quiet", *extra])
     wall = time.perf_counter() - start

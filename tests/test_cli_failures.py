@@ -21,6 +21,7 @@ import pytest
 import yaml
 
 import phantom_mmac  # noqa: F401  (registers the env ids)
+import phantom_mmac.cli as top_cli
 from phantom_mmac.evaluate import cli as evaluate_cli
 from phantom_mmac.evaluate.cli import usable_cores
 from phantom_mmac.evaluate.scenarios import MAX_SEEDS
@@ -135,7 +136,7 @@ def test_train_bad_out_folder_is_one_line(tmp_path, case):
 def test_evaluate_unwritable_out_folder(tmp_path):
     locked = tmp_path / "locked"
     locked.mkdir(mode=0o500)
-    rc = evaluate_cli.main([*TINY_EVAL, "--out", str(locked / "x")])
+    rc = top_cli.main(["evaluate", *TINY_EVAL, "--out", str(locked / "x")])
     assert rc == 2 and not (locked / "x").exists()
 
 
@@ -176,7 +177,7 @@ def test_bad_agent_file_is_refused_before_any_episode(tmp_path, case, monkeypatc
 
     monkeypatch.setattr(evaluate_cli, "run_all", no_episodes)
     argv = ["--scenario", "paper_state_feedback", "--policy", f"residual:{model}"]
-    rc = evaluate_cli.main([*argv, "--seeds", "1", "--out", str(tmp_path / "out")])
+    rc = top_cli.main(["evaluate", *argv, "--seeds", "1", "--out", str(tmp_path / "out")])
     assert rc == 2
     err = one_line(capsys.readouterr().err, EVALUATE + f"--policy residual:{model}")
     assert AGENT_CASES[case] in err
@@ -201,10 +202,11 @@ def test_absurd_seed_count_is_refused_with_the_limit(tmp_path):
     err = one_line(proc.stderr, EVALUATE + "argument --seeds")
     assert f"at most {MAX_SEEDS}" in err and "1000000000" in err
     # the limit itself is accepted; one more is not (the scenario seed blocks are 10000 apart)
-    parser = evaluate_cli.build_parser()
-    assert parser.parse_args(["--seeds", str(MAX_SEEDS)]).seeds == MAX_SEEDS == 10_000
-    with pytest.raises(evaluate_cli.CliError):
-        parser.parse_args(["--seeds", str(MAX_SEEDS + 1)])
+    parser = top_cli.build_parser()
+    assert parser.parse_args(["evaluate", "--seeds", str(MAX_SEEDS)]).seeds == MAX_SEEDS == 10_000
+    with pytest.raises(SystemExit) as refused:
+        parser.parse_args(["evaluate", "--seeds", str(MAX_SEEDS + 1)])
+    assert refused.value.code == 2
 
 
 def test_a_duration_whose_traces_exceed_the_memory_is_refused(tmp_path, monkeypatch, capsys):
@@ -219,7 +221,7 @@ def test_a_duration_whose_traces_exceed_the_memory_is_refused(tmp_path, monkeypa
     duration = 2 * total / (evaluate_cli.TRACE_BYTES_PER_STEP * batch) * DT
     assert duration <= evaluate_cli.MAX_DURATION
     argv = [*TINY_EVAL[:-1], str(batch), "--duration", f"{duration:.6g}", "--workers", "1"]
-    assert evaluate_cli.main([*argv, "--out", str(tmp_path / "out")]) == 2
+    assert top_cli.main(["evaluate", *argv, "--out", str(tmp_path / "out")]) == 2
     err = one_line(capsys.readouterr().err, EVALUATE + "--duration ")
     assert f"more than this machine's {total / 1e9:.3g} GB" in err
     assert not (tmp_path / "out").exists()
@@ -251,14 +253,16 @@ def test_workers_are_capped_at_the_usable_cores(tmp_path):
 # ------------------------------------------------------------------- duplicates
 
 
-def test_a_scenario_and_a_policy_named_twice_run_once(tmp_path):
+def test_a_scenario_and_a_policy_named_twice_run_once(tmp_path, capsys):
     twice = ["--scenario", "paper_state_feedback"] * 2 + ["--policy", "pd"] * 2
     argv = [*twice, "--seeds", "1", "--duration", "0.05", "--workers", "1", "--quiet"]
-    assert evaluate_cli.main([*argv, "--out", str(tmp_path)]) == 0
+    assert top_cli.main(["evaluate", *argv, "--out", str(tmp_path)]) == 0
     (folder,) = tmp_path.iterdir()
     rows = (folder / "summary.csv").read_text().splitlines()[1:]
     assert len(rows) == 1 and rows[0].startswith("paper_state_feedback,pd,")
-    help_text = " ".join(evaluate_cli.build_parser().format_help().split())
+    capsys.readouterr()
+    assert top_cli.main(["evaluate", "--help"]) == 0
+    help_text = " ".join(capsys.readouterr().out.split())
     assert help_text.count("given twice runs once") == 2  # --scenario and --policy say so
 
 
@@ -321,7 +325,7 @@ def test_a_signal_while_writing_takes_effect_once_the_folder_is_whole(tmp_path, 
 
     monkeypatch.setattr(report, "write_run_folder", signalled_write)
     argv = [*TINY_EVAL, "--duration", "0.05", "--workers", "1", "--quiet", "--out", str(tmp_path)]
-    assert evaluate_cli.main(argv) == 143
+    assert top_cli.main(["evaluate", *argv]) == 143
     (folder,) = tmp_path.iterdir()
     assert capsys.readouterr().err == (
         f"phantom-mmac evaluate: interrupted by SIGTERM; wrote all 1 runs to {folder}\n"
@@ -340,7 +344,7 @@ def test_evaluate_interrupted_before_a_run_finished_leaves_no_run_folder(tmp_pat
 
     monkeypatch.setattr(evaluate_cli, "run_all", interrupted)
     argv = [*TINY_EVAL, "--duration", "0.05", "--quiet", "--out", str(tmp_path / "out")]
-    assert evaluate_cli.main(argv) == 130
+    assert top_cli.main(["evaluate", *argv]) == 130
     assert capsys.readouterr().err == (
         "phantom-mmac evaluate: interrupted by SIGINT before a run finished; nothing written\n"
     )
@@ -415,14 +419,13 @@ def test_concurrent_train_is_refused_and_an_early_interrupt_resumes_from_step_0(
 @needs_rl
 def test_train_interrupted_while_making_the_folder_leaves_nothing(tmp_path, monkeypatch, capsys):
     from phantom_mmac.train import runner
-    from phantom_mmac.train.cli import main
 
     def interrupted():
         raise KeyboardInterrupt
 
     monkeypatch.setattr(runner, "provenance", interrupted)  # after config.yaml is written
     out = tmp_path / "run"
-    assert main(_train_argv(tmp_path, out)[1:]) == 130
+    assert top_cli.main(_train_argv(tmp_path, out)) == 130
     err = one_line(capsys.readouterr().err, "phantom-mmac train: interrupted by SIGINT before")
     assert "nothing saved" in err and "--resume" not in err
     assert not out.exists()  # the folder it had made is gone, so no hint is owed
@@ -448,12 +451,11 @@ def test_train_interrupted_while_making_the_folder_leaves_nothing(tmp_path, monk
     ids=["5000 levels", "18 levels", "1.1 MB", "net_arch -1", "net_arch pi 0", "SB3 kwarg"],
 )
 def test_configs_sb3_or_the_parser_would_reject_exit_2(tmp_path, text, words, capsys):
-    from phantom_mmac.train.cli import main
 
     path = tmp_path / "bad.yaml"
     path.write_text(text)
-    argv = ["--task", "residual", "--algo", "ppo", "--config", str(path)]
-    assert main([*argv, "--out", str(tmp_path / "run")]) == 2
+    argv = ["train", "--task", "residual", "--algo", "ppo", "--config", str(path)]
+    assert top_cli.main([*argv, "--out", str(tmp_path / "run")]) == 2
     err = one_line(capsys.readouterr().err, TRAIN)
     assert all(w in err for w in words), err
     assert not (tmp_path / "run").exists()

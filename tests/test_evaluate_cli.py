@@ -46,7 +46,7 @@ STEPS = 200  # 1 s at 5 ms
 
 def _evaluate(out: Path, *extra: str, workers: str = "1", duration: str = "1") -> Path:
     argv = [*extra, "--duration", duration, "--workers", workers, "--quiet", "--out", str(out)]
-    assert cli.main(argv) == 0
+    assert top_cli.main(["evaluate", *argv]) == 0
     (folder,) = list(out.iterdir())
     assert folder.name.startswith("run-")
     return folder
@@ -229,17 +229,21 @@ def test_policy_selection_runs_exactly_those_runs(tmp_path):
 
 
 def test_select_scenarios_keeps_a_scenarios_variants_of_a_named_policy():
-    args = cli.build_parser().parse_args(["--scenario", "observer_epsilon", "--policy", "cac_ofb"])
+    args = top_cli.build_parser().parse_args(
+        ["evaluate", "--scenario", "observer_epsilon", "--policy", "cac_ofb"]
+    )
     (sc,) = cli.select_scenarios(args)
     assert [r.label for r in sc.runs] == [r.label for r in SCENARIOS["observer_epsilon"].runs]
-    args = cli.build_parser().parse_args(["--scenario", "paper_output_feedback", "--policy", "pd"])
+    args = top_cli.build_parser().parse_args(
+        ["evaluate", "--scenario", "paper_output_feedback", "--policy", "pd"]
+    )
     (sc,) = cli.select_scenarios(args)
     assert [(r.label, r.policy) for r in sc.runs] == [("pd", "pd")]
 
 
 def test_repeated_policy_is_run_once():
     argv = ["--scenario", "paper_output_feedback", "--policy", "pd", "--policy", "pd"]
-    (sc,) = cli.select_scenarios(cli.build_parser().parse_args(argv))
+    (sc,) = cli.select_scenarios(top_cli.build_parser().parse_args(["evaluate", *argv]))
     assert [r.label for r in sc.runs] == ["pd"]
 
 
@@ -261,8 +265,12 @@ def test_runs_started_in_the_same_second_get_their_own_folders(tmp_path, monkeyp
         cli, "_dt", types.SimpleNamespace(datetime=_FixedDatetime, timezone=datetime.timezone)
     )
     common = ["--duration", "0.05", "--workers", "1", "--quiet", "--out", str(tmp_path)]
-    assert cli.main(["--scenario", "paper_state_feedback", "--policy", "pd", *common]) == 0
-    assert cli.main(["--scenario", "paper_output_feedback", "--policy", "cac_ofb", *common]) == 0
+    assert top_cli.main(
+        ["evaluate", "--scenario", "paper_state_feedback", "--policy", "pd", *common]
+    ) == 0
+    assert top_cli.main(
+        ["evaluate", "--scenario", "paper_output_feedback", "--policy", "cac_ofb", *common]
+    ) == 0
     assert len(list(tmp_path.iterdir())) == 2
 
 
@@ -302,7 +310,7 @@ def _assert_one_line_error(rc, captured, prefix="phantom-mmac evaluate: error: "
 
 @pytest.mark.parametrize("argv", BAD_ARGUMENTS.values(), ids=BAD_ARGUMENTS.keys())
 def test_bad_arguments_exit_2_with_one_line(argv, capsys, tmp_path):
-    rc = cli.main([*argv, "--out", str(tmp_path / "out")])
+    rc = top_cli.main(["evaluate", *argv, "--out", str(tmp_path / "out")])
     _assert_one_line_error(rc, capsys.readouterr())
     assert not (tmp_path / "out").exists()  # nothing was written
 
@@ -314,12 +322,12 @@ def test_bad_arguments_through_the_top_level_command(argv, capsys):
 
 
 def test_bad_arguments_name_the_problem(capsys):
-    cli.main(["--scenario", "nope"])
+    top_cli.main(["evaluate", "--scenario", "nope"])
     err = capsys.readouterr().err
     assert "nope" in err and "paper_state_feedback" in err  # says what is accepted
-    cli.main(["--policy", "residual:/nonexistent/file.zip"])
+    top_cli.main(["evaluate", "--policy", "residual:/nonexistent/file.zip"])
     assert "/nonexistent/file.zip" in capsys.readouterr().err
-    cli.main(["--seeds", "0"])
+    top_cli.main(["evaluate", "--seeds", "0"])
     assert "--seeds" in capsys.readouterr().err
 
 
@@ -331,7 +339,7 @@ def test_top_level_unknown_command(capsys):
 @pytest.mark.parametrize("duration", ["0.001", "inf"])
 def test_unplayable_durations_exit_2(duration, capsys, tmp_path):
     argv = ["--scenario", "paper_state_feedback", "--policy", "pd", "--duration", duration]
-    rc = cli.main([*argv, "--workers", "1", "--quiet", "--out", str(tmp_path)])
+    rc = top_cli.main(["evaluate", *argv, "--workers", "1", "--quiet", "--out", str(tmp_path)])
     _assert_one_line_error(rc, capsys.readouterr())
 
 

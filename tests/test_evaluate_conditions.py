@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+import phantom_mmac.cli as top_cli
 from phantom_mmac.envs.plant import PlantConfig
 from phantom_mmac.evaluate import cli, conditions
 from phantom_mmac.evaluate.conditions import (
@@ -199,9 +200,11 @@ def test_the_payload_step_is_claim_9s_and_its_window_follows_it():
 def test_the_full_map_is_opt_in_and_the_slice_is_in_the_default_run():
     assert "conditions_slice" in DEFAULT_SCENARIOS
     assert not {NOMINAL.name, RANDOMIZED.name} & set(DEFAULT_SCENARIOS)
-    default = cli.select_scenarios(cli.build_parser().parse_args([]))
+    default = cli.select_scenarios(top_cli.build_parser().parse_args(["evaluate"]))
     assert [s.name for s in default] == list(DEFAULT_SCENARIOS)
-    args = cli.build_parser().parse_args(["--scenario", "conditions_map", "--policy", "cac"])
+    args = top_cli.build_parser().parse_args(
+        ["evaluate", "--scenario", "conditions_map", "--policy", "cac"]
+    )
     chosen = cli.select_scenarios(args)
     assert [s.name for s in chosen] == [NOMINAL.name, RANDOMIZED.name]
     assert {r.policy for s in chosen for r in s.runs} == {"cac"}

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from phantom_mmac.evaluate import cli, orchestrate
+import phantom_mmac.cli as top_cli
+from phantom_mmac.evaluate import orchestrate
 from phantom_mmac.evaluate.orchestrate import (
     MAX_BATCH,
     SCHEDULER_SHARE,
@@ -167,11 +168,9 @@ def test_two_batches_per_task_on_a_cluster_equal_the_pool_bit_for_bit(client):
 def test_evaluate_on_a_local_cluster_writes_the_rows_of_a_local_run(tmp_path):
     argv = ["--scenario", "randomized", "--policy", "pd", "--policy", "cac", "--policy",
             "mm_instant", "--seeds", "4", "--duration", "0.5", "--quiet"]  # fmt: skip
-    assert cli.main([*argv, "--workers", "1", "--out", str(tmp_path / "pool")]) == 0
-    assert (
-        cli.main([*argv, "--workers", "2", "--scheduler", "local", "--out", str(tmp_path / "dask")])
-        == 0
-    )
+    assert top_cli.main(["evaluate", *argv, "--workers", "1", "--out", str(tmp_path / "pool")]) == 0
+    on_dask = ["--workers", "2", "--scheduler", "local", "--out", str(tmp_path / "dask")]
+    assert top_cli.main(["evaluate", *argv, *on_dask]) == 0
     pool, dask = _folder(tmp_path / "pool"), _folder(tmp_path / "dask")
     rows = (pool / "summary.csv").read_bytes()
     n_runs = len(json.loads((pool / "summary.json").read_text())["scenarios"]["randomized"]["runs"])
@@ -324,7 +323,9 @@ def test_a_dying_worker_is_replaced_and_the_rows_stay_the_same(tmp_path):
         proc.communicate(timeout=TIMEOUT)
     assert proc.returncode == 0
     local = tmp_path / "local"
-    assert cli.main([*THREE_RUNS, "--workers", "1", "--quiet", "--out", str(local)]) == 0
+    assert top_cli.main(
+        ["evaluate", *THREE_RUNS, "--workers", "1", "--quiet", "--out", str(local)]
+    ) == 0
     dask = _folder(tmp_path / "dask")
     assert (dask / "summary.csv").read_bytes() == (_folder(local) / "summary.csv").read_bytes()
     assert json.loads((dask / "summary.json").read_text())["config"]["complete"] is True

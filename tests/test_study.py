@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+import phantom_mmac.cli as top_cli
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.envs.episode import RESET_OPTION_KEYS
 from phantom_mmac.evaluate import cli
@@ -279,7 +280,7 @@ def test_a_bad_study_is_exit_2_with_one_line_naming_the_key(tmp_path, capsys, ki
     if text is not None:
         path.write_text(text)
     out = tmp_path / "results"
-    assert cli.main(["--study", str(path), "--out", str(out), "--quiet"]) == 2
+    assert top_cli.main(["evaluate", "--study", str(path), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and err.count("\n") == 1, err
     assert err.startswith("phantom-mmac evaluate: error: " + expected.format(path=path)), err
@@ -305,11 +306,13 @@ def test_scenario_picks_among_the_study_s_scenarios(tmp_path, capsys):
     path.write_text(
         "scenarios:\n  - {name: a, runs: [{policy: cac}]}\n  - {name: b, runs: [{policy: pd}]}\n"
     )
-    args = cli.build_parser().parse_args(["--study", str(path), "--scenario", "b"])
+    args = top_cli.build_parser().parse_args(["evaluate", "--study", str(path), "--scenario", "b"])
     assert [sc.name for sc in cli.select_scenarios(args)] == ["b"]
-    args = cli.build_parser().parse_args(["--study", str(path), "--duration", "2"])
+    args = top_cli.build_parser().parse_args(["evaluate", "--study", str(path), "--duration", "2"])
     assert [(sc.name, sc.duration) for sc in cli.select_scenarios(args)] == [("a", 2.0), ("b", 2.0)]
-    assert cli.main(["--study", str(path), "--scenario", "payload_step", "--quiet"]) == 2
+    assert top_cli.main(
+        ["evaluate", "--study", str(path), "--scenario", "payload_step", "--quiet"]
+    ) == 2
     assert capsys.readouterr().err == (
         f"phantom-mmac evaluate: error: --scenario payload_step: not in study {path}; its "
         "scenarios: a, b\n"
@@ -329,7 +332,9 @@ def test_a_study_error_is_a_value_error_for_library_callers(tmp_path):
 
 def _run_folder(out: Path, *argv: str) -> Path:
     common = ["--policy", "cac", "--policy", "mm_instant", "--seeds", "3", "--duration", "0.5"]
-    assert cli.main([*argv, *common, "--workers", "1", "--quiet", "--out", str(out)]) == 0
+    assert top_cli.main(
+        ["evaluate", *argv, *common, "--workers", "1", "--quiet", "--out", str(out)]
+    ) == 0
     (folder,) = out.iterdir()
     return folder
 

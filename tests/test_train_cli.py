@@ -15,9 +15,9 @@ pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 
+import phantom_mmac.cli as top_cli  # noqa: E402
 from phantom_mmac.train.agents import load_learned_policy  # noqa: E402
 from phantom_mmac.train.checkpoints import Checkpoints  # noqa: E402
-from phantom_mmac.train.cli import main  # noqa: E402
 from phantom_mmac.train.config import algorithm_class  # noqa: E402
 from phantom_mmac.train.runner import TrainingRun  # noqa: E402
 
@@ -36,6 +36,11 @@ TINY_ALGO = {
 }
 for _algo in ("sac", "td3"):
     TINY_ALGO[_algo].update(buffer_size=2000, policy_kwargs={"net_arch": [16]})
+
+
+def main(argv: list[str]) -> int:
+    """``phantom-mmac train ARGV``: its exit status."""
+    return top_cli.main(["train", *argv])
 
 
 def tiny_config(tmp_path, algo, **changes):

@@ -237,15 +237,14 @@ TINY_ALGO = {
 def test_train_smoke_run_and_evaluate(tmp_path, algo):
     import json
 
-    from phantom_mmac.evaluate.cli import main as evaluate_main
+    from phantom_mmac.cli import main
     from phantom_mmac.train.agents import SwitchingAgentPolicy, load_learned_policy
-    from phantom_mmac.train.cli import main as train_main
 
     config = tmp_path / f"tiny_{algo}.yaml"
     config.write_text(yaml.safe_dump({**TINY, "algo": TINY_ALGO[algo]}))
     run = tmp_path / "run"
     args = ["--task", "switching", "--algo", algo, "--config", str(config), "--timesteps", "500"]
-    assert train_main([*args, "--out", str(run), "--quiet"]) == 0
+    assert main(["train", *args, "--out", str(run), "--quiet"]) == 0
     for name in ("config.yaml", "model.zip", "model.json", "final_eval.json"):
         assert (run / name).is_file(), name
     meta = json.loads((run / "model.json").read_text())
@@ -256,8 +255,9 @@ def test_train_smoke_run_and_evaluate(tmp_path, algo):
     policy = load_learned_policy("switching", run / "model.zip")
     assert isinstance(policy, SwitchingAgentPolicy)
     out = tmp_path / "eval"
-    code = evaluate_main(
+    code = main(
         [
+            "evaluate",
             "--scenario", "paper_state_feedback", "--policy", f"switching:{run / 'model.zip'}",
             "--duration", "1", "--workers", "1", "--quiet", "--out", str(out),
         ]

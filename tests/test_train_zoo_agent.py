@@ -19,7 +19,7 @@ from stable_baselines3 import PPO, SAC, TD3  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
 import phantom_mmac  # noqa: F401, E402  (registers the ids)
-from phantom_mmac.evaluate import cli  # noqa: E402
+import phantom_mmac.cli as top_cli  # noqa: E402
 from phantom_mmac.evaluate.claims import compare_smaller  # noqa: E402
 from phantom_mmac.train.agents import load_learned_policy  # noqa: E402
 from phantom_mmac.train.zoo_agent import ZooPolicy, zoo_label, zoo_run  # noqa: E402
@@ -147,7 +147,7 @@ def test_evaluate_compares_a_zoo_agent_with_pd_cac_and_mm_instant(tmp_path, zoo_
     argv = ["--scenario", "randomized", "--policy", "pd", "--policy", "cac", "--policy",
             "mm_instant", "--policy", f"zoo:{folder}", "--seeds", "2", "--duration", "0.05",
             "--workers", "1", "--quiet", "--out", str(tmp_path / "out")]  # fmt: skip
-    assert cli.main(argv) == 0
+    assert top_cli.main(["evaluate", *argv]) == 0
     (run_folder,) = (tmp_path / "out").iterdir()
     summary = json.loads((run_folder / "summary.json").read_text())
     comparison = summary["learned_comparison"]
@@ -168,5 +168,5 @@ def test_evaluate_compares_a_zoo_agent_with_pd_cac_and_mm_instant(tmp_path, zoo_
     assert f"**{label}**" in report and "from scratch" in report
     bad = tmp_path / "ppo" / "nothing_here"
     bad.mkdir(parents=True)
-    assert cli.main(["--policy", f"zoo:{bad}", "--out", str(tmp_path / "o2")]) == 2
+    assert top_cli.main(["evaluate", "--policy", f"zoo:{bad}", "--out", str(tmp_path / "o2")]) == 2
     assert str(bad) in capsys.readouterr().err

@@ -2,7 +2,7 @@
 
 import sys
 
-from phantom_mmac.evaluate.cli import main
+from phantom_mmac.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(["evaluate", *sys.argv[1:]]))

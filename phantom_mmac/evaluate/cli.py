@@ -67,11 +67,6 @@ PROG = "phantom-mmac evaluate"
 # switch_count) and 1 bool (valid).
 TRACE_BYTES_PER_STEP = 28 * 8 + 2 * 8 + 1
 
-class OneLineParser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # argparse prints usage + message; we want one line
-        raise CliError(message)
-
-
 def positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -111,11 +106,10 @@ def episode_duration(text: str) -> float:
     return value
 
 
-def build_parser(prog: str = "phantom-mmac evaluate") -> OneLineParser:
-    p = OneLineParser(
-        prog=prog,
-        description="Compare policies on identical PHANToM episodes and check the paper's claims.",
-    )
+def add_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """The ``evaluate`` sub-parser, added to the ``phantom-mmac`` command's ``commands``."""
+    description = "Compare policies on identical PHANToM episodes and check the paper's claims."
+    p = commands.add_parser("evaluate", help=description, description=description)
     p.add_argument(
         "--scenario",
         action="append",
@@ -173,6 +167,7 @@ def build_parser(prog: str = "phantom-mmac evaluate") -> OneLineParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar and no printed table")
     add_scheduler_arguments(p)
+    p.set_defaults(handler=run)
     return p
 
 
@@ -270,13 +265,13 @@ def new_run_folder(parent: Path, started: _dt.datetime) -> Path:
     raise CliError(f"--out {parent}: could not create a new run folder")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``phantom-mmac evaluate`` with ``argv`` (default ``sys.argv[1:]``); returns the exit
-    status: 0, 2 for bad input (one line on stderr), 130/143 on SIGINT/SIGTERM, 1 when the
-    scheduler of ``--scheduler`` goes away."""
+def run(args: argparse.Namespace) -> int:
+    """Run the parsed ``evaluate`` command; returns the exit status: 0, 2 for bad input (one
+    line on stderr), 130/143 on SIGINT/SIGTERM, 1 when the scheduler of ``--scheduler`` goes
+    away."""
     try:
         with stop_on_signals() as stopper:
-            return _evaluate(argv, stopper)
+            return _evaluate(args, stopper)
     except CliError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
@@ -304,7 +299,6 @@ def _write(
     scenarios: list[Scenario],
     results: list[RunResult],
     args: argparse.Namespace,  # with ``workers`` as used
-    argv: Sequence[str] | None,
     started: _dt.datetime,
     interrupted: Interrupted | SchedulerLost | None,
 ) -> tuple[list[Scenario], list]:
@@ -323,9 +317,8 @@ def _write(
         if r.scenario in whole:  # a claim is judged only on a scenario whose every run finished
             metrics.setdefault(r.scenario, {})[r.label] = r.metrics
     claims = evaluate_claims(metrics)
-    command = "phantom-mmac evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
     config = {
-        "command": command.strip(),
+        "command": " ".join(["phantom-mmac", *args.argv]),
         "started_utc": started.isoformat(timespec="seconds"),
         "scenarios": [sc.describe() for sc in scenarios],
         "seeds": {sc.name: sc.seeds(args.seeds) for sc in scenarios},
@@ -394,8 +387,7 @@ def check_memory(scenarios: Sequence[Scenario], n_seeds: int | None, workers: in
             )
 
 
-def _evaluate(argv: Sequence[str] | None, stopper: Any) -> int:
-    args = build_parser().parse_args(argv)
+def _evaluate(args: argparse.Namespace, stopper: Any) -> int:
     scenarios = select_scenarios(args)
     agents = {}
     for sc in scenarios:
@@ -430,7 +422,7 @@ def _evaluate(argv: Sequence[str] | None, stopper: Any) -> int:
     try:
         with stopper.deferred():  # the files are written whole, then a signal takes effect
             scenarios, claims = _write(
-                out_dir, scenarios, results, args, argv, started, interrupted
+                out_dir, scenarios, results, args, started, interrupted
             )
     except Interrupted as stop:
         status, interrupted = stop.status, interrupted or stop

@@ -1,5 +1,8 @@
-"""``python -m phantom_mmac.train``: the ``train`` command."""
+"""``python -m phantom_mmac.train``: the same as ``phantom-mmac train``."""
 
-from phantom_mmac.train.cli import main
+import sys
 
-raise SystemExit(main())
+from phantom_mmac.cli import main
+
+if __name__ == "__main__":
+    sys.exit(main(["train", *sys.argv[1:]]))

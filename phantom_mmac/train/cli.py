@@ -17,9 +17,7 @@ import argparse
 import importlib.util
 import shlex
 import sys
-from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
 
 from phantom_mmac._runtime import Interrupted, stop_on_signals
 from phantom_mmac._validate import integer
@@ -30,17 +28,18 @@ PROG = "phantom-mmac train"
 DESCRIPTION = "Train a Stable-Baselines3 agent on a PHANToM task (see docs/training.md)."
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with the one-line error of the rest of the command (no usage dump)."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def config_overrides(args: argparse.Namespace) -> dict[str, int]:
     """The config keys the command line sets (``--timesteps``, ``--n-envs``, ``--seed``)."""
     given = (("total_timesteps", args.timesteps), ("n_envs", args.n_envs), ("seed", args.seed))
     return {key: value for key, value in given if value is not None}
+
+
+def add_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """The ``train`` sub-parser, added to the ``phantom-mmac`` command's ``commands``."""
+    parser = commands.add_parser("train", help=DESCRIPTION, description=DESCRIPTION)
+    add_train_arguments(parser)
+    parser.set_defaults(handler=run)
+    return parser
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
@@ -150,9 +149,3 @@ def _run(args: argparse.Namespace) -> int:
         print(f"saved {run_folder / 'model.zip'}", file=sys.stderr)
     return 0
 
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``phantom-mmac train`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
-    parser = _Parser(prog=PROG, description=DESCRIPTION)
-    add_train_arguments(parser)
-    return run(parser.parse_args(argv))

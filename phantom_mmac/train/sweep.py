@@ -38,9 +38,9 @@ import shlex
 import shutil
 import sys
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 from phantom_mmac._io import atomic_write, write_json
 from phantom_mmac._runtime import (
@@ -52,7 +52,7 @@ from phantom_mmac._runtime import (
     stop_on_signals,
 )
 from phantom_mmac._validate import integer
-from phantom_mmac.cluster import SchedulerLost
+from phantom_mmac.cluster import ClusterError, SchedulerLost, add_scheduler_arguments
 from phantom_mmac.train import config as cfg
 from phantom_mmac.train.sweep_config import load_sweep
 from phantom_mmac.train.sweep_report import best_row, write_report
@@ -80,16 +80,10 @@ POLL = 5.0
 NO_WORKER_TIMEOUT = 120.0
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The ``sweep`` options (with the cluster's ``--scheduler`` and TLS options)."""
-    from phantom_mmac.cluster import add_scheduler_arguments
-
-    parser = _Parser(prog=PROG, description=DESCRIPTION)
+def add_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """The ``sweep`` sub-parser, added to the ``phantom-mmac`` command's ``commands`` (with the
+    cluster's ``--scheduler`` and TLS options)."""
+    parser = commands.add_parser("sweep", help=DESCRIPTION, description=DESCRIPTION)
     parser.add_argument("--config", required=True, metavar="FILE.yaml", help="the sweep file")
     parser.add_argument(
         "--trials",
@@ -108,18 +102,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
     add_scheduler_arguments(parser)
+    parser.set_defaults(handler=run)
     return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``phantom-mmac sweep`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
-    return run(build_parser().parse_args(argv))
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the parsed command; the exit status (module docstring)."""
-    from phantom_mmac.cluster import ClusterError
-
     sweeper: _Sweeper | None = None
     try:
         with stop_on_signals() as stopper:
