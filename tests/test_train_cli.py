@@ -217,9 +217,7 @@ def test_unparsable_yaml_and_type_errors_of_argparse_exit_2(tmp_path, capsys):
     path.write_text("algo: [unclosed\n")
     assert main(["--task", "residual", "--algo", "ppo", "--config", str(path)]) == 2
     one_line_error(capsys, "not valid YAML")
-    with pytest.raises(SystemExit) as exit_info:
-        main(["--task", "residual", "--algo", "ppo", "--timesteps", "many"])
-    assert exit_info.value.code == 2
+    assert main(["--task", "residual", "--algo", "ppo", "--timesteps", "many"]) == 2
     one_line_error(capsys, "--timesteps")
 
 
