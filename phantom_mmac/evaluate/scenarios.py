@@ -3,6 +3,9 @@
 A scenario is data — env id and constructor arguments, reset options, duration, seeds, and the
 runs (a label, a policy name with overrides, and run-specific env options). Every run of a
 scenario plays the same seeds, so run k and run j face the same plants.
+
+:func:`parse_policies` reads the ``NAME`` / ``KIND:PATH`` policy syntax of both ``--policy``
+and a study file's runs.
 """
 
 from __future__ import annotations
