@@ -141,7 +141,7 @@ def import_graph() -> dict[str, set[str]]:
     is Python's doing, and a package's ``__init__`` importing its own modules is no cycle."""
     modules = {module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
     return {
-        name: {m for m in imported_targets(path.read_text(encoding="utf-8"), modules)}
+        name: imported_targets(path.read_text(encoding="utf-8"), modules)
         for name, path in modules.items()
     }
 
