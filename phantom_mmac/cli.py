@@ -1,215 +1,79 @@
-"""The ``phantom-mmac`` command: ``phantom-mmac evaluate …``, ``train …`` and ``sweep …``;
-and what they share: :class:`Interrupted` (SIGINT/SIGTERM as exit 130/143) and the claim of an
-output folder (:func:`make_folder`, :class:`FolderLock`)."""
+"""The ``phantom-mmac`` command: one argparse parser whose sub-parsers are the commands
+``evaluate``, ``train`` and ``sweep``, each added by its module's ``add_parser(commands)``
+(:mod:`phantom_mmac.evaluate.cli`, :mod:`phantom_mmac.train.cli`,
+:mod:`phantom_mmac.train.sweep`) with the function that runs it. ``python -m
+phantom_mmac.evaluate`` and ``python -m phantom_mmac.train`` come here too.
+
+This is the top of the package: no module of it imports this one. What the commands share at
+run time is in :mod:`phantom_mmac._runtime`.
+"""
 
 from __future__ import annotations
 
-import contextlib
-import os
-import signal
+import argparse
 import sys
-import threading
-from collections.abc import Iterator, Sequence
-from pathlib import Path
-from typing import Any
+from collections.abc import Sequence
+from typing import NoReturn
 
-# ---------------------------------------------------------------------------------------------
-# What both commands share: stopping on signals, and claiming an output folder.
-# ---------------------------------------------------------------------------------------------
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+from phantom_mmac._runtime import Interrupted, stop_on_signals
+
+PROG = "phantom-mmac"
 
 
-class Interrupted(BaseException):
-    """SIGINT or SIGTERM arrived: the command stops with exit status ``128 + signal number``
-    (130, 143). A BaseException like KeyboardInterrupt, so no ``except Exception`` swallows it."""
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose errors are one line, ``PROG COMMAND: error: …``, and exit status 2 (no
+    usage dump). The sub-parsers are of this class too: argparse makes them of the parent's."""
 
-    def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
 
-    @property
-    def status(self) -> int:
-        return 128 + self.signum
-
-
-class _Stopper:
-    """The handler of SIGINT and SIGTERM: raises :class:`Interrupted`, or, inside
-    :meth:`deferred`, remembers the signal and raises it when the block ends."""
-
-    def __init__(self) -> None:
-        self.depth = 0
-        self.pending: int | None = None
-
-    def __call__(self, signum: int, frame: Any) -> None:
-        if self.depth:
-            self.pending = self.pending or signum
-            return
-        raise Interrupted(signum)
-
-    @contextlib.contextmanager
-    def deferred(self) -> Iterator[None]:
-        """Signals wait until the block is done (a file set is written whole, then we stop)."""
-        self.depth += 1
-        try:
-            yield
-        finally:
-            self.depth -= 1
-        if not self.depth and self.pending is not None:
-            signum, self.pending = self.pending, None
-            raise Interrupted(signum)
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        """As argparse's, but an argument nobody takes is an error of the parser it was given
+        to: argparse would hand a sub-parser's leftovers to ``phantom-mmac``, whose message
+        would not name the command."""
+        parsed, extra = super().parse_known_args(args, namespace)
+        if extra:
+            self.error(f"unrecognized arguments: {' '.join(extra)}")
+        return parsed, extra
 
 
-@contextlib.contextmanager
-def stop_on_signals() -> Iterator[_Stopper]:
-    """Inside the block SIGINT and SIGTERM raise :class:`Interrupted` (the previous handlers
-    come back afterwards). Outside the main thread, where Python cannot install handlers,
-    the handlers stay as they are and ``deferred`` still works."""
-    stopper = _Stopper()
-    if threading.current_thread() is not threading.main_thread():
-        yield stopper
-        return
-    previous = {s: signal.signal(s, stopper) for s in STOP_SIGNALS}
-    try:
-        yield stopper
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+def build_parser() -> OneLineParser:
+    """The ``phantom-mmac`` parser with every command's sub-parser; a parsed command line's
+    ``handler`` runs it."""
+    from phantom_mmac.evaluate import cli as evaluate_cli
+    from phantom_mmac.train import cli as train_cli
+    from phantom_mmac.train import sweep
 
-
-def ignore_stop_signals() -> None:
-    """For worker processes: Ctrl-C reaches the whole process group, but only the parent
-    decides what an interruption means (it keeps what finished and ends the workers)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-class FolderError(Exception):
-    """An output folder that cannot be made, written, or is in use: one line, exit 2."""
-
-
-def check_folder(folder: Path, flag: str) -> None:
-    """FolderError (naming ``flag``) if :func:`make_folder` could not make ``folder``: it is a
-    file, lies under a file, or its nearest existing parent is not writable. Creates nothing."""
-    if folder.exists() and not folder.is_dir():
-        raise FolderError(f"{flag} {folder}: exists and is not a folder")
-    parent = folder.absolute()
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise FolderError(f"{flag} {folder}: a parent of it is a file, not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise FolderError(f"{flag} {folder}: {parent} is not writable")
-
-
-def make_folder(folder: Path, flag: str) -> bool:
-    """Create ``folder`` and its parents if needed; True if this call created it (exactly one
-    of several racing processes gets True). FolderError naming ``flag`` if it is a file, lies
-    under a file, or cannot be created or written."""
-    created = True
-    try:
-        folder.mkdir(parents=True)
-    except FileExistsError:
-        if not folder.is_dir():
-            raise FolderError(f"{flag} {folder}: exists and is not a folder") from None
-        created = False
-    except NotADirectoryError:
-        raise FolderError(f"{flag} {folder}: a parent of it is a file, not a folder") from None
-    except OSError as err:
-        raise FolderError(f"{flag} {folder}: cannot create it ({err.strerror})") from None
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise FolderError(f"{flag} {folder}: not writable")
-    return created
-
-
-def in_use(folder: Path, flag: str, owner: str) -> str:
-    """The message for a folder another process owns."""
-    return f"{flag} {folder}: in use by another run (process {owner}); nothing written"
-
-
-class FolderLock:
-    """An exclusive claim on ``folder``: ``fcntl.flock`` on ``folder/.lock``, which holds the
-    owner's pid. The kernel releases it when the owner exits, even on SIGKILL, so a lock is
-    never stale; the file itself stays (removing it would let two processes lock two inodes)."""
-
-    NAME = ".lock"
-
-    def __init__(self, folder: Path, flag: str) -> None:
-        import fcntl
-
-        self.path = folder / self.NAME
-        try:
-            self._fd: int | None = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as err:
-            why = err.strerror
-            raise FolderError(f"{flag} {folder}: cannot create {self.NAME} ({why})") from None
-        try:
-            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            owner = os.pread(self._fd, 32, 0).decode(errors="replace").strip() or "?"
-            self.release()
-            raise FolderError(in_use(folder, flag, owner)) from None
-        os.ftruncate(self._fd, 0)
-        os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
-
-    @classmethod
-    def owner(cls, folder: Path) -> str | None:
-        """The pid written by the process that holds ``folder``'s lock, None if none does."""
-        import fcntl
-
-        try:
-            fd = os.open(folder / cls.NAME, os.O_RDONLY)
-        except OSError:
-            return None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-            return None
-        except BlockingIOError:
-            return os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
-        finally:
-            os.close(fd)  # drops the shared lock taken if no one held it
-
-    def release(self) -> None:
-        """Give the folder up (closing the descriptor drops the lock)."""
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
-
-
-USAGE = "usage: phantom-mmac {evaluate,train,sweep} [options]   (phantom-mmac COMMAND --help)"
+    parser = OneLineParser(
+        prog=PROG,
+        description="PHANToM testbed: evaluate policies, train RL agents, sweep train configs.",
+    )
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for module in (evaluate_cli, train_cli, sweep):
+        module.add_parser(commands)
+    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``phantom-mmac COMMAND …``; returns the exit status (a signal while the command's
-    modules load ends it with 130/143 and one line, as it would inside the command)."""
+    """``phantom-mmac COMMAND …`` with ``argv`` (default ``sys.argv[1:]``); returns the exit
+    status: the command's, 2 (one line) for bad arguments, 0 after ``--help``. A signal while
+    the command's modules load ends it with 130/143 and one line, as it would inside the
+    command."""
+    words = list(sys.argv[1:] if argv is None else argv)
     try:
         with stop_on_signals():
-            return _dispatch(list(sys.argv[1:] if argv is None else argv))
+            parser = build_parser()
+            try:
+                args = parser.parse_args(words)
+            except SystemExit as done:  # --help (0) or a bad argument (2, its line printed)
+                return done.code if isinstance(done.code, int) else 0
+            args.argv = words  # what the run folders record as the command
+            return args.handler(args)
     except Interrupted as stop:
-        print(f"phantom-mmac: interrupted by {stop}; nothing written", file=sys.stderr)
+        print(f"{PROG}: interrupted by {stop}; nothing written", file=sys.stderr)
         return stop.status
-
-
-def _dispatch(args: list[str]) -> int:
-    if not args or args[0] in ("-h", "--help"):
-        print(USAGE)
-        return 0 if args else 2
-    command, rest = args[0], args[1:]
-    if command == "evaluate":
-        from phantom_mmac.evaluate.cli import main as evaluate_main
-
-        return evaluate_main(rest)
-    if command == "train":
-        try:
-            from phantom_mmac.train.cli import main as train_main
-        except ImportError as exc:
-            print(f"phantom-mmac train: error: needs the 'rl' extra ({exc})", file=sys.stderr)
-            return 2
-        return train_main(rest)
-    if command == "sweep":
-        from phantom_mmac.train.sweep import main as sweep_main
-
-        return sweep_main(rest)
-    print(f"phantom-mmac: error: unknown command {command!r}; {USAGE}", file=sys.stderr)
-    return 2
 
 
 if __name__ == "__main__":

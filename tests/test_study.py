@@ -14,10 +14,11 @@ from pathlib import Path
 import pytest
 import yaml
 
+import phantom_mmac.cli as top_cli
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.envs.episode import RESET_OPTION_KEYS
 from phantom_mmac.evaluate import cli
-from phantom_mmac.evaluate.scenarios import SCENARIOS, Run, Scenario
+from phantom_mmac.evaluate.scenarios import SCENARIOS, PolicyRun, Scenario, parse_policies
 from phantom_mmac.evaluate.study import (
     BUILTIN_FILES,
     SCENARIO_KEYS,
@@ -70,7 +71,7 @@ def test_the_keys_are_the_scenario_fields():
 
 def test_a_minimal_study_takes_the_scenario_defaults():
     (sc,) = parse_study({"scenarios": [{"name": "s", "runs": [{"policy": "cac"}]}]})
-    assert sc == Scenario("s", "", (Run("cac", "cac"),))
+    assert sc == Scenario("s", "", (PolicyRun("cac", "cac"),))
     assert (sc.env_id, sc.duration, sc.n_seeds, sc.seed_base) == ("PhantomTracking-v1", 24.0, 1, 0)
 
 
@@ -90,9 +91,13 @@ def test_every_key_survives_the_trip_to_yaml_and_back(tmp_path):
         event_time=2.0,
         keep_traces=2,
         runs=(
-            Run("cac Γ/10", "cac", {"gamma": 0.1 / 3, "kp": [1.0, 2.0, 3.0]}, {"delay": 1}),
-            Run("ct", "computed_torque", {"theta": tuple(1.5 * float(v) for v in NOMINAL_THETA)}),
-            Run("agent", "residual", env_options={"encoder_noise": 0.0}, model_path=str(model)),
+            PolicyRun("cac Γ/10", "cac", {"gamma": 0.1 / 3, "kp": [1.0, 2.0, 3.0]}, {"delay": 1}),
+            PolicyRun(
+                "ct", "computed_torque", {"theta": tuple(1.5 * float(v) for v in NOMINAL_THETA)}
+            ),
+            PolicyRun(
+                "agent", "residual", env_options={"encoder_noise": 0.0}, model_path=str(model)
+            ),
         ),
     )
     d = scenario_dict(sc)
@@ -128,7 +133,7 @@ def test_the_example_of_the_docs_reads_as_it_says(tmp_path, monkeypatch):
     )
     assert sc.seeds() == [30000, 30001, 30002, 30003]
     assert sc.reset_options == {"payload_schedule": ((8.0, 0.03),)}
-    assert sc.runs[2] == Run("mm_instant forgetting=1/s", "mm_instant", {"forgetting": 1.0})
+    assert sc.runs[2] == PolicyRun("mm_instant forgetting=1/s", "mm_instant", {"forgetting": 1.0})
     assert sc.runs[3].env_options == {"delay": 1} and sc.runs[3].overrides == {}
     agent = sc.runs[4]
     assert (agent.policy, agent.model_path) == (
@@ -141,7 +146,7 @@ def test_a_learned_agent_gets_the_label_the_command_line_gives_it(tmp_path):
     model = tmp_path / "best.zip"
     model.write_bytes(b"")
     (sc,) = parse_study({"scenarios": [{"name": "s", "runs": [{"policy": f"switching:{model}"}]}]})
-    (from_cli,) = cli.parse_policies([f"switching:{model}"])
+    (from_cli,) = parse_policies([f"switching:{model}"])
     assert sc.runs == (from_cli,) and from_cli.label == "switching:best"
 
 
@@ -275,7 +280,7 @@ def test_a_bad_study_is_exit_2_with_one_line_naming_the_key(tmp_path, capsys, ki
     if text is not None:
         path.write_text(text)
     out = tmp_path / "results"
-    assert cli.main(["--study", str(path), "--out", str(out), "--quiet"]) == 2
+    assert top_cli.main(["evaluate", "--study", str(path), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and err.count("\n") == 1, err
     assert err.startswith("phantom-mmac evaluate: error: " + expected.format(path=path)), err
@@ -301,11 +306,13 @@ def test_scenario_picks_among_the_study_s_scenarios(tmp_path, capsys):
     path.write_text(
         "scenarios:\n  - {name: a, runs: [{policy: cac}]}\n  - {name: b, runs: [{policy: pd}]}\n"
     )
-    args = cli.build_parser().parse_args(["--study", str(path), "--scenario", "b"])
+    args = top_cli.build_parser().parse_args(["evaluate", "--study", str(path), "--scenario", "b"])
     assert [sc.name for sc in cli.select_scenarios(args)] == ["b"]
-    args = cli.build_parser().parse_args(["--study", str(path), "--duration", "2"])
+    args = top_cli.build_parser().parse_args(["evaluate", "--study", str(path), "--duration", "2"])
     assert [(sc.name, sc.duration) for sc in cli.select_scenarios(args)] == [("a", 2.0), ("b", 2.0)]
-    assert cli.main(["--study", str(path), "--scenario", "payload_step", "--quiet"]) == 2
+    assert top_cli.main(
+        ["evaluate", "--study", str(path), "--scenario", "payload_step", "--quiet"]
+    ) == 2
     assert capsys.readouterr().err == (
         f"phantom-mmac evaluate: error: --scenario payload_step: not in study {path}; its "
         "scenarios: a, b\n"
@@ -325,7 +332,9 @@ def test_a_study_error_is_a_value_error_for_library_callers(tmp_path):
 
 def _run_folder(out: Path, *argv: str) -> Path:
     common = ["--policy", "cac", "--policy", "mm_instant", "--seeds", "3", "--duration", "0.5"]
-    assert cli.main([*argv, *common, "--workers", "1", "--quiet", "--out", str(out)]) == 0
+    assert top_cli.main(
+        ["evaluate", *argv, *common, "--workers", "1", "--quiet", "--out", str(out)]
+    ) == 0
     (folder,) = out.iterdir()
     return folder
 

@@ -15,11 +15,11 @@ pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 
+import phantom_mmac.cli as top_cli  # noqa: E402
 from phantom_mmac.train.agents import load_learned_policy  # noqa: E402
 from phantom_mmac.train.checkpoints import Checkpoints  # noqa: E402
-from phantom_mmac.train.cli import main  # noqa: E402
 from phantom_mmac.train.config import algorithm_class  # noqa: E402
-from phantom_mmac.train.runner import Run  # noqa: E402
+from phantom_mmac.train.runner import TrainingRun  # noqa: E402
 
 # Small and fast: 2 envs, 50-step episodes, frequent evaluations and checkpoints.
 TINY = {
@@ -36,6 +36,11 @@ TINY_ALGO = {
 }
 for _algo in ("sac", "td3"):
     TINY_ALGO[_algo].update(buffer_size=2000, policy_kwargs={"net_arch": [16]})
+
+
+def main(argv: list[str]) -> int:
+    """``phantom-mmac train ARGV``: its exit status."""
+    return top_cli.main(["train", *argv])
 
 
 def tiny_config(tmp_path, algo, **changes):
@@ -110,10 +115,10 @@ class Capture(BaseCallback):
 def test_resume_continues_the_interrupted_run_exactly(tmp_path, algo):
     total = {"total_timesteps": 1024}
     config = tiny_config(tmp_path, algo)
-    whole = Run.create("residual", algo, config, total, tmp_path / "whole")
+    whole = TrainingRun.create("residual", algo, config, total, tmp_path / "whole")
     whole.train(quiet=True)
 
-    cut = Run.create("residual", algo, config, total, tmp_path / "cut")
+    cut = TrainingRun.create("residual", algo, config, total, tmp_path / "cut")
     with pytest.raises(KeyboardInterrupt):
         cut.train(quiet=True, callbacks=[Interrupt(at=700)])
     saved = cut.checkpoints.latest()
@@ -122,7 +127,7 @@ def test_resume_continues_the_interrupted_run_exactly(tmp_path, algo):
     cls = algorithm_class(algo)
     checkpoint = cls.load(saved / "model.zip")
     capture = Capture()
-    Run.open(tmp_path / "cut").train(resume=True, quiet=True, callbacks=[capture])
+    TrainingRun.open(tmp_path / "cut").train(resume=True, quiet=True, callbacks=[capture])
     assert capture.start_timesteps == checkpoint.num_timesteps < 700
     params = checkpoint.policy.state_dict()
     assert all(torch.equal(capture.start_params[k], params[k]) for k in params)
@@ -212,9 +217,7 @@ def test_unparsable_yaml_and_type_errors_of_argparse_exit_2(tmp_path, capsys):
     path.write_text("algo: [unclosed\n")
     assert main(["--task", "residual", "--algo", "ppo", "--config", str(path)]) == 2
     one_line_error(capsys, "not valid YAML")
-    with pytest.raises(SystemExit) as exit_info:
-        main(["--task", "residual", "--algo", "ppo", "--timesteps", "many"])
-    assert exit_info.value.code == 2
+    assert main(["--task", "residual", "--algo", "ppo", "--timesteps", "many"]) == 2
     one_line_error(capsys, "--timesteps")
 
 

@@ -32,53 +32,40 @@ import datetime as _dt
 import math
 import os
 import sys
-import zipfile
-import zlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from phantom_mmac.cli import FolderError, Interrupted, make_folder, stop_on_signals
-from phantom_mmac.cluster import ClusterError, add_scheduler_arguments, open_client
+from phantom_mmac._runtime import CliError, FolderError, Interrupted, make_folder, stop_on_signals
+from phantom_mmac.cluster import (
+    ClusterError,
+    SchedulerLost,
+    add_scheduler_arguments,
+    open_client,
+)
 from phantom_mmac.evaluate.claims import evaluate_claims
-from phantom_mmac.evaluate.orchestrate import ClusterLost, n_cluster_workers, run_all
+from phantom_mmac.evaluate.orchestrate import n_cluster_workers, run_all
 from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult
 from phantom_mmac.evaluate.scenarios import (
     DEFAULT_SCENARIOS,
+    LEARNED_SCENARIOS,
+    MAX_SEEDS,
     SCENARIO_GROUPS,
     SCENARIOS,
-    Run,
+    PolicyRun,
     Scenario,
-    default_run,
+    parse_policies,
 )
 from phantom_mmac.policies.registry import POLICY_NAMES
 from phantom_mmac.pretrained import rl_available, shipped_agents
 
-LEARNED_KINDS = ("residual", "switching", "zoo")
 MIN_DURATION = 0.005  # s: one control period
 MAX_DURATION = 86_400.0  # s: one day, 17.28 M control steps
-# Scenario seed ranges start 10000 apart (paper 0, held-out 10000, conditions 20000): with at
-# most this many, a scenario never plays the seeds of the next block.
-MAX_SEEDS = 10_000
 PROG = "phantom-mmac evaluate"
 # Bytes per episode and control step of the traces runner.play holds for a batch: 28 float64
 # (error, q, q_des, tau: 3 each; theta, theta_hat: 8 each), 2 int64 (active_candidate,
 # switch_count) and 1 bool (valid).
 TRACE_BYTES_PER_STEP = 28 * 8 + 2 * 8 + 1
-# members every Stable-Baselines3 model zip has (SB3 save_to_zip_file)
-SB3_MEMBERS = ("data", "policy.pth")
-# where the shipped agents join a default run: the paper's experiment and the held-out plants
-LEARNED_SCENARIOS = ("paper_state_feedback", "randomized")
-
-
-class CliError(Exception):
-    """A bad command line: reported as one line, exit status 2."""
-
-
-class OneLineParser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # argparse prints usage + message; we want one line
-        raise CliError(message)
-
 
 def positive_int(text: str) -> int:
     try:
@@ -119,11 +106,10 @@ def episode_duration(text: str) -> float:
     return value
 
 
-def build_parser(prog: str = "phantom-mmac evaluate") -> OneLineParser:
-    p = OneLineParser(
-        prog=prog,
-        description="Compare policies on identical PHANToM episodes and check the paper's claims.",
-    )
+def add_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """The ``evaluate`` sub-parser, added to the ``phantom-mmac`` command's ``commands``."""
+    description = "Compare policies on identical PHANToM episodes and check the paper's claims."
+    p = commands.add_parser("evaluate", help=description, description=description)
     p.add_argument(
         "--scenario",
         action="append",
@@ -181,68 +167,22 @@ def build_parser(prog: str = "phantom-mmac evaluate") -> OneLineParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar and no printed table")
     add_scheduler_arguments(p)
+    p.set_defaults(handler=run)
     return p
 
 
-def parse_policies(specs: Sequence[str]) -> list[Run]:
-    runs = []
-    for spec in specs:
-        name, _, path = spec.partition(":")
-        if path:
-            if name not in LEARNED_KINDS:
-                raise CliError(f"--policy {spec}: a model path goes with {LEARNED_KINDS}")
-            model = Path(path)
-            is_zoo = name == "zoo"  # an rl-zoo3 run folder (train/zoo_agent.py), not a file
-            if not (model.is_dir() if is_zoo else model.is_file()) or not os.access(model, os.R_OK):
-                kind = "folder" if is_zoo else "file"
-                raise CliError(f"--policy {spec}: cannot read model {kind} {path}")
-            label = f"{name}:{model.stem}"
-            if is_zoo:
-                from phantom_mmac.train.zoo_agent import zoo_label
-
-                label = zoo_label(model)
-            runs.append(Run(label, name, model_path=str(model)))
-        elif name in POLICY_NAMES:
-            runs.append(default_run(name))
-        elif name in LEARNED_KINDS:
-            raise CliError(f"--policy {name} needs a model path: {name}:PATH")
-        else:
-            raise CliError(
-                f"--policy {spec}: unknown policy; accepted: {', '.join(POLICY_NAMES)}, "
-                f"or {'/'.join(LEARNED_KINDS)}:PATH"
-            )
-    return runs
-
-
-def check_agent(run: Run) -> None:
-    """CliError unless the learned agent of ``run`` can be loaded: its metadata names the
-    run's task and the current observation layout, and its zip is whole (table of contents,
-    SB3's members, every member's CRC). Nothing is unpickled here."""
-    from phantom_mmac.train.metadata import check_metadata, read_metadata
-    from phantom_mmac.train.tasks import get_task
-
+def check_agent(run: PolicyRun) -> None:
+    """CliError unless the learned agent of ``run`` can be loaded (the rl extra is installed,
+    :func:`~phantom_mmac.train.agents.check_saved_agent` passes). Nothing is unpickled here."""
     what = f"--policy {run.policy}:{run.model_path}"
     if not rl_available():
         raise CliError(f"{what}: learned agents need the 'rl' extra (torch, stable_baselines3)")
-    model = Path(str(run.model_path))
-    try:
-        if run.policy == "zoo":  # no metadata: the folder's files, then its zip as below
-            from phantom_mmac.train.zoo_agent import zoo_run
+    from phantom_mmac.train.agents import check_saved_agent
 
-            model = zoo_run(model).model
-        else:
-            check_metadata(read_metadata(model), run.policy, get_task(run.policy).obs_layout, model)
-        with zipfile.ZipFile(model) as archive:
-            missing = [m for m in SB3_MEMBERS if m not in archive.namelist()]
-            broken = archive.testzip()
+    try:
+        check_saved_agent(run.policy, str(run.model_path))
     except ValueError as err:
         raise CliError(f"{what}: {err}") from None
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as err:
-        raise CliError(f"{what}: {model} is not a readable zip ({err})") from None
-    if missing:
-        raise CliError(f"{what}: {model} is not a Stable-Baselines3 model (no {missing[0]})")
-    if broken is not None:
-        raise CliError(f"{what}: {model} is corrupt ({broken} fails its checksum)")
 
 
 def with_shipped_agents(sc: Scenario) -> Scenario:
@@ -250,7 +190,9 @@ def with_shipped_agents(sc: Scenario) -> Scenario:
     comparison scenarios), when the ``rl`` extra is installed."""
     if sc.name not in LEARNED_SCENARIOS or not rl_available():
         return sc
-    shipped = tuple(Run(path.stem, kind, model_path=str(path)) for kind, path in shipped_agents())
+    shipped = tuple(
+        PolicyRun(path.stem, kind, model_path=str(path)) for kind, path in shipped_agents()
+    )
     return sc.with_runs(sc.runs + shipped)
 
 
@@ -323,19 +265,19 @@ def new_run_folder(parent: Path, started: _dt.datetime) -> Path:
     raise CliError(f"--out {parent}: could not create a new run folder")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``phantom-mmac evaluate`` with ``argv`` (default ``sys.argv[1:]``); returns the exit
-    status: 0, 2 for bad input (one line on stderr), 130/143 on SIGINT/SIGTERM, 1 when the
-    scheduler of ``--scheduler`` goes away."""
+def run(args: argparse.Namespace) -> int:
+    """Run the parsed ``evaluate`` command; returns the exit status: 0, 2 for bad input (one
+    line on stderr), 130/143 on SIGINT/SIGTERM, 1 when the scheduler of ``--scheduler`` goes
+    away."""
     try:
         with stop_on_signals() as stopper:
-            return _evaluate(argv, stopper)
+            return _evaluate(args, stopper)
     except CliError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     except ClusterError as exc:  # the scheduler went away before a run finished
         print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return ClusterLost.status
+        return SchedulerLost.status
     except Interrupted as stop:
         message = f"{PROG}: interrupted by {stop} before a run finished; nothing written"
         print(message, file=sys.stderr)
@@ -357,9 +299,8 @@ def _write(
     scenarios: list[Scenario],
     results: list[RunResult],
     args: argparse.Namespace,  # with ``workers`` as used
-    argv: Sequence[str] | None,
     started: _dt.datetime,
-    interrupted: Interrupted | ClusterLost | None,
+    interrupted: Interrupted | SchedulerLost | None,
 ) -> tuple[list[Scenario], list]:
     """Judge the claims and write the run folder; after an interruption only the finished runs
     (and their scenarios), marked incomplete. Returns the scenarios written and the claims."""
@@ -376,9 +317,8 @@ def _write(
         if r.scenario in whole:  # a claim is judged only on a scenario whose every run finished
             metrics.setdefault(r.scenario, {})[r.label] = r.metrics
     claims = evaluate_claims(metrics)
-    command = "phantom-mmac evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
     config = {
-        "command": command.strip(),
+        "command": " ".join(["phantom-mmac", *args.argv]),
         "started_utc": started.isoformat(timespec="seconds"),
         "scenarios": [sc.describe() for sc in scenarios],
         "seeds": {sc.name: sc.seeds(args.seeds) for sc in scenarios},
@@ -405,10 +345,10 @@ def _write(
     return scenarios, claims
 
 
-def stopped_by(stop: Interrupted | ClusterLost, scheduler: str | None) -> tuple[str, str]:
+def stopped_by(stop: Interrupted | SchedulerLost, scheduler: str | None) -> tuple[str, str]:
     """What ended an evaluation early: as said on stderr and in report.md, and as
     ``config.interrupted_by`` (the signal's name, or the lost scheduler)."""
-    if isinstance(stop, ClusterLost):
+    if isinstance(stop, SchedulerLost):
         return f"--scheduler {scheduler}: lost the scheduler", f"lost scheduler {scheduler}"
     return f"interrupted by {stop}", str(stop)
 
@@ -447,8 +387,7 @@ def check_memory(scenarios: Sequence[Scenario], n_seeds: int | None, workers: in
             )
 
 
-def _evaluate(argv: Sequence[str] | None, stopper: Any) -> int:
-    args = build_parser().parse_args(argv)
+def _evaluate(args: argparse.Namespace, stopper: Any) -> int:
     scenarios = select_scenarios(args)
     agents = {}
     for sc in scenarios:
@@ -470,11 +409,11 @@ def _evaluate(argv: Sequence[str] | None, stopper: Any) -> int:
         out_dir = new_run_folder(args.out, started)
         try:
             results = run_all(scenarios, args.seeds, args.workers, args.quiet, client)
-        except (Interrupted, ClusterLost) as stop:
+        except (Interrupted, SchedulerLost) as stop:
             results = getattr(stop, "finished", [])
             if not results:
                 out_dir.rmdir()  # ours and still empty
-                if isinstance(stop, ClusterLost):
+                if isinstance(stop, SchedulerLost):
                     what = stopped_by(stop, args.scheduler)[0]
                     raise ClusterError(f"{what} before a run finished; nothing written") from None
                 raise
@@ -483,7 +422,7 @@ def _evaluate(argv: Sequence[str] | None, stopper: Any) -> int:
     try:
         with stopper.deferred():  # the files are written whole, then a signal takes effect
             scenarios, claims = _write(
-                out_dir, scenarios, results, args, argv, started, interrupted
+                out_dir, scenarios, results, args, started, interrupted
             )
     except Interrupted as stop:
         status, interrupted = stop.status, interrupted or stop

@@ -41,12 +41,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from phantom_mmac.evaluate.scenarios import Run, default_run
+from phantom_mmac.evaluate.scenarios import LEARNED_KINDS, PolicyRun, default_run
 from phantom_mmac.policies.contract import is_policy
 from phantom_mmac.policies.registry import POLICY_DESCRIPTIONS, POLICY_NAMES
 
 ENTRY_POINT_GROUP = "phantom_mmac.policies"
-LEARNED_KINDS = ("residual", "switching", "zoo")
 SB3_PREFIX = "sb3"
 
 BUILT_IN = "built-in"
@@ -126,15 +125,15 @@ class PolicySource:
             return False
         return b"__main__" not in data
 
-    def run(self, label: str) -> Run:
+    def run(self, label: str) -> PolicyRun:
         """The evaluation run of this policy under ``label``: built-in names and learned agents
         as ``phantom-mmac evaluate --policy`` plays them, the rest through their factory."""
         if self.kind == BUILT_IN:
             return dataclasses.replace(default_run(self.target), label=label)
         if self.kind == LEARNED:
             kind, path = self.target
-            return Run(label, kind, model_path=path)
-        return Run(label, self.spec, factory=self)
+            return PolicyRun(label, kind, model_path=path)
+        return PolicyRun(label, self.spec, factory=self)
 
 
 def _cause(err: BaseException) -> str:

@@ -3,17 +3,23 @@
 A scenario is data — env id and constructor arguments, reset options, duration, seeds, and the
 runs (a label, a policy name with overrides, and run-specific env options). Every run of a
 scenario plays the same seeds, so run k and run j face the same plants.
+
+:func:`parse_policies` reads the ``NAME`` / ``KIND:PATH`` policy syntax of both ``--policy``
+and a study file's runs.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Mapping
+import os
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from phantom_mmac._io import jsonable
+from phantom_mmac._runtime import CliError
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.evaluate import conditions
 from phantom_mmac.policies import presets
@@ -21,6 +27,13 @@ from phantom_mmac.policies.registry import POLICY_NAMES
 
 REFERENCE_PERIOD = 8.0  # s, the paper's square wave
 HELD_OUT_SEED_BASE = 10_000
+# Scenario seed ranges start 10000 apart (paper 0, held-out 10000, conditions 20000): with at
+# most this many, a scenario never plays the seeds of the next block.
+MAX_SEEDS = 10_000
+#: the policies given by a model path (``KIND:PATH``): learned agents
+LEARNED_KINDS = ("residual", "switching", "zoo")
+# where the shipped agents join a default run: the paper's experiment and the held-out plants
+LEARNED_SCENARIOS = ("paper_state_feedback", "randomized")
 
 
 def canonical(value: Any) -> Any:
@@ -35,8 +48,10 @@ def canonical(value: Any) -> Any:
 
 
 @dataclasses.dataclass(frozen=True)
-class Run:
-    """One policy configuration inside a scenario."""
+class PolicyRun:
+    """One run of a scenario: the policy it plays (a fixed controller by name with its
+    ``overrides``, or a learned agent from ``model_path``), under ``label``, with its
+    ``env_options``."""
 
     label: str
     policy: str
@@ -66,7 +81,7 @@ class Run:
 class Scenario:
     name: str
     description: str
-    runs: tuple[Run, ...]
+    runs: tuple[PolicyRun, ...]
     env_id: str = "PhantomTracking-v1"
     env_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     reset_options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
@@ -85,7 +100,7 @@ class Scenario:
     def seeds(self, n_seeds: int | None = None) -> list[int]:
         return [self.seed_base + i for i in range(n_seeds or self.n_seeds)]
 
-    def with_runs(self, runs: tuple[Run, ...]) -> Scenario:
+    def with_runs(self, runs: tuple[PolicyRun, ...]) -> Scenario:
         return dataclasses.replace(self, runs=runs)
 
     def describe(self) -> dict[str, Any]:
@@ -106,9 +121,40 @@ _NOMINAL = tuple(float(v) for v in NOMINAL_THETA)
 _GAMMA_SF = float(presets.GAMMA_STATE_FEEDBACK[0, 0])
 
 
-def default_run(name: str) -> Run:
+def default_run(name: str) -> PolicyRun:
     """The run of a fixed policy by name with the scenario-independent defaults."""
-    return Run(name, name, {"theta": _NOMINAL} if name == "computed_torque" else {})
+    return PolicyRun(name, name, {"theta": _NOMINAL} if name == "computed_torque" else {})
+
+
+def parse_policies(specs: Sequence[str]) -> list[PolicyRun]:
+    """The runs of ``--policy`` specs (``NAME`` or ``KIND:PATH``, the syntax of a study's
+    ``policy`` key too); CliError ("--policy SPEC: ...") for an unknown policy or an
+    unreadable model path. A learned agent's files are checked later (evaluate's
+    ``check_agent``)."""
+    runs = []
+    for spec in specs:
+        name, _, path = spec.partition(":")
+        if path:
+            if name not in LEARNED_KINDS:
+                raise CliError(f"--policy {spec}: a model path goes with {LEARNED_KINDS}")
+            model = Path(path)
+            is_zoo = name == "zoo"  # an rl-zoo3 run folder (train/zoo_agent.py), not a file
+            if not (model.is_dir() if is_zoo else model.is_file()) or not os.access(model, os.R_OK):
+                kind = "folder" if is_zoo else "file"
+                raise CliError(f"--policy {spec}: cannot read model {kind} {path}")
+            from phantom_mmac.train.agents import agent_label
+
+            runs.append(PolicyRun(agent_label(name, model), name, model_path=str(model)))
+        elif name in POLICY_NAMES:
+            runs.append(default_run(name))
+        elif name in LEARNED_KINDS:
+            raise CliError(f"--policy {name} needs a model path: {name}:PATH")
+        else:
+            raise CliError(
+                f"--policy {spec}: unknown policy; accepted: {', '.join(POLICY_NAMES)}, "
+                f"or {'/'.join(LEARNED_KINDS)}:PATH"
+            )
+    return runs
 
 
 # +50 g: with +100 g, joint 2's gravity torque (≈0.30 N·m) would sit at its 0.32 N·m limit
@@ -127,13 +173,13 @@ PAPER_STATE_FEEDBACK = Scenario(
         "computed torque (true nominal theta) as lower and upper references, and Algorithm 1."
     ),
     runs=(
-        Run("pd", "pd"),
-        Run("computed_torque", "computed_torque", {"theta": _NOMINAL}),
-        Run("cac", "cac"),
-        Run("mm_instant", "mm_instant"),
-        Run("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),
-        Run("mm_prerouted", "mm_prerouted"),
-        Run("mm_robust", "mm_robust"),  # beyond the paper (docs/controllers.md)
+        PolicyRun("pd", "pd"),
+        PolicyRun("computed_torque", "computed_torque", {"theta": _NOMINAL}),
+        PolicyRun("cac", "cac"),
+        PolicyRun("mm_instant", "mm_instant"),
+        PolicyRun("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),
+        PolicyRun("mm_prerouted", "mm_prerouted"),
+        PolicyRun("mm_robust", "mm_robust"),  # beyond the paper (docs/controllers.md)
     ),
 )
 
@@ -144,10 +190,10 @@ PAPER_OUTPUT_FEEDBACK = Scenario(
         "eps = 0.05) and Gamma = I in mN m units; CAOFB against Theorem 3 (mm_instant_ofb)."
     ),
     runs=(
-        Run("cac_ofb", "cac_ofb"),
-        Run("mm_instant_ofb", "mm_instant_ofb"),
-        Run("mm_prerouted_ofb", "mm_prerouted_ofb"),
-        Run("mm_robust_ofb", "mm_robust_ofb"),  # beyond the paper (docs/controllers.md)
+        PolicyRun("cac_ofb", "cac_ofb"),
+        PolicyRun("mm_instant_ofb", "mm_instant_ofb"),
+        PolicyRun("mm_prerouted_ofb", "mm_prerouted_ofb"),
+        PolicyRun("mm_robust_ofb", "mm_robust_ofb"),  # beyond the paper (docs/controllers.md)
     ),
 )
 
@@ -160,7 +206,7 @@ OBSERVER_EPSILON = Scenario(
         "delay."
     ),
     runs=tuple(
-        Run(
+        PolicyRun(
             f"cac_ofb eps={eps:g} {disc} delay={delay}",
             "cac_ofb",
             # the study includes Euler's unstable ε (< 0.03665 s, see HighGainObserver)
@@ -182,14 +228,14 @@ PAYLOAD_STEP = Scenario(
     reset_options={"payload_schedule": [(PAYLOAD_STEP_TIME, PAYLOAD_STEP_KG)]},
     event_time=PAYLOAD_STEP_TIME,
     runs=(
-        Run("cac", "cac"),
-        Run("mm_instant", "mm_instant"),
-        Run("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),
+        PolicyRun("cac", "cac"),
+        PolicyRun("mm_instant", "mm_instant"),
+        PolicyRun("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),
         # claim 9 with a regression that forgets pre-change data (a departure from the paper)
-        Run("mm_instant forgetting=1/s", "mm_instant", {"forgetting": 1.0}),
-        Run("mm_prerouted", "mm_prerouted"),
-        Run("cac_ofb", "cac_ofb"),
-        Run("mm_instant_ofb", "mm_instant_ofb"),
+        PolicyRun("mm_instant forgetting=1/s", "mm_instant", {"forgetting": 1.0}),
+        PolicyRun("mm_prerouted", "mm_prerouted"),
+        PolicyRun("cac_ofb", "cac_ofb"),
+        PolicyRun("mm_instant_ofb", "mm_instant_ofb"),
     ),
 )
 
@@ -203,11 +249,11 @@ FRICTION_STEP = Scenario(
     reset_options={"friction_schedule": [(FRICTION_STEP_TIME, FRICTION_STEP_FACTOR)]},
     event_time=FRICTION_STEP_TIME,
     runs=(
-        Run("cac", "cac"),
-        Run("mm_instant", "mm_instant"),
-        Run("mm_prerouted", "mm_prerouted"),
-        Run("cac_ofb", "cac_ofb"),
-        Run("mm_instant_ofb", "mm_instant_ofb"),
+        PolicyRun("cac", "cac"),
+        PolicyRun("mm_instant", "mm_instant"),
+        PolicyRun("mm_prerouted", "mm_prerouted"),
+        PolicyRun("cac_ofb", "cac_ofb"),
+        PolicyRun("mm_instant_ofb", "mm_instant_ofb"),
     ),
 )
 
@@ -218,16 +264,16 @@ GAIN_REDUCTION = Scenario(
         "mm_instant at Gamma/10 and Gamma/100, and both with K_P, K_D halved."
     ),
     runs=(
-        Run("cac Gamma", "cac"),
-        Run("cac Gamma/10", "cac", {"gamma": _GAMMA_SF / 10}),
-        Run("mm_instant Gamma/10", "mm_instant", {"gamma": _GAMMA_SF / 10}),
-        Run("mm_instant Gamma/100", "mm_instant", {"gamma": _GAMMA_SF / 100}),
-        Run(
+        PolicyRun("cac Gamma", "cac"),
+        PolicyRun("cac Gamma/10", "cac", {"gamma": _GAMMA_SF / 10}),
+        PolicyRun("mm_instant Gamma/10", "mm_instant", {"gamma": _GAMMA_SF / 10}),
+        PolicyRun("mm_instant Gamma/100", "mm_instant", {"gamma": _GAMMA_SF / 100}),
+        PolicyRun(
             "cac Kp,Kd/2",
             "cac",
             {"kp": (np.diag(presets.KP) / 2).tolist(), "kd": (np.diag(presets.KD) / 2).tolist()},
         ),
-        Run(
+        PolicyRun(
             "mm_instant Kp,Kd/2 Gamma/10",
             "mm_instant",
             {
@@ -254,13 +300,13 @@ RANDOMIZED = Scenario(
     keep_traces=0,
     # claim 1 under both gates here too
     runs=tuple(default_run(name) for name in POLICY_NAMES)
-    + (Run("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),),
+    + (PolicyRun("mm_instant gate=identified", "mm_instant", {"gate": "identified"}),),
 )
 
 
 
-def _conditions_runs(cells: tuple[conditions.Cell, ...]) -> tuple[Run, ...]:
-    return tuple(Run(**spec) for spec in conditions.run_specs(cells))
+def _conditions_runs(cells: tuple[conditions.Cell, ...]) -> tuple[PolicyRun, ...]:
+    return tuple(PolicyRun(**spec) for spec in conditions.run_specs(cells))
 
 
 _CONDITIONS_TEXT = (

@@ -19,7 +19,7 @@ arguments come from :mod:`~phantom_mmac.train.sb3_setup`, the saved agents' file
 :mod:`~phantom_mmac.train.agent_files`, ``final_eval.json`` from
 :mod:`~phantom_mmac.train.final_eval`.
 
-A process owns its run folder while it works in it (:class:`~phantom_mmac.cli.FolderLock` on
+A process owns its run folder while it works in it (:class:`~phantom_mmac._runtime.FolderLock` on
 ``RUN/.lock``): a second ``train`` into the same folder is refused before it writes anything.
 A run interrupted before its first checkpoint is resumed from step 0 with its saved config.
 """
@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from phantom_mmac._io import TMP_FILE_PATTERN, atomic_write, provenance, write_json
-from phantom_mmac.cli import FolderError, FolderLock, check_folder, in_use, make_folder
+from phantom_mmac._runtime import FolderError, FolderLock, check_folder, in_use, make_folder
 from phantom_mmac.train import config as cfg
 from phantom_mmac.train.agent_files import agent_metadata, save_agent
 from phantom_mmac.train.checkpoints import Checkpoints
@@ -54,7 +54,7 @@ if TYPE_CHECKING:  # torch and SB3 load only when training starts
     from stable_baselines3.common.base_class import BaseAlgorithm
 
 
-class Run:
+class TrainingRun:
     """One run folder: its task, algorithm and resolved config, and the training loop."""
 
     def __init__(self, folder: Path, task: str, algo: str, config: Mapping[str, Any]) -> None:
@@ -94,7 +94,7 @@ class Run:
         user_config: str | Path | None,
         overrides: Mapping[str, Any],
         out: str | Path | None,
-    ) -> Run:
+    ) -> TrainingRun:
         """A new run: checks task/algo compatibility and the config, makes the folder."""
         spec = get_task(task)
         check_algorithm(spec, algo)
@@ -131,7 +131,7 @@ class Run:
         return run
 
     @classmethod
-    def open(cls, folder: str | Path) -> Run:
+    def open(cls, folder: str | Path) -> TrainingRun:
         """An existing run folder (for ``--resume``)."""
         folder = Path(folder)
         if not (folder / "config.yaml").is_file():
@@ -160,7 +160,7 @@ class Run:
     ) -> dict[str, Any]:
         """Train to ``total_timesteps`` (from the latest checkpoint if ``resume``), save the
         final model, evaluate; returns the final evaluation. ``callbacks``: extra SB3 callbacks.
-        A ``KeyboardInterrupt`` (or :class:`~phantom_mmac.cli.Interrupted`) propagates and
+        A ``KeyboardInterrupt`` (or :class:`~phantom_mmac._runtime.Interrupted`) propagates and
         leaves the last checkpoint as it was; the run folder is released either way."""
         try:
             return self._train(resume, quiet, callbacks)

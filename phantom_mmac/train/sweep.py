@@ -4,8 +4,8 @@
                        [--out DIR] [--scheduler ADDRESS [--workers K]] [--quiet]
 
 The sweep file (:mod:`phantom_mmac.train.sweep_config`) holds the base training config, the
-search space and the objective. Each trial is a ``train`` run (:meth:`Run.create` and
-:meth:`Run.train`, nothing reimplemented) into its own folder of the sweep folder::
+search space and the objective. Each trial is a ``train`` run (:meth:`TrainingRun.create` and
+:meth:`TrainingRun.train`, nothing reimplemented) into its own folder of the sweep folder::
 
     SWEEP/
       study.db             the Optuna storage (default; --storage: any Optuna RDB URL)
@@ -38,13 +38,12 @@ import shlex
 import shutil
 import sys
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 from phantom_mmac._io import atomic_write, write_json
-from phantom_mmac._validate import integer
-from phantom_mmac.cli import (
+from phantom_mmac._runtime import (
     FolderError,
     FolderLock,
     Interrupted,
@@ -52,6 +51,8 @@ from phantom_mmac.cli import (
     make_folder,
     stop_on_signals,
 )
+from phantom_mmac._validate import integer
+from phantom_mmac.cluster import ClusterError, SchedulerLost, add_scheduler_arguments
 from phantom_mmac.train import config as cfg
 from phantom_mmac.train.sweep_config import load_sweep
 from phantom_mmac.train.sweep_report import best_row, write_report
@@ -79,20 +80,10 @@ POLL = 5.0
 NO_WORKER_TIMEOUT = 120.0
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-class SchedulerLost(Exception):
-    """The cluster's scheduler went away while trials ran (exit 1)."""
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The ``sweep`` options (with the cluster's ``--scheduler`` and TLS options)."""
-    from phantom_mmac.cluster import add_scheduler_arguments
-
-    parser = _Parser(prog=PROG, description=DESCRIPTION)
+def add_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """The ``sweep`` sub-parser, added to the ``phantom-mmac`` command's ``commands`` (with the
+    cluster's ``--scheduler`` and TLS options)."""
+    parser = commands.add_parser("sweep", help=DESCRIPTION, description=DESCRIPTION)
     parser.add_argument("--config", required=True, metavar="FILE.yaml", help="the sweep file")
     parser.add_argument(
         "--trials",
@@ -111,18 +102,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
     add_scheduler_arguments(parser)
+    parser.set_defaults(handler=run)
     return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``phantom-mmac sweep`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
-    return run(build_parser().parse_args(argv))
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the parsed command; the exit status (module docstring)."""
-    from phantom_mmac.cluster import ClusterError
-
     sweeper: _Sweeper | None = None
     try:
         with stop_on_signals() as stopper:
@@ -136,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     except SchedulerLost as err:
         assert sweeper is not None
         print(f"{PROG}: {err}; {sweeper.continue_hint()}", file=sys.stderr)
-        return 1
+        return err.status
     except (Interrupted, KeyboardInterrupt) as stop:
         name = str(stop) if isinstance(stop, Interrupted) else "SIGINT"
         status = stop.status if isinstance(stop, Interrupted) else 130
@@ -158,7 +143,7 @@ def run_trial(task: str, algo: str, overlay: Mapping[str, Any], folder: str) -> 
     next to it as ``<folder>.yaml``); returns ``{"final_eval": final_eval.json, "seconds":
     wall time}``. A folder an earlier attempt of the same trial left (a worker that died) is
     removed first, unless a live process still owns it."""
-    from phantom_mmac.train.runner import Run
+    from phantom_mmac.train.runner import TrainingRun
 
     path = Path(folder)
     if path.exists():
@@ -169,7 +154,7 @@ def run_trial(task: str, algo: str, overlay: Mapping[str, Any], folder: str) -> 
     overlay_file = path.with_suffix(".yaml")
     atomic_write(overlay_file, cfg.dump(overlay))
     start = time.perf_counter()
-    result = Run.create(task, algo, overlay_file, {}, path).train(quiet=True)
+    result = TrainingRun.create(task, algo, overlay_file, {}, path).train(quiet=True)
     return {"final_eval": result, "seconds": time.perf_counter() - start}
 
 
