@@ -73,7 +73,7 @@ def train_seconds(algo: str, kind: str, config: dict, timesteps: int) -> float:
 
 
 def shipped_config(algo: str) -> dict:
-    config = cfg.resolve("residual", algo, cfg.algorithm_class(algo), overrides={"n_envs": N_ENVS})
+    config = cfg.resolve("residual", algo, overrides={"n_envs": N_ENVS})
     if algo in cfg.OFF_POLICY:
         config["algo"]["learning_starts"] = 0
     return config

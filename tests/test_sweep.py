@@ -22,7 +22,6 @@ import phantom_mmac.cli as top_cli  # noqa: E402
 from phantom_mmac.train import config as cfg  # noqa: E402
 from phantom_mmac.train import sweep  # noqa: E402
 from phantom_mmac.train.sweep_config import load_sweep  # noqa: E402
-from phantom_mmac.train.tasks import get_task  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 # Tiny trials (about a second each): 2 envs, 50-step episodes, 200 steps, 2 held-out plants.
@@ -126,10 +125,7 @@ def test_storage_table_and_run_folders_agree(two_trials):
         assert json.loads(row["algo.policy_kwargs.net_arch"]) == net_arch
         # the trial's overlay file is a train --config that resolves to the run's config
         overlay = run.with_suffix(".yaml")
-        env_defaults = get_task("residual").env_defaults()
-        again = cfg.resolve(
-            "residual", "sac", cfg.algorithm_class("sac"), overlay, {}, env_defaults
-        )
+        again = cfg.resolve("residual", "sac", overlay, {})
         # (SB3's SAC writes use_sde into the policy_kwargs it is given, and config.yaml is
         # written after the model is built)
         resolved["algo"]["policy_kwargs"].pop("use_sde", None)

@@ -45,12 +45,9 @@ def resolved_command_config(command: str) -> dict:
     parser = argparse.ArgumentParser()
     add_train_arguments(parser)
     args = parser.parse_args(words[2:])
-    spec = get_task(args.task)
     overrides = config_overrides(args)
     user = None if args.config is None else ROOT / args.config
-    config = cfg.resolve(
-        args.task, args.algo, cfg.algorithm_class(args.algo), user, overrides, spec.env_defaults()
-    )
+    config = cfg.resolve(args.task, args.algo, user, overrides)
     return {"run": {"task": args.task, "algo": args.algo}, **config}
 
 
@@ -92,11 +89,9 @@ def test_recorded_command_resolves_to_recorded_config(kind, path):
 
 
 def test_state_feedback_overlay_changes_only_the_controller_and_the_action_set():
-    algo_class = cfg.algorithm_class("dqn")
-    defaults = get_task("switching").env_defaults()
-    shipped = cfg.resolve("switching", "dqn", algo_class, env_defaults=defaults)
+    shipped = cfg.resolve("switching", "dqn")
     overlay = ROOT / "phantom_mmac" / "train" / "configs" / "switching_dqn_sf.yaml"
-    sf = cfg.resolve("switching", "dqn", algo_class, overlay, env_defaults=defaults)
+    sf = cfg.resolve("switching", "dqn", overlay)
     assert (shipped["env"]["controller"], shipped["env"]["n_candidates"]) == ("mm_instant_ofb", 8)
     assert (sf["env"]["controller"], sf["env"]["n_candidates"]) == ("mm_instant", 1)
     sf["env"].update(controller="mm_instant_ofb", n_candidates=8)

@@ -98,9 +98,7 @@ class TrainingRun:
         """A new run: checks task/algo compatibility and the config, makes the folder."""
         spec = get_task(task)
         check_algorithm(spec, algo)
-        config = cfg.resolve(
-            task, algo, cfg.algorithm_class(algo), user_config, overrides, spec.env_defaults()
-        )
+        config = cfg.resolve(task, algo, user_config, overrides)
         if out is None:
             stamp = time.strftime("%Y%m%d-%H%M%S")
             out = Path("runs") / f"{task}-{algo}-seed{config['seed']}-{stamp}"
@@ -145,7 +143,8 @@ class TrainingRun:
         task, algo = identity["task"], identity["algo"]
         spec = get_task(task)
         check_algorithm(spec, algo)
-        config = cfg.validate(data, cfg.algorithm_class(algo), algo, spec.env_defaults())
+        saved = folder / "config.yaml"
+        config = cfg.validate(data, algo, [(str(saved), data)])
         run = cls(folder, task, algo, config)
         run.claim("--resume")
         return run

@@ -14,8 +14,6 @@ import numpy as np
 from phantom_mmac.train import config as cfg
 from phantom_mmac.train.tasks import TaskSpec, TrainError
 
-_ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "silu", "gelu")
-
 
 def make_vec_env(spec: TaskSpec, n_envs: int, env_kwargs: Mapping[str, Any]) -> Any:
     """The task over ``n_envs`` plants as SB3 VecEnv, with ``VecMonitor`` (episode stats)."""
@@ -61,16 +59,13 @@ def algo_kwargs(config: Mapping[str, Any], action_dim: int) -> tuple[str, dict[s
         from stable_baselines3.common.noise import NormalActionNoise
 
         kwargs["action_noise"] = NormalActionNoise(np.zeros(action_dim), np.full(action_dim, sigma))
+    if isinstance(kwargs.get("train_freq"), list):  # YAML's [n, "episode"]: SB3 wants a tuple
+        kwargs["train_freq"] = tuple(kwargs["train_freq"])
     policy_kwargs = dict(kwargs.get("policy_kwargs") or {})
-    if isinstance(policy_kwargs.get("activation_fn"), str):
+    if "activation_fn" in policy_kwargs:
         import torch
 
-        name = policy_kwargs["activation_fn"]
-        if name not in _ACTIVATIONS:
-            raise TrainError(
-                f"config algo.policy_kwargs.activation_fn must be one of {list(_ACTIVATIONS)}, "
-                f"got {name!r}"
-            )
+        name = policy_kwargs["activation_fn"]  # one of schemas.train.ACTIVATIONS
         classes = {"leaky_relu": "LeakyReLU", "silu": "SiLU", "gelu": "GELU", "elu": "ELU"}
         policy_kwargs["activation_fn"] = getattr(torch.nn, classes.get(name, name.capitalize()))
         kwargs["policy_kwargs"] = policy_kwargs
