@@ -237,9 +237,10 @@ def bad(path: str, value):
 
 
 LR = ("search", "algo.learning_rate")
+ACCEPTED_TOP = "accepted keys: task, algo, config, search, objective, sampler, vary_seed"
 BAD = [
-    (bad(("colour",), 1), "colour: unknown key"),
-    (bad(("search",), {}), "search: must be a non-empty mapping"),
+    (bad(("colour",), 1), f"colour: got 1; Extra inputs are not permitted; {ACCEPTED_TOP}"),
+    (bad(("search",), {}), "search: got {}; Dictionary should have at least 1 item"),
     (
         bad(("search", "algo.gammma"), {"type": "float", "low": 0.9, "high": 0.99}),
         "search.algo.gammma: not a key of the train config",
@@ -248,56 +249,95 @@ BAD = [
         bad(("search", "env.duratio"), {"type": "float", "low": 0.1, "high": 0.2}),
         "search.env.duratio: not a key of the train config",
     ),
-    (bad((*LR, "type"), "uniform"), "search.algo.learning_rate.type: must be one of float, int"),
-    (bad((*LR, "high"), 1.0e-4), "search.algo.learning_rate: low must be < high"),
-    (bad((*LR, "low"), 0.0), "search.algo.learning_rate.low: must be > 0 with log: true"),
-    (bad((*LR, "low"), KeyError), "search.algo.learning_rate.low: missing"),
-    (bad((*LR, "low"), "small"), "search.algo.learning_rate.low: must be a finite number"),
-    (bad((*LR, "log"), "yes"), "search.algo.learning_rate.log: must be true or false"),
-    (bad((*LR, "step"), 0.1), "search.algo.learning_rate.step: cannot be combined with log"),
-    (bad((*LR, "scale"), 2), "search.algo.learning_rate.scale: unknown key"),
-    (bad(("search", "algo.batch_size", "low"), 16.5), "search.algo.batch_size.low: must be an int"),
-    (bad(("search", "algo.batch_size", "step"), 0), "search.algo.batch_size.step: must be > 0"),
-    (bad(("search", "algo.gamma", "type"), "int"), "search.algo.gamma.low: must be an integer"),
+    (
+        bad((*LR, "type"), "uniform"),
+        "search.algo.learning_rate: got {'high': 0.01, 'log': True, 'low': 0.0001, 'type': "
+        "'uniform'}; Input tag 'uniform' found using 'type' does not match any of the expected "
+        "tags: 'float', 'int', 'categorical'",
+    ),
+    (bad((*LR, "high"), 1.0e-4), "search.algo.learning_rate.high: got 0.0001; must be > low"),
+    (bad((*LR, "low"), 0.0), "search.algo.learning_rate.log: got True; needs low > 0 (low: 0.0)"),
+    (bad((*LR, "low"), KeyError), "search.algo.learning_rate.low: Field required"),
+    (
+        bad((*LR, "low"), "small"),
+        "search.algo.learning_rate.low: got 'small'; Input should be a valid number",
+    ),
+    (bad((*LR, "log"), "yes"), "search.algo.learning_rate.log: got 'yes'; Input should be a valid"),
+    (
+        bad((*LR, "step"), 0.1),
+        "search.algo.learning_rate.step: got 0.1; a step cannot be combined with log: true",
+    ),
+    (
+        bad((*LR, "scale"), 2),
+        "search.algo.learning_rate.scale: got 2; Extra inputs are not permitted; accepted keys: "
+        "type, low, high, log, step",
+    ),
+    (
+        bad(("search", "algo.batch_size", "low"), 16.5),
+        "search.algo.batch_size.low: got 16.5; Input should be a valid integer",
+    ),
+    (
+        bad(("search", "algo.batch_size", "step"), 0),
+        "search.algo.batch_size.step: got 0; Input should be greater than 0",
+    ),
+    (
+        bad(("search", "algo.gamma", "type"), "int"),
+        "search.algo.gamma.low: got 0.9; Input should be a valid integer",
+    ),
     (
         bad(("search", "algo.policy_kwargs.net_arch", "choices"), []),
-        "search.algo.policy_kwargs.net_arch.choices: must be a non-empty list",
+        "search.algo.policy_kwargs.net_arch.choices: got []; List should have at least 1 item",
     ),
     (
         bad(("search", "algo.policy_kwargs.net_arch", "choices"), [[16], [16]]),
-        "search.algo.policy_kwargs.net_arch.choices: [16] is listed twice",
+        "search.algo.policy_kwargs.net_arch.choices: got [[16], [16]]; [16] is listed twice",
     ),
-    (
+    (  # a choice the train config's schema refuses
         bad(("search", "algo.policy_kwargs.net_arch", "choices"), [[16], [0]]),
-        "search.algo.policy_kwargs.net_arch: [0]: config 'algo.policy_kwargs.net_arch'",
+        "search.algo.policy_kwargs.net_arch.choices[1]: got 0; Input should be greater than or "
+        "equal to 1",
     ),
     (
         bad(("search", "algo.learning_starts"), {"type": "float", "low": 1, "high": 9}),
-        "search.algo.learning_starts: 1.0: config 'algo.learning_starts' must be an integer",
+        "search.algo.learning_starts.low: got 1.0; Input should be a valid integer",
+    ),
+    (  # a bound the env refuses
+        bad(("search", "env.residual_bound"), {"type": "float", "low": -0.1, "high": 0.1}),
+        "search.env.residual_bound.low: residual_bound must be finite real numbers > 0",
     ),
     (
         bad(("search", "seed"), {"type": "int", "low": 0, "high": 9}),
-        "search.seed: cannot be searched with vary_seed: true",
+        "vary_seed: got True; cannot be true while search has seed",
     ),
-    (bad(("objective",), {"metric": "final.return"}), "objective.metric: must be one of"),
-    (bad(("objective",), {"direction": "up"}), "objective.direction: must be maximize or"),
+    (
+        bad(("objective",), {"metric": "final.return"}),
+        "objective.metric: got 'final.return'; Input should be 'final.mean_reward', "
+        "'final.tracking_rms_rad', 'best.mean_reward' or 'best.tracking_rms_rad'",
+    ),
+    (
+        bad(("objective",), {"direction": "up"}),
+        "objective.direction: got 'up'; Input should be 'maximize' or 'minimize'",
+    ),
     (
         bad(("objective",), {"metric": "best.mean_reward"}),
         "objective.metric: best.mean_reward needs evaluations (eval.freq >= 1)",
     ),
-    (bad(("sampler",), {"name": "grid"}), "sampler.name: must be one of tpe, random"),
-    (bad(("sampler",), {"seed": -1}), "sampler.seed: must be an integer >= 0"),
-    (bad(("vary_seed",), "no"), "vary_seed: must be true or false"),
-    (bad(("task",), "juggle"), "task: unknown task 'juggle'; known: residual, switching"),
-    (bad(("algo",), "a2c"), "algo: unknown algorithm 'a2c'"),
-    (bad(("algo",), KeyError), "algo: missing"),
+    (bad(("sampler",), {"name": "grid"}), "sampler.name: got 'grid'; Input should be 'tpe' or "),
+    (bad(("sampler",), {"seed": -1}), "sampler.seed: got -1; Input should be greater than or "),
+    (bad(("vary_seed",), "no"), "vary_seed: got 'no'; Input should be a valid boolean"),
+    (bad(("task",), "juggle"), "task: got 'juggle'; Input should be 'residual' or 'switching'"),
+    (bad(("algo",), "a2c"), "algo: got 'a2c'; Input should be 'ppo', 'sac', 'td3' or 'dqn'"),
+    (bad(("algo",), KeyError), "algo: Field required"),
     (bad(("algo",), "dqn"), "algo: algorithm 'dqn' needs a discrete action space"),
-    (bad(("config", "n_envs"), 0), "config: config 'n_envs' must be >= 1"),
-    (bad(("config", "colour"), 1), "config: unknown config key 'colour'"),
+    (bad(("config", "n_envs"), 0), "config.n_envs: got 0; Input should be greater than or equal"),
+    (
+        bad(("config", "colour"), 1),
+        "config.colour: got 1; Extra inputs are not permitted; accepted keys: total_timesteps, ",
+    ),
 ]
 
 
-@pytest.mark.parametrize(("data", "message"), BAD, ids=[m.split(":")[0] for _, m in BAD])
+@pytest.mark.parametrize(("data", "message"), BAD, ids=[m.split(": ")[0] for _, m in BAD])
 def test_a_bad_sweep_file_is_exit_2_with_the_key_path(tmp_path, capsys, data, message):
     config = write_sweep(tmp_path, data)
     assert run_sweep(config, tmp_path / "out", 2) == 2

@@ -183,24 +183,61 @@ def test_bad_arguments_exit_2(argv, words, capsys):
 @pytest.mark.parametrize(
     "config, words",
     [
-        ({"total_timestep": 10}, ["unknown config key 'total_timestep'"]),
-        ({"eval": {"frequency": 10}}, ["unknown config key eval.'frequency'"]),
-        ({"algo": {"n_step": 64}}, ["unknown config key 'algo.n_step'", "PPO"]),
-        ({"algo": {"seed": 1}}, ["'algo.seed'", "set by the runner"]),
-        ({"algo": {"n_steps": "64"}}, ["'algo.n_steps' must be an integer", "str"]),
-        ({"algo": {"learning_rate": "3e-4"}}, ["'algo.learning_rate' must be a number"]),
-        ({"algo": {"normalize_advantage": 1}}, ["must be true or false"]),
-        ({"n_envs": 2.5}, ["'n_envs' must be an integer"]),
-        ({"seed": -1}, ["'seed' must be >= 0"]),
-        ({"device": "tpu"}, ["'device' must be one of"]),
-        ({"normalize": {"norm_obs": "yes"}}, ["'normalize.norm_obs' must be true or false"]),
-        ({"env": {"colour": "red"}}, ["config env", "unexpected keyword argument 'colour'"]),
-        ({"env": {"base": "nope"}}, ["config env", "unknown policy name"]),
-        ({"env": {"residual_bound": -1}}, ["config env", "residual_bound"]),
-        ({"env": []}, ["'env' must be a mapping"]),
-        ({"env": {"duration": "long"}}, ["'env.duration' must be a number"]),
-        ({"env": {"randomize": "maybe"}}, ["'env.randomize' must be true or false"]),
-        ({"env": {"delay": 1.5}}, ["'env.delay' must be an integer"]),
+        (
+            {"total_timestep": 10},
+            ["bad.yaml: total_timestep: got 10; Extra inputs are not permitted", "total_timesteps"],
+        ),
+        (
+            {"eval": {"frequency": 10}},
+            ["bad.yaml: eval.frequency: got 10; Extra", "accepted keys: freq, n_episodes, n_envs"],
+        ),
+        ({"algo": {"n_step": 64}}, ["algo.n_step: got 64; Extra inputs", "n_steps, n_epochs"]),
+        ({"algo": {"seed": 1}}, ["algo.seed: got 1; Extra inputs are not permitted"]),
+        ({"algo": {"n_steps": "64"}}, ["algo.n_steps: got '64'; Input should be a valid integer"]),
+        (
+            {"algo": {"learning_rate": "3e-4"}},
+            ["algo.learning_rate: got '3e-4'; Input should be a valid number"],
+        ),
+        (
+            {"algo": {"learning_rate": 0.0}},
+            ["algo.learning_rate: got 0.0; Input should be greater than 0"],
+        ),
+        (
+            {"algo": {"normalize_advantage": 1}},
+            ["algo.normalize_advantage: got 1; Input should be a valid boolean"],
+        ),
+        (
+            {"algo": {"policy_kwargs": {"net_arch": {"pi": [0]}}}},
+            ["algo.policy_kwargs.net_arch.pi[0]: got 0; Input should be greater than or equal"],
+        ),
+        (
+            {"algo": {"policy_kwargs": {"activation_fn": "swish"}}},
+            ["activation_fn: got 'swish'; Input should be 'tanh', 'relu', 'elu', 'leaky_relu'"],
+        ),
+        ({"n_envs": 2.5}, ["bad.yaml: n_envs: got 2.5; Input should be a valid integer"]),
+        ({"seed": -1}, ["bad.yaml: seed: got -1; Input should be greater than or equal to 0"]),
+        ({"device": "tpu"}, ["device: got 'tpu'; Input should be 'cpu', 'cuda' or 'auto'"]),
+        (
+            {"normalize": {"norm_obs": "yes"}},
+            ["normalize.norm_obs: got 'yes'; Input should be a valid boolean"],
+        ),
+        # the env's own checks, at the key they refuse
+        (
+            {"env": {"colour": "red"}},
+            ["bad.yaml: env.colour: got an unexpected keyword argument 'colour'; accepted: "],
+        ),
+        ({"env": {"base": "nope"}}, ["bad.yaml: env.base: unknown policy name 'nope'; known: "]),
+        (
+            {"env": {"residual_bound": -1}},
+            ["env.residual_bound: residual_bound must be finite real numbers > 0", "got -1"],
+        ),
+        ({"env": []}, ["bad.yaml: env: got []; Input should be a valid dictionary"]),
+        (
+            {"env": {"duration": "long"}},
+            ["env.duration: duration must be a number of seconds or None, got 'long'"],
+        ),
+        ({"env": {"randomize": "maybe"}}, ["env.randomize: randomize must be a bool", "'maybe'"]),
+        ({"env": {"delay": 1.5}}, ["env.delay: reset option 'delay' must be an integer in [0, 8]"]),
     ],
 )
 def test_bad_config_exits_2(tmp_path, config, words, capsys):

@@ -1,13 +1,13 @@
 """The train config (``phantom-mmac train --config FILE.yaml``, the shipped
 ``phantom_mmac/train/configs/<task>_<algo>.yaml``) as pydantic models.
 
-A resolved config is one :class:`TrainConfig` of the algorithm (:data:`CONFIGS`): every key
-present. A file is any subset of those keys, merged over the shipped file of the task and
-algorithm; :func:`file_json_schema` is the JSON Schema of such a file. The ``env`` section is
-the task's env's keyword arguments, checked by its constructor when the run is built; the
-``algo`` section is Stable-Baselines3's constructor arguments, declared here (those the runner
-sets itself — ``env``, ``seed``, ``device``, ``verbose``, ``tensorboard_log``, the action noise
-and buffer classes — are not keys).
+A resolved config is one model of :data:`CONFIGS` (by algorithm), every key present. A file is
+any subset of those keys, merged over the shipped file of the task and algorithm (then the
+command-line flags); :func:`file_json_schema` is the JSON Schema of such a file. The ``env``
+section is the task's env's keyword arguments, checked by its constructor when the run is
+built. The ``algo`` section is Stable-Baselines3's constructor arguments (a key left out takes
+SB3's default); those the runner sets itself — ``env``, ``seed``, ``device``, ``verbose``,
+``tensorboard_log``, the action noise and buffer classes — are not keys.
 
 YAML note: ``3e-4`` without a decimal point is a *string* in YAML 1.1; write ``3.0e-4``.
 """
@@ -16,9 +16,8 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, Field, WithJsonSchema
+from pydantic import Discriminator, Field, Strict, Tag
 from pydantic.json_schema import GenerateJsonSchema
-from pydantic_core import PydanticCustomError
 
 from phantom_mmac.schemas._base import FileModel
 
@@ -27,100 +26,69 @@ ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "silu", "gelu")
 
 Count = Annotated[int, Field(ge=1)]
 Seed = Annotated[int, Field(ge=0, description="root seed (integer >= 0)")]
-Rate = Annotated[float, Field(gt=0)]
+Positive = Annotated[float, Field(gt=0)]
 Fraction = Annotated[float, Field(ge=0, le=1)]
+Widths = Annotated[list[Count], Field(min_length=1)]
 
 
-def _train_freq(value: Any) -> Any:
-    ok_int = isinstance(value, int) and not isinstance(value, bool) and value >= 1
-    ok_pair = (
-        isinstance(value, list)
-        and len(value) == 2
-        and isinstance(value[0], int)
-        and not isinstance(value[0], bool)
-        and value[0] >= 1
-        and value[1] in ("step", "episode")
+def _by_type(*tags: tuple[type, str], default: str) -> Discriminator:
+    """A union's member by the YAML type of the value (a list, a mapping, a string): one
+    member's error instead of one per member."""
+    return Discriminator(
+        lambda v: next((tag for kind, tag in tags if isinstance(v, kind)), default)
     )
-    if not (ok_int or ok_pair):
-        raise PydanticCustomError(
-            "train_freq", "expected an integer >= 1 or [n >= 1, 'step' | 'episode']"
-        )
-    return value
 
 
+NetArch = Annotated[
+    Annotated[Widths, Tag("widths")]
+    | Annotated[dict[Literal["pi", "vf", "qf"], Widths], Tag("per_net")],
+    _by_type((dict, "per_net"), default="widths"),
+    Field(description="hidden layer widths (integers >= 1), or {pi, vf, qf} lists of them"),
+]
 TrainFreq = Annotated[
-    Any,
-    AfterValidator(_train_freq),
-    WithJsonSchema(
-        {
-            "anyOf": [
-                {"type": "integer", "minimum": 1},
-                {
-                    "type": "array",
-                    "prefixItems": [
-                        {"type": "integer", "minimum": 1},
-                        {"enum": ["step", "episode"]},
-                    ],
-                    "minItems": 2,
-                    "maxItems": 2,
-                },
-            ]
-        }
-    ),
-    Field(description="how often to update: vector steps, or [n, 'step' | 'episode']"),
+    Annotated[Count, Tag("steps")]
+    # YAML's [n, unit] as the tuple SB3 takes (lax: a list; its items still strict)
+    | Annotated[tuple[Count, Literal["step", "episode"]], Tag("pair"), Strict(False)],
+    _by_type((list, "pair"), default="steps"),
+    Field(description="update every n vector steps (integer >= 1), or [n, 'step' | 'episode']"),
 ]
-
-
-def _auto_or_number(value: Any) -> Any:
-    number = isinstance(value, int | float) and not isinstance(value, bool)
-    if number or (isinstance(value, str) and _is_auto(value)):
-        return value
-    raise PydanticCustomError("auto_or_number", "expected a number, 'auto' or 'auto_<number>'")
-
-
-def _is_auto(text: str) -> bool:
-    if text == "auto":
-        return True
-    head, _, tail = text.partition("_")
-    try:
-        return head == "auto" and float(tail) > 0
-    except ValueError:
-        return False
-
-
-AutoOrNumber = Annotated[
-    Any,
-    AfterValidator(_auto_or_number),
-    WithJsonSchema({"anyOf": [{"type": "number"}, {"type": "string", "pattern": "^auto(_.+)?$"}]}),
+EntCoef = Annotated[
+    Annotated[float, Tag("number")]
+    | Annotated[str, Field(pattern=r"^auto(_[0-9]*\.?[0-9]+([eE][-+]?[0-9]+)?)?$"), Tag("auto")],
+    _by_type((str, "auto"), default="number"),
+    Field(description="entropy weight: a number, 'auto' or 'auto_<initial value > 0>'"),
 ]
-
-Widths = Annotated[list[Annotated[int, Field(ge=1)]], Field(min_length=1)]
+TargetEntropy = Annotated[
+    Annotated[float, Tag("number")] | Annotated[Literal["auto"], Tag("auto")],
+    _by_type((str, "auto"), default="number"),
+    Field(description="entropy target (nats per action): a number or 'auto' (-action dim)"),
+]
 
 
 class PolicyKwargs(FileModel):
-    """``policy_kwargs`` of the SB3 policy (the keys of the policy classes the algorithms use;
-    the policy's constructor refuses one its class does not take)."""
+    """``policy_kwargs`` of the SB3 policy: the keys of the policy classes the algorithms use
+    (the policy's constructor refuses one its class does not take)."""
 
-    net_arch: Widths | dict[Literal["pi", "vf", "qf"], Widths] | None = Field(
-        None, description="hidden layer widths, or {pi, vf, qf} lists of them"
-    )
-    activation_fn: Literal[ACTIVATIONS] | None = Field(  # type: ignore[valid-type]
+    net_arch: NetArch | None = Field(None, description="hidden layer widths; null: SB3's")
+    activation_fn: Literal[ACTIVATIONS] = Field(  # type: ignore[valid-type]
         None, description="activation of the hidden layers (a torch.nn class by name)"
     )
-    log_std_init: float | None = Field(None, description="initial log standard deviation")
-    ortho_init: bool | None = Field(None, description="orthogonal initialisation (PPO)")
-    full_std: bool | None = Field(None, description="a full std matrix with gSDE")
-    use_expln: bool | None = Field(None, description="expln instead of exp for gSDE")
-    squash_output: bool | None = Field(None, description="tanh on the actions with gSDE")
-    share_features_extractor: bool | None = Field(None, description="actor and critic share")
-    n_critics: int | None = Field(None, ge=1, description="critic networks (SAC, TD3)")
-    normalize_images: bool | None = Field(None, description="scale image observations")
+    log_std_init: float = Field(None, description="initial log std of the actions")
+    ortho_init: bool = Field(None, description="orthogonal initialisation (PPO)")
+    use_sde: bool = Field(None, description="gSDE (SAC writes the algorithm's here)")
+    full_std: bool = Field(None, description="a full std matrix with gSDE")
+    use_expln: bool = Field(None, description="expln instead of exp for gSDE")
+    squash_output: bool = Field(None, description="tanh on the actions with gSDE")
+    clip_mean: float = Field(None, gt=0, description="clip of the mean with gSDE (SAC)")
+    share_features_extractor: bool = Field(None, description="actor and critic share")
+    n_critics: int = Field(None, ge=1, description="critic networks (SAC, TD3, >= 1)")
+    normalize_images: bool = Field(None, description="scale image observations")
     optimizer_kwargs: dict[str, Any] | None = Field(None, description="torch optimizer kwargs")
 
 
 class _AlgoArgs(FileModel):
     policy: Literal["MlpPolicy"] = Field("MlpPolicy", description="the SB3 policy class")
-    learning_rate: Rate = Field(None, description="optimizer step size (> 0)")
+    learning_rate: Positive = Field(None, description="optimizer step size (> 0)")
     batch_size: Count = Field(None, description="minibatch size (samples, >= 1)")
     gamma: Fraction = Field(None, description="discount factor per env step, in [0, 1]")
     stats_window_size: Count = Field(None, description="episodes in the logged averages")
@@ -133,63 +101,72 @@ class PPOArgs(_AlgoArgs):
     n_steps: Count = Field(None, description="env steps per env per rollout (>= 1)")
     n_epochs: Count = Field(None, description="passes over each rollout (>= 1)")
     gae_lambda: Fraction = Field(None, description="GAE bias/variance trade-off, in [0, 1]")
-    clip_range: Rate = Field(None, description="policy ratio clip (> 0)")
-    clip_range_vf: Rate | None = Field(None, description="value clip (> 0), null: none")
+    clip_range: Positive = Field(None, description="clip of the policy ratio (> 0)")
+    clip_range_vf: Positive | None = Field(None, description="value clip (> 0); null: none")
     normalize_advantage: bool = Field(None, description="normalize the advantages")
     ent_coef: float = Field(None, ge=0, description="entropy bonus weight (>= 0)")
     vf_coef: float = Field(None, ge=0, description="value loss weight (>= 0)")
-    max_grad_norm: Rate = Field(None, description="gradient norm clip (> 0)")
+    max_grad_norm: Positive = Field(None, description="gradient norm clip (> 0)")
     use_sde: bool = Field(None, description="generalized state-dependent exploration")
-    sde_sample_freq: int = Field(None, ge=-1, description="steps between gSDE noise draws")
+    sde_sample_freq: int = Field(
+        None, ge=-1, description="env steps between gSDE noise draws (-1: once per rollout)"
+    )
     rollout_buffer_kwargs: dict[str, Any] | None = Field(None, description="buffer kwargs")
-    target_kl: Rate | None = Field(None, description="early stop at this KL (> 0)")
+    target_kl: Positive | None = Field(None, description="stop an update at this KL (> 0)")
 
 
 class _OffPolicyArgs(_AlgoArgs):
-    buffer_size: Count = Field(None, description="replay buffer capacity (transitions)")
+    buffer_size: Count = Field(None, description="replay buffer capacity (transitions, >= 1)")
     learning_starts: int = Field(None, ge=0, description="env steps before learning (>= 0)")
     tau: Fraction = Field(None, description="target network soft update, in [0, 1]")
     train_freq: TrainFreq = None
-    gradient_steps: int = Field(None, ge=-1, description="gradient steps per update (-1: "
-                                "as many as env steps)")
+    gradient_steps: int = Field(
+        None, ge=-1, description="gradient steps per update (>= 1; -1: as many as env steps)"
+    )
     replay_buffer_kwargs: dict[str, Any] | None = Field(None, description="buffer kwargs")
     optimize_memory_usage: bool = Field(None, description="SB3's memory-efficient buffer")
-    n_steps: Count = Field(None, description="n-step returns (>= 1)")
+    n_steps: Count = Field(None, description="n-step returns (env steps, >= 1)")
 
 
-class SACArgs(_OffPolicyArgs):
+class _ContinuousArgs(_OffPolicyArgs):
+    action_noise_sigma: float = Field(
+        None, ge=0, description="Gaussian exploration noise (units of the action bound, >= 0)"
+    )
+
+
+class SACArgs(_ContinuousArgs):
     """Arguments of ``stable_baselines3.SAC``, and the Gaussian action noise."""
 
-    ent_coef: AutoOrNumber = Field(None, description="entropy weight: number, 'auto' or "
-                                   "'auto_<initial value>'")
+    ent_coef: EntCoef = None
     target_update_interval: Count = Field(None, description="gradient steps per target update")
-    target_entropy: AutoOrNumber = Field(None, description="entropy target: number or 'auto'")
+    target_entropy: TargetEntropy = None
     use_sde: bool = Field(None, description="generalized state-dependent exploration")
-    sde_sample_freq: int = Field(None, ge=-1, description="steps between gSDE noise draws")
+    sde_sample_freq: int = Field(
+        None, ge=-1, description="env steps between gSDE noise draws (-1: once per rollout)"
+    )
     use_sde_at_warmup: bool = Field(None, description="gSDE before learning starts")
-    action_noise_sigma: float = Field(None, ge=0, description="Gaussian exploration noise "
-                                      "(units of the action bound, >= 0)")
 
 
-class TD3Args(_OffPolicyArgs):
+class TD3Args(_ContinuousArgs):
     """Arguments of ``stable_baselines3.TD3``, and the Gaussian action noise."""
 
-    policy_delay: Count = Field(None, description="critic updates per actor update")
-    target_policy_noise: float = Field(None, ge=0, description="target smoothing noise")
-    target_noise_clip: float = Field(None, ge=0, description="clip of that noise")
-    action_noise_sigma: float = Field(None, ge=0, description="Gaussian exploration noise "
-                                      "(units of the action bound, >= 0)")
+    policy_delay: Count = Field(None, description="critic updates per actor update (>= 1)")
+    target_policy_noise: float = Field(
+        None, ge=0, description="target smoothing noise (units of the action bound, >= 0)"
+    )
+    target_noise_clip: float = Field(None, ge=0, description="clip of that noise (>= 0)")
 
 
 class DQNArgs(_OffPolicyArgs):
     """Arguments of ``stable_baselines3.DQN``."""
 
     target_update_interval: Count = Field(None, description="env steps per target update")
-    exploration_fraction: Fraction = Field(None, description="share of training over "
-                                           "which epsilon decays, in [0, 1]")
+    exploration_fraction: Fraction = Field(
+        None, description="share of the training over which epsilon decays, in [0, 1]"
+    )
     exploration_initial_eps: Fraction = Field(None, description="initial epsilon, in [0, 1]")
     exploration_final_eps: Fraction = Field(None, description="final epsilon, in [0, 1]")
-    max_grad_norm: Rate = Field(None, description="gradient norm clip (> 0)")
+    max_grad_norm: Positive = Field(None, description="gradient norm clip (> 0)")
 
 
 class Normalize(FileModel):
@@ -204,7 +181,7 @@ class Normalize(FileModel):
 class Eval(FileModel):
     """Evaluations during training on held-out seeds (keeps ``best/model.zip``)."""
 
-    freq: int = Field(ge=0, description="env steps between evaluations (0: none)")
+    freq: int = Field(ge=0, description="env steps between evaluations (>= 0; 0: none)")
     n_episodes: Count = Field(description="episodes per evaluation (>= 1)")
     n_envs: Count = Field(description="plants of the evaluation env (>= 1)")
     seed: Seed
@@ -214,7 +191,7 @@ class Eval(FileModel):
 class FinalEval(FileModel):
     """The final evaluation (final, best and baseline agents) on further held-out seeds."""
 
-    n_episodes: int = Field(ge=0, description="episodes per agent (0: none)")
+    n_episodes: int = Field(ge=0, description="episodes per agent (>= 0; 0: none)")
     seed: Seed
 
 
@@ -231,10 +208,10 @@ class _TrainConfig(FileModel):
     seed: Seed
     torch_threads: Count = Field(description="torch CPU threads (>= 1)")
     device: Literal["cpu", "cuda", "auto"] = Field(description="torch device")
-    env: dict[str, Any] = Field(description="keyword arguments of the task's env, checked "
-                                "by its constructor")
-    normalize: Normalize | None = Field(description="observation/reward normalization, "
-                                        "null: none")
+    env: dict[str, Any] = Field(
+        description="keyword arguments of the task's env, checked by its constructor"
+    )
+    normalize: Normalize | None = Field(description="VecNormalize; null: none")
     eval: Eval
     final_eval: FinalEval
     checkpoint: Checkpoint
@@ -274,31 +251,19 @@ CONFIGS: dict[str, type[_TrainConfig]] = {
 
 
 class TrainFile(_TrainConfig):
-    """A train config file: any subset of these keys, merged over the shipped
-    ``configs/<task>_<algo>.yaml`` (then the command-line flags)."""
+    """A train config file (``phantom-mmac train --config``): any subset of these keys,
+    merged over the shipped ``configs/<task>_<algo>.yaml``, then the command-line flags."""
 
     algo: PPOArgs | SACArgs | TD3Args | DQNArgs = Field(
-        description="keyword arguments of the algorithm's SB3 class (one of these)"
+        description="keyword arguments of the algorithm's SB3 class (the one of --algo)"
     )
 
 
 class _NothingRequired(GenerateJsonSchema):
     """A JSON Schema in which no key is required: a file gives any subset of them."""
 
-    def generate(self, schema: Any, mode: Any = "validation") -> Any:
-        out = super().generate(schema, mode)
-        _drop_required(out)
-        return out
-
-
-def _drop_required(node: Any) -> None:
-    if isinstance(node, dict):
-        node.pop("required", None)
-        for value in node.values():
-            _drop_required(value)
-    elif isinstance(node, list):
-        for value in node:
-            _drop_required(value)
+    def field_is_required(self, field: Any, total: bool) -> bool:
+        return False
 
 
 def file_json_schema() -> dict[str, Any]:

@@ -16,15 +16,15 @@ import copy
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import yaml
 from pydantic import ValidationError
 
 from phantom_mmac import _io
-from phantom_mmac.schemas.errors import BAD_VALUE, culprit, first_problem, key_path, shown
+from phantom_mmac.schemas.errors import BAD_VALUE, Loc, culprit, line, problem
 from phantom_mmac.schemas.train import CONFIGS
-from phantom_mmac.train.tasks import TaskSpec, TrainError, get_task
+from phantom_mmac.train.tasks import TrainError, get_task
 
 ALGORITHMS = tuple(CONFIGS)
 DISCRETE_ONLY = ("dqn",)
@@ -71,93 +71,100 @@ def merge(base: Mapping[str, Any], overlay: Mapping[str, Any]) -> dict[str, Any]
     return out
 
 
-def _source_of(loc: Sequence[str | int], sources: Sequence[tuple[str, Mapping[str, Any]]]) -> str:
-    """The last of ``sources`` (name, data) that gives the key at ``loc`` (else, for a
-    missing key, its parent mapping); the first one if none does."""
-    for path in (loc, loc[:-1]):
-        for name, data in reversed(sources):
-            node: Any = data
+class Source(NamedTuple):
+    """What a config is merged from: a file (or the command line) by ``name``, its ``data``,
+    and where in that file the data sits (``at``: e.g. a sweep file's ``config`` section)."""
+
+    name: str
+    data: Mapping[str, Any]
+    at: Loc = ()
+
+
+class Problem(TrainError):
+    """A problem at key path ``loc`` of a merged config (``cause``: what is wrong there), before
+    the file it came from is named."""
+
+    def __init__(self, loc: Loc, cause: str) -> None:
+        super().__init__(line("the config", loc, cause))
+        self.loc, self.cause = loc, cause
+
+
+def blamed(problem: Problem, sources: Sequence[Source]) -> TrainError:
+    """``problem`` as the one line naming the last of ``sources`` that gives its key (for a
+    missing key: the key's mapping; else the first source)."""
+    for path in (problem.loc, problem.loc[:-1]):
+        for source in reversed(sources):
+            node: Any = source.data
             for part in path:
                 node = node.get(part, KeyError) if isinstance(node, Mapping) else KeyError
             if path and node is not KeyError:
-                return name
-    return sources[0][0]
+                return TrainError(line(source.name, source.at + problem.loc, problem.cause))
+    first = sources[0]
+    return TrainError(line(first.name, first.at + problem.loc, problem.cause))
 
 
-def validate(
-    config: Mapping[str, Any],
-    algo: str,
-    sources: Sequence[tuple[str, Mapping[str, Any]]] = (),
-) -> dict[str, Any]:
-    """A complete config checked against the model of ``algo``, as plain data (algo keys
-    left out stay out: SB3's defaults apply). ``sources``: (name, data) of the files and
-    flags ``config`` was merged from, in order; an error names the one its key came from.
-    TrainError (one line) for a bad key or value."""
+def schema_checked(config: Mapping[str, Any], algo: str) -> dict[str, Any]:
+    """A complete config checked against the model of ``algo``, as plain data in the order of
+    ``config``'s keys (algo keys left out stay out: SB3's defaults apply); :class:`Problem`
+    at the first bad key."""
     model = CONFIGS[algo]
     try:
         checked = model.model_validate(config)
     except ValidationError as err:
-        loc, message = first_problem(err, model, config)
-        source = _source_of(loc, sources) if sources else "the config"
-        raise TrainError(f"{source}: {key_path(loc) or '(top level)'}: {message}") from None
+        raise Problem(*problem(err, model, config)) from None
     return _in_order(checked.model_dump(exclude_unset=True), config)
 
 
 def _in_order(checked: Any, given: Any) -> Any:
-    """``checked`` with the keys of every mapping in the order ``given`` has them (the model
-    lists its fields in its own order; config.yaml keeps the files')."""
+    # the model lists its fields in its own order; config.yaml keeps the files'
     if isinstance(checked, dict) and isinstance(given, Mapping):
         return {k: _in_order(checked[k], given[k]) for k in given if k in checked}
     return checked
 
 
-def check_env(
-    env: Mapping[str, Any], spec: TaskSpec, sources: Sequence[tuple[str, Mapping[str, Any]]]
-) -> None:
-    """Build the task's env on one plant with the config's ``env`` section: TrainError (one
-    line, the file and key the constructor's error is about) if it refuses them."""
+def env_checked(env: Mapping[str, Any], task: str) -> None:
+    """Build the task's env on one plant with the config's ``env`` section: :class:`Problem`
+    (the constructor's own message) at the key it refuses."""
+    spec = get_task(task)
     try:
         spec.make_task(1, **env)
     except BAD_VALUE as err:
         key = culprit(env, lambda kwargs: spec.make_task(1, **kwargs))
-        loc = ("env", key) if key is not None else ("env",)
-        value = env[key] if key is not None else dict(env)
-        raise TrainError(
-            f"{_source_of(loc, sources)}: {key_path(loc)}: got {shown(value)}; "
-            + " ".join(str(err).split())
-        ) from None
+        raise Problem(("env",) if key is None else ("env", key), str(err)) from None
+
+
+def validate(config: Mapping[str, Any], algo: str, sources: Sequence[Source]) -> dict[str, Any]:
+    """:func:`schema_checked`, its problem a TrainError naming the one of ``sources`` (what
+    ``config`` was merged from, in order) the bad key came from."""
+    try:
+        return schema_checked(config, algo)
+    except Problem as found:
+        raise blamed(found, sources) from None
 
 
 def checked(
-    config: Mapping[str, Any],
-    task: str,
-    algo: str,
-    sources: Sequence[tuple[str, Mapping[str, Any]]],
+    config: Mapping[str, Any], task: str, algo: str, sources: Sequence[Source]
 ) -> dict[str, Any]:
-    """:func:`validate`, then :func:`check_env` with the task's env."""
+    """:func:`validate`, then :func:`env_checked` with the task's env."""
     out = validate(config, algo, sources)
-    check_env(out["env"], get_task(task), sources)
+    try:
+        env_checked(out["env"], task)
+    except Problem as found:
+        raise blamed(found, sources) from None
     return out
 
 
-def sources_of(
-    task: str, algo: str, user_file: str | Path | None, overrides: Mapping[str, Any] | None
-) -> list[tuple[str, dict[str, Any]]]:
-    """(name, data) of what a run's config is merged from, in order: the shipped file, the
-    user's file (if any), the command-line flags."""
-    shipped_path = shipped_config_path(task, algo)
-    sources = [(str(shipped_path), read_yaml(shipped_path))]
-    if user_file is not None:
-        sources.append((str(user_file), read_yaml(user_file)))
-    sources.append((COMMAND_LINE, dict(overrides or {})))
-    return sources
+def shipped_source(task: str, algo: str) -> Source:
+    """The shipped config of ``task`` with ``algo`` as a :class:`Source`."""
+    path = shipped_config_path(task, algo)
+    return Source(str(path), read_yaml(path))
 
 
-def merged(sources: Sequence[tuple[str, Mapping[str, Any]]]) -> dict[str, Any]:
+def merged(sources: Sequence[Source]) -> dict[str, Any]:
     """The data of ``sources`` deep-merged in order."""
     config: dict[str, Any] = {}
-    for _, data in sources:
-        config = merge(config, data)
+    for source in sources:
+        config = merge(config, source.data)
     return config
 
 
@@ -169,7 +176,10 @@ def resolve(
 ) -> dict[str, Any]:
     """The checked config of a new run: shipped ⊕ ``user_file`` ⊕ ``overrides`` (the
     command-line flags)."""
-    sources = sources_of(task, algo, user_file, overrides)
+    sources = [shipped_source(task, algo)]
+    if user_file is not None:
+        sources.append(Source(str(user_file), read_yaml(user_file)))
+    sources.append(Source(COMMAND_LINE, dict(overrides or {})))
     return checked(merged(sources), task, algo, sources)
 
 

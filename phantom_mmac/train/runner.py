@@ -144,7 +144,7 @@ class TrainingRun:
         spec = get_task(task)
         check_algorithm(spec, algo)
         saved = folder / "config.yaml"
-        config = cfg.validate(data, algo, [(str(saved), data)])
+        config = cfg.validate(data, algo, [cfg.Source(str(saved), data)])
         run = cls(folder, task, algo, config)
         run.claim("--resume")
         return run

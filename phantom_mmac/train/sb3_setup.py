@@ -59,8 +59,6 @@ def algo_kwargs(config: Mapping[str, Any], action_dim: int) -> tuple[str, dict[s
         from stable_baselines3.common.noise import NormalActionNoise
 
         kwargs["action_noise"] = NormalActionNoise(np.zeros(action_dim), np.full(action_dim, sigma))
-    if isinstance(kwargs.get("train_freq"), list):  # YAML's [n, "episode"]: SB3 wants a tuple
-        kwargs["train_freq"] = tuple(kwargs["train_freq"])
     policy_kwargs = dict(kwargs.get("policy_kwargs") or {})
     if "activation_fn" in policy_kwargs:
         import torch

@@ -15,44 +15,28 @@ vary_seed: false               # true: the k-th trial trains with seed + k
 study_name: residual_sac       # default: the file's name without .yaml
 ```
 
-Everything is checked here, before a study is opened or a trial runs: unknown keys, a
-searched key the resolved train config (shipped file ⊕ ``config``) does not have, ``low >=
-high``, ``log`` with ``low <= 0``, empty or repeated choices, each bound and choice against
-the train config's own validation, the metric and the direction. A problem is a
-:class:`~phantom_mmac.train.tasks.TrainError` whose message starts with the path of the bad key
-(``search.algo.gamma.low: ...``). Optuna-free and torch-free except that the ``algo`` section is
-checked against the Stable-Baselines3 class (as ``train`` does).
+Everything is checked here, before a study is opened or a trial runs: the file against
+:class:`~phantom_mmac.schemas.sweep.SweepFile` (``phantom-mmac schema sweep``), then what
+needs the train config — the algorithm against the task, the resolved train config (shipped
+file ⊕ ``config``), that each searched key is one of its keys and that each bound and choice
+passes its schema and the env, that the metric's evaluations happen. A problem is a
+:class:`~phantom_mmac.train.tasks.TrainError` of one line naming the file and the bad key's
+path (``FILE: search.algo.gamma.low: ...``).
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import json
-import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from phantom_mmac.schemas.errors import line, validated
+from phantom_mmac.schemas.sweep import METRIC_STATS, CategoricalParam, SweepFile, encoded
 from phantom_mmac.train import config as cfg
 from phantom_mmac.train.sb3_setup import check_algorithm
-from phantom_mmac.train.tasks import TASKS, TrainError, get_task
-
-KINDS = ("float", "int", "categorical")
-DIRECTIONS = ("maximize", "minimize")
-SAMPLERS = ("tpe", "random")
-#: agents of final_eval.json a metric can name (the baseline does not depend on the trial)
-METRIC_AGENTS = ("final", "best")
-#: statistic -> the direction it defaults to; tracking_rms_rad is the mean over the 3 joints
-METRIC_STATS = {"mean_reward": "maximize", "tracking_rms_rad": "minimize"}
-DEFAULT_METRIC = "final.mean_reward"
-
-_TOP_KEYS = ("task", "algo", "config", "search", "objective", "sampler", "vary_seed", "study_name")
-_ENTRY_KEYS = {
-    "float": ("type", "low", "high", "log", "step"),
-    "int": ("type", "low", "high", "log", "step"),
-    "categorical": ("type", "choices"),
-}
+from phantom_mmac.train.tasks import TrainError, get_task
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,24 +64,13 @@ class Param:
         return self.decode(trial.suggest_categorical(self.path, self.encoded_choices()))
 
     def encoded_choices(self) -> list[Any]:
-        return [_encode(c) for c in self.choices]
+        return [encoded(c) for c in self.choices]
 
     def decode(self, value: Any) -> Any:
         """A stored parameter value back as the config value (JSON text -> list/mapping)."""
         if self.kind != "categorical":
             return value
         return self.choices[self.encoded_choices().index(value)]
-
-    def extremes(self) -> list[Any]:
-        """The values the train config's validation sees before the sweep: the bounds, or
-        every choice."""
-        return list(self.choices) if self.kind == "categorical" else [self.low, self.high]
-
-
-def _encode(choice: Any) -> Any:
-    if isinstance(choice, list | dict):
-        return json.dumps(choice, sort_keys=True)
-    return choice
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,8 +82,8 @@ class Sweep:
         config: the train config overlay every trial starts from (``config`` of the file,
             ``total_timesteps`` replaced by ``--timesteps``).
         params: the search space.
-        metric: ``<agent>.<stat>`` of the run's ``final_eval.json`` (:data:`METRIC_AGENTS`,
-            :data:`METRIC_STATS`).
+        metric: ``<agent>.<stat>`` of the run's ``final_eval.json``
+            (:data:`~phantom_mmac.schemas.sweep.METRICS`).
         direction: ``maximize`` or ``minimize``.
         sampler, sampler_seed, n_startup_trials: the Optuna sampler (seeded).
         vary_seed: the trial in slot k trains with ``seed + k`` instead of the config's ``seed``.
@@ -188,204 +161,79 @@ def _get_path(config: Mapping[str, Any], path: str) -> tuple[bool, Any]:
     return True, node
 
 
-def _fail(path: str, message: str) -> TrainError:
-    return TrainError(f"{path}: {message}")
-
-
-def _unknown(where: str, mapping: Mapping[str, Any], known: tuple[str, ...]) -> None:
-    for key in mapping:
-        if key not in known:
-            prefix = f"{where}.{key}" if where else str(key)
-            raise _fail(prefix, f"unknown key; known: {', '.join(known)}")
-
-
-def _number(path: str, value: Any, kind: str) -> float | int:
-    ok = isinstance(value, int | float) and not isinstance(value, bool)
-    if kind == "int" and not isinstance(value, int):
-        ok = False
-    if not ok or not math.isfinite(value):
-        what = "an integer" if kind == "int" else "a finite number"
-        raise _fail(path, f"must be {what}, got {value!r}")
-    return value
-
-
 def _param(path: str, entry: Any) -> Param:
-    where = f"search.{path}"
-    if not isinstance(entry, Mapping):
-        raise _fail(where, f"must be a mapping with a type ({', '.join(KINDS)}), got {entry!r}")
-    kind = entry.get("type")
-    if kind not in KINDS:
-        raise _fail(f"{where}.type", f"must be one of {', '.join(KINDS)}, got {kind!r}")
-    _unknown(where, entry, _ENTRY_KEYS[kind])
-    if kind == "categorical":
-        choices = entry.get("choices")
-        if not isinstance(choices, list) or not choices:
-            raise _fail(f"{where}.choices", f"must be a non-empty list, got {choices!r}")
-        encoded = [_encode(c) for c in choices]
-        for i, c in enumerate(encoded):
-            if encoded.index(c) != i:
-                raise _fail(f"{where}.choices", f"{choices[i]!r} is listed twice")
-        return Param(path, kind, choices=tuple(choices))
-    for key in ("low", "high"):
-        if key not in entry:
-            raise _fail(f"{where}.{key}", "missing")
-    low = _number(f"{where}.low", entry["low"], kind)
-    high = _number(f"{where}.high", entry["high"], kind)
-    if low >= high:
-        raise _fail(where, f"low must be < high, got low {low!r} >= high {high!r}")
-    log = entry.get("log", False)
-    if not isinstance(log, bool):
-        raise _fail(f"{where}.log", f"must be true or false, got {log!r}")
-    if log and low <= 0:
-        raise _fail(f"{where}.low", f"must be > 0 with log: true, got {low!r}")
-    step = entry.get("step")
-    if step is not None:
-        step = _number(f"{where}.step", step, kind)
-        if step <= 0:
-            raise _fail(f"{where}.step", f"must be > 0, got {step!r}")
-        if log:
-            raise _fail(f"{where}.step", "cannot be combined with log: true")
-    if kind == "float":
-        low, high = float(low), float(high)
-    return Param(path, kind, low=low, high=high, log=log, step=step)
-
-
-def _objective(entry: Any) -> tuple[str, str]:
-    if entry is None:
-        entry = {}
-    if not isinstance(entry, Mapping):
-        raise _fail("objective", f"must be a mapping (metric, direction), got {entry!r}")
-    _unknown("objective", entry, ("metric", "direction"))
-    metric = entry.get("metric", DEFAULT_METRIC)
-    known = [f"{a}.{s}" for a in METRIC_AGENTS for s in METRIC_STATS]
-    if metric not in known:
-        raise _fail("objective.metric", f"must be one of {', '.join(known)}, got {metric!r}")
-    direction = entry.get("direction", METRIC_STATS[metric.split(".")[1]])
-    if direction not in DIRECTIONS:
-        raise _fail("objective.direction", f"must be maximize or minimize, got {direction!r}")
-    return metric, direction
-
-
-def _sampler(entry: Any) -> tuple[str, int, int]:
-    if entry is None:
-        entry = {}
-    if not isinstance(entry, Mapping):
-        raise _fail("sampler", f"must be a mapping (name, seed, n_startup_trials), got {entry!r}")
-    _unknown("sampler", entry, ("name", "seed", "n_startup_trials"))
-    name = entry.get("name", "tpe")
-    if name not in SAMPLERS:
-        raise _fail("sampler.name", f"must be one of {', '.join(SAMPLERS)}, got {name!r}")
-    values = {}
-    for key, default in (("seed", 0), ("n_startup_trials", 10)):
-        value = entry.get(key, default)
-        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-            raise _fail(f"sampler.{key}", f"must be an integer >= 0, got {value!r}")
-        values[key] = value
-    return name, values["seed"], values["n_startup_trials"]
+    if isinstance(entry, CategoricalParam):
+        return Param(path, entry.type, choices=tuple(entry.choices))
+    return Param(path, entry.type, low=entry.low, high=entry.high, log=entry.log, step=entry.step)
 
 
 def load_sweep(path: str | Path, timesteps: int | None = None) -> Sweep:
     """The checked sweep file at ``path`` (module docstring); ``timesteps`` replaces every
-    trial's ``total_timesteps``. TrainError (message: the file, then the bad key's path)."""
-    try:
-        return _load(Path(path), timesteps)
-    except TrainError as err:
-        raise TrainError(f"{path}: {err}") from None
+    trial's ``total_timesteps``. TrainError (one line: the file, the bad key's path, the
+    value and what is accepted)."""
+    path = Path(path)
+    spec = validated(SweepFile, cfg.read_yaml(path), path, TrainError)
 
+    def fail(loc: tuple[str | int, ...], message: str) -> TrainError:
+        return TrainError(line(path, loc, message))
 
-def _load(path: Path, timesteps: int | None) -> Sweep:
-    data = cfg.read_yaml(path)
-    _unknown("", data, _TOP_KEYS)
-    for key in ("task", "algo", "search"):
-        if key not in data:
-            raise _fail(key, "missing")
-    task, algo = data["task"], data["algo"]
     try:
-        spec = get_task(task)
-    except (TrainError, TypeError):  # TypeError: an unhashable name
-        raise _fail("task", f"unknown task {task!r}; known: {', '.join(TASKS)}") from None
-    try:
-        algo_class = cfg.algorithm_class(algo)
-        check_algorithm(spec, algo)
+        check_algorithm(get_task(spec.task), spec.algo)
     except TrainError as err:
-        raise _fail("algo", str(err)) from None
-    overlay = data.get("config") or {}
-    if not isinstance(overlay, Mapping):
-        raise _fail("config", f"must be a mapping of train config keys, got {overlay!r}")
-    try:
-        cfg.check_keys(overlay, "config")
-    except TrainError as err:
-        raise _fail("config", str(err)) from None
-    overlay = copy.deepcopy(dict(overlay))
+        raise fail(("algo",), str(err)) from None
+    if timesteps is not None and "total_timesteps" in spec.search:
+        raise fail(("search", "total_timesteps"), "is searched: --timesteps cannot set it")
+    overlay = copy.deepcopy(spec.config)
     if timesteps is not None:
         overlay["total_timesteps"] = timesteps
-    shipped = cfg.read_yaml(cfg.shipped_config_path(task, algo))
-    env_defaults = spec.env_defaults()
+    shipped = cfg.shipped_source(spec.task, spec.algo)
+    sources = [shipped, cfg.Source(str(path), overlay, ("config",))]
+    merged = cfg.merged(sources)
+    base = cfg.checked(merged, spec.task, spec.algo, sources)
 
-    def resolved(extra: Mapping[str, Any]) -> dict[str, Any]:
-        return cfg.validate(
-            cfg.merge(cfg.merge(shipped, overlay), extra), algo_class, algo, env_defaults
-        )
-
-    try:
-        base = resolved({})
-    except TrainError as err:
-        raise _fail("config", str(err)) from None
-
-    search = data["search"]
-    if not isinstance(search, Mapping) or not search:
-        raise _fail("search", f"must be a non-empty mapping of train config keys, got {search!r}")
     params = []
-    for key, entry in search.items():
-        if not isinstance(key, str) or not all(key.split(".")):
-            raise _fail("search", f"keys must be dotted train config keys, got {key!r}")
-        param = _param(key, entry)
-        found, _ = _get_path(cfg.merge(shipped, overlay), key)
-        if not found:
-            raise _fail(
-                f"search.{key}",
+    for key, entry in spec.search.items():
+        if not _get_path(merged, key)[0]:
+            raise fail(
+                ("search", key),
                 "not a key of the train config (shipped config + config:); give it a base "
                 "value under config: to search it",
             )
-        for value in param.extremes():
-            trial = {}
+        param = _param(key, entry)
+        for where, value in _extremes(param):
+            trial = copy.deepcopy(merged)
             set_path(trial, key, value)
             try:
-                resolved(trial)
-            except TrainError as err:
-                raise _fail(f"search.{key}", f"{value!r}: {err}") from None
+                cfg.env_checked(cfg.schema_checked(trial, spec.algo)["env"], spec.task)
+            except cfg.Problem as found:
+                raise fail(("search", key, *where), found.cause) from None
         params.append(param)
-    searched = {p.path for p in params}
-    if "total_timesteps" in searched and timesteps is not None:
-        raise _fail("search.total_timesteps", "is searched: --timesteps cannot set it")
-    if "seed" in searched and data.get("vary_seed", False) is True:
-        raise _fail("search.seed", "cannot be searched with vary_seed: true")
 
-    metric, direction = _objective(data.get("objective"))
-    agent = metric.split(".")[0]
+    metric = spec.objective.metric
     if base["final_eval"]["n_episodes"] < 1:
-        raise _fail("objective.metric", f"{metric} needs final_eval.n_episodes >= 1")
-    if agent == "best" and base["eval"]["freq"] < 1:
-        raise _fail("objective.metric", f"{metric} needs evaluations (eval.freq >= 1)")
-    sampler, sampler_seed, n_startup = _sampler(data.get("sampler"))
-    vary_seed = data.get("vary_seed", False)
-    if not isinstance(vary_seed, bool):
-        raise _fail("vary_seed", f"must be true or false, got {vary_seed!r}")
-    name = data.get("study_name", path.stem)
-    if not isinstance(name, str) or not name:
-        raise _fail("study_name", f"must be a non-empty string, got {name!r}")
+        raise fail(("objective", "metric"), f"{metric} needs final_eval.n_episodes >= 1")
+    if metric.startswith("best.") and base["eval"]["freq"] < 1:
+        raise fail(("objective", "metric"), f"{metric} needs evaluations (eval.freq >= 1)")
     return Sweep(
-        task=task,
-        algo=algo,
+        task=spec.task,
+        algo=spec.algo,
         config=overlay,
         params=tuple(params),
         metric=metric,
-        direction=direction,
-        sampler=sampler,
-        sampler_seed=sampler_seed,
-        n_startup_trials=n_startup,
-        vary_seed=vary_seed,
-        study_name=name,
+        direction=spec.objective.direction or METRIC_STATS[metric.split(".")[1]],
+        sampler=spec.sampler.name,
+        sampler_seed=spec.sampler.seed,
+        n_startup_trials=spec.sampler.n_startup_trials,
+        vary_seed=spec.vary_seed,
+        study_name=spec.study_name or path.stem,
         base_seed=base["seed"],
         torch_threads=base["torch_threads"],
     )
+
+
+def _extremes(param: Param) -> list[tuple[tuple[str | int, ...], Any]]:
+    """(where in the search entry, value) of the values the train config's checks see before
+    the sweep: the bounds, or every choice."""
+    if param.kind == "categorical":
+        return [(("choices", i), c) for i, c in enumerate(param.choices)]
+    return [(("low",), param.low), (("high",), param.high)]
