@@ -1,8 +1,9 @@
 """The ``phantom-mmac`` command: one argparse parser whose sub-parsers are the commands
 ``evaluate``, ``train`` and ``sweep``, each added by its module's ``add_parser(commands)``
 (:mod:`phantom_mmac.evaluate.cli`, :mod:`phantom_mmac.train.cli`,
-:mod:`phantom_mmac.train.sweep`) with the function that runs it. ``python -m
-phantom_mmac.evaluate`` and ``python -m phantom_mmac.train`` come here too.
+:mod:`phantom_mmac.train.sweep`) with the function that runs it, and ``schema``, which prints
+the JSON Schema of a train config, sweep or study file (:mod:`phantom_mmac.schemas`).
+``python -m phantom_mmac.evaluate`` and ``python -m phantom_mmac.train`` come here too.
 
 This is the top of the package: no module of it imports this one. What the commands share at
 run time is in :mod:`phantom_mmac._runtime`.
@@ -11,13 +12,20 @@ run time is in :mod:`phantom_mmac._runtime`.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from phantom_mmac._runtime import Interrupted, stop_on_signals
 
 PROG = "phantom-mmac"
+#: the files ``phantom-mmac schema KIND`` describes
+SCHEMA_FILES = {
+    "train": "a train config file (phantom-mmac train --config)",
+    "sweep": "a sweep file (phantom-mmac sweep --config)",
+    "study": "a study file (phantom-mmac evaluate --study)",
+}
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -48,12 +56,36 @@ def build_parser() -> OneLineParser:
 
     parser = OneLineParser(
         prog=PROG,
-        description="PHANToM testbed: evaluate policies, train RL agents, sweep train configs.",
+        description="PHANToM testbed: evaluate policies, train RL agents, sweep train configs, "
+        "print the schemas of their files.",
     )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module in (evaluate_cli, train_cli, sweep):
         module.add_parser(commands)
+    what = "Print the JSON Schema of a config file (for editors and validators)."
+    schema = commands.add_parser("schema", help=what, description=what)
+    schema.add_argument(
+        "kind", choices=SCHEMA_FILES, help="; ".join(f"{k}: {v}" for k, v in SCHEMA_FILES.items())
+    )
+    schema.set_defaults(handler=print_schema)
     return parser
+
+
+def json_schema(kind: str) -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of the files of ``kind`` (:data:`SCHEMA_FILES`)."""
+    if kind == "train":
+        from phantom_mmac.schemas.train import file_json_schema
+    elif kind == "sweep":
+        from phantom_mmac.schemas.sweep import file_json_schema
+    else:
+        from phantom_mmac.schemas.study import file_json_schema
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **file_json_schema()}
+
+
+def print_schema(args: argparse.Namespace) -> int:
+    """``phantom-mmac schema KIND``: the JSON Schema on stdout."""
+    print(json.dumps(json_schema(args.kind), indent=2))
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -168,107 +168,138 @@ BAD_STUDIES = {
     "not a mapping": ("- name: s\n", "study {path} must be a mapping of keys, got list"),
     "unknown top key": (
         "scenario: []\n",
-        "study {path}: scenario: unknown key; accepted: scenarios",
+        "{path}: scenario: got []; Extra inputs are not permitted; accepted keys: scenarios",
     ),
-    "no scenarios": ("scenarios: []\n", "study {path}: scenarios: must be a non-empty list"),
+    "no scenarios": (
+        "scenarios: []\n",
+        "{path}: scenarios: got []; List should have at least 1 item after validation, not 0",
+    ),
     "unknown scenario key": (
         _study(*GOOD_RUNS, scenario="    seeds: 3\n"),
-        "study {path}: scenarios[0].seeds: unknown key; accepted: name, description, env_id, ",
+        "{path}: scenarios[0].seeds: got 3; Extra inputs are not permitted; accepted keys: name, "
+        "description, env_id, ",
     ),
     "unknown run key": (
         _study(*GOOD_RUNS, "{policy: cac, label: x, override: {gamma: 1.0}}"),
-        "study {path}: scenarios[0].runs[2].override: unknown key; accepted: label, policy, "
-        "overrides, env_options",
+        "{path}: scenarios[0].runs[2].override: got {{'gamma': 1.0}}; Extra inputs are not "
+        "permitted; accepted keys: label, policy, overrides, env_options",
     ),
     "bad override value": (
         _study(*GOOD_RUNS, "{policy: cac, label: x, overrides: {gamma: -1.0}}"),
-        "study {path}: scenarios[0].runs[2].overrides.gamma: must be positive definite, got ",
+        "{path}: scenarios[0].runs[2].overrides.gamma: gamma must be positive definite, got ",
     ),
     "bad override type": (
         _study(
             *GOOD_RUNS,
             "{policy: mm_instant, overrides: {gate: identified, excitation_threshold: 3e-6}}",
         ),
-        "study {path}: scenarios[0].runs[2].overrides.excitation_threshold: must be a real "
-        "number, got '3e-6'",  # YAML 1.1: 3e-6 without a point is a string
+        "{path}: scenarios[0].runs[2].overrides.excitation_threshold: excitation_threshold must "
+        "be a real number, got '3e-6'",  # YAML 1.1: 3e-6 without a point is a string
     ),
     "override of another setting": (
         _study("{policy: mm_instant, overrides: {excitation_threshold: 3.0e-6}}"),
-        "study {path}: scenarios[0].runs[0].overrides.excitation_threshold: apply only to "
-        "gate='identified' (gate is 'wellposed')",
+        "{path}: scenarios[0].runs[0].overrides.excitation_threshold: ['excitation_threshold'] "
+        "apply only to gate='identified' (gate is 'wellposed')",
     ),
     "overflowing override": (
         _study("{policy: cac_ofb, overrides: {epsilon: 1.0e+308}}"),
-        "study {path}: scenarios[0].runs[0].overrides.epsilon: ",
+        "{path}: scenarios[0].runs[0].overrides.epsilon: ",
     ),
     "unknown override": (
         _study("{policy: cac, overrides: {gama: 1.0}}"),
-        "study {path}: scenarios[0].runs[0].overrides.gama: unknown override for policy 'cac'; "
+        "{path}: scenarios[0].runs[0].overrides.gama: unknown override for policy 'cac'; "
         "accepted: allow_unstable, discretization, epsilon, gamma, ",
     ),
     "unknown policy": (
         _study("{policy: cak}"),
-        "study {path}: scenarios[0].runs[0].policy: cak: unknown policy; accepted: pd, ",
+        "{path}: scenarios[0].runs[0].policy: got 'cak'; Input should be 'pd', "
+        "'computed_torque', 'cac', ",
+    ),
+    "unknown learned kind": (
+        _study("{policy: 'resid:a.zip'}"),
+        "{path}: scenarios[0].runs[0].policy: got 'resid:a.zip'; String should match pattern "
+        "'^(residual|switching|zoo):.+$'",
     ),
     "agent file missing": (
         _study("{policy: 'residual:no/such.zip'}"),
-        "study {path}: scenarios[0].runs[0].policy: residual:no/such.zip: cannot read model "
-        "file no/such.zip",
+        "{path}: scenarios[0].runs[0].policy: no model file no/such.zip",
+    ),
+    "policy mapping of two kinds": (
+        _study("{policy: {factory: 'a:b', zoo: runs/x}}"),
+        "{path}: scenarios[0].runs[0].policy: got {{'factory': 'a:b', 'zoo': 'runs/x'}}; give "
+        "exactly one of factory, sb3, residual, switching, zoo",
+    ),
+    "unknown policy kind": (
+        _study("{policy: {factry: 'a:b'}}"),
+        "{path}: scenarios[0].runs[0].policy.factry: got 'a:b'; Extra inputs are not permitted; "
+        "accepted keys: factory, sb3, residual, switching, zoo",
+    ),
+    "sb3 without an algorithm": (
+        _study("{policy: {sb3: model.zip}}"),
+        "{path}: scenarios[0].runs[0].policy.sb3: got 'model.zip'; String should match pattern "
+        "'^(ppo|sac|td3|dqn):.+$'",
+    ),
+    "overrides of a factory": (
+        _study("{policy: {factory: 'my_pkg:make'}, overrides: {kp: 1.0}}"),
+        "{path}: scenarios[0].runs[0].overrides: only a fixed controller by name takes overrides",
     ),
     "computed torque without theta": (
         _study("{policy: computed_torque}"),
-        "study {path}: scenarios[0].runs[0].overrides: computed_torque needs theta=",
+        "{path}: scenarios[0].runs[0].overrides: computed_torque needs theta=",
     ),
     "duplicate label": (
         _study(*GOOD_RUNS, "{policy: cac}"),
-        "study {path}: scenarios[0].runs[2].label: 'cac' is also runs[0]'s label",
+        "{path}: scenarios[0].runs[2].label: 'cac' is also runs[0]'s label",
     ),
     "bad run env option": (
         _study(*GOOD_RUNS, "{policy: pd, label: late, env_options: {delay: 99}}"),
-        "study {path}: scenarios[0].runs[2].env_options.delay: must be in [0, 8] samples, got 99",
+        "{path}: scenarios[0].runs[2].env_options.delay: reset option 'delay' must be in [0, 8] "
+        "samples, got 99",
     ),
     "bad reset option": (
         _study(*GOOD_RUNS, scenario="    reset_options: {payload_schedule: [[1.0, -0.1]]}\n"),
-        "study {path}: scenarios[0].reset_options.payload_schedule: values must be finite and >= 0",
+        "{path}: scenarios[0].reset_options.payload_schedule: reset option 'payload_schedule' "
+        "values must be finite and >= 0",
     ),
     "unknown reset option": (
         _study(*GOOD_RUNS, scenario="    reset_options: {payloads: 0.1}\n"),
-        "study {path}: scenarios[0].reset_options.payloads: unknown key; accepted: theta, ",
+        "{path}: scenarios[0].reset_options.payloads: got 'payloads'; Input should be 'theta', ",
     ),
     "bad env kwarg": (
         _study(*GOOD_RUNS, scenario="    env_kwargs: {tau_max: [1.0, 2.0]}\n"),
-        "study {path}: scenarios[0].env_kwargs.tau_max: must be 3 finite numbers > 0, got ",
+        "{path}: scenarios[0].env_kwargs.tau_max: tau_max must be 3 finite numbers > 0, got ",
     ),
     "unknown env kwarg": (
         _study(*GOOD_RUNS, scenario="    env_kwargs: {tau: 1.0}\n"),
-        "study {path}: scenarios[0].env_kwargs.tau: unknown key; accepted: coulomb, ",
+        "{path}: scenarios[0].env_kwargs.tau: got an unexpected keyword argument 'tau'; "
+        "accepted: coulomb, ",
     ),
     "env kwarg evaluate sets": (
         _study(*GOOD_RUNS, scenario="    env_kwargs: {duration: 3.0}\n"),
-        "study {path}: scenarios[0].env_kwargs.duration: not an env argument here; use "
-        "scenarios[0].duration",
+        "{path}: scenarios[0].env_kwargs.duration: got 'duration'; evaluate sets duration: one "
+        "env per seed, played once to the scenario's duration",
     ),
     "unknown env": (
         _study(*GOOD_RUNS, scenario="    env_id: CartPole-v1\n"),
-        "study {path}: scenarios[0].env_id: unknown env 'CartPole-v1'; accepted: "
-        "PhantomTracking-v1, PhantomTrackingRandomized-v1",
+        "{path}: scenarios[0].env_id: got 'CartPole-v1'; Input should be 'PhantomTracking-v1' "
+        "or 'PhantomTrackingRandomized-v1'",
     ),
     "too many seeds": (
         _study(*GOOD_RUNS, scenario="    n_seeds: 10001\n"),
-        "study {path}: scenarios[0].n_seeds: must be an integer in [1, 10000], got 10001",
+        "{path}: scenarios[0].n_seeds: got 10001; Input should be less than or equal to 10000",
     ),
     "duration below a step": (
         _study(*GOOD_RUNS, scenario="    duration: 0.001\n"),
-        "study {path}: scenarios[0].duration: must be >= one control period 0.005 s",
+        "{path}: scenarios[0].duration: must be >= one control period 0.005 s",
     ),
     "bad name": (
         "scenarios:\n  - {name: a/b, runs: [{policy: cac}]}\n",
-        "study {path}: scenarios[0].name: must match [A-Za-z0-9_][A-Za-z0-9_.-]* (it names "
-        "files), got 'a/b'",
+        "{path}: scenarios[0].name: got 'a/b'; String should match pattern "
+        "'^[A-Za-z0-9_][A-Za-z0-9_.-]*$'",
     ),
     "duplicate scenario": (
         "scenarios:\n  - {name: a, runs: [{policy: cac}]}\n  - {name: a, runs: [{policy: pd}]}\n",
-        "study {path}: scenarios[1].name: 'a' is also scenarios[0]'s",
+        "{path}: scenarios[1].name: 'a' is also scenarios[0]'s",
     ),
 }
 
@@ -295,7 +326,7 @@ def test_the_command_prints_one_line_when_a_value_overflows_in_the_checks(tmp_pa
     done = subprocess.run(argv, capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert done.returncode == 2 and done.stdout == ""
     assert done.stderr.startswith(
-        f"phantom-mmac evaluate: error: study {path}: scenarios[0].runs[0].env_options.payload: "
+        f"phantom-mmac evaluate: error: {path}: scenarios[0].runs[0].env_options.payload: "
         "plant theta must be finite, got [[ 1.491891e-003 "
     ), done.stderr
     assert done.stderr.count("\n") == 1, done.stderr
@@ -322,7 +353,8 @@ def test_scenario_picks_among_the_study_s_scenarios(tmp_path, capsys):
 def test_a_study_error_is_a_value_error_for_library_callers(tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text(_study("{policy: cac, overrides: {lambda0: 0}}"))
-    with pytest.raises(StudyError, match=r"scenarios\[0\]\.runs\[0\]\.overrides\.lambda0: must "):
+    at = r"s\.yaml: scenarios\[0\]\.runs\[0\]\.overrides\.lambda0: "
+    with pytest.raises(StudyError, match=at + "lambda0 must "):
         load_study(path)
     assert issubclass(StudyError, ValueError)
 
@@ -415,5 +447,5 @@ def test_every_bad_value_of_every_key_is_one_line_at_its_path():
             parse_study(data)
         except StudyError as err:
             refused.add(want)
-            assert "\n" not in str(err) and str(err).startswith(want), (want, str(err))
+            assert "\n" not in str(err) and str(err).startswith(f"the study: {want}"), str(err)
     assert refused == paths  # every key refuses some of the garbage (the rest it accepts)

@@ -11,13 +11,14 @@
           - {label: cac, policy: cac}
           - {label: mm_instant forgetting=1/s, policy: mm_instant, overrides: {forgetting: 1.0}}
 
-Every key, its type, default and meaning: docs/studies.md. The file is parsed with
-``yaml.safe_load`` (no code runs). :func:`load_study` checks everything before anything runs —
-the keys, each value, the env (built once per scenario, reset once per run with that run's
-options) and each fixed policy (built once with its overrides) — and reports the first problem
-as a :class:`StudyError`, one line naming the file and the path of the bad key::
+Every key, its type, default and meaning: :mod:`phantom_mmac.schemas.study` (``phantom-mmac
+schema study``) and docs/studies.md. The file is parsed with ``yaml.safe_load`` (no code runs).
+:func:`load_study` checks everything before anything runs — the file against the schema, then
+the env (built once per scenario, reset once per run with that run's options), each fixed
+policy (built once with its overrides) and that names and labels are unique — and reports the
+first problem as a :class:`StudyError`, one line naming the file and the path of the bad key::
 
-    study s.yaml: scenarios[0].runs[2].overrides.gamma: must be positive definite, ...
+    s.yaml: scenarios[0].runs[2].overrides.gamma: gamma must be positive definite, ...
 
 :func:`scenario_dict` is the inverse, a scenario as its study mapping, and :func:`dump_study`
 its YAML text. The built-in scenarios ship as files (:data:`BUILTIN_FILES`) in
@@ -28,8 +29,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import re
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -37,55 +37,32 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
-import phantom_mmac  # noqa: F401  (registers the env ids)
 from phantom_mmac._io import atomic_write, jsonable, read_yaml
-from phantom_mmac._runtime import CliError
-from phantom_mmac._validate import integer, real_scalar
-from phantom_mmac.envs.episode import RESET_OPTION_KEYS
+from phantom_mmac._validate import real_scalar
+from phantom_mmac.evaluate.policy_sources import (
+    BUILT_IN,
+    IMPORTED,
+    LEARNED,
+    SB3,
+    SB3_PREFIX,
+    PolicySource,
+    PolicySpecError,
+    resolve,
+)
 from phantom_mmac.evaluate.scenarios import (
     LEARNED_SCENARIOS,
-    MAX_SEEDS,
     SCENARIO_GROUPS,
     SCENARIOS,
     PolicyRun,
     Scenario,
-    parse_policies,
 )
 from phantom_mmac.policies.registry import ACCEPTED_OVERRIDES, make_policy
+from phantom_mmac.schemas.errors import BAD_VALUE, Loc, culprit, line, validated
+from phantom_mmac.schemas.study import Run, ScenarioEntry, StudyFile
 
-#: a scenario's name is part of file names in the run folder (traces/<name>__<label>.npz)
-NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
-#: env arguments evaluate sets itself: one env per seed, played once to the scenario's duration
-#: (max_episode_steps too: the scenario's duration is the episode length)
-RUNNER_ENV_ARGS = (
-    "duration",
-    "max_episode_steps",
-    "num_envs",
-    "vectorization_mode",
-    "autoreset_mode",
-)
-_SCENARIO_DEFAULTS = {
-    f.name: f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
-    for f in dataclasses.fields(Scenario)
-    if f.name not in ("name", "runs")
-}
-_SCENARIO_DEFAULTS["description"] = ""
 #: the keys of a scenario (Scenario's fields, in the order the files are written in) and of a run
-SCENARIO_KEYS: tuple[str, ...] = (
-    "name",
-    "description",
-    "env_id",
-    "env_kwargs",
-    "reset_options",
-    "duration",
-    "n_seeds",
-    "seed_base",
-    "period",
-    "event_time",
-    "keep_traces",
-    "runs",
-)
-RUN_KEYS: tuple[str, ...] = ("label", "policy", "overrides", "env_options")
+SCENARIO_KEYS: tuple[str, ...] = tuple(ScenarioEntry.model_fields)
+RUN_KEYS: tuple[str, ...] = tuple(Run.model_fields)
 #: stem of each file of examples/studies -> the built-in scenarios it holds: one file per
 #: scenario, a group (conditions_map) in one file
 BUILTIN_FILES: dict[str, tuple[str, ...]] = {}
@@ -101,157 +78,46 @@ class StudyError(ValueError):
     """A study that cannot be run: one line naming the file and the bad key's path."""
 
 
-class _AtKey(StudyError):
-    """A problem at ``path`` inside the study (prefixed with the file by :func:`load_study`)."""
+class _Refused(Exception):
+    """A check beyond the schema refused the value at ``loc`` (the file is named by
+    :func:`parse_study`)."""
 
-    def __init__(self, path: str, message: str) -> None:
-        # one line: a check's message may hold an array's multi-line repr
-        super().__init__(f"{path}: {' '.join(message.split())}")
-
-
-# What the env's and the policies' own checks raise for a bad value: ValueError (TypeError for
-# an unknown argument); a huge number can overflow while they compute (ε = 1e308), and the
-# env's constructor lets a few wrong types through to an AttributeError (parameters: 1).
-_BAD_VALUE = (TypeError, ValueError, ArithmeticError, AttributeError)
+    def __init__(self, loc: Loc, message: str) -> None:
+        super().__init__(message)
+        self.loc, self.message = loc, message
 
 
-def _phantom_env_ids() -> tuple[str, ...]:
-    """The registered ids the runner can play (its native vector env)."""
-    vector = "phantom_mmac.envs.vector:PhantomTrackingVectorEnv"
-    return tuple(i for i, spec in gym.registry.items() if spec.vector_entry_point == vector)
+def _under(loc: Loc, key: str | None) -> Loc:
+    """The path of ``key`` in the mapping at ``loc`` (``loc`` itself if no key is to blame)."""
+    return loc if key is None else (*loc, key)
 
 
 # --------------------------------------------------------------------------------------------
-# Messages of the package's own checks, re-addressed to the study's key paths.
+# Beyond the schema: the policies resolve, the env and the controllers check their arguments.
 # --------------------------------------------------------------------------------------------
-_RESET_OPTION = re.compile(r"reset option '([^']+)'[: ]\s*(.*)", re.DOTALL)
-_UNEXPECTED = re.compile(r".*got an unexpected keyword argument '([^']+)'; (.*)", re.DOTALL)
+def _default_label(source: PolicySource) -> str:
+    """What ``--policy`` calls the run of ``source``."""
+    if source.kind == BUILT_IN:
+        return source.target
+    if source.kind == LEARNED:
+        from phantom_mmac.train.agents import agent_label
+
+        return agent_label(*source.target)
+    return source.spec
 
 
-def _split(message: str, keys: Sequence[str]) -> tuple[str | None, str]:
-    """(the key of ``keys`` a check's ``message`` is about, the rest of the message), or
-    (None, message). The package's checks word them "KEY must ...", "reset option 'KEY' ..."
-    (with sub-keys as 'parameters.m_a'), "['KEY'] apply only to ..." or, for an unknown
-    argument, as Python does."""
-    match = _RESET_OPTION.match(message)
-    if match and match[1].split(".")[0] in keys:
-        return match[1], match[2]
-    match = _UNEXPECTED.match(message)
-    if match and match[1] in keys:
-        return match[1], f"unknown key; {match[2]}"
-    for key in sorted(keys, key=len, reverse=True):
-        for lead in (f"{key} ", f"[{key!r}] "):  # "['epsilon'] apply only to ..."
-            if message.startswith(lead):
-                return key, message[len(lead) :]
-    return None, message
-
-
-def _checked(
-    path: str, key: str, check: Callable[..., Any], value: Any, *args: Any, **kwargs: Any
-) -> Any:
-    """``check(key, value, *args, **kwargs)`` (a :mod:`phantom_mmac._validate` check), its
-    error at ``path.key``."""
+def _run(at: Loc, entry: Run) -> PolicyRun:
+    """One run, its policy resolved (a model path that is there) but not built."""
+    spec = entry.policy if isinstance(entry.policy, str) else entry.policy.spec
     try:
-        return check(key, value, *args, **kwargs)
-    except ValueError as err:
-        raise _AtKey(f"{path}.{key}", _split(str(err), [key])[1]) from None
-
-
-# --------------------------------------------------------------------------------------------
-# Structure: keys and plain values.
-# --------------------------------------------------------------------------------------------
-def _mapping(path: str, value: Any, accepted: Sequence[str] | None = None) -> dict[str, Any]:
-    if not isinstance(value, Mapping):
-        raise _AtKey(path, f"must be a mapping, got {type(value).__name__} {value!r}")
-    for key in value:
-        if not isinstance(key, str):
-            raise _AtKey(f"{path}.{key}", "keys must be strings")
-        if accepted is not None and key not in accepted:
-            raise _AtKey(f"{path}.{key}", f"unknown key; accepted: {', '.join(accepted)}")
-    return dict(value)
-
-
-def _string(path: str, value: Any, pattern: re.Pattern[str] | None = None) -> str:
-    if not isinstance(value, str) or not value.strip():
-        raise _AtKey(path, f"must be a non-empty string, got {value!r}")
-    if pattern is not None and not pattern.fullmatch(value):
-        raise _AtKey(path, f"must match {pattern.pattern} (it names files), got {value!r}")
-    return value
-
-
-def _optional(check: Callable[..., Any]) -> Callable[..., Any]:
-    """``check`` that lets None (YAML null) through."""
-    return lambda key, value, *args: None if value is None else check(key, value, *args)
-
-
-def _scenario_fields(path: str, raw: Mapping[str, Any]) -> dict[str, Any]:
-    """The plain scenario fields of ``raw`` (all but runs), checked, defaults filled in."""
-    out = {**_SCENARIO_DEFAULTS, **{k: v for k, v in raw.items() if k != "runs"}}
-    out["name"] = _string(f"{path}.name", raw.get("name"), NAME_PATTERN)
-    description = out["description"]
-    if not isinstance(description, str):
-        raise _AtKey(f"{path}.description", f"must be a string, got {description!r}")
-    ids = _phantom_env_ids()
-    if out["env_id"] not in ids:
-        raise _AtKey(f"{path}.env_id", f"unknown env {out['env_id']!r}; accepted: {', '.join(ids)}")
-    out["env_kwargs"] = _mapping(f"{path}.env_kwargs", out["env_kwargs"])
-    for key in RUNNER_ENV_ARGS:
-        if key in out["env_kwargs"]:
-            what = f"use {path}.duration" if key == "duration" else "evaluate sets it"
-            raise _AtKey(f"{path}.env_kwargs.{key}", f"not an env argument here; {what}")
-    out["reset_options"] = _mapping(
-        f"{path}.reset_options", out["reset_options"], RESET_OPTION_KEYS
-    )
-    out["duration"] = _checked(path, "duration", real_scalar, out["duration"], positive=True)
-    out["n_seeds"] = _checked(path, "n_seeds", integer, out["n_seeds"], 1, MAX_SEEDS)
-    out["seed_base"] = _checked(path, "seed_base", integer, out["seed_base"], 0)
-    out["keep_traces"] = _checked(path, "keep_traces", integer, out["keep_traces"], 0)
-    positive = _optional(lambda k, v: real_scalar(k, v, positive=True))
-    nonneg = _optional(lambda k, v: real_scalar(k, v, nonneg=True))
-    out["period"] = _checked(path, "period", positive, out["period"])
-    out["event_time"] = _checked(path, "event_time", nonneg, out["event_time"])
-    return out
-
-
-def _run(path: str, raw: Any) -> PolicyRun:
-    """One run: the policy by name or ``kind:PATH`` (as ``--policy``), checked but not built."""
-    raw = _mapping(path, raw, RUN_KEYS)
-    spec = _string(f"{path}.policy", raw.get("policy"))
-    try:
-        (run,) = parse_policies([spec])
-    except CliError as err:  # "--policy SPEC: ...": the same rules as on the command line
-        raise _AtKey(f"{path}.policy", str(err).removeprefix("--policy ")) from None
-    label = _string(f"{path}.label", raw.get("label", run.label))
-    overrides = _mapping(f"{path}.overrides", raw.get("overrides", {}))
-    if overrides and run.model_path is not None:
-        raise _AtKey(f"{path}.overrides", "a learned agent takes no overrides")
-    env_options = _mapping(f"{path}.env_options", raw.get("env_options", {}), RESET_OPTION_KEYS)
+        source = resolve(spec)
+    except PolicySpecError as err:
+        raise _Refused((*at, "policy"), err.cause) from None
+    if entry.overrides and source.kind != BUILT_IN:
+        raise _Refused((*at, "overrides"), "only a fixed controller by name takes overrides")
+    run = source.run(entry.label or _default_label(source))
     # overrides as written: no default added (--policy computed_torque adds the nominal θ)
-    return dataclasses.replace(run, label=label, overrides=overrides, env_options=env_options)
-
-
-# --------------------------------------------------------------------------------------------
-# Semantics: the env and the policies check their own arguments.
-# --------------------------------------------------------------------------------------------
-def _culprit(
-    message: str, given: Mapping[str, Any], attempt: Callable[[dict[str, Any]], Any]
-) -> tuple[str | None, str]:
-    """The key of ``given`` an error ``message`` is about: the one it names, else the first
-    whose value alone makes ``attempt`` fail where ``attempt({})`` does not (with that
-    failure's message); else None."""
-    key, rest = _split(message, list(given))
-    if key is not None:
-        return key, rest
-    try:
-        attempt({})
-    except _BAD_VALUE:
-        return None, message  # it fails without any of them: no key to blame
-    for key, value in given.items():
-        try:
-            attempt({key: value})
-        except _BAD_VALUE as err:
-            return key, _split(str(err), [key])[1]
-    return None, message
+    return dataclasses.replace(run, overrides=entry.overrides, env_options=entry.env_options)
 
 
 def _make_env(sc: Scenario, env_kwargs: Mapping[str, Any]) -> Any:
@@ -266,109 +132,96 @@ def _make_env(sc: Scenario, env_kwargs: Mapping[str, Any]) -> Any:
     )
 
 
-def _built_env(path: str, sc: Scenario) -> Any:
+def _built_env(at: Loc, sc: Scenario) -> Any:
     """The scenario's env as the runner builds it; its errors at the key they are about."""
     try:
         env = _make_env(sc, sc.env_kwargs)
-    except _BAD_VALUE as err:
+    except BAD_VALUE as err:
         if not sc.env_kwargs:  # the env was given only its duration
-            raise _AtKey(f"{path}.duration", str(err)) from None
-        key, rest = _culprit(str(err), sc.env_kwargs, lambda one: _make_env(sc, one).close())
-        raise _AtKey(f"{path}.env_kwargs" + (f".{key}" if key else ""), rest) from None
+            raise _Refused((*at, "duration"), str(err)) from None
+        key = culprit(sc.env_kwargs, lambda one: _make_env(sc, one).close())
+        raise _Refused(_under((*at, "env_kwargs"), key), str(err)) from None
     try:
         # the period as the policies check it (the plant lets dt: true through as 1 s)
-        dt = _checked(f"{path}.env_kwargs", "dt", real_scalar, env.dt, positive=True)
-        if sc.duration < dt:
-            raise _AtKey(f"{path}.duration", f"must be >= one control period {dt:g} s")
-    except StudyError:
+        dt = real_scalar("dt", env.dt, positive=True)
+    except ValueError as err:
         env.close()
-        raise
+        raise _Refused((*at, "env_kwargs", "dt"), str(err)) from None
+    if sc.duration < dt:
+        env.close()
+        raise _Refused((*at, "duration"), f"must be >= one control period {dt:g} s")
     return env
 
 
-def _check_options(path: str, j: int, sc: Scenario, env: Any) -> None:
+def _check_options(at: Loc, j: int, sc: Scenario, env: Any) -> None:
     """Reset ``env`` with run ``j``'s options (the scenario's, the run's on top) on the
     scenario's first seed; an error at the option's key, in the run or the scenario."""
     run = sc.runs[j]
     options = {**sc.reset_options, **run.env_options}
     try:
         env.reset(seed=[sc.seed_base], options=options or None)
-    except _BAD_VALUE as err:
-        key, rest = _culprit(
-            str(err), options, lambda one: env.reset(seed=[sc.seed_base], options=one)
-        )
-        root = key.split(".")[0] if key else None
-        where = (
-            f"{path}.runs[{j}].env_options"
-            if root in run.env_options or (root is None and run.env_options)
-            else f"{path}.reset_options"
-        )
-        raise _AtKey(where + (f".{key}" if key else ""), rest) from None
+    except BAD_VALUE as err:
+        key = culprit(options, lambda one: env.reset(seed=[sc.seed_base], options=one))
+        in_run = key in run.env_options if key is not None else bool(run.env_options)
+        where = (*at, "runs", j, "env_options") if in_run else (*at, "reset_options")
+        raise _Refused(_under(where, key), str(err)) from None
 
 
-def _check_policy(path: str, run: PolicyRun, dt: float) -> None:
-    """Build the fixed policy of ``run`` once (learned agents: evaluate checks their files)."""
-    if run.model_path is not None:
+def _check_policy(at: Loc, run: PolicyRun, dt: float) -> None:
+    """Build the fixed policy of ``run`` once (learned agents: evaluate checks their files;
+    the other policies: their own checks before any episode)."""
+    if run.model_path is not None or run.factory is not None:
         return
-    accepted = sorted(ACCEPTED_OVERRIDES[run.policy])
+    accepted = ACCEPTED_OVERRIDES[run.policy]
     unknown = [k for k in run.overrides if k not in accepted]
     if unknown:
-        raise _AtKey(
-            f"{path}.overrides.{unknown[0]}",
-            f"unknown override for policy {run.policy!r}; accepted: {', '.join(accepted)}",
+        raise _Refused(
+            (*at, "overrides", unknown[0]),
+            f"unknown override for policy {run.policy!r}; accepted: {', '.join(sorted(accepted))}",
         )
     try:
         make_policy(run.policy, dt=dt, **dict(run.overrides))
-    except _BAD_VALUE as err:
-        key, rest = _culprit(
-            str(err), run.overrides, lambda one: make_policy(run.policy, dt=dt, **one)
-        )
-        raise _AtKey(f"{path}.overrides" + (f".{key}" if key else ""), rest) from None
+    except BAD_VALUE as err:
+        key = culprit(run.overrides, lambda one: make_policy(run.policy, dt=dt, **one))
+        raise _Refused(_under((*at, "overrides"), key), str(err)) from None
 
 
-def _scenario(path: str, raw: Any) -> Scenario:
-    raw = _mapping(path, raw, SCENARIO_KEYS)
-    if "runs" not in raw:
-        raise _AtKey(f"{path}.runs", "missing: a scenario needs at least one run")
-    fields = _scenario_fields(path, raw)
-    if not isinstance(raw["runs"], list) or not raw["runs"]:
-        raise _AtKey(f"{path}.runs", f"must be a non-empty list of runs, got {raw['runs']!r}")
-    runs = tuple(_run(f"{path}.runs[{j}]", r) for j, r in enumerate(raw["runs"]))
+def _scenario(at: Loc, entry: ScenarioEntry) -> Scenario:
+    runs = tuple(_run((*at, "runs", j), r) for j, r in enumerate(entry.runs))
     labels = [r.label for r in runs]
     for j, label in enumerate(labels):
         if label in labels[:j]:
             first = labels.index(label)
-            raise _AtKey(f"{path}.runs[{j}].label", f"{label!r} is also runs[{first}]'s label")
-    sc = Scenario(runs=runs, **fields)
+            raise _Refused((*at, "runs", j, "label"), f"{label!r} is also runs[{first}]'s label")
+    sc = Scenario(runs=runs, **entry.model_dump(exclude={"runs"}))
     # a huge value (1e308) overflows inside the checks: their error says what is wrong, and
     # NumPy's warnings would break the one-line report
     with np.errstate(all="ignore"):
-        env = _built_env(path, sc)
+        env = _built_env(at, sc)
         try:
             for j, run in enumerate(runs):  # in the file's order: options, then the policy
-                _check_options(path, j, sc, env)
-                _check_policy(f"{path}.runs[{j}]", run, env.dt)
+                _check_options(at, j, sc, env)
+                _check_policy((*at, "runs", j), run, env.dt)
         finally:
             env.close()
     return sc
 
 
-def parse_study(data: Mapping[str, Any]) -> list[Scenario]:
-    """The scenarios of a study mapping (what ``yaml.safe_load`` gives), checked: StudyError
-    at the first bad key, its message starting with the key's path."""
-    for key in data:
-        if key != "scenarios":
-            raise _AtKey(str(key), "unknown key; accepted: scenarios")
-    scenarios = data.get("scenarios")
-    if not isinstance(scenarios, list) or not scenarios:
-        raise _AtKey("scenarios", f"must be a non-empty list of scenarios, got {scenarios!r}")
+def parse_study(data: Any, source: str | Path = "the study") -> list[Scenario]:
+    """The scenarios of a study mapping (what ``yaml.safe_load`` gives of file ``source``),
+    checked: StudyError at the first bad key, ``SOURCE: KEY.PATH: ...``."""
+    study = validated(StudyFile, data, source, StudyError)
     out: list[Scenario] = []
-    for i, raw in enumerate(scenarios):
-        sc = _scenario(f"scenarios[{i}]", raw)
-        if sc.name in {s.name for s in out}:
-            first = next(k for k, s in enumerate(out) if s.name == sc.name)
-            raise _AtKey(f"scenarios[{i}].name", f"{sc.name!r} is also scenarios[{first}]'s")
-        out.append(sc)
+    try:
+        for i, entry in enumerate(study.scenarios):
+            sc = _scenario(("scenarios", i), entry)
+            if sc.name in {s.name for s in out}:
+                first = next(k for k, s in enumerate(out) if s.name == sc.name)
+                message = f"{sc.name!r} is also scenarios[{first}]'s"
+                raise _Refused(("scenarios", i, "name"), message)
+            out.append(sc)
+    except _Refused as refused:
+        raise StudyError(line(source, refused.loc, refused.message)) from None
     return out
 
 
@@ -381,10 +234,7 @@ def load_study(path: str | Path) -> list[Scenario]:
         data = read_yaml(path, what="study")
     except ValueError as err:
         raise StudyError(str(err)) from None
-    try:
-        return parse_study(data)
-    except StudyError as err:
-        raise StudyError(f"study {path}: {err}") from None
+    return parse_study(data, path)
 
 
 def select(
@@ -406,12 +256,23 @@ def select(
 # --------------------------------------------------------------------------------------------
 # The inverse: scenarios as study files.
 # --------------------------------------------------------------------------------------------
+def _policy_entry(run: PolicyRun) -> str | dict[str, str]:
+    """The ``policy`` of ``run`` as a study writes it; ValueError if it has no study form."""
+    if run.factory is None:
+        policy = run.policy if run.model_path is None else f"{run.policy}:{run.model_path}"
+        if run.model_path is None or not run.overrides:
+            return policy
+    elif isinstance(run.factory, PolicySource) and not run.overrides:
+        if run.factory.kind == IMPORTED:
+            return {"factory": run.factory.spec}
+        if run.factory.kind == SB3:
+            return {SB3_PREFIX: run.factory.spec.removeprefix(f"{SB3_PREFIX}:")}
+    raise ValueError(f"run {run.label!r}: its policy with these overrides has no study form")
+
+
 def run_dict(run: PolicyRun) -> dict[str, Any]:
     """``run`` as its study mapping (empty overrides and options left out)."""
-    policy = run.policy if run.model_path is None else f"{run.policy}:{run.model_path}"
-    if run.model_path is not None and run.overrides:
-        raise ValueError(f"run {run.label!r}: a learned agent with overrides has no study form")
-    out: dict[str, Any] = {"label": run.label, "policy": policy}
+    out: dict[str, Any] = {"label": run.label, "policy": _policy_entry(run)}
     for key in ("overrides", "env_options"):
         if getattr(run, key):
             out[key] = jsonable(getattr(run, key))

@@ -3,10 +3,22 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Discriminator
 
 
 class FileModel(BaseModel):
     """A section of a config file (``extra="forbid"``, strict, frozen)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", strict=True, allow_inf_nan=False)
+
+
+def by_type(*tags: tuple[type | tuple[type, ...], str], default: str) -> Discriminator:
+    """A union's member (its ``Tag``) by the YAML type of the value — a list, a mapping, a
+    string — else ``default``: the error of one member instead of one per member."""
+
+    def tag(value: Any) -> str:
+        return next((name for kind, name in tags if isinstance(value, kind)), default)
+
+    return Discriminator(tag)

@@ -10,6 +10,7 @@ accepted range, at the key :func:`culprit` finds.
 from __future__ import annotations
 
 import functools
+import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -49,9 +50,17 @@ def line(source: str | Path, loc: Sequence[str | int], message: str) -> str:
 
 def problem(err: ValidationError, model: type[BaseModel], data: Any) -> tuple[Loc, str]:
     """(key path in ``data``, message) of the first error pydantic found validating ``data``
-    against ``model``: ``got VALUE; MSG``, just ``MSG`` for a missing key, and the keys
-    accepted there for an unknown one."""
-    first = err.errors(include_url=False)[0]
+    against ``model`` (an unknown key before a missing one of the same mapping: a misspelling):
+    ``got VALUE; MSG``, just ``MSG`` for a missing key, and the keys accepted there for an
+    unknown one."""
+    errors = err.errors(include_url=False)
+    first = errors[0]
+    if first["type"] == "missing":  # a misspelt key says more than the key it was meant as
+        same_mapping = first["loc"][:-1]
+        first = next(
+            (e for e in errors if e["type"] == "extra_forbidden" and e["loc"][:-1] == same_mapping),
+            first,
+        )
     missing = first["type"] == "missing"
     loc = _in_data(data, first["loc"], missing)
     if missing:
@@ -129,20 +138,21 @@ def accepted_keys(model: type[BaseModel], loc: Sequence[str | int]) -> list[str]
 
 def culprit(given: Mapping[str, Any], attempt: Callable[[dict[str, Any]], Any]) -> str | None:
     """The key of ``given`` that makes ``attempt(given)`` fail, for a check that does not say
-    which (the env's constructor, a policy's): the one whose removal makes it pass, else the
-    first that fails alone where ``attempt({})`` passes; None if no single key is to blame.
-    ``attempt`` raises one of :data:`BAD_VALUE` for a bad value."""
+    at which key (the env's constructor, a policy's): the first whose removal makes it pass;
+    else, of the keys whose removal changes its message, the first the message names (of two
+    bad keys, the one reported), else the first (a key the check cannot do without); None if
+    there is none. ``attempt`` raises one of :data:`BAD_VALUE` for a bad value."""
 
-    def fails(kwargs: dict[str, Any]) -> bool:
+    def error(kwargs: dict[str, Any]) -> str | None:
         try:
             attempt(kwargs)
-        except BAD_VALUE:
-            return True
-        return False
-
-    for key in given:
-        if not fails({k: v for k, v in given.items() if k != key}):
-            return key
-    if fails({}):
+        except BAD_VALUE as err:
+            return str(err)
         return None
-    return next((key for key in given if fails({key: given[key]})), None)
+
+    said = error(dict(given)) or ""
+    without = {key: error({k: v for k, v in given.items() if k != key}) for key in given}
+    passes = [key for key, message in without.items() if message is None]
+    changed = [key for key, message in without.items() if message != said]
+    named = [key for key in changed if re.search(rf"\b{re.escape(key)}\b", said)]
+    return next(iter(passes + named + changed), None)

@@ -138,7 +138,7 @@ class SweepFile(FileModel):
         {}, description="train config keys over the shipped <task>_<algo>.yaml"
     )
     search: dict[KeyPath, Distribution] = Field(
-        min_length=1, description="train config key path (algo.gamma) → its distribution"
+        min_length=1, description="train config key path (e.g. algo.gamma) -> its distribution"
     )
     objective: Objective = Field(Objective(), description="what the trials are scored by")
     sampler: Sampler = Field(Sampler(), description="how the trials' values are drawn")

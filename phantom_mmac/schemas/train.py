@@ -16,10 +16,10 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import Discriminator, Field, Strict, Tag
+from pydantic import Field, Strict, Tag
 from pydantic.json_schema import GenerateJsonSchema
 
-from phantom_mmac.schemas._base import FileModel
+from phantom_mmac.schemas._base import FileModel, by_type
 
 #: activation functions ``policy_kwargs.activation_fn`` takes by name (torch.nn classes)
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "silu", "gelu")
@@ -31,36 +31,28 @@ Fraction = Annotated[float, Field(ge=0, le=1)]
 Widths = Annotated[list[Count], Field(min_length=1)]
 
 
-def _by_type(*tags: tuple[type, str], default: str) -> Discriminator:
-    """A union's member by the YAML type of the value (a list, a mapping, a string): one
-    member's error instead of one per member."""
-    return Discriminator(
-        lambda v: next((tag for kind, tag in tags if isinstance(v, kind)), default)
-    )
-
-
 NetArch = Annotated[
     Annotated[Widths, Tag("widths")]
     | Annotated[dict[Literal["pi", "vf", "qf"], Widths], Tag("per_net")],
-    _by_type((dict, "per_net"), default="widths"),
+    by_type((dict, "per_net"), default="widths"),
     Field(description="hidden layer widths (integers >= 1), or {pi, vf, qf} lists of them"),
 ]
 TrainFreq = Annotated[
     Annotated[Count, Tag("steps")]
     # YAML's [n, unit] as the tuple SB3 takes (lax: a list; its items still strict)
     | Annotated[tuple[Count, Literal["step", "episode"]], Tag("pair"), Strict(False)],
-    _by_type((list, "pair"), default="steps"),
+    by_type((list, "pair"), default="steps"),
     Field(description="update every n vector steps (integer >= 1), or [n, 'step' | 'episode']"),
 ]
 EntCoef = Annotated[
     Annotated[float, Tag("number")]
     | Annotated[str, Field(pattern=r"^auto(_[0-9]*\.?[0-9]+([eE][-+]?[0-9]+)?)?$"), Tag("auto")],
-    _by_type((str, "auto"), default="number"),
+    by_type((str, "auto"), default="number"),
     Field(description="entropy weight: a number, 'auto' or 'auto_<initial value > 0>'"),
 ]
 TargetEntropy = Annotated[
     Annotated[float, Tag("number")] | Annotated[Literal["auto"], Tag("auto")],
-    _by_type((str, "auto"), default="number"),
+    by_type((str, "auto"), default="number"),
     Field(description="entropy target (nats per action): a number or 'auto' (-action dim)"),
 ]
 
@@ -212,9 +204,9 @@ class _TrainConfig(FileModel):
         description="keyword arguments of the task's env, checked by its constructor"
     )
     normalize: Normalize | None = Field(description="VecNormalize; null: none")
-    eval: Eval
-    final_eval: FinalEval
-    checkpoint: Checkpoint
+    eval: Eval = Field(description="evaluations during training (best/model.zip)")
+    final_eval: FinalEval = Field(description="the evaluation after training")
+    checkpoint: Checkpoint = Field(description="checkpoints to resume from")
 
 
 class PPOConfig(_TrainConfig):
