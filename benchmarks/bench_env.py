@@ -7,13 +7,17 @@ Rows, each printed with its ratio to MuJoCo's ``Reacher-v5`` and its target:
   falls within ≈ 56 steps, as under an untrained agent; target ≥ 1.0× Reacher-v5 under its own
   random actions, 50-step episodes);
 - steps/s replaying recorded PD torques (a bounded trajectory: stepping only; keep ≥ 1.19×);
-- the native vector env at N = 1, 64, 1024, 4096 [instance-steps/s] (target ≥ 2.5 M at 4096).
+- the native vector env at N = 1, 64, 1024, 4096 [instance-steps/s] replaying the recorded PD
+  torques (target ≥ 4 M at 4096), and at N = 4096 under zero torques: the arm falls, episodes
+  end at the joint limits and autoreset, as under an untrained agent (target ≥ 3 M).
 
 The machines are shared and noisy: every ratio is the median of ratios of timings taken back to
 back (A, then B, then A …), never of absolute timings measured apart.
 
     python benchmarks/bench_env.py [--quick]
     NUMBA_NUM_THREADS=2 python benchmarks/bench_env.py   # the vector env's parallel path
+
+Writes a record to benchmarks/results/ (records.py).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
+from records import write_record
 
 import phantom_mmac  # noqa: F401  (registers the ids)
 
@@ -32,7 +37,8 @@ REFERENCE = "Reacher-v5"
 RESET_TARGET = 3.0  # reset time / Reacher-v5's, at most
 RANDOM_TARGET = 1.0  # steps/s under random torques with resets / Reacher-v5's, at least
 PD_TARGET = 1.19  # steps/s replaying PD torques / Reacher-v5's, at least (kept from before)
-VECTOR_TARGET = 2.5e6  # instance-steps/s at N = 4096, at least
+VECTOR_TARGET = 4.0e6  # instance-steps/s at N = 4096 replaying PD torques, at least
+FALLING_TARGET = 3.0e6  # instance-steps/s at N = 4096 under zero torques, at least
 RANDOM_TORQUE = 0.02  # N·m: uniform random torques of an untrained agent
 
 
@@ -111,7 +117,8 @@ def interleaved(a: Callable[[], float], b: Callable[[], float], pairs: int):
 
 
 def vector_env_rate(n: int, steps: int, repeats: int, torques: np.ndarray) -> float:
-    """Median instance-steps/s of the native vector env with N plants, replaying ``torques``."""
+    """Median instance-steps/s of the native vector env with N plants, replaying ``torques``
+    ``(steps, 3)`` in every plant (zeros: the arms fall and autoreset)."""
     env = gym.make_vec("PhantomTracking-v1", num_envs=n, vectorization_mode="vector_entry_point")
     actions = np.ascontiguousarray(np.broadcast_to(torques[:steps, None, :], (steps, n, 3)))
     env.reset(seed=0)
@@ -145,29 +152,41 @@ def main() -> None:
     torques = recorded_pd_torques(steps)
     rows = [
         ("reset()", resetting("PhantomTracking-v1", 500), resetting(REFERENCE, 500), "µs",
-         f"<= {RESET_TARGET:g}"),
+         ("at most", RESET_TARGET)),
         (f"random ±{RANDOM_TORQUE} N·m, with resets",
          stepping("PhantomTracking-v1", random_torques, steps), reacher_steps, "steps/s",
-         f">= {RANDOM_TARGET:g}"),
+         ("at least", RANDOM_TARGET)),
         ("recorded PD torques", stepping("PhantomTracking-v1", torques, steps), reacher_steps,
-         "steps/s", f">= {PD_TARGET:g}"),
+         "steps/s", ("at least", PD_TARGET)),
     ]  # fmt: skip
     print(f"{'PhantomTracking-v1 (gym.make)':34s} {'phantom':>11s} {REFERENCE:>11s}  unit"
           f"      ratio  target")  # fmt: skip
+    figures: dict[str, object] = {}
+    reacher_rate = None
     for name, phantom, reference, unit, target in rows:
         p, r, ratio = interleaved(phantom, reference, pairs)
-        print(f"{name:34s} {p:11,.1f} {r:11,.1f}  {unit:8s} {ratio:6.2f}×  {target}", flush=True)
+        kind, bound = target
+        print(f"{name:34s} {p:11,.1f} {r:11,.1f}  {unit:8s} {ratio:6.2f}×  {kind} {bound:g}",
+              flush=True)  # fmt: skip
+        figures[name] = {"phantom": p, REFERENCE: r, "unit": unit, "ratio": ratio,
+                         "target_ratio": bound, "target_kind": kind}  # fmt: skip
+        reacher_rate = r if unit == "steps/s" else reacher_rate
     print(f"(medians of {pairs} interleaved pairs)\n")
 
-    vector = {}
-    for n in (1, 64, 1024, 4096):
+    runs = [(n, "PD", torques) for n in (1, 64, 1024, 4096)]
+    for n, what, these in [*runs, (4096, "zero", np.zeros_like(torques))]:
         vec_steps = max(20, min(2000, 400_000 // n) // (5 if args.quick else 1))
-        vector[n] = vector_env_rate(n, vec_steps, repeats, torques)
-        print(f"vector env N={n:<5d} {vector[n]:14,.0f} instance-steps/s", flush=True)
-    print(
-        f"vector N=4096: {vector[4096] / 1e6:.2f} M instance-steps/s "
-        f"(target >= {VECTOR_TARGET / 1e6:.1f} M)"
-    )
+        rate = vector_env_rate(n, vec_steps, repeats, these)
+        reacher_rate = reacher_steps()
+        target = {("PD", 4096): VECTOR_TARGET, ("zero", 4096): FALLING_TARGET}.get((what, n))
+        verdict = "" if target is None else (
+            f"  target >= {target / 1e6:.0f} M: {'met' if rate >= target else 'missed'}")
+        print(f"vector env N={n:<5d} {what:4s} torques {rate:14,.0f} instance-steps/s "
+              f"= {rate / reacher_rate:6.1f}× {REFERENCE}'s steps/s{verdict}", flush=True)
+        figures[f"vector env N={n}, {what} torques"] = {
+            "instance_steps_per_s": rate, f"{REFERENCE}_steps_per_s": reacher_rate,
+            "target_instance_steps_per_s": target}  # fmt: skip
+    print(f"record: {write_record('env', figures)}")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
 Targets: the default evaluate without ``randomized`` in under 60 s, ``randomized`` with 1,000
 plants per policy in under 5 minutes, on this 2-core machine; and the Monte-Carlo throughput
-(closed-loop env-steps/s of ``randomized``, all its policies) at least 28× the steps/s of one
+(closed-loop env-steps/s of ``randomized``, all its policies) at least 60× the steps/s of one
 MuJoCo ``Reacher-v5`` under random actions, measured in the same process before and after the
 evaluation (the median of both, so that a change of the machine's load shows as their spread).
 The reference run, in the same process, steps the same number of env-steps with zero torque
@@ -10,6 +10,8 @@ through the same vector env, so the printed overhead ratio says how much the con
 recording and metrics cost on top of the plant.
 
     python benchmarks/bench_evaluate.py [--quick] [--workers K]
+
+Writes a record to benchmarks/results/ (records.py).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import time
 
 import gymnasium as gym
 import numpy as np
+from records import write_record
 
 import phantom_mmac  # noqa: F401
 from phantom_mmac.evaluate.orchestrate import run_all
@@ -44,7 +47,7 @@ def env_only_seconds(n_envs: int, n_steps: int, repeats: int) -> float:
     return time.perf_counter() - start
 
 
-MC_TARGET = 28.0  # randomized closed-loop env-steps/s / Reacher-v5's single-env steps/s
+MC_TARGET = 60.0  # randomized closed-loop env-steps/s / Reacher-v5's single-env steps/s
 
 
 def reacher_rates(repeats: int, steps: int = 5000) -> list[float]:
@@ -104,14 +107,28 @@ def main() -> None:
         f"{t_random:7.1f} s, {steps_random:,} env-steps; target {target_random:.0f} s -> ratio "
         f"{t_random / target_random:.2f}"
     )
+    figures: dict[str, object] = {
+        "default evaluate without randomized": {
+            "wall_s": t_default, "runs": len(results), "env_steps": steps_default,
+            "target_s": 60.0, "env_only_reference_s": ref},
+        f"randomized, {n_plants} plants": {
+            "wall_s": t_random, "policies": len(mc), "env_steps": steps_random,
+            "target_s": target_random},
+        "workers": args.workers,
+    }  # fmt: skip
     if reacher:
         ratio = steps_random / t_random / statistics.median(reacher)
+        figures["Monte Carlo"] = {
+            "env_steps_per_s": steps_random / t_random,
+            "Reacher-v5_steps_per_s": statistics.median(reacher),
+            "ratio": ratio, "target_ratio": MC_TARGET}  # fmt: skip
         print(
             f"  {steps_random / t_random:,.0f} closed-loop env-steps/s = {ratio:.1f}× one "
             f"Reacher-v5's {statistics.median(reacher):,.0f} steps/s (range "
             f"{min(reacher):,.0f}–{max(reacher):,.0f}); target >= {MC_TARGET:g}× "
             f"({args.workers} workers)"
         )
+    print(f"record: {write_record('evaluate', figures)}")
 
 
 if __name__ == "__main__":

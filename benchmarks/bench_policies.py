@@ -11,6 +11,8 @@ least. Printed, never asserted.
 
     python benchmarks/bench_policies.py            # n = 1 and n = 1024
     python benchmarks/bench_policies.py --quick    # n = 1 and n = 256, shorter timed part
+
+Writes a record to benchmarks/results/ (records.py).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import copy
 import time
 
 import numpy as np
+from records import write_record
 
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.envs.vector import PhantomTrackingVectorEnv
@@ -116,6 +119,10 @@ def main() -> None:
             cost[name, n] = time_steps(warm, obs, steps, repeats)
             row += f"{cost[name, n]:16.1f}{cost[name, n] / n:13.3f}"
         print(row, flush=True)
+    figures: dict[str, object] = {
+        f"{name}, n = {n}": {"us_per_step": us, "us_per_env_step": us / n}
+        for (name, n), us in cost.items()
+    }
 
     print()
     warm_cac = {n: warm_up(build("cac"), obs) for n, obs in sizes.items()}
@@ -128,6 +135,8 @@ def main() -> None:
             f"range {min(ratios):.2f}–{max(ratios):.2f}); "
             f"θ_LS available in {100 * gate:.0f} % of the envs after the warm-up"
         )
+        figures[f"{name} / cac, n = {n}"] = {"ratio": float(np.median(ratios)),
+                                             "target_ratio": RATIO_TARGETS[name]}  # fmt: skip
 
     # Same regression state, only the search differs: a brute-force scan of a 5⁸ list.
     candidates = brute_force_list()
@@ -142,6 +151,7 @@ def main() -> None:
             f"n={n}: mm_instant with a brute-force 5⁸ list ({candidates.n_candidates} points): "
             f"{us:.0f} µs/step = {us / cost['cac', n]:.0f}× cac"
         )
+    print(f"record: {write_record('policies', figures)}")
 
 
 if __name__ == "__main__":

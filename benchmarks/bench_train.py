@@ -23,6 +23,7 @@ import time
 import gymnasium as gym
 import numpy as np
 import torch
+from records import write_record
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
 import phantom_mmac.train  # noqa: F401  (registers PhantomResidual-v1)
@@ -111,11 +112,16 @@ def main(argv: list[str] | None = None) -> None:
             )
         )
     print()
+    figures: dict[str, object] = {}
     for algo, ratio, share, bound in summary:
+        figures[algo] = {"batched_over_dummy": ratio, "env_share": share,
+                         "zero_cost_env_bound": bound, "target_ratio": 2.0,
+                         "target_env_share": 0.2}  # fmt: skip
         print(
             f"{algo}: batched / DummyVecEnv = {ratio:.2f}x (target >= 2x), env share with the "
             f"batched VecEnv {share:.0%} (target < 20%); a zero-cost env would give {bound:.2f}x"
         )
+    print(f"record: {write_record('train', figures)}")
 
 
 if __name__ == "__main__":

@@ -346,19 +346,16 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
       (docs/model.md §6.5 gives the measured effect). ``PhantomTracking-v0`` and the other
       -v0 ids are no longer registered: Gymnasium raises ``DeprecatedEnv`` pointing to -v1,
       since the code that made v0's numbers is gone.
-    * v0, fourth round: ``plant_math`` (default ``"libm"``, numbers unchanged); ``"simd"`` ran
-      the RK4 on SIMD lanes of envs with its own sin, cos and tanh.
-    * v0, third round: the joint velocity is ``dq`` everywhere (``info["dq"]``, the reset option
-      ``initial_state={"q", "dq"}``; it was ``qd``, too close to the desired position ``q_d``, now
-      ``q_des`` in the code and ``"q_des"`` in evaluate's traces). Numbers unchanged.
-    * v0, second round: registered without a ``TimeLimit`` (``duration`` owns the episode length,
-      reported as ``env.spec.max_episode_steps``); an unknown keyword argument raises
-      ``TypeError`` (also a ``ValueError``); ``render_fps`` = 200, one frame per step; stepping
-      before ``reset()`` raises ``RuntimeError``. The vector env defaults to ``same_step``
-      autoreset and supports ``disabled``. Reward: the error term is capped at 468.75 per step and
-      a divergence pays the cap for every step left (the first round's zero torque fell at step
-      57 with a return of −18,922, above full episodes of pd, −56,608; now ≈ −2.2·10⁶).
-    * v0, first round: the task as described above.
+    * v0: the task as described above, with glibc's sin, cos and tanh in the plant (the
+      option ``plant_math="simd"`` ran the RK4 on SIMD lanes with vectorizable ones). Within v0
+      the API settled without changing the numbers: the joint velocity is ``dq`` everywhere
+      (``info["dq"]``, the reset option ``initial_state={"q", "dq"}``), the env is registered
+      without a ``TimeLimit`` (``duration`` owns the episode length, reported as
+      ``env.spec.max_episode_steps``), an unknown keyword raises ``TypeError`` (also a
+      ``ValueError``), stepping before ``reset()`` raises ``RuntimeError``, the vector env
+      defaults to ``same_step`` autoreset; and one change of the reward: the error term is
+      capped at 468.75 per step and a divergence pays the cap for every step left, so falling
+      never beats a full episode.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 200}
