@@ -163,10 +163,9 @@ def _learned(target: tuple[str, str]) -> Any:
 
 
 def _sb3(target: tuple[str, str]) -> Any:
-    from phantom_mmac.train.config import algorithm_class
+    from phantom_mmac.train.agents import load_sb3_model
 
-    algo, path = target
-    return algorithm_class(algo).load(path, device="cpu")
+    return load_sb3_model(*target)
 
 
 def _entry_point(name: str) -> Any:
@@ -222,7 +221,7 @@ def resolve(spec: str) -> PolicySource:
         return PolicySource(spec, LEARNED, (head, rest))
     if sep and head == SB3_PREFIX:
         algo, sep2, path = rest.partition(":")
-        from phantom_mmac.train.config import ALGORITHMS
+        from phantom_mmac.train.agents import ALGORITHMS
 
         if not sep2 or algo not in ALGORITHMS:
             raise PolicySpecError(spec, f"expected sb3:ALGO:PATH with ALGO one of {ALGORITHMS}")

@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike
 
 from phantom_mmac._validate import integer
 from phantom_mmac.policies import ControllerPolicy, Policy
-from phantom_mmac.train.config import algorithm_class
+from phantom_mmac.train.config import ALGORITHMS, algorithm_class
 from phantom_mmac.train.metadata import (
     PolicyPredictor,
     check_metadata,
@@ -293,3 +293,10 @@ def check_saved_agent(kind: str, path: str | Path) -> None:
         raise ValueError(f"{model} is not a Stable-Baselines3 model (no {missing[0]})")
     if broken is not None:
         raise ValueError(f"{model} is corrupt ({broken} fails its checksum)")
+
+
+def load_sb3_model(algo: str, path: str | Path) -> Any:
+    """A plain Stable-Baselines3 model saved by ``model.save(path)``, loaded on the CPU;
+    ``algo`` one of :data:`ALGORITHMS` (``TrainError`` otherwise). Loading unpickles: load only
+    files you trust."""
+    return algorithm_class(algo).load(path, device="cpu")
