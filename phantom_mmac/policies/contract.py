@@ -194,7 +194,8 @@ def check_policy(
         n_envs: envs per batch (≥ 2, so that the batch check compares something).
         steps: control steps per episode (``steps · 5 ms`` of simulated time).
         seed: episode 1 plays seeds ``seed … seed + n_envs − 1``, episode 2 the next ones.
-        rtol, atol: tolerance [–, N·m] of the comparisons of torques.
+        rtol: relative tolerance [–] of the comparisons of torques.
+        atol: absolute tolerance [N·m] of the comparisons of torques.
         env_kwargs: constructor arguments of the env (``gym.make_vec``'s keywords).
     """
     if n_envs < 2 or steps < 2:
