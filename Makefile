@@ -1,4 +1,5 @@
-# The two commands of the README: `make evaluate` (the main job) and `make test`.
+# The two commands of the README: `make evaluate` (the main job) and `make test`; `make docs`
+# serves the docs site.
 # Each creates or refreshes .venv and installs what it needs, so on a fresh machine they are all the set-up.
 PYTHON ?= python3
 VENV := .venv
@@ -7,7 +8,7 @@ STAMP_CORE := $(VENV)/.core-installed
 STAMP_TEST := $(VENV)/.test-installed
 PIP := $(BIN)/pip install -q -c constraints.txt
 
-.PHONY: test evaluate bench lint clean clean-cache
+.PHONY: test evaluate bench docs lint clean clean-cache
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -41,11 +42,21 @@ bench: $(STAMP_BENCH)
 	$(BIN)/python benchmarks/bench_evaluate.py
 	$(BIN)/python benchmarks/bench_train.py
 
+STAMP_DOCS := $(VENV)/.docs-installed
+
+$(STAMP_DOCS): $(STAMP_CORE)
+	$(PIP) -e ".[rl,docs]"
+	touch $@
+
+# The site of mkdocs.yml on http://127.0.0.1:8000, rebuilt on every edit of docs/ or a docstring.
+docs: $(STAMP_DOCS)
+	$(BIN)/python -m mkdocs serve
+
 lint: $(STAMP_TEST)
 	$(BIN)/ruff check .
 
 clean: clean-cache
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build site *.egg-info
 
 # numba's disk cache: needed after editing a compiled helper or constant used by a kernel in
 # another file (the cache is invalidated only by a change of the kernel's own file).

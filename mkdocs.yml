@@ -5,6 +5,7 @@ site_description: >-
   Gymnasium testbed of the 3-DOF PHANToM Premium 1.5A with the multiple-model adaptive
   controllers of Islam et al.
 docs_dir: docs
+watch: [phantom_mmac, mkdocs_hooks.py]  # `mkdocs serve` rebuilds on a docstring's edit too
 strict: true
 hooks:
   - mkdocs_hooks.py  # links to repository files outside docs/
