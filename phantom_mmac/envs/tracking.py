@@ -64,6 +64,7 @@ class ArmFrames:
         self._renderer = None
 
     def draw_all(self) -> tuple[np.ndarray, ...]:
+        """One RGB frame ``(H, W, 3)`` uint8 per env of the core, in env order."""
         from phantom_mmac.envs.rendering import ArmRenderer
 
         if self._renderer is None:
@@ -71,6 +72,7 @@ class ArmFrames:
         return tuple(render_arm(self.core, self._renderer, i) for i in range(self.core.n))
 
     def close(self) -> None:
+        """Close the renderer's figure (a later :meth:`draw_all` opens another)."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -191,6 +193,7 @@ class EpisodeLengthSpec:
 
     @property
     def spec(self) -> EnvSpec | None:
+        """The registration spec with ``max_episode_steps`` the env's own episode length."""
         return self._spec
 
     @spec.setter
@@ -378,11 +381,16 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
 
     @property
     def core(self) -> TrackingCore:
+        """The batched task (n = 1) behind the env: plant, references, costs."""
         return self._core
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode: ``(observation (12,), info)``, at rest on the reference unless
+        ``options`` say otherwise (the keys of "Starting State" above). A ``seed`` fixes the
+        episode's plant, initial state and sensor noise; without one the env's own stream
+        gives the next episode's."""
         super().reset(seed=seed)
         if seed is not None or self._seed_seq is None:
             self._seed_seq = episode_seed(seed, self.np_random)
@@ -394,6 +402,8 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
         return obs[0], info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply joint torques ``action (3,)`` [N·m] for one control period (``dt``):
+        ``(observation (12,), reward, terminated, truncated, info)`` as described above."""
         if self._seed_seq is None:
             raise RuntimeError("PhantomTrackingEnv.step() before reset(): call reset() first")
         a = self._core.validate_action(action)
@@ -408,6 +418,8 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), out
 
     def render(self) -> np.ndarray | None:
+        """The arm and the reference as a ghost: an RGB frame ``(H, W, 3)`` uint8 for
+        ``render_mode="rgb_array"``, a matplotlib window (and None) for ``"human"``."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode=...")
             return None
@@ -418,6 +430,7 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
         return render_arm(self._core, self._renderer)
 
     def close(self) -> None:
+        """Close the rendering's figure, if one is open."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

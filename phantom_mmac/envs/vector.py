@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from phantom_mmac.envs.core import TrackingCore
 from phantom_mmac.envs.tracking import (
     ArmFrames,
     EpisodeLengthSpec,
@@ -147,7 +148,8 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
         return self._core.max_steps
 
     @property
-    def core(self):
+    def core(self) -> TrackingCore:
+        """The batched task (n = ``num_envs``) behind the env: plant, references, costs."""
         return self._core
 
     def reset(
@@ -216,6 +218,9 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
     def step(
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Apply joint torques ``actions (num_envs, 3)`` [N·m] for one control period:
+        ``(observations (num_envs, 12), rewards, terminations, truncations (num_envs,),
+        info)``, each env as the single env's step, ended envs reset by the autoreset mode."""
         if not self._started:
             raise RuntimeError("PhantomTrackingVectorEnv.step() before reset(): call reset()")
         mode = self.metadata["autoreset_mode"]
@@ -269,6 +274,7 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
         return self._frames.draw_all()
 
     def close_extras(self, **kwargs: Any) -> None:
+        """Close the rendering's figure, if one is open (called by ``close``)."""
         if self._frames is not None:
             self._frames.close()
 

@@ -273,23 +273,39 @@ class ControlLaw(Protocol):
 
     needs_regressor: bool
 
-    def allocate(self, n: int) -> None: ...
+    def allocate(self, n: int) -> None:
+        """Make the per-env state of ``n`` envs, each at its initial value."""
+        ...
 
-    def reset(self, mask: np.ndarray) -> None: ...
+    def reset(self, mask: np.ndarray) -> None:
+        """Put the envs of ``mask (n,)`` bool back to their initial state (a new episode)."""
+        ...
 
-    def torque(self, sig: TrackingSignals, theta: np.ndarray | None = None) -> np.ndarray: ...
+    def torque(self, sig: TrackingSignals, theta: np.ndarray | None = None) -> np.ndarray:
+        """Joint torques ``(n, 3)`` [N·m] of this step, with ``theta (n, 8)`` if a supervisor
+        chose it, else with the law's own θ (θ̂ for CAC)."""
+        ...
 
-    def adapt(self, sig: TrackingSignals, mask: np.ndarray | None = None) -> None: ...
+    def adapt(self, sig: TrackingSignals, mask: np.ndarray | None = None) -> None:
+        """Update the per-env state after the torque (CAC: one step of θ̂'s adaptation law),
+        for every env or only where ``mask (n,)`` is true."""
+        ...
 
-    def theta_in_loop(self) -> np.ndarray | None: ...
+    def theta_in_loop(self) -> np.ndarray | None:
+        """θ ``(n, 8)`` the last torque used, or None for a law without θ (PD)."""
+        ...
 
 
 class Supervisor(Protocol):
     """Multiple-model logic around an adaptive law: chooses the θ the law uses each step."""
 
-    def allocate(self, n: int) -> None: ...
+    def allocate(self, n: int) -> None:
+        """Make the per-env state of ``n`` envs (active model, dwell timer, regression)."""
+        ...
 
-    def reset(self, mask: np.ndarray) -> None: ...
+    def reset(self, mask: np.ndarray) -> None:
+        """Put the envs of ``mask (n,)`` bool back to their initial state (a new episode)."""
+        ...
 
     def update(self, sig: TrackingSignals, law: Any) -> None:
         """After the signals, before the choice: take in this step's measurement (Alg. 2: its
@@ -305,9 +321,14 @@ class Supervisor(Protocol):
         """After the torque: the commanded torque ``(n, 3)`` [N·m] of this step."""
         ...
 
-    def diagnostics(self) -> dict[str, np.ndarray]: ...
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """The supervisor's per-env internals after the last step (copies), with the keys
+        and shapes of :meth:`Policy.diagnostics` it owns (``active_candidate``, ``theta_ls``…)."""
+        ...
 
-    def switch_times(self, i: int) -> list[float]: ...
+    def switch_times(self, i: int) -> list[float]:
+        """Times [s since the episode start] of env ``i``'s switches in its current episode."""
+        ...
 
 
 class ControllerPolicy(Policy):
@@ -426,6 +447,8 @@ class ControllerPolicy(Policy):
         return tau if batched else tau[0]
 
     def diagnostics(self) -> dict[str, np.ndarray]:
+        """:meth:`Policy.diagnostics` with the law's θ in the loop as ``theta_hat (n, 8)``, the
+        velocity estimate ``dq_hat (n, 3)`` [rad/s] and the supervisor's entries."""
         out = super().diagnostics()
         theta = self.law.theta_in_loop()
         if theta is not None:
@@ -436,6 +459,8 @@ class ControllerPolicy(Policy):
         return out
 
     def switch_times(self, i: int) -> list[float]:
+        """Times [s since the episode start] of env ``i``'s switches in its current episode
+        (none without a supervisor)."""
         i = self._check_env_index(i)
         return [] if self.supervisor is None else self.supervisor.switch_times(i)
 
