@@ -47,9 +47,12 @@ class Comparison:
 
     @property
     def labels(self) -> list[str]:
+        """The policies' labels, in the order they were compared."""
         return [r.label for r in self.results]
 
     def result(self, label: str) -> RunResult:
+        """The per-episode results of the policy ``label``; ``KeyError`` naming the labels
+        compared if there is none."""
         for r in self.results:
             if r.label == label:
                 return r

@@ -68,6 +68,8 @@ class PolicyRun:
             object.__setattr__(self, name, canonical(getattr(self, name)))
 
     def describe(self) -> dict[str, Any]:
+        """The run as JSON-ready data (summary.json's ``runs``): label, policy, overrides, env
+        options, model path."""
         return {
             "label": self.label,
             "policy": self.policy,
@@ -98,12 +100,17 @@ class Scenario:
             object.__setattr__(self, name, canonical(getattr(self, name)))
 
     def seeds(self, n_seeds: int | None = None) -> list[int]:
+        """The episode seeds: ``seed_base``, ``seed_base + 1``, … — ``n_seeds`` of them, or the
+        scenario's own number."""
         return [self.seed_base + i for i in range(n_seeds or self.n_seeds)]
 
     def with_runs(self, runs: tuple[PolicyRun, ...]) -> Scenario:
+        """This scenario with ``runs`` instead of its own (plants, seeds and length kept)."""
         return dataclasses.replace(self, runs=runs)
 
     def describe(self) -> dict[str, Any]:
+        """The scenario as JSON-ready data (config.json's ``scenarios``): env, options, length,
+        seeds and every run's :meth:`PolicyRun.describe`."""
         return {
             "name": self.name,
             "description": self.description,

@@ -86,6 +86,8 @@ class AgentOnController(Policy):
         self.controller.check_finite = bool(value)
 
     def reset(self) -> None:
+        """Forget all per-env state, the controller's too; the next ``predict`` starts every env
+        afresh."""
         super().reset()
         self.controller.reset()
 
@@ -157,6 +159,7 @@ class LearnedResidualPolicy(AgentOnController):
         return out
 
     def switch_times(self, i: int) -> list[float]:
+        """Times [s since the episode start] of env ``i``'s switches: its base controller's."""
         return self.base.switch_times(i)
 
 
@@ -231,6 +234,7 @@ class SwitchingAgentPolicy(AgentOnController):
         return self.controller.diagnostics()
 
     def switch_times(self, i: int) -> list[float]:
+        """Times [s since the episode start] of env ``i``'s θ̂ resets, the agent's choices."""
         return self.controller.switch_times(i)
 
 

@@ -32,7 +32,9 @@ class PolicyPredictor(Protocol):
         state: tuple[np.ndarray, ...] | None = None,
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]: ...
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """The actions for ``observation`` and the next recurrent state, as SB3's ``predict``."""
+        ...
 
 
 METADATA_FORMAT = "phantom_mmac.learned_agent"

@@ -124,13 +124,20 @@ class ResidualTask(BatchedTask):
         self._tau_base = np.zeros((self.num_envs, 3))
 
     def seed(self, seeds: Sequence[int | None]) -> None:
+        """Set the root seed of every env whose entry is an int; None leaves that env's."""
         self.tracking.seed(seeds)
 
     def reset(self, options: Mapping[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        """Start an episode in every env (``options``: the tracking env's reset options):
+        ``(obs (N, 29) float32, info)``, the base controller restarted."""
         obs, info = self.tracking.reset(options)
         return self._observe(obs, np.ones(self.num_envs, dtype=bool)), info
 
     def step(self, actions: Any, autoreset: bool = False) -> TaskStep:
+        """Apply ``actions (N, 3)`` in [−1, 1] as residual torques ``actions · residual_bound``
+        [N·m] on top of the base controller's for one control period; the reward pays the
+        residual's cost too. ``info`` adds ``tau_base``, ``residual_torque`` (N, 3) [N·m] and
+        ``residual_cost`` (N,)."""
         a = validate_residual_action(actions, self.num_envs)
         residual = a * self.bound
         tau_base = self._tau_base

@@ -151,6 +151,7 @@ class TrainingRun:
         return run
 
     def write_config(self) -> None:
+        """Write the run's resolved configuration to ``RUN/config.yaml`` (atomically)."""
         text = cfg.dump({"run": {"task": self.spec.name, "algo": self.algo}, **self.config})
         atomic_write(self.folder / "config.yaml", text)
 

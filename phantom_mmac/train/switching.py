@@ -158,9 +158,13 @@ class SwitchingTask(BatchedTask):
         return None if steps is None else -(-steps // self.decision_steps)
 
     def seed(self, seeds: Sequence[int | None]) -> None:
+        """Set the root seed of every env whose entry is an int; None leaves that env's."""
         self.tracking.seed(seeds)
 
     def reset(self, options: Mapping[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        """Start an episode in every env (``options``: the tracking env's reset options):
+        ``(obs (N, 27 + K) float32, info)`` of the first decision, with the candidates on
+        offer in ``info``."""
         obs, info = self.tracking.reset(options)
         self.controller.prepare(obs, episode_start=np.ones(self.num_envs, dtype=bool))
         self._decision = decision_state(self.controller, self.n_candidates)
@@ -168,6 +172,9 @@ class SwitchingTask(BatchedTask):
         return self._decision["obs"], info
 
     def step(self, actions: Any, autoreset: bool = False) -> TaskStep:
+        """One decision of every env: ``actions (N,)`` in [0, K] (0 keeps θ̂, k resets it to
+        the k-th candidate where θ_LS is available), then ``decision_steps`` control periods of
+        Algorithm 2; the reward is the tracking env's, summed over them."""
         if self._decision is None:
             raise RuntimeError("SwitchingTask.step() before reset()")
         a = validate_switching_action(actions, self.num_envs, self.n_candidates)
