@@ -57,20 +57,35 @@ validation:
 
 nav:
   - Home: index.md
-  - Architecture: architecture.md
-  - Decisions: decisions.md
+  - The environment: environment.md
   - The robot model: model.md
   - Controllers: controllers.md
-  - A policy's contract: policy_contract.md
-  - The Python API: python_api.md
+  - Your own policy:
+      - A policy's contract: policy_contract.md
+      - The Python API: python_api.md
+      # tutorials/*.md and leaderboard.md: placeholders here, the pages come from their branches
+      - "Tutorial: your own controller": tutorials/own_controller.md
+      - "Tutorial: your own agent": tutorials/own_agent.md
+      - The leaderboard: leaderboard.md
   - Evaluation:
       - The paper's claims: claims.md
       - The conditions map: conditions_map.md
       - Study files: studies.md
+      - Failure behaviour: failure_behaviour.md
   - Learning:
       - Training RL agents: training.md
       - The switching task: switching_task.md
       - Sweeps: sweeps.md
+  - Design:
+      - Architecture: architecture.md
+      - Decisions: decisions/index.md
+      - Portable plant math: decisions/portable_math.md
+      - Envs on SIMD lanes: decisions/lanes.md
+      - Encoder-only observations: decisions/encoder_only.md
+      - Spawned pool workers: decisions/spawn_pool.md
+      - filelock for the run folder: decisions/filelock.md
+      - Declared config schemas: decisions/pydantic_schemas.md
+      - Paired statistics for verdicts: decisions/paired_statistics.md
   - Reference:
       - Environments: reference/envs.md
       - Policies: reference/policies.md

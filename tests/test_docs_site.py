@@ -64,8 +64,25 @@ def test_the_strict_build_writes_every_page(site: Path) -> None:
     pages = [p.relative_to(DOCS) for p in DOCS.rglob("*.md")]
     assert pages
     for page in pages:
-        built = site / ("index.html" if page.stem == "index" else page.with_suffix("") / "index.html")
-        assert built.is_file(), f"{page} has no page in the site"
+        # use_directory_urls: a/b.md -> a/b/index.html, a/index.md -> a/index.html
+        folder = page.parent if page.stem == "index" else page.with_suffix("")
+        assert (site / folder / "index.html").is_file(), f"{page} has no page in the site"
+
+
+def test_each_decision_record_is_short_and_has_its_three_parts(site: Path) -> None:
+    records = sorted(p for p in (DOCS / "decisions").glob("*.md") if p.stem != "index")
+    index = (DOCS / "decisions" / "index.md").read_text()
+    assert len(records) >= 7
+    for page in records:
+        text = page.read_text()
+        heads = ("Context.", "Decision.", "Measured consequence.")
+        parts = [text.find(f"**{word}**") for word in heads]
+        assert -1 not in parts and parts == sorted(parts), f"{page.name}: {heads} in this order"
+        assert len(text.splitlines()) <= 60, f"{page.name} is a record, not an essay"
+        # a record says what holds, not when it was found (no dates, no session history)
+        assert not re.search(r"\b20\d\d-\d\d-\d\d\b", text), f"{page.name} carries a date"
+        assert f"]({page.name})" in index, f"decisions/index.md does not list {page.name}"
+        assert (site / "decisions" / page.stem / "index.html").is_file()
 
 
 def test_the_reference_renders_signatures_and_docstrings(site: Path) -> None:
@@ -87,7 +104,8 @@ def test_sphinx_roles_become_links_or_code(site: Path) -> None:
     html = (site / "reference/evaluate/index.html").read_text()
     assert ":class:" not in html and ":func:" not in html and ":mod:" not in html
     # compare's docstring names PolicySpecError with a role: now a link to its entry
-    assert re.search(r'<a [^>]*href="#phantom_mmac\.evaluate\.policy_sources\.PolicySpecError"', html)
+    target = r"#phantom_mmac\.evaluate\.policy_sources\.PolicySpecError"
+    assert re.search(rf'<a [^>]*href="{target}"', html)
 
 
 def test_repository_links_become_paths(tmp_path: Path) -> None:
@@ -199,7 +217,9 @@ def test_architecture_names_existing_code() -> None:
 
 
 def test_pages_name_existing_repository_files() -> None:
-    pattern = re.compile(r"\b(?:phantom_mmac|tests|benchmarks|examples)/[\w/.*-]*\.(?:py|ya?ml|json)\b")
+    pattern = re.compile(
+        r"\b(?:phantom_mmac|tests|benchmarks|examples)/[\w/.*-]*\.(?:py|ya?ml|json)\b"
+    )
     missing = []
     for page in DOCS.rglob("*.md"):
         for path in set(pattern.findall(page.read_text())):
