@@ -283,9 +283,10 @@ def test_rows_table_and_heatmap_carry_the_same_changes():
     assert rand.change == pytest.approx((3 * -0.4 + 1.0) / 4) and rand.better == 3
     assert "randomized" not in rows[1]["feedback"]["state"]  # not played there
     text = conditions.map_markdown(rows)
-    row = "| paper | 0.30 | −20% | −20% | −20% | 0.30 | −5% (3/4) | +0% (0/4) | −5% (3/4) |"
+    row = ("| paper | 0.30 | 20 % lower | 20 % lower | 20 % lower | 0.30 | 5 % lower (3/4) "
+           "| equal (0/4) | 5 % lower (3/4) |")  # fmt: skip
     assert row in text
-    assert "| paper | 0.30 | +25% | +25% | +25% |" in text
+    assert "| paper | 0.30 | 25 % higher | 25 % higher | 25 % higher |" in text
     panels = conditions.heatmap_panels(rows)
     (state, labels, columns), (output, _, _) = panels.values()
     assert labels == [c.label for c in SLICE_CELLS] and len(columns) == 6
@@ -346,7 +347,8 @@ def test_a_run_folder_of_the_slice_has_the_map_table_figure_and_summary_entry(tm
     config = {"command": "test", "scenarios": [], "seeds": {}, "workers": 1}
     summary = report.write_run_folder(tmp_path, [SLICE], results, [], config, "test")
     text = (tmp_path / "report.md").read_text()
-    assert "## Conditions map" in text and "| paper | 0.30 | −20% | −20% | −20% |" in text
+    assert "## Conditions map" in text
+    assert "| paper | 0.30 | 20 % lower | 20 % lower | 20 % lower |" in text
     assert "![conditions_map.png](figures/conditions_map.png)" in text
     assert (tmp_path / "figures" / "conditions_map.png").read_bytes()[:4] == b"\x89PNG"
     entry = json.loads((tmp_path / "summary.json").read_text())["conditions_map"]

@@ -130,9 +130,9 @@ def test_claims_table_shows_each_setting_and_joints_that_disagree():
     (row,) = [ln for ln in report.claims_table(evaluate_claims(metrics)).splitlines()
               if ln.startswith("| 1 |")]  # fmt: skip
     assert "*nominal plant, state feedback, gate=wellposed* (the paper's setting)" in row
-    # worst joint 0.6 vs 0.9 rad: -33 %, but joint 1 is +20 %: shown, and the claim fails
-    assert "RMS e, 1st period, worst joint 0.6 vs 0.9 rad (-33%, 2/2 seeds)" in row
-    assert "[per joint: j1 +20%, j2 -89%, j3 -78%]" in row
+    # worst joint 0.6 vs 0.9 rad: 33 % lower, but joint 1 is 20 % higher: shown, the claim fails
+    assert "RMS e, 1st period, worst joint 0.6 vs 0.9 rad (33 % lower, 2/2 seeds)" in row
+    assert "[per joint: j1 20 % higher, j2 89 % lower, j3 78 % lower]" in row
     assert row.endswith("| **not reproduced** |")
 
 

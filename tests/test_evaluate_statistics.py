@@ -103,7 +103,9 @@ def test_a_clearly_smaller_candidate_is_better():
     assert c.mean_relative == pytest.approx(-0.2)
     assert c.ci == pytest.approx((-0.2, -0.2))  # every resample of a constant has its mean
     assert c.p_value == stats.wilcoxon(np.full(12, -0.2)).pvalue
-    assert c.sentence("cac").startswith("better than cac by 20 % [95 % CI 20 %, 20 %], p = ")
+    assert c.sentence("cac").startswith(
+        "better than cac: 20.0 % lower [95 % CI 20.0 % lower to 20.0 % lower], p = "
+    )
 
 
 def test_direction_follows_smaller_is_better():
@@ -114,9 +116,9 @@ def test_direction_follows_smaller_is_better():
     assert reward.verdict == st.BETTER
     lo, hi = reward.ci
     assert 0.1 <= lo <= reward.mean_relative <= hi <= 0.3
-    text = reward.sentence()
-    assert text.startswith(f"better than B by {reward.mean_relative * 100:.3g} %")
-    assert f"[95 % CI {lo * 100:.3g} %, {hi * 100:.3g} %]" in text
+    text = reward.sentence()  # a larger reward is better: "higher" and better
+    assert text.startswith(f"better than B: {reward.mean_relative * 100:.1f} % higher")
+    assert f"[95 % CI {lo * 100:.1f} % higher to {hi * 100:.1f} % higher]" in text
 
 
 def test_worse_reports_the_increase_and_its_interval_in_order():
@@ -125,8 +127,8 @@ def test_worse_reports_the_increase_and_its_interval_in_order():
     c = st.compare_paired(a, b, seed=4)
     lo, hi = c.ci
     assert c.verdict == st.WORSE and 0.05 <= lo < hi <= 0.3
-    assert f"worse than B by {np.mean(a - 1) * 100:.3g} %" in c.sentence()
-    assert f"[95 % CI {lo * 100:.3g} %, {hi * 100:.3g} %]" in c.sentence()
+    assert f"worse than B: {np.mean(a - 1) * 100:.1f} % higher" in c.sentence()
+    assert f"[95 % CI {lo * 100:.1f} % higher to {hi * 100:.1f} % higher]" in c.sentence()
 
 
 def test_mixed_signs_are_not_distinguishable():
@@ -135,7 +137,9 @@ def test_mixed_signs_are_not_distinguishable():
     c = st.compare_paired(a, b)
     assert c.verdict == st.NOT_DISTINGUISHABLE
     assert c.ci[0] < 0 < c.ci[1] and c.p_value > 0.5
+    # the interval spans 0: its bounds in opposite directions, the lower one first
     assert c.sentence().startswith("not distinguishable from B: ")
+    assert f"CI {-c.ci[0] * 100:.1f} % lower to {c.ci[1] * 100:.1f} % higher]" in c.sentence()
 
 
 def test_identical_policies_and_too_few_seeds_are_not_distinguishable():

@@ -350,7 +350,7 @@ METRIC_WORDS = {
     "effort_beyond_gravity": "∫‖τ−G‖²dt",
     "torque_variation": "TV(τ)/s, worst joint",
     "theta_convergence_time": f"time to ½‖θ̃‖²_Γ⁻¹ < {CONVERGENCE_FRACTION:.0%}",
-    "gravity_convergence_time": "the same for θ7, θ8",
+    "gravity_convergence_time": f"time to ½‖θ̃‖²_Γ⁻¹ of θ7, θ8 < {CONVERGENCE_FRACTION:.0%}",
     "rms_error_norm_after_event": f"RMS ‖e‖ {EVENT_WINDOW:g} s after",
     "theta_error_after_event": f"mean ½‖θ̃‖²_Γ⁻¹ {EVENT_WINDOW:g} s after",
     "effort_after_event": f"∫‖τ‖²dt {EVENT_WINDOW:g} s after",

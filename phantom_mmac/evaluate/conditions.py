@@ -29,6 +29,7 @@ import numpy as np
 
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.evaluate.metrics import EVENT_WINDOW
+from phantom_mmac.evaluate.statistics import change_words
 from phantom_mmac.policies import presets
 
 #: feedback -> (Algorithm 2, its CAC): Theorem 2 against CAC, Theorem 3 against CAOFB
@@ -374,7 +375,7 @@ def metrics_by_plant_set(
 def _percent(c: Comparison, with_count: bool) -> str:
     if not math.isfinite(c.change):
         return "—"
-    text = f"{c.change:+.0%}".replace("-", "−")
+    text = change_words(c.change)
     if with_count:
         text += f" ({c.better}/{c.n})"
     if c.diverged:
@@ -396,8 +397,9 @@ def map_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     plant_sets = _plant_sets(rows)
     parts = [
         "\n## Conditions map: where Theorem 2 / Theorem 3 beat CAC / CAOFB\n",
-        "Paired relative change a/b − 1 of Algorithm 2 (a) against CAC (b) on the same plants "
-        "with the same settings, mean over plants (negative: Algorithm 2 better); (k/n): "
+        "Algorithm 2 (a) against CAC (b) on the same plants with the same settings: the mean "
+        "over plants of a/b − 1, as Algorithm 2's value lower or higher than CAC's (lower: "
+        "Algorithm 2 better); (k/n): "
         "better on k of n plants; †k: k plants diverged on one side. The window "
         f"{STEP_TIME:g}–{STEP_TIME + EVENT_WINDOW:g} s is the {EVENT_WINDOW:g} s after the "
         "payload step in the cells with one (claim 9), the same window without a step elsewhere. "

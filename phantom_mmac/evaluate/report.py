@@ -32,6 +32,7 @@ from phantom_mmac.evaluate.scenarios import (
     PAYLOAD_STEP_TIME,
     Scenario,
 )
+from phantom_mmac.evaluate.statistics import change_words, compared_words
 
 SCHEMA_VERSION = 1
 SCHEMA_PATH = Path(__file__).with_name("summary.schema.json")
@@ -177,7 +178,7 @@ def _setting_text(entry: Mapping[str, Any]) -> str:
         seeds = round(m["fraction_of_seeds"] * m["n_seeds"])
         text = (
             f"{METRIC_WORDS.get(metric, metric)} {_number(m[a])} vs {_number(m[b])} {unit} "
-            f"({-m['relative_reduction']:+.0%}, {seeds}/{m['n_seeds']} seeds"
+            f"({change_words(-m['relative_reduction'])}, {seeds}/{m['n_seeds']} seeds"
         )
         if "converged" in m:
             got = m["converged"]
@@ -185,7 +186,8 @@ def _setting_text(entry: Mapping[str, Any]) -> str:
         text += ")"
         if m.get("joints_worse") or (m.get("joints_better") and _mixed_joints(m)):
             per = ", ".join(
-                f"j{j} {-pj['relative_reduction']:+.0%}" for j, pj in enumerate(m["per_joint"], 1)
+                f"j{j} {change_words(-pj['relative_reduction'])}"
+                for j, pj in enumerate(m["per_joint"], 1)
             )
             text += f" [per joint: {per}]"
         items.append(text)
@@ -335,6 +337,9 @@ def learned_comparison(scenarios: Sequence[Scenario], results: Sequence[RunResul
     }
 
 
+RMS_MEAN = "mean RMS ‖e‖"
+
+
 def learned_markdown(comparison: Mapping[str, Any]) -> str:
     if not comparison:
         return ""
@@ -355,13 +360,14 @@ def learned_markdown(comparison: Mapping[str, Any]) -> str:
         lines.append(
             f"- Does **{label}** beat the Algorithm 2 controller it runs on ({v['against']}) "
             f"in RMS ‖e‖? **{v['beats_it']}** — "
-            f"{v['relative_reduction']:+.1%} mean reduction, better on "
-            f"{v['fraction_of_seeds']:.0%} of the plants."
+            f"{compared_words(label, v['against'], RMS_MEAN, -v['relative_reduction'], 1)}, "
+            f"better on {v['fraction_of_seeds'] * 100:.0f} % of the plants."
         )
     for label, refs in comparison.get("from_scratch", {}).items():
         verdicts = "; ".join(
-            f"{ref}: **{v['beats_it']}** (mean {v['a_mean'] / v['b_mean']:.3g}× {ref}'s, better "
-            f"on {v['fraction_of_seeds']:.0%} of the plants)"
+            f"{ref}: **{v['beats_it']}** "
+            f"({compared_words(label, ref, RMS_MEAN, -v['relative_reduction'])}, "
+            f"better on {v['fraction_of_seeds'] * 100:.0f} % of the plants)"
             for ref, v in refs.items()
         )
         lines.append(

@@ -140,29 +140,48 @@ class PairedComparison:
         return int(self.difference.size)
 
     def sentence(self, reference: str = "B") -> str:
-        """The verdict in words, e.g. ``better than B by 12.3 % [95 % CI 8.1 %, 16.0 %],
-        p = 0.0039 (n = 20)``; the percentages are the mean relative difference (its size,
-        in the verdict's direction) and its interval."""
+        """The verdict in words, e.g. ``better than B: 12.3 % lower [95 % CI 16.0 % lower to
+        8.1 % lower], p = 0.0039 (n = 20)``: the mean relative difference and its interval
+        (lower bound first), each worded by :func:`change_words`."""
         lo, hi = self.ci
         p = "n/a" if math.isnan(self.p_value) else f"{self.p_value:.2g}"
-        conf = f"{self.confidence * 100:g} % CI"
-        tail = f"p = {p} (n = {self.n})"
-        improving = -1.0 if self.smaller_is_better else 1.0
-        if self.verdict == NOT_DISTINGUISHABLE:
-            return (
-                f"not distinguishable from {reference}: {_pct(self.mean_relative)} "
-                f"[{conf} {_pct(lo)}, {_pct(hi)}], {tail}"
-            )
-        sign = improving if self.verdict == BETTER else -improving
-        bounds = sorted((sign * lo, sign * hi))
+        against = "from" if self.verdict == NOT_DISTINGUISHABLE else "than"
         return (
-            f"{self.verdict} than {reference} by {_pct(sign * self.mean_relative)} "
-            f"[{conf} {_pct(bounds[0])}, {_pct(bounds[1])}], {tail}"
+            f"{self.verdict} {against} {reference}: {change_words(self.mean_relative, 1)} "
+            f"[{self.confidence * 100:g} % CI {change_words(lo, 1)} to {change_words(hi, 1)}], "
+            f"p = {p} (n = {self.n})"
         )
 
 
-def _pct(x: float) -> str:
-    return f"{x * 100:.3g} %"
+def change_words(change: float, decimals: int = 0) -> str:
+    """A relative change with its direction in words: ``change`` is ``(a − b) / |b|`` (a
+    fraction; a the value spoken of, b the one it is compared with), so −0.41 is ``"41 %
+    lower"`` and 0.12 ``"12 % higher"``; exactly 0 is ``"equal"``, a non-finite change ``"not
+    comparable"``. The percentage has ``decimals`` decimals, or one significant digit where
+    those would round a change that is not 0 to 0 (0.004 → ``"0.4 % higher"``).
+
+    The one wording of every relative change evaluate prints (the claims, the conditions map,
+    the learned agents, :meth:`PairedComparison.sentence`)."""
+    if not math.isfinite(change):
+        return "not comparable"
+    if change == 0:
+        return "equal"
+    size = abs(change) * 100
+    text = f"{size:.{decimals}f}"
+    if float(text) == 0:
+        text = f"{size:.1g}"
+    return f"{text} % {'lower' if change < 0 else 'higher'}"
+
+
+def compared_words(subject: str, reference: str, quantity: str, change: float,
+                   decimals: int = 0) -> str:
+    """``"mm_instant's RMS ‖e‖ is 41 % lower than cac's"``: ``subject``'s ``quantity`` against
+    ``reference``'s, ``change`` = (subject − reference) / |reference| worded by
+    :func:`change_words` (``"… is equal to cac's"`` for 0, ``"… is not comparable with
+    cac's"`` for a non-finite change)."""
+    words = change_words(change, decimals)
+    joint = {"equal": "equal to", "not comparable": "not comparable with"}.get(words)
+    return f"{subject}'s {quantity} is {joint or words + ' than'} {reference}'s"
 
 
 def compare_paired(
