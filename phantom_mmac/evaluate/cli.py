@@ -2,8 +2,13 @@
 verdict on each of the paper's claims.
 
     phantom-mmac evaluate [--scenario NAME ...] [--study FILE.yaml] [--policy NAME[:PATH] ...]
-                          [--seeds N] [--workers K] [--out DIR] [--duration S] [--quiet]
+                          [--seeds N] [--workers K] [--out DIR] [--duration S]
+                          [--quiet | --verbose]
                           [--scheduler ADDRESS [--tls-ca-file F --tls-cert F --tls-key F]]
+
+It prints a line per claim with its verdict, the results table of the paper's experiment and
+the run folder; the run folder's report.md has every table (the claims' numbers in every
+setting, a table per scenario, the conditions map), which ``--verbose`` prints too.
 
 ``--study FILE.yaml`` plays the scenarios of a study file (docs/studies.md) instead of the
 built-in ones; ``--scenario`` then picks among the study's scenarios by name, and
@@ -165,7 +170,16 @@ def add_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
         metavar="S",
         help="episode length in seconds (default: each scenario's, 24 s)",
     )
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no printed table")
+    output = p.add_mutually_exclusive_group()
+    output.add_argument(
+        "--quiet", action="store_true", help="no progress bar and no summary, only the run folder"
+    )
+    output.add_argument(
+        "--verbose",
+        action="store_true",
+        help="also print every table of the run folder's report.md (the claims' numbers in "
+        "every setting, a table per scenario)",
+    )
     add_scheduler_arguments(p)
     p.set_defaults(handler=run)
     return p
@@ -401,8 +415,6 @@ def _evaluate(args: argparse.Namespace, stopper: Any) -> int:
     args.workers = checked_workers(args.workers)
     check_memory(scenarios, args.seeds, args.workers)
 
-    from phantom_mmac.evaluate.report import claims_table, scenario_table
-
     started = _dt.datetime.now(_dt.timezone.utc)
     status, interrupted = 0, None
     with cluster_client(args) as client:  # before the run folder: a bad address writes nothing
@@ -435,10 +447,12 @@ def _evaluate(args: argparse.Namespace, stopper: Any) -> int:
             file=sys.stderr,
         )
         return status
-    if not args.quiet:
-        for sc in scenarios:
-            rs = [r for r in results if r.scenario == sc.name]
-            print(f"\n## {sc.name}\n{scenario_table(rs)}")
-        print("\n## The paper's claims\n" + claims_table(claims))
-    print(f"\nwrote {out_dir}")
+    from phantom_mmac.evaluate.report import full_tables, terminal_summary
+
+    if args.quiet:
+        print(f"wrote {out_dir}")
+        return 0
+    if args.verbose:
+        print(full_tables(out_dir))
+    print(terminal_summary(claims, results, out_dir))
     return 0

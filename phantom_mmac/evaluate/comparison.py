@@ -89,7 +89,8 @@ class Comparison:
 
     @property
     def table(self) -> str:
-        """The Markdown table ``evaluate`` prints for a scenario (means over episodes)."""
+        """The scenario's Markdown table of report.md, as ``evaluate --verbose`` prints it
+        (means over episodes)."""
         from phantom_mmac.evaluate.report import scenario_table
 
         return scenario_table(self.results)

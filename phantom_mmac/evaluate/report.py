@@ -464,3 +464,85 @@ def write_run_folder(
     markdown = report_markdown(scenarios, results, claims, list(figs), header, comparison)
     atomic_write(out_dir / "report.md", markdown)
     return summary
+
+
+# ---------------------------------------------------------------- what evaluate prints
+
+# The results table of the terminal: the runs of the paper's experiment (section 3, the nominal
+# plant), when they were played, else of every scenario played.
+SUMMARY_SCENARIOS = ("paper_state_feedback", "paper_output_feedback")
+SUMMARY_COLUMNS = ("rms_error_norm", "peak_error_transient", "effort", "switch_count")
+
+
+def claim_line(c: ClaimResult) -> str:
+    """One claim in one line: its number, verdict and words, and what was measured in the
+    paper's setting (the first setting run, if that one was not), each metric's change worded
+    by :func:`~phantom_mmac.evaluate.statistics.compared_words`."""
+    head = f"{c.number:>2}  {c.verdict}: {c.claim}"
+    if not c.measured:
+        return f"{head} (its scenarios were not run)"
+    entries = list(c.measured.values())
+    if isinstance(entries[0], Mapping) and "metrics" in entries[0]:  # "a smaller than b"
+        entry = next((e for e in entries if e["paper_setting"]), entries[0])
+        where = "the paper's setting" if entry["paper_setting"] else entry["setting"]
+        said = "; ".join(
+            compared_words(
+                entry["a"], entry["b"], METRIC_WORDS.get(m, m), -numbers["relative_reduction"]
+            )
+            for m, numbers in entry["metrics"].items()
+        )
+        return f"{head}. In {where}: {said}"
+    if c.conditions:
+        return f"{head}. {c.conditions}"
+    key, values = next(iter(c.measured.items()))
+    if isinstance(values, Mapping):
+        values = ", ".join(
+            f"{METRIC_WORDS.get(k, k)} {_number(v)}{_unit(k)}" for k, v in values.items()
+        )
+    return f"{head}. {key}: {values}"
+
+
+def results_table(results: Sequence[RunResult]) -> str:
+    """Plain-text table of the mean metrics of :data:`SUMMARY_COLUMNS`, one row per run of
+    the :data:`SUMMARY_SCENARIOS` played (of every scenario if none was), with a scenario
+    column when the rows come from more than one scenario."""
+    rows = [r for r in results if r.scenario in SUMMARY_SCENARIOS] or list(results)
+    columns = {name: (title, per_joint) for name, title, per_joint in TABLE_COLUMNS}
+    several = len({r.scenario for r in rows}) > 1
+    head = (["scenario"] if several else []) + ["run"] + [columns[m][0] for m in SUMMARY_COLUMNS]
+    body = []
+    for r in rows:
+        cells = [f"{_mean_scalar(r.metrics[m], columns[m][1]):.4g}" for m in SUMMARY_COLUMNS]
+        body.append(([r.scenario] if several else []) + [r.label] + cells)
+    widths = [max(len(row[i]) for row in [head, *body]) for i in range(len(head))]
+    lines = [head, ["-" * w for w in widths], *body]
+    return "\n".join(
+        "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip() for row in lines
+    )
+
+
+def terminal_summary(claims: Sequence[ClaimResult], results: Sequence[RunResult],
+                     out_dir: Path) -> str:
+    """What ``evaluate`` prints at the end: a line per claim, the results table, the run
+    folder. The claims' numbers in every setting and a table per scenario are in the run
+    folder's report.md (and on the screen with ``--verbose``: :func:`full_tables`)."""
+    scenarios = sorted({r.scenario for r in results} & set(SUMMARY_SCENARIOS)) or sorted(
+        {r.scenario for r in results}
+    )
+    parts = [
+        "The paper's claims (the rules, and the numbers of every setting: report.md)",
+        *(claim_line(c) for c in claims),
+        "",
+        f"Results: means over the episodes of {', '.join(scenarios)} (every scenario: report.md)",
+        results_table(results),
+        "",
+        f"wrote {out_dir}",
+    ]
+    return "\n".join(parts)
+
+
+def full_tables(out_dir: Path) -> str:
+    """The full tables of the run folder's report.md, as ``--verbose`` prints them: the file's
+    text without its figure lines (the figures are files in ``figures/``)."""
+    text = (Path(out_dir) / "report.md").read_text()
+    return "\n".join(ln for ln in text.splitlines() if not ln.startswith("!["))
