@@ -64,6 +64,7 @@ class ArmFrames:
         self._renderer = None
 
     def draw_all(self) -> tuple[np.ndarray, ...]:
+        """One RGB frame ``(H, W, 3)`` uint8 per env of the core, in env order."""
         from phantom_mmac.envs.rendering import ArmRenderer
 
         if self._renderer is None:
@@ -71,6 +72,7 @@ class ArmFrames:
         return tuple(render_arm(self.core, self._renderer, i) for i in range(self.core.n))
 
     def close(self) -> None:
+        """Close the renderer's figure (a later :meth:`draw_all` opens another)."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -191,6 +193,7 @@ class EpisodeLengthSpec:
 
     @property
     def spec(self) -> EnvSpec | None:
+        """The registration spec with ``max_episode_steps`` the env's own episode length."""
         return self._spec
 
     @spec.setter
@@ -346,19 +349,16 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
       (docs/model.md §6.5 gives the measured effect). ``PhantomTracking-v0`` and the other
       -v0 ids are no longer registered: Gymnasium raises ``DeprecatedEnv`` pointing to -v1,
       since the code that made v0's numbers is gone.
-    * v0, fourth round: ``plant_math`` (default ``"libm"``, numbers unchanged); ``"simd"`` ran
-      the RK4 on SIMD lanes of envs with its own sin, cos and tanh.
-    * v0, third round: the joint velocity is ``dq`` everywhere (``info["dq"]``, the reset option
-      ``initial_state={"q", "dq"}``; it was ``qd``, too close to the desired position ``q_d``, now
-      ``q_des`` in the code and ``"q_des"`` in evaluate's traces). Numbers unchanged.
-    * v0, second round: registered without a ``TimeLimit`` (``duration`` owns the episode length,
-      reported as ``env.spec.max_episode_steps``); an unknown keyword argument raises
-      ``TypeError`` (also a ``ValueError``); ``render_fps`` = 200, one frame per step; stepping
-      before ``reset()`` raises ``RuntimeError``. The vector env defaults to ``same_step``
-      autoreset and supports ``disabled``. Reward: the error term is capped at 468.75 per step and
-      a divergence pays the cap for every step left (the first round's zero torque fell at step
-      57 with a return of −18,922, above full episodes of pd, −56,608; now ≈ −2.2·10⁶).
-    * v0, first round: the task as described above.
+    * v0: the task as described above, with glibc's sin, cos and tanh in the plant (the
+      option ``plant_math="simd"`` ran the RK4 on SIMD lanes with vectorizable ones). Within v0
+      the API settled without changing the numbers: the joint velocity is ``dq`` everywhere
+      (``info["dq"]``, the reset option ``initial_state={"q", "dq"}``), the env is registered
+      without a ``TimeLimit`` (``duration`` owns the episode length, reported as
+      ``env.spec.max_episode_steps``), an unknown keyword raises ``TypeError`` (also a
+      ``ValueError``), stepping before ``reset()`` raises ``RuntimeError``, the vector env
+      defaults to ``same_step`` autoreset; and one change of the reward: the error term is
+      capped at 468.75 per step and a divergence pays the cap for every step left, so falling
+      never beats a full episode.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 200}
@@ -378,11 +378,16 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
 
     @property
     def core(self) -> TrackingCore:
+        """The batched task (n = 1) behind the env: plant, references, costs."""
         return self._core
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode: ``(observation (12,), info)``, at rest on the reference unless
+        ``options`` say otherwise (the keys of "Starting State" above). A ``seed`` fixes the
+        episode's plant, initial state and sensor noise; without one the env's own stream
+        gives the next episode's."""
         super().reset(seed=seed)
         if seed is not None or self._seed_seq is None:
             self._seed_seq = episode_seed(seed, self.np_random)
@@ -394,6 +399,8 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
         return obs[0], info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply joint torques ``action (3,)`` [N·m] for one control period (``dt``):
+        ``(observation (12,), reward, terminated, truncated, info)`` as described above."""
         if self._seed_seq is None:
             raise RuntimeError("PhantomTrackingEnv.step() before reset(): call reset() first")
         a = self._core.validate_action(action)
@@ -408,6 +415,8 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), out
 
     def render(self) -> np.ndarray | None:
+        """The arm and the reference as a ghost: an RGB frame ``(H, W, 3)`` uint8 for
+        ``render_mode="rgb_array"``, a matplotlib window (and None) for ``"human"``."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode=...")
             return None
@@ -418,6 +427,7 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
         return render_arm(self._core, self._renderer)
 
     def close(self) -> None:
+        """Close the rendering's figure, if one is open."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
