@@ -150,6 +150,40 @@ def test_a_learned_agent_gets_the_label_the_command_line_gives_it(tmp_path):
     assert sc.runs == (from_cli,) and from_cli.label == "switching:best"
 
 
+def test_a_policy_by_kind_is_the_run_of_its_spec_and_survives_the_trip(tmp_path):
+    """``{factory: ...}`` and ``{sb3: ...}`` are the runs of ``module:attr`` and
+    ``sb3:ALGO:PATH`` (nothing imported or loaded yet); ``{residual: PATH}`` is the run of
+    ``residual:PATH``; each reads back from its written file."""
+    model = tmp_path / "agent.zip"
+    model.write_bytes(b"")
+    runs = [
+        {"policy": {"factory": "my_package.control:make_pid"}},
+        {"policy": {"sb3": f"sac:{model}"}, "label": "plain sac"},
+        {"policy": {"residual": str(model)}},
+    ]
+    (sc,) = parse_study({"scenarios": [{"name": "s", "runs": runs}]})
+    factory, sb3, residual = sc.runs
+    assert (factory.label, factory.policy, factory.factory.target) == (
+        "my_package.control:make_pid",
+        "my_package.control:make_pid",
+        ("my_package.control", "make_pid"),
+    )
+    assert (sb3.label, sb3.factory.spec, sb3.factory.target) == (
+        "plain sac",
+        f"sb3:sac:{model}",
+        ("sac", str(model)),
+    )
+    assert residual == parse_policies([f"residual:{model}"])[0]
+    assert [r["policy"] for r in scenario_dict(sc)["runs"]] == [
+        {"factory": "my_package.control:make_pid"},
+        {"sb3": f"sac:{model}"},
+        f"residual:{model}",
+    ]
+    path = tmp_path / "s.yaml"
+    path.write_text(dump_study([sc]))
+    assert load_study(path) == [sc]
+
+
 # ------------------------------------------------------------------ bad studies: exit 2
 
 

@@ -60,9 +60,8 @@ from phantom_mmac.policies.registry import ACCEPTED_OVERRIDES, make_policy
 from phantom_mmac.schemas.errors import BAD_VALUE, Loc, culprit, line, validated
 from phantom_mmac.schemas.study import Run, ScenarioEntry, StudyFile
 
-#: the keys of a scenario (Scenario's fields, in the order the files are written in) and of a run
+#: the keys of a scenario (Scenario's fields, in the order the files are written in)
 SCENARIO_KEYS: tuple[str, ...] = tuple(ScenarioEntry.model_fields)
-RUN_KEYS: tuple[str, ...] = tuple(Run.model_fields)
 #: stem of each file of examples/studies -> the built-in scenarios it holds: one file per
 #: scenario, a group (conditions_map) in one file
 BUILTIN_FILES: dict[str, tuple[str, ...]] = {}
@@ -168,8 +167,8 @@ def _check_options(at: Loc, j: int, sc: Scenario, env: Any) -> None:
 
 
 def _check_policy(at: Loc, run: PolicyRun, dt: float) -> None:
-    """Build the fixed policy of ``run`` once (learned agents: evaluate checks their files;
-    the other policies: their own checks before any episode)."""
+    """Build the fixed policy of ``run`` once (a learned agent or a policy from anywhere:
+    evaluate checks it before any episode)."""
     if run.model_path is not None or run.factory is not None:
         return
     accepted = ACCEPTED_OVERRIDES[run.policy]
