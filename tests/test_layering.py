@@ -110,6 +110,23 @@ def test_the_shared_helpers_sit_below_every_layer(module):
     assert names and not any(_within(n, "phantom_mmac") for n in names)
 
 
+@pytest.mark.parametrize(
+    "module, forbidden",
+    [
+        ("_base.py", ("phantom_mmac",)),
+        ("errors.py", ("phantom_mmac",)),
+        ("train.py", ("phantom_mmac.train", "phantom_mmac.evaluate")),
+        ("sweep.py", ("phantom_mmac.evaluate",)),
+    ],
+)
+def test_the_schemas_train_reads_sit_below_evaluate(module, forbidden):
+    """train imports ``schemas.train`` and ``schemas.sweep`` (and their helpers): through them
+    it would import evaluate (only ``schemas.study``, which evaluate reads, may)."""
+    names = imported_modules((PACKAGE / "schemas" / module).read_text(encoding="utf-8"))
+    own = {n for n in names if _within(n, "phantom_mmac.schemas")}
+    assert names and not any(_within(n, f) for n in names - own for f in forbidden)
+
+
 def test_every_task_has_an_agent_policy():
     """A task added to ``tasks.TASKS`` needs its saved agents' policy class in
     ``agents.AGENT_POLICIES`` (and nothing else is there)."""
