@@ -71,6 +71,7 @@ nav:
       - The paper's claims: claims.md
       - The conditions map: conditions_map.md
       - Study files: studies.md
+      - "Scaling out: clusters, sweeps": scaling.md
       - Failure behaviour: failure_behaviour.md
   - Learning:
       - Training RL agents: training.md
