@@ -172,9 +172,9 @@ def _episode(env_id: str, policy=None, seed: int = 0) -> tuple[float, int, dict]
 
 
 def test_falling_scores_below_every_fixed_controllers_full_episode():
-    """Zero torque falls (the first round paid it −18,922 for 57 steps, above full episodes of
-    pd, cac_ofb and both Algorithm 1 variants). Now the divergence pays the per-step bound for
-    every step left, which no full episode can undercut: its steps each cost at most that."""
+    """Zero torque falls. Without a terminal cost a fall's few steps would cost less than a full
+    episode of pd, cac_ofb or Algorithm 1; the divergence pays the per-step bound for every step
+    left, which no full episode can undercut: its steps each cost at most that."""
     fall, steps, info = _episode("PhantomTracking-v1")
     assert steps < 100 and info["termination_reason"]
     cap = 3 * (0.25 / 0.02) ** 2 + 3 * 0.01  # the largest cost of one step

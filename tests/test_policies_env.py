@@ -117,8 +117,8 @@ def test_default_gate_uses_theta_ls_from_the_first_transient(cac_and_pd, wellpos
     assert peak < 0.85 * np.abs(cac["error"][:PER_PERIOD]).max()
 
 
-def test_identified_gate_keeps_the_first_rounds_numbers(cac_and_pd, wellposed_and_identified):
-    """gate="identified" (excitation_threshold 1e-5, floor 1e-6) is the first round's default:
+def test_identified_gate_waits_for_identification(cac_and_pd, wellposed_and_identified):
+    """gate="identified" (excitation_threshold 1e-5, floor 1e-6) waits for identification:
     θ_LS first at 4.305 s (the first move alone does not separate θ1 from θ2), two switches
     at 6.44 s and 8.1 s, and until the first reset the run is CAC's to the last bit."""
     cac, _ = cac_and_pd

@@ -96,7 +96,7 @@ class Reference:
         self.grid = presets.paper_grid().values
         self.a = 20.0  # filter bandwidth [rad/s]
         # gate="wellposed": cond(ξ_s) < 1/√u, u the float64 round-off; "identified": the
-        # first round's identification-accuracy thresholds.
+        # identification-accuracy thresholds.
         self.threshold, self.floor = (
             (np.sqrt(np.finfo(float).eps), 0.0) if gate == "wellposed" else (1e-5, 1e-6)
         )

@@ -98,9 +98,10 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
     ## Version History
     The id is ``PhantomTracking-v1``'s (its Version History); for this class:
 
-    * v0, second round: ``same_step`` autoreset by default (was ``next_step``), ``disabled``
-      supported, ``render_mode="rgb_array"`` (the first round did not render).
-    * v0, first round: ``next_step`` and ``same_step`` autoreset.
+    * v1: the plant's portable math (as ``PhantomTracking-v1``'s); every lane equals a
+      single env bit for bit at every batch size.
+    * v0: ``next_step`` and ``same_step`` autoreset, later ``same_step`` by default,
+      ``disabled`` and ``render_mode="rgb_array"``.
     """
 
     def __init__(

@@ -24,7 +24,7 @@ from phantom_mmac.policies.registry import make_policy
 
 # episodes per batch: bounds the trace memory (≈1.3 MB per 24 s episode, 665 MB a batch). Larger
 # batches share each step's Python and NumPy cost among more envs: one worker on one core played
-# 512 plants × 3 policies 1.37× faster at 512 than at 128 (2026-12-20); no result depends on it
+# 512 plants × 3 policies 1.37× faster at 512 than at 128; no result depends on it
 # (tests/test_evaluate_runner.py). Workers run their kernels on one thread each
 # (orchestrate.run_task_on_one_thread): batches of 256 envs and more take the parallel kernels
 MAX_BATCH = 512

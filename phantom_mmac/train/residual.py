@@ -251,16 +251,13 @@ class PhantomResidualEnv(TaskEnv):
     | `**kwargs` | | | every other argument of `PhantomTracking-v1`, with its default |
 
     ## Version History
-    The package is unreleased, so the id changes in place (no -v1 yet):
-
-    * v0, third round: ``info["dq"]`` (was ``qd``), as ``PhantomTracking-v1``'s. Numbers
-      unchanged.
-    * v0, second round: ``render_mode="rgb_array"`` (the first round did not render);
-      ``env.spec.max_episode_steps`` reports the episode length the env enforces; stepping
-      before ``reset()`` raises ``RuntimeError``; an unknown keyword argument raises
-      ``TypeError``; the tracking reward's error term is capped and a divergence pays the cap
-      for every step left.
-    * v0, first round: the task as described above (observation layout ``"residual-v1"``).
+    * v1: the plant's portable math (``PhantomTracking-v1``'s Version History): every
+      trajectory changes at the rounding level, the task does not.
+    * v0: the task as described above (observation layout ``"residual-v1"``); within v0, without
+      changing a number: ``info["dq"]`` (was ``qd``), ``render_mode="rgb_array"``,
+      ``env.spec.max_episode_steps`` reports the episode length the env enforces, ``RuntimeError`` for stepping before ``reset()``, ``TypeError`` for an unknown
+      keyword; and one change of the reward: the tracking error term is capped and a
+      divergence pays the cap for every step left.
     """
 
     task_class = ResidualTask

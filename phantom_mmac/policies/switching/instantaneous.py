@@ -45,7 +45,7 @@ DEFAULT_GATE = "wellposed"
 # cond stays below 1e-4 relative in θ_LS, and the Cholesky solve keeps at least half of
 # float64's digits. Below it, ξ is not numerically invertible; it says nothing of accuracy.
 WELLPOSED_RATIO = math.sqrt(float(np.finfo(np.float64).eps))  # ≈ 1.49e-8
-# gate="identified": the first round's defaults (θ_LS first used at 4.3 s on the nominal plant).
+# gate="identified": θ_LS used only once identified (first at 4.3 s on the nominal plant).
 DEFAULT_EXCITATION_THRESHOLD = 1e-5  # λ_min/trace of ξ_s; lowest tested keeping θ_LS in a cell
 DEFAULT_EXCITATION_FLOOR = 1e-6  # λ_min(ξ_s) [N²·m²·s] = (1 mN·m)² over 1 s: a tiny ξ never
 
