@@ -35,7 +35,8 @@ from numpy.typing import ArrayLike
 
 from phantom_mmac._validate import integer
 from phantom_mmac.policies import ControllerPolicy, Policy
-from phantom_mmac.train.config import ALGORITHMS, algorithm_class
+from phantom_mmac.train.config import ALGORITHMS as ALGORITHMS  # re-exported: the SB3 names
+from phantom_mmac.train.config import algorithm_class
 from phantom_mmac.train.metadata import (
     PolicyPredictor,
     check_metadata,

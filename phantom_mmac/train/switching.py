@@ -378,9 +378,10 @@ class PhantomSwitchingEnv(TaskEnv):
       trajectory changes at the rounding level, the task does not.
     * v0: the task as described above (observation layout ``"switching-v1"``); within v0, without
       changing a number: ``info["dq"]`` (was ``qd``), ``render_mode="rgb_array"``,
-      ``env.spec.max_episode_steps`` counts decisions (480 per 24 s episode), ``RuntimeError`` for stepping before ``reset()``, ``TypeError`` for an unknown
-      keyword; and one change of the reward: the tracking error term is capped and a
-      divergence pays the cap for every step left.
+      ``env.spec.max_episode_steps`` counts decisions (480 per 24 s episode),
+      ``RuntimeError`` for stepping before ``reset()``, ``TypeError`` for an unknown keyword;
+      and one change of the reward: the tracking error term is capped and a divergence pays
+      the cap for every step left.
     """
 
     task_class = SwitchingTask
