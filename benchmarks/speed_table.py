@@ -105,7 +105,17 @@ def _train_rows(figures: dict) -> Iterator[Row]:
                f"{_verdict(row['batched_over_dummy'] >= row['target_ratio'])}")  # fmt: skip
 
 
+def _fresh_clone_rows(figures: dict) -> Iterator[Row]:
+    for name, row in figures.items():
+        what = "warm cache" if "warm" in name else "fresh clone, install included"
+        yield (f"`{name.split(',')[0]}`, {what}", f"{row['wall_s']:.0f} s",
+               f"load average {row['load_before']:.1f} at its start",
+               f"≤ {row['target_s']:.0f} s: "
+               f"{_verdict(row['wall_s'] <= row['target_s'])}")  # fmt: skip
+
+
 SOURCES: dict[str, tuple[str, Callable[[dict], Iterator[Row]]]] = {
+    "fresh_clone": ("python benchmarks/bench_fresh_clone.py", _fresh_clone_rows),
     "env": ("python benchmarks/bench_env.py", _env_rows),
     "evaluate": ("python benchmarks/bench_evaluate.py", _evaluate_rows),
     "cold_start": ("python benchmarks/bench_cold_start.py --evaluate", _cold_rows),
@@ -145,8 +155,9 @@ def main() -> None:
         print(made)
         return
     text = README.read_text()
-    old = readme_table(text)
-    new = text.replace(f"{BEGIN}\n{old}\n", f"{BEGIN}\n{made}\n", 1)
+    readme_table(text)  # the markers are there
+    begin, end = text.index(BEGIN) + len(BEGIN), text.index(END)
+    new = f"{text[:begin]}\n{made}\n{text[end:]}"
     with tempfile.NamedTemporaryFile("w", dir=README.parent, delete=False) as handle:
         handle.write(new)
     os.replace(handle.name, README)

@@ -1,0 +1,37 @@
+"""The README's speed table is the one benchmarks/speed_table.py makes from the newest records."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCHMARKS = Path(__file__).parent.parent / "benchmarks"
+sys.path.insert(0, str(BENCHMARKS))
+import records  # noqa: E402
+import speed_table  # noqa: E402
+
+
+def test_readme_holds_the_table_of_the_newest_records() -> None:
+    assert speed_table.readme_table(speed_table.README.read_text()) == speed_table.table()
+
+
+def test_every_row_comes_from_the_newest_record(tmp_path: Path, monkeypatch) -> None:
+    """Two records of one benchmark: the table shows the newer one's figures, and a verdict
+    that follows from them (3.5 M against a 4 M target is missed, 4.5 M met)."""
+    monkeypatch.setattr(records, "RESULTS", tmp_path)
+    for stamp, rate in (("20000101T000000Z", 4.5e6), ("20000102T000000Z", 3.5e6)):
+        figures = {"vector env N=4096, PD torques": {
+            "instance_steps_per_s": rate, "Reacher-v5_steps_per_s": 2e4,
+            "target_instance_steps_per_s": 4e6}}  # fmt: skip
+        (tmp_path / f"env-{stamp}.json").write_text(json.dumps({"figures": figures}))
+    rows = speed_table.table().splitlines()
+    assert len(rows) == 3
+    assert "| 3.50 M instance-steps/s | 175× Reacher-v5's steps/s | ≥ 4 M: **missed** |" in rows[2]
+
+
+def test_missing_markers_are_named() -> None:
+    with pytest.raises(ValueError, match="lacks the markers"):
+        speed_table.readme_table("# a README without a table\n")
