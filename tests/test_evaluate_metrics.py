@@ -21,6 +21,7 @@ def make_trace(n: int = 1, steps: int = 400, **arrays: np.ndarray) -> dict[str, 
         "t": np.arange(1, steps + 1) * DT,
         "error": np.zeros((n, steps, 3)),
         "q": np.zeros((n, steps, 3)),
+        "q_start": np.zeros((n, 3)),
         "q_des": np.zeros((n, steps, 3)),
         "tau": np.zeros((n, steps, 3)),
         "theta": np.broadcast_to(NOMINAL_THETA, (n, steps, 8)).copy(),
@@ -120,6 +121,97 @@ def test_torque_variation_of_a_square_wave():
     expected = jumps * 2 * amp / (steps * DT)  # N m per second
     np.testing.assert_allclose(out["torque_variation"][0], expected, rtol=1e-12)
     assert out["torque_variation"][0, 0] == pytest.approx(19 * 0.2 / 2.0)
+
+
+def test_transient_efforts_cover_the_first_period_only():
+    rng = np.random.default_rng(11)
+    steps, period = 400, 0.5  # the first period: t <= 0.5 s, samples 0..99
+    q = rng.uniform(-1.0, 1.0, size=(2, steps, 3))
+    tau = rng.uniform(-0.3, 0.3, size=(2, steps, 3))
+    theta = np.broadcast_to(NOMINAL_THETA, (2, steps, 8)).copy()
+    out = episode_metrics(make_trace(n=2, steps=steps, q=q, tau=tau, theta=theta), period)
+    first = slice(0, 100)
+    expected = np.sum(tau[:, first] ** 2, axis=(1, 2)) * DT
+    beyond = np.sum((tau - gravity(q, theta))[:, first] ** 2, axis=(1, 2)) * DT
+    np.testing.assert_allclose(out["effort_transient"], expected, rtol=1e-13)
+    np.testing.assert_allclose(out["effort_beyond_gravity_transient"], beyond, rtol=1e-13)
+    assert np.all(out["effort_transient"] < out["effort"])
+
+
+def test_copper_loss_of_a_constant_torque_from_the_data_sheet():
+    tau = np.array([0.1, 0.2, -0.05])  # N m at the joints
+    steps = 400
+    tr = make_trace(steps=steps, tau=np.broadcast_to(tau, (1, steps, 3)).copy())
+    out = episode_metrics(tr, period=None)
+    # Maxon RE 25 118743: k_t = 23.4 mN m/A, R = 2.18 ohm; cable ratios 13.3, 11.2, 11.2
+    current = tau / (np.array([13.3, 11.2, 11.2]) * 0.0234)  # A
+    expected = 2.18 * np.sum(current**2) * steps * DT  # J
+    assert out["energy_copper_loss"][0] == pytest.approx(expected, rel=1e-13)
+    # by hand: 0.321, 0.763, 0.191 A; 2.18 ohm x 0.722 A² = 1.574 W for 2 s
+    assert out["energy_copper_loss"][0] == pytest.approx(3.148, rel=1e-3)
+
+
+def test_mechanical_work_counts_the_positive_work_only():
+    steps = 400  # joint j moves out by 0.1 rad and back, under a constant push +0.2 N m
+    ramp = np.concatenate([np.linspace(0.0, 0.1, 201)[1:], np.linspace(0.1, 0.0, 201)[1:]])
+    q = np.broadcast_to(ramp[:, None], (1, steps, 3)).copy()
+    tau = np.full((1, steps, 3), 0.2)
+    out = episode_metrics(make_trace(steps=steps, q=q, tau=tau), period=None)
+    # out: 0.2 N m x 0.1 rad on each joint; back: negative work, not counted
+    assert out["mechanical_work"][0] == pytest.approx(3 * 0.02, rel=1e-12)
+    tr = make_trace(steps=steps, q=q, tau=-tau)  # the push opposes the motion out instead
+    assert episode_metrics(tr, period=None)["mechanical_work"][0] == pytest.approx(0.06, 1e-12)
+
+
+def test_mechanical_work_matches_a_direct_sum_from_the_start_pose():
+    rng = np.random.default_rng(2)
+    q = np.cumsum(rng.normal(size=(2, 300, 3)) * 1e-3, axis=1) + 0.3
+    q_start = np.array([[0.3, 0.3, 0.3], [0.2, 0.25, 0.35]])
+    tau = rng.uniform(-0.3, 0.3, size=(2, 300, 3))
+    out = episode_metrics(make_trace(n=2, steps=300, q=q, q_start=q_start, tau=tau), None)
+    displacement = np.diff(np.concatenate([q_start[:, None], q], axis=1), axis=1)
+    expected = np.sum(np.maximum(tau * displacement, 0.0), axis=(1, 2))
+    np.testing.assert_allclose(out["mechanical_work"], expected, rtol=1e-13)
+
+
+def _two_tones(steps: int, slow: float, fast: float, fast_hz: float) -> np.ndarray:
+    """A 0.125 Hz sine of amplitude ``slow`` plus a ``fast_hz`` sine of amplitude ``fast``
+    [rad] on every joint, ``(1, steps, 3)``."""
+    t = np.arange(1, steps + 1) * DT
+    e = slow * np.sin(2 * np.pi * t / 8.0) + fast * np.sin(2 * np.pi * fast_hz * t)
+    return np.broadcast_to(e[:, None], (1, steps, 3)).copy()
+
+
+def test_joint_oscillation_is_the_rms_above_the_reference_band():
+    steps = 4800  # 24 s, the paper's episode
+    both = episode_metrics(make_trace(steps=steps, error=_two_tones(steps, 0.1, 0.01, 8.0)), 8.0)
+    # the 8 Hz tone alone (RMS 0.01 / sqrt 2) passes; the filter's edges cost a little
+    np.testing.assert_allclose(both["joint_oscillation"][0], 0.01 / math.sqrt(2), rtol=0.01)
+    slow = episode_metrics(make_trace(steps=steps, error=_two_tones(steps, 0.1, 0.0, 8.0)), 8.0)
+    # the reference-band sine, 10 times larger, leaves less than 1 % of the tone's RMS (the
+    # filter's edge transients: the pass band alone attenuates it by 16^-8)
+    assert np.all(slow["joint_oscillation"][0] < 0.01 * 0.01 / math.sqrt(2))
+
+
+def test_joint_oscillation_filters_only_the_samples_before_divergence():
+    steps, k = 4800, 3000
+    error = _two_tones(steps, 0.1, 0.01, 8.0)
+    valid = np.ones((1, steps), dtype=bool)
+    valid[0, k:] = False
+    error[0, k:] = np.nan  # what follows a divergence
+    out = episode_metrics(make_trace(steps=steps, error=error, valid=valid), 8.0)
+    np.testing.assert_allclose(out["joint_oscillation"][0], 0.01 / math.sqrt(2), rtol=0.01)
+
+
+def test_error_reversals_count_the_sign_changes_of_the_error_rate():
+    steps = 400  # 2 s of a 5 Hz sine: its rate changes sign twice a period, 20 times
+    t = np.arange(1, steps + 1) * DT
+    e = 0.01 * np.sin(2 * np.pi * 5.0 * t + 0.1)
+    error = np.stack([e, np.zeros(steps), 0.001 * t], axis=-1)[None]
+    out = episode_metrics(make_trace(steps=steps, error=error), None)
+    direct = np.count_nonzero(np.diff(np.sign(np.diff(e))))
+    assert direct == 20
+    np.testing.assert_allclose(out["error_reversals"][0], [20 / 2.0, 0.0, 0.0], rtol=1e-15)
 
 
 def test_saturation_fraction_counts_samples_at_the_limit():
@@ -288,10 +380,12 @@ def test_episodes_are_independent():
     rng = np.random.default_rng(5)
     err = rng.normal(size=(3, 200, 3)) * 0.02
     tau = rng.uniform(-0.3, 0.3, size=(3, 200, 3))
-    both = episode_metrics(make_trace(n=3, steps=200, error=err, tau=tau), period=0.5)
+    q = np.cumsum(rng.normal(size=(3, 200, 3)) * 1e-3, axis=1)
+    both = episode_metrics(make_trace(n=3, steps=200, error=err, tau=tau, q=q), period=0.5)
     for i in range(3):
         one = episode_metrics(
-            make_trace(n=1, steps=200, error=err[i : i + 1], tau=tau[i : i + 1]), period=0.5
+            make_trace(n=1, steps=200, error=err[i : i + 1], tau=tau[i : i + 1], q=q[i : i + 1]),
+            period=0.5,
         )
         for name in METRICS:
             np.testing.assert_allclose(both[name][i], one[name][0], rtol=1e-13, err_msg=name)

@@ -7,6 +7,7 @@ A trace batch holds ``n`` episodes of ``T`` control steps, sampled after each st
 | ``t`` | (T,) | s | time after each step |
 | ``error`` | (n, T, 3) | rad | true tracking error q − q_des |
 | ``q`` | (n, T, 3) | rad | true joint angles |
+| ``q_start`` | (n, 3) | rad | true joint angles at the reset, before the first step |
 | ``tau`` | (n, T, 3) | N·m | applied (saturated) torque during the step |
 | ``theta`` | (n, T, 8) | SI | plant θ during the step |
 | ``theta_hat`` | (n, T, 8) | SI | the policy's θ̂ (NaN if it has none) |
@@ -22,6 +23,16 @@ Samples after a divergence are invalid and excluded from every sum and peak.
 The parameter error is measured as the adaptive part of the paper's Lyapunov function,
 ½ θ̃ᵀ Γ⁻¹ θ̃ [J] with θ̃ = θ̂ − θ and the policy's own Γ. A scenario may name an event time
 (a payload or friction step); the ``*_after_event`` metrics cover the ``EVENT_WINDOW`` after it.
+
+Energies are those of the PHANToM's motors, Maxon RE 25 (order no. 118743), behind the cable
+ratios η = 13.3 / 11.2 / 11.2: a joint torque τ is the motor torque τ/η, drawn from the current
+i = τ / (η k_t) (the amplifier commands current). The copper loss is ∫ R i² dt. The mechanical
+work is the work the torques do on the arm where it is positive, Σ_j ∫ max(τ_j q̇_j, 0) dt:
+what a drive that does not recover braking energy (a linear or non-regenerative amplifier)
+must supply besides its losses. The signed work ∫ τ·q̇ dt would credit braking against
+driving, and over a periodic motion it is nearly only the friction's dissipation. With τ held
+over each step both are exact sums over the steps: R (τ/(η k_t))² dt, and max(τ_j Δq_j, 0)
+with Δq the step's displacement.
 """
 
 from __future__ import annotations
@@ -31,8 +42,8 @@ from typing import Any
 
 import numpy as np
 
-from phantom_mmac.envs.dynamics import gravity
-from phantom_mmac.evaluate import reductions
+from phantom_mmac.envs.dynamics import NOMINAL_PARAMETERS, gravity
+from phantom_mmac.evaluate import oscillation, reductions
 
 SATURATION_TOLERANCE = 1e-9  # N·m: |τ| this close to the limit counts as saturated
 # θ̂ has converged once ½θ̃ᵀΓ⁻¹θ̃ is below this share of its value after the first step
@@ -40,6 +51,12 @@ CONVERGENCE_FRACTION = 0.1
 GRAVITY_PARAMETERS = (6, 7)  # θ7, θ8: the gravity terms (99 % of ½θᵀΓ⁻¹θ on the nominal plant)
 # s after an event: half the reference period, i.e. up to the next edge of the square wave
 EVENT_WINDOW = 4.0
+# Maxon RE 25, order no. 118743, data sheet (docs/model.md, S1c)
+MOTOR_TORQUE_CONSTANT = 23.4e-3  # N·m/A
+MOTOR_RESISTANCE = 2.18  # Ω, terminal resistance
+CABLE_RATIOS = np.asarray(NOMINAL_PARAMETERS.gear_ratios, dtype=float)  # joint / motor torque
+#: W/(N·m)²: copper loss per squared joint torque, R / (η k_t)² per joint
+COPPER_LOSS_PER_TORQUE2 = MOTOR_RESISTANCE / (CABLE_RATIOS * MOTOR_TORQUE_CONSTANT) ** 2
 
 #: name -> (per joint?, unit, description); the documented metric set of summary.json
 METRICS: dict[str, tuple[bool, str, str]] = {
@@ -52,6 +69,30 @@ METRICS: dict[str, tuple[bool, str, str]] = {
     "rms_error_norm_last_period": (False, "rad", "RMS of ||e|| over the last reference period"),
     "effort": (False, "N^2 m^2 s", "control effort integral of ||tau||^2 dt"),
     "effort_beyond_gravity": (False, "N^2 m^2 s", "integral of ||tau - G(q)||^2 dt (true G)"),
+    "effort_transient": (False, "N^2 m^2 s", "integral of ||tau||^2 dt over the first period"),
+    "effort_beyond_gravity_transient": (
+        False,
+        "N^2 m^2 s",
+        "integral of ||tau - G(q)||^2 dt over the first reference period",
+    ),
+    "energy_copper_loss": (
+        False,
+        "J",
+        "the motors' copper loss, integral of R (tau / (eta k_t))^2 dt summed over the joints",
+    ),
+    "mechanical_work": (
+        False,
+        "J",
+        "positive mechanical work of the joint torques, sum over joints of the integral of "
+        "max(tau_j dq_j/dt, 0) dt",
+    ),
+    "joint_oscillation": (
+        True,
+        "rad",
+        f"RMS of the tracking error above {oscillation.OSCILLATION_CUTOFF:g} Hz (zero-phase "
+        "high-pass; the reference's band is below)",
+    ),
+    "error_reversals": (True, "1 / s", "sign changes of de/dt per second"),
     "peak_torque": (True, "N m", "peak |tau|"),
     "torque_variation": (True, "N m / s", "total variation of tau per second (chattering)"),
     "saturation_fraction": (True, "1", "fraction of time |tau| is at its limit"),
@@ -130,15 +171,18 @@ def episode_metrics(
         "rms_error_norm_last_period": reductions.rms(enorm, valid, last),
     }
     limit = np.asarray(traces["tau_max"]) - SATURATION_TOLERANCE
-    effort, beyond, jumps, at_limit = reductions.torque_sums(
-        tau, gravity(traces["q"], traces["theta"]), valid, limit
-    )
+    gravity_torque = gravity(traces["q"], traces["theta"])
+    effort, beyond, jumps, at_limit = reductions.torque_sums(tau, gravity_torque, valid, limit)
     out["effort"] = effort * dt
     out["effort_beyond_gravity"] = beyond * dt
+    out.update(_energies(traces, gravity_torque, valid, dt, first))
     out["peak_torque"] = reductions.peak(tau, valid, whole)
     steps_valid = np.maximum(valid.sum(axis=1), 1)
     out["torque_variation"] = jumps / (steps_valid[:, None] * dt)
     out["saturation_fraction"] = at_limit / steps_valid[:, None]
+    wiggle = oscillation.high_pass(error, valid, dt)
+    out["joint_oscillation"] = reductions.rms(wiggle, valid, whole)  # NaN samples left out
+    out["error_reversals"] = reductions.reversals(error, valid) / (steps_valid[:, None] * dt)
     switches = np.asarray(traces["switch_count"])
     count = np.where(valid, switches, 0).max(axis=1) if switches.size else np.zeros(n)
     out["switch_count"] = count.astype(float)
@@ -161,6 +205,33 @@ def episode_metrics(
     last_valid = np.maximum(valid.sum(axis=1) - 1, 0)
     out["diverged_time"] = np.where(diverged, t[last_valid], np.nan)
     return out
+
+
+def _energies(
+    traces: dict[str, np.ndarray],
+    gravity_torque: np.ndarray,
+    valid: np.ndarray,
+    dt: float,
+    first: slice,
+) -> dict[str, np.ndarray]:
+    """The first period's efforts [N²·m²·s] and the episode's energies [J] (module
+    docstring), with the true G(q) ``gravity_torque (n, T, 3)`` [N·m]."""
+    tau, whole = traces["tau"], slice(None)
+    zeros, ones = np.zeros_like(tau, dtype=float), np.ones(tau.shape[-1])
+    return {
+        "effort_transient": reductions.square_sums(tau, zeros, ones, valid, first) * dt,
+        "effort_beyond_gravity_transient": reductions.square_sums(
+            tau, gravity_torque, ones, valid, first
+        )
+        * dt,
+        "energy_copper_loss": reductions.square_sums(
+            tau, zeros, COPPER_LOSS_PER_TORQUE2, valid, whole
+        )
+        * dt,
+        "mechanical_work": reductions.positive_work(
+            tau, traces["q"], traces["q_start"], valid, whole
+        ),
+    }
 
 
 def parameter_energy(

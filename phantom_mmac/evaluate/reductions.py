@@ -4,8 +4,8 @@ Every result of an episode depends only on that episode's own samples, added in 
 its steps by plain IEEE-754 operations (no fastmath, no FMA contraction): an episode's results
 are the same bits alone or at any position of any batch, and on any IEEE-754 machine.
 
-The sums over the steps of an episode (the RMS's squares, the effort, the total variation) are
-compensated (:func:`_two_sum`): each addition's rounding error is computed exactly and the
+The sums over the steps of an episode (the RMS's squares, the efforts and energies, the total
+variation) are compensated (:func:`_two_sum`): each addition's rounding error is computed exactly and the
 errors are added apart, then to the sum at the end (Neumaier's scheme, with Knuth's TwoSum for
 the errors: Sum2 in Ogita, Rump and Oishi, "Accurate sum and dot product", SIAM J. Sci. Comput.
 26, 2005). The result is as accurate as if summed in twice the working precision and then
@@ -123,27 +123,31 @@ def _norms(x, out):
 
 
 @nb.njit(**JIT)
-def _torque_sums(tau, gravity_torque, valid, limit, effort, beyond, jumps, at_limit):
-    """Per episode of ``tau (n, T, 3)`` [N·m], compensated sums over its steps:
-    ``effort (n,)`` := Σ ‖τ‖² and ``beyond (n,)`` := Σ ‖τ − gravity_torque‖² over the valid
-    samples; ``jumps (n, 3)`` := Σ |Δτ| over the steps between two valid samples;
-    ``at_limit (n, 3)`` := the number of valid samples with |τ| ≥ ``limit (3,)``. A NaN or
-    infinite τ makes its sums NaN or infinite."""
+def _square_sums(x, offset, weight, valid, lo, hi, out):
+    """``out (n,)`` := per episode, the compensated sum over the valid samples of steps
+    [lo, hi) of Σ_j (x − offset)² · weight_j, with ``x``, ``offset`` ``(n, T, J)`` and
+    ``weight (J,)``; the J terms of a sample are added from 0.0 in joint order. A NaN or
+    infinite sample makes the sum NaN or infinite."""
+    for i in range(x.shape[0]):
+        total, error = 0.0, 0.0
+        for t in range(lo, hi):
+            if valid[i, t]:
+                square = 0.0
+                for j in range(x.shape[2]):
+                    d = x[i, t, j] - offset[i, t, j]
+                    square += d * d * weight[j]
+                total, error = _two_sum(total, error, square)
+        out[i] = _finish(total, error)
+
+
+@nb.njit(**JIT)
+def _variation_and_saturation(tau, valid, limit, jumps, at_limit):
+    """Per episode of ``tau (n, T, J)``: ``jumps (n, J)`` := the compensated Σ |Δτ| over the
+    steps between two valid samples; ``at_limit (n, J)`` := the number of valid samples with
+    |τ| ≥ ``limit (J,)``."""
     n_steps = tau.shape[1]
     for i in range(tau.shape[0]):
-        total, error, total_beyond, error_beyond = 0.0, 0.0, 0.0, 0.0
-        for t in range(n_steps):
-            if valid[i, t]:
-                square, square_beyond = 0.0, 0.0
-                for j in range(3):
-                    square += tau[i, t, j] * tau[i, t, j]
-                    d = tau[i, t, j] - gravity_torque[i, t, j]
-                    square_beyond += d * d
-                total, error = _two_sum(total, error, square)
-                total_beyond, error_beyond = _two_sum(total_beyond, error_beyond, square_beyond)
-        effort[i] = _finish(total, error)
-        beyond[i] = _finish(total_beyond, error_beyond)
-        for j in range(3):
+        for j in range(tau.shape[2]):
             total, error, count = 0.0, 0.0, 0
             for t in range(n_steps - 1):
                 if valid[i, t] and valid[i, t + 1]:
@@ -151,6 +155,41 @@ def _torque_sums(tau, gravity_torque, valid, limit, effort, beyond, jumps, at_li
             for t in range(n_steps):
                 count += valid[i, t] and abs(tau[i, t, j]) >= limit[j]
             jumps[i, j], at_limit[i, j] = _finish(total, error), count
+
+
+@nb.njit(**JIT)
+def _positive_work(tau, q, q_start, valid, lo, hi, out):
+    """``out (n,)`` := per episode, the compensated sum over the valid samples of steps
+    [lo, hi) of Σ_j max(τ_j · Δq_j, 0), Δq = q[t] − q[t − 1] and q[−1] = ``q_start (n, J)``:
+    the work each joint's torque, held over the step, does on the arm, counted where it is
+    positive (added from 0.0 in joint order)."""
+    for i in range(tau.shape[0]):
+        total, error = 0.0, 0.0
+        for t in range(lo, hi):
+            if valid[i, t]:
+                work = 0.0
+                for j in range(tau.shape[2]):
+                    before = q[i, t - 1, j] if t > 0 else q_start[i, j]
+                    work += max(tau[i, t, j] * (q[i, t, j] - before), 0.0)
+                total, error = _two_sum(total, error, work)
+        out[i] = _finish(total, error)
+
+
+@nb.njit(**JIT)
+def _reversals(x, valid, out):
+    """``out (n, J)`` := per joint, how often the increment x[t] − x[t − 1] between two valid
+    samples changes sign; increments of 0 carry the previous sign."""
+    for i in range(x.shape[0]):
+        for j in range(x.shape[2]):
+            count, sign = 0, 0.0
+            for t in range(1, x.shape[1]):
+                if valid[i, t] and valid[i, t - 1]:
+                    step = x[i, t, j] - x[i, t - 1, j]
+                    if step != 0.0:
+                        current = 1.0 if step > 0.0 else -1.0
+                        count += sign != 0.0 and current != sign
+                        sign = current
+            out[i, j] = count
 
 
 def norms(x: np.ndarray) -> np.ndarray:
@@ -161,21 +200,62 @@ def norms(x: np.ndarray) -> np.ndarray:
     return out
 
 
+def _floats(x: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=float)
+
+
+def square_sums(
+    x: np.ndarray, offset: np.ndarray, weight: np.ndarray, valid: np.ndarray, window: slice
+) -> np.ndarray:
+    """Σ over the valid samples in ``window`` (of axis 1, the steps) of Σ_j weight_j ·
+    (x − offset)², ``(n,)``, for ``x``, ``offset`` ``(n, T, J)``, ``weight (J,)`` and
+    ``valid (n, T)``; the unit is weight's × x's squared (see :func:`_square_sums`). An
+    episode without valid samples in the window gives 0."""
+    lo, hi, _ = window.indices(x.shape[1])
+    out = np.empty(x.shape[0])
+    _square_sums(_floats(x), _floats(offset), _floats(weight),
+                 np.ascontiguousarray(valid, dtype=bool), lo, max(lo, hi), out)  # fmt: skip
+    return out
+
+
 def torque_sums(
     tau: np.ndarray, gravity_torque: np.ndarray, valid: np.ndarray, limit: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(Σ‖τ‖² (n,) [N²·m²], Σ‖τ − G‖² (n,) [N²·m²], Σ|Δτ| (n, 3) [N·m], samples at the limit
     (n, 3) int)`` over the valid samples of ``tau (n, T, 3)`` [N·m], with ``gravity_torque``
-    G ``(n, T, 3)`` [N·m], ``valid (n, T)`` and ``limit (3,)`` [N·m] (see :func:`_torque_sums`).
-    An episode without valid samples gives 0 everywhere."""
-    n = tau.shape[0]
-    effort, beyond = np.empty(n), np.empty(n)
-    jumps, at_limit = np.empty((n, 3)), np.empty((n, 3), dtype=np.int64)
-    _torque_sums(np.ascontiguousarray(tau, dtype=float),
-                 np.ascontiguousarray(gravity_torque, dtype=float),
-                 np.ascontiguousarray(valid, dtype=bool), np.asarray(limit, dtype=float), effort,
-                 beyond, jumps, at_limit)  # fmt: skip
+    G ``(n, T, 3)`` [N·m], ``valid (n, T)`` and ``limit (3,)`` [N·m] (see
+    :func:`square_sums` and :func:`_variation_and_saturation`). An episode without valid
+    samples gives 0 everywhere."""
+    n, joints = tau.shape[0], tau.shape[2]
+    ones, whole = np.ones(joints), slice(None)
+    effort = square_sums(tau, np.zeros_like(tau, dtype=float), ones, valid, whole)
+    beyond = square_sums(tau, gravity_torque, ones, valid, whole)
+    jumps, at_limit = np.empty((n, joints)), np.empty((n, joints), dtype=np.int64)
+    _variation_and_saturation(_floats(tau), np.ascontiguousarray(valid, dtype=bool),
+                              np.asarray(limit, dtype=float), jumps, at_limit)  # fmt: skip
     return effort, beyond, jumps, at_limit
+
+
+def positive_work(
+    tau: np.ndarray, q: np.ndarray, q_start: np.ndarray, valid: np.ndarray, window: slice
+) -> np.ndarray:
+    """Σ over the valid samples in ``window`` of Σ_j max(τ_j Δq_j, 0) [J], ``(n,)``, for the
+    torque ``tau (n, T, 3)`` [N·m] held over each step, the joint angles ``q (n, T, 3)`` [rad]
+    after each step and ``q_start (n, 3)`` [rad] before the first (see
+    :func:`_positive_work`)."""
+    lo, hi, _ = window.indices(tau.shape[1])
+    out = np.empty(tau.shape[0])
+    _positive_work(_floats(tau), _floats(q), _floats(q_start),
+                   np.ascontiguousarray(valid, dtype=bool), lo, max(lo, hi), out)  # fmt: skip
+    return out
+
+
+def reversals(x: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """How often the increment of ``x (n, T, J)`` between two valid samples changes sign, per
+    joint, ``(n, J)`` (float counts); increments of 0 carry the sign before them."""
+    out = np.empty((x.shape[0], x.shape[2]))
+    _reversals(_floats(x), np.ascontiguousarray(valid, dtype=bool), out)
+    return out
 
 
 def rms(x: np.ndarray, valid: np.ndarray, window: slice) -> np.ndarray:

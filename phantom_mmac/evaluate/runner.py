@@ -122,6 +122,7 @@ def play(
         "t": np.arange(1, n_steps + 1) * env.dt,
         "error": np.zeros((n, n_steps, 3)),
         "q": np.zeros((n, n_steps, 3)),
+        "q_start": np.array(info["q"], dtype=float),
         "q_des": np.zeros((n, n_steps, 3)),
         "tau": np.zeros((n, n_steps, 3)),
         "theta": np.zeros((n, n_steps, 8)),
