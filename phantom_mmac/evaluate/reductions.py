@@ -8,12 +8,12 @@ The sums over the steps of an episode (the RMS's squares, the efforts and energi
 variation) are compensated (:func:`_two_sum`): each addition's rounding error is computed
 exactly and the errors are added apart, then to the sum at the end (Neumaier's scheme, with
 Knuth's TwoSum for the errors: Sum2 in Ogita, Rump and Oishi, "Accurate sum and dot product",
-SIAM J. Sci. Comput. 26, 2005). The result is as accurate as if summed in twice the working precision and then
-rounded: for N terms of sum s, |error| ≤ u·|s| + γ²_{N−1}·Σ|xᵢ| with u = 2⁻⁵³ and
-γ_k = k·u / (1 − k·u). These sums' terms are never negative, so that is about one rounding for
-any trace length (a plain running sum's bound grows as N·u). The few-term sums within one
-sample (‖e‖² over 3 joints, eᵀWe over 8 × 8 parameters) are plain running sums from 0.0 in
-index order.
+SIAM J. Sci. Comput. 26, 2005). The result is as accurate as if summed in twice the working
+precision and then rounded: for N terms of sum s, |error| ≤ u·|s| + γ²_{N−1}·Σ|xᵢ| with u =
+2⁻⁵³ and γ_k = k·u / (1 − k·u). These sums' terms are never negative, so that is about one
+rounding for any trace length (a plain running sum's bound grows as N·u). The few-term sums
+within one sample (‖e‖² over 3 joints, eᵀWe over 8 × 8 parameters) are plain running sums from
+0.0 in index order.
 
 Samples are selected by a window of steps ``[lo, hi)`` (the metrics' windows are contiguous)
 and by ``valid (n, T)``; an invalid sample adds nothing, and in an RMS neither does a square
