@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from phantom_mmac.envs.dynamics import NOMINAL_THETA, gravity
+from phantom_mmac.evaluate import metrics
 from phantom_mmac.evaluate.metrics import METRICS, aggregate, episode_metrics
 
 DT = 0.005
@@ -136,6 +137,14 @@ def test_transient_efforts_cover_the_first_period_only():
     np.testing.assert_allclose(out["effort_transient"], expected, rtol=1e-13)
     np.testing.assert_allclose(out["effort_beyond_gravity_transient"], beyond, rtol=1e-13)
     assert np.all(out["effort_transient"] < out["effort"])
+    # the energies over the same samples: R i² with i = τ / (η k_t), and max(τ Δq, 0) from
+    # the start pose (0 here) through the first period's last sample
+    current = tau / (np.array([13.3, 11.2, 11.2]) * 0.0234)
+    copper = 2.18 * np.sum(current[:, first] ** 2, axis=(1, 2)) * DT
+    np.testing.assert_allclose(out["energy_copper_loss_transient"], copper, rtol=1e-13)
+    moves = np.diff(np.concatenate([np.zeros((2, 1, 3)), q], axis=1), axis=1)
+    work = np.sum(np.maximum(tau * moves, 0.0)[:, first], axis=(1, 2))
+    np.testing.assert_allclose(out["mechanical_work_transient"], work, rtol=1e-13)
 
 
 def test_copper_loss_of_a_constant_torque_from_the_data_sheet():
@@ -149,6 +158,16 @@ def test_copper_loss_of_a_constant_torque_from_the_data_sheet():
     assert out["energy_copper_loss"][0] == pytest.approx(expected, rel=1e-13)
     # by hand: 0.321, 0.763, 0.191 A; 2.18 ohm x 0.722 A² = 1.574 W for 2 s
     assert out["energy_copper_loss"][0] == pytest.approx(3.148, rel=1e-3)
+
+
+def test_the_motor_resistance_agrees_with_the_data_sheets_other_numbers():
+    # two independent reads of R from docs/model.md's Maxon RE 25 values: the stall current
+    # 5.5 A at the 12 V winding, U / I = 2.18 ohm; and the mechanical time constant
+    # tau_m = R J / k_t^2 = 4.25 ms with J = 10.3 g cm^2 (the data sheet rounds each value)
+    assert metrics.MOTOR_RESISTANCE == pytest.approx(12.0 / 5.5, rel=0.01)
+    from_time_constant = 4.25e-3 * metrics.MOTOR_TORQUE_CONSTANT**2 / 1.03e-6
+    assert metrics.MOTOR_RESISTANCE == pytest.approx(from_time_constant, rel=0.04)
+    assert metrics.MOTOR_TORQUE_CONSTANT * 5.5 == pytest.approx(0.129, rel=0.01)  # stall torque
 
 
 def test_mechanical_work_counts_the_positive_work_only():

@@ -86,6 +86,12 @@ METRICS: dict[str, tuple[bool, str, str]] = {
         "positive mechanical work of the joint torques, sum over joints of the integral of "
         "max(tau_j dq_j/dt, 0) dt",
     ),
+    "energy_copper_loss_transient": (False, "J", "the copper loss over the first period"),
+    "mechanical_work_transient": (
+        False,
+        "J",
+        "the positive mechanical work over the first reference period",
+    ),
     "joint_oscillation": (
         True,
         "rad",
@@ -214,8 +220,8 @@ def _energies(
     dt: float,
     first: slice,
 ) -> dict[str, np.ndarray]:
-    """The first period's efforts [N²·m²·s] and the episode's energies [J] (module
-    docstring), with the true G(q) ``gravity_torque (n, T, 3)`` [N·m]."""
+    """The first period's efforts [N²·m²·s] and the energies [J] of the episode and of the
+    first period (module docstring), with the true G(q) ``gravity_torque (n, T, 3)`` [N·m]."""
     tau, whole = traces["tau"], slice(None)
     zeros, ones = np.zeros_like(tau, dtype=float), np.ones(tau.shape[-1])
     return {
@@ -230,6 +236,13 @@ def _energies(
         * dt,
         "mechanical_work": reductions.positive_work(
             tau, traces["q"], traces["q_start"], valid, whole
+        ),
+        "energy_copper_loss_transient": reductions.square_sums(
+            tau, zeros, COPPER_LOSS_PER_TORQUE2, valid, first
+        )
+        * dt,
+        "mechanical_work_transient": reductions.positive_work(
+            tau, traces["q"], traces["q_start"], valid, first
         ),
     }
 
