@@ -157,3 +157,26 @@ def test_both_the_test_and_the_interval_must_agree():
     assert c.verdict == st.NOT_DISTINGUISHABLE
     clear = st.compare_paired(0.8 * b, b, alpha=1e-9)  # exact p of n = 20 is at least 2/2**20
     assert clear.ci[1] < 0 and clear.verdict == st.NOT_DISTINGUISHABLE
+
+
+@pytest.mark.parametrize(
+    ("ci", "verdict"),
+    [
+        ((-0.30, -0.0501), st.BETTER),  # wholly below -5 %
+        ((-0.30, -0.05), st.NOT_DISTINGUISHABLE),  # touches the margin: not beyond it
+        ((-0.30, 0.01), st.NOT_DISTINGUISHABLE),  # a large mean, but the interval reaches 0
+        ((-0.04, -0.01), st.NOT_DISTINGUISHABLE),  # surely smaller, but by less than 5 %
+        ((0.0501, 0.2), st.WORSE),
+        ((0.05, 0.2), st.NOT_DISTINGUISHABLE),
+        ((math.nan, math.nan), st.NOT_DISTINGUISHABLE),
+    ],
+)
+def test_beyond_margin_at_its_boundaries(ci, verdict):
+    assert st.beyond_margin(ci, 0.05) == verdict
+    flipped = {st.BETTER: st.WORSE, st.WORSE: st.BETTER}.get(verdict, verdict)
+    assert st.beyond_margin(ci, 0.05, smaller_is_better=False) == flipped
+
+
+def test_beyond_margin_refuses_a_negative_margin():
+    with pytest.raises(ValueError, match="margin must be a fraction >= 0"):
+        st.beyond_margin((0.0, 0.1), -0.05)

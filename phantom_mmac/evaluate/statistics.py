@@ -10,7 +10,10 @@ i of ``a`` paired with seed i of ``b`` (the same plant):
   dropped, its default): the same quantity as the interval, so both speak of one thing;
 - a **verdict**: better (or worse) when the interval excludes 0 *and* p < ``alpha``, else
   "not distinguishable". Requiring both keeps a verdict from resting on one test's
-  assumptions (the bootstrap's on a small n, the signed-rank test's symmetry).
+  assumptions (the bootstrap's on a small n, the signed-rank test's symmetry);
+- :func:`beyond_margin`, the verdict of the paper's claims (``claims.py``) and of the
+  conditions map: better (worse) when the interval lies wholly beyond a margin on the better
+  (worse) side, so that a difference smaller than the margin counts as none.
 
 A pair where either value is not finite (NaN from a metric that does not apply) is left out;
 :attr:`PairedComparison.n_excluded` counts them. A reference value of 0 with a candidate value
@@ -163,6 +166,23 @@ class PairedComparison:
 
 def _pct(x: float) -> str:
     return f"{x * 100:.3g} %"
+
+
+def beyond_margin(
+    ci: tuple[float, float], margin: float, *, smaller_is_better: bool = True
+) -> str:
+    """:data:`BETTER` when the interval ``ci`` of a relative difference lies wholly beyond
+    ``margin`` (a fraction ≥ 0) on the better side — ``hi < −margin`` when smaller is better —,
+    :data:`WORSE` when wholly beyond it on the other side (``lo > margin``), else
+    :data:`NOT_DISTINGUISHABLE`; also for NaN bounds (no pairs). The bounds are strict: an
+    interval that touches the margin is not beyond it."""
+    if not margin >= 0:
+        raise ValueError(f"margin must be a fraction >= 0, got {margin!r}")
+    lo, hi = ci
+    below, above = hi < -margin, lo > margin  # False for NaN
+    if below or above:
+        return BETTER if below == smaller_is_better else WORSE
+    return NOT_DISTINGUISHABLE
 
 
 def compare_paired(
