@@ -144,7 +144,7 @@ def test_report_md_has_the_claims_table(run_folder):
     for name in LABELS:
         assert f"## {name}" in text
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
-    assert len(links) == 4 + len(SHIPPED)
+    assert len(links) == 5 + len(SHIPPED)  # tracking, parameters ×2, Fig. 5's oscillation
     for link in links:
         assert (run_folder / link).is_file(), link
 
@@ -179,8 +179,11 @@ def test_traces_are_loadable_with_the_documented_shapes(run_folder, summary):
 def test_figures_are_png(run_folder):
     names = sorted(p.name for p in (run_folder / "figures").iterdir())
     curves = [f"learning_curve_{label}.png" for label in SHIPPED]  # from their training records
+    oscillation = ["oscillation_paper_output_feedback.png"]  # claim 4: Fig. 5's pair
     assert names == sorted(
-        [f"{kind}_{sc}.png" for kind in ("tracking", "parameters") for sc in LABELS] + curves
+        [f"{kind}_{sc}.png" for kind in ("tracking", "parameters") for sc in LABELS]
+        + oscillation
+        + curves
     )
     for name in names:
         data = (run_folder / "figures" / name).read_bytes()

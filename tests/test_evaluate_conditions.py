@@ -9,6 +9,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from scipy import stats
 
 import phantom_mmac.cli as top_cli
 from phantom_mmac.envs.plant import PlantConfig
@@ -214,11 +215,14 @@ def test_the_full_map_is_opt_in_and_the_slice_is_in_the_default_run():
 
 
 def _metrics(rms, peak, last=None, diverged=None):
+    """Per-plant metrics: the scalar ones at ``rms``, the per-joint ones at ``peak``."""
     rms = np.asarray(rms, dtype=float)
     n = rms.shape[0]
     return {
         "rms_error_norm": rms,
+        "effort_transient": rms,
         "peak_error_transient": np.asarray(peak, dtype=float),
+        "joint_oscillation": np.asarray(peak, dtype=float),
         "rms_error_norm_after_event": np.asarray(rms if last is None else last, dtype=float),
         "theta_ls_since": np.full(n, 0.3),
         "diverged": np.zeros(n) if diverged is None else np.asarray(diverged, dtype=float),
@@ -248,6 +252,41 @@ def test_the_sign_flips_when_the_numbers_do():
     larger = paired_change(_metrics([2, 3], [2, 3]), _metrics([1, 2], [1, 2]), "rms_error_norm")
     assert smaller.change < 0 < larger.change
     assert (smaller.better, larger.better) == (2, 0)
+
+
+def _bootstrap(r: np.ndarray) -> tuple[float, float]:
+    """The 95 % percentile interval of the mean of ``r``, straight from numpy's generator
+    (seed 0, 10 000 resamples: the statistics module's defaults)."""
+    draws = np.random.default_rng(0).integers(0, r.size, size=(10_000, r.size))
+    lo, hi = np.quantile(r[draws].mean(axis=1), [0.025, 0.975])
+    return float(lo), float(hi)
+
+
+def test_paired_change_has_the_interval_and_p_value_of_a_direct_computation():
+    rng = np.random.default_rng(4)
+    b = rng.uniform(0.5, 1.5, size=20)
+    a = b * rng.uniform(0.5, 1.1, size=20)
+    ones = np.ones((20, 3))
+    c = paired_change(_metrics(a, ones), _metrics(b, ones), "rms_error_norm")
+    r = a / b - 1
+    assert (c.ci_low, c.ci_high) == pytest.approx(_bootstrap(r), rel=1e-12)
+    assert c.p_value == pytest.approx(stats.wilcoxon(r).pvalue, rel=1e-12)
+    one = paired_change(_metrics([0.5], ones[:1]), _metrics([1.0], ones[:1]), "rms_error_norm")
+    assert math.isnan(one.ci_low) and math.isnan(one.p_value) and one.holds and one.holds_old_rule
+
+
+def test_a_cell_holds_by_the_interval_where_the_old_rule_reads_every_plant():
+    b = np.ones(20)
+    ones = np.ones((20, 3))
+    # 19 plants 30 % better, one 2 % worse: the interval is far below −5 %, not every plant
+    a = np.r_[np.full(19, 0.7), 1.02]
+    c = paired_change(_metrics(a, ones), _metrics(b, ones), "rms_error_norm")
+    assert c.holds and not c.holds_old_rule and c.ci_high < -0.2
+    # every plant better, the mean 6.5 % better, half of them by 1 %: the old rule holds, the
+    # interval reaches above −5 %
+    a = np.tile([0.99, 0.88], 10)
+    c = paired_change(_metrics(a, ones), _metrics(b, ones), "rms_error_norm")
+    assert c.holds_old_rule and not c.holds and c.ci_low < -0.05 < c.ci_high
 
 
 def test_paired_change_counts_divergences_and_needs_the_same_plants():
@@ -283,16 +322,24 @@ def test_rows_table_and_heatmap_carry_the_same_changes():
     assert rand.change == pytest.approx((3 * -0.4 + 1.0) / 4) and rand.better == 3
     assert "randomized" not in rows[1]["feedback"]["state"]  # not played there
     text = conditions.map_markdown(rows)
-    row = "| paper | 0.30 | −20% | −20% | −20% | 0.30 | −5% (3/4) | +0% (0/4) | −5% (3/4) |"
+    # nominal: −20 % on the one plant holds (bold); randomized: r = −0.4, −0.4, −0.4, +1.0 on
+    # the scalar metrics (interval from a direct bootstrap), 0 on the per-joint ones
+    lo, hi = (f"{x:+.0%}".replace("-", "−") for x in _bootstrap(np.array([-0.4] * 3 + [1.0])))
+    scalar = f"−5% [{lo}, {hi}] (3/4)"
+    joints = "+0% [+0%, +0%] (0/4)"
+    row = (
+        "| paper | 0.30 | **−20%** | **−20%** | **−20%** | **−20%** | **−20%** | 0.30 | "
+        f"{scalar} | {joints} | {scalar} | {joints} | {scalar} |"
+    )
     assert row in text
-    assert "| paper | 0.30 | +25% | +25% | +25% |" in text
+    assert "| paper | 0.30 | +25% | +25% | +25% | +25% | +25% |" in text
     panels = conditions.heatmap_panels(rows)
     (state, labels, columns), (output, _, _) = panels.values()
-    assert labels == [c.label for c in SLICE_CELLS] and len(columns) == 6
-    np.testing.assert_allclose(state[:, :3], -0.2)
-    np.testing.assert_allclose(output[:, :3], 0.25)
-    np.testing.assert_allclose(state[0, 3:], [-0.05, 0.0, -0.05])
-    assert np.isnan(state[1:, 3:]).all()
+    assert labels == [c.label for c in SLICE_CELLS] and len(columns) == 10
+    np.testing.assert_allclose(state[:, :5], -0.2)
+    np.testing.assert_allclose(output[:, :5], 0.25)
+    np.testing.assert_allclose(state[0, 5:], [-0.05, 0.0, -0.05, 0.0, -0.05])
+    assert np.isnan(state[1:, 5:]).all()
     doc = conditions.map_json(rows)
     assert doc[0]["feedback"]["state"]["randomized"]["rms_error_norm"]["better"] == 3
 
@@ -346,7 +393,7 @@ def test_a_run_folder_of_the_slice_has_the_map_table_figure_and_summary_entry(tm
     config = {"command": "test", "scenarios": [], "seeds": {}, "workers": 1}
     summary = report.write_run_folder(tmp_path, [SLICE], results, [], config, "test")
     text = (tmp_path / "report.md").read_text()
-    assert "## Conditions map" in text and "| paper | 0.30 | −20% | −20% | −20% |" in text
+    assert "## Conditions map" in text and "| paper | 0.30 | **−20%** | **−20%** |" in text
     assert "![conditions_map.png](figures/conditions_map.png)" in text
     assert (tmp_path / "figures" / "conditions_map.png").read_bytes()[:4] == b"\x89PNG"
     entry = json.loads((tmp_path / "summary.json").read_text())["conditions_map"]

@@ -130,10 +130,34 @@ def test_claims_table_shows_each_setting_and_joints_that_disagree():
     (row,) = [ln for ln in report.claims_table(evaluate_claims(metrics)).splitlines()
               if ln.startswith("| 1 |")]  # fmt: skip
     assert "*nominal plant, state feedback, gate=wellposed* (the paper's setting)" in row
-    # worst joint 0.6 vs 0.9 rad: -33 %, but joint 1 is +20 %: shown, and the claim fails
-    assert "RMS e, 1st period, worst joint 0.6 vs 0.9 rad (-33%, 2/2 seeds)" in row
-    assert "[per joint: j1 +20%, j2 -89%, j3 -78%]" in row
-    assert row.endswith("| **not reproduced** |")
+    # worst joint 0.6 vs 0.9 rad: -33 % on both seeds (an interval of one point; the signed-rank
+    # test of two equal signs: p = 2/4), but joint 1 is +20 %: shown, and the claim fails
+    assert "RMS e, 1st period, worst joint 0.6 vs 0.9 rad (-33% [-33%, -33%], p = 0.5, " in row
+    assert "[per joint: j1 +20% [+20%, +20%], j2 -89% [-89%, -89%], j3 -78% [-78%, -78%]]" in row
+    assert row.endswith("| **not reproduced** |")  # and the old rule agrees: no "(old rule"
+
+
+def test_claims_table_names_the_old_rules_verdict_where_it_differs():
+    # claim 1 on ten seeds, every one smaller: half by 1 %, half by 12 % (the mean 6.5 %)
+    b = np.linspace(1.0, 2.0, 10)
+    r = np.tile([-0.01, -0.12], 5)
+    a = {n: np.outer(b * (1 + r), np.ones(3)) for n in ("rms_error_transient",
+                                                         "peak_error_transient")}  # fmt: skip
+    filled = {
+        name: np.ones((10, 3)) if per_joint else np.zeros(10)
+        for name, (per_joint, _, _) in METRICS.items()
+    }
+    cac = {n: np.outer(b, np.ones(3)) for n in a}
+    runs = {"mm_instant": {**filled, **a}, "cac": {**filled, **cac}}
+    (row,) = [ln for ln in report.claims_table(evaluate_claims({"paper_state_feedback": runs}))
+              .splitlines() if ln.startswith("| 1 |")]  # fmt: skip
+    assert row.endswith("| **not reproduced** (old rule: reproduced) |")
+    # the interval of a direct bootstrap (seed 0, 10 000 resamples); p of ten negative
+    # differences: 2 / 2^10
+    draws = np.random.default_rng(0).integers(0, 10, size=(10_000, 10))
+    lo, hi = np.quantile(r[draws].mean(axis=1), [0.025, 0.975])
+    assert lo < -0.05 < hi
+    assert f"(-6% [{lo:+.0%}, {hi:+.0%}], p = {2 / 2**10:.2g}, 10/10 seeds)" in row
 
 
 def test_scenario_table_means_use_the_max_joint(results):
@@ -173,3 +197,28 @@ def test_epsilon_figure_points_come_from_the_runs_overrides(monkeypatch):
         assert captured[setting] == [
             (eps, 0.001 * (first + j + 1), first + j == 0) for j, eps in enumerate(EPSILONS)
         ]
+
+
+def test_the_oscillation_spectrum_reads_a_sines_amplitude():
+    from phantom_mmac.evaluate.figures import _spectrum
+
+    dt, t = 0.005, np.arange(4800) * 0.005  # 24 s: 5 Hz is bin 120
+    f, amplitude = _spectrum(0.3 * np.sin(2 * np.pi * 5.0 * t) + 0.01, dt)
+    peak = int(np.argmax(amplitude))
+    assert f[peak] == pytest.approx(5.0)
+    assert amplitude[peak] == pytest.approx(0.3, rel=1e-3)  # the Hann window's coherent gain
+
+
+def test_figures_include_the_oscillation_figure_of_the_observer_pair():
+    from phantom_mmac.evaluate.runner import RunResult
+
+    steps = 400
+    t = np.arange(1, steps + 1) * 0.005
+    e = 0.01 * np.sin(2 * np.pi * t)[None, :, None] * np.ones((1, 1, 3))
+    traces = {"t": t, "error": e, "q_des": e, "tau": e, "valid": np.ones((1, steps), bool),
+              "theta": np.ones((1, steps, 8)), "gamma": np.eye(8),
+              "theta_hat": np.broadcast_to(t[None, :, None], (1, steps, 8))}  # fmt: skip
+    results = [RunResult("paper_output_feedback", label, [0], {}, traces, [""], 0.0)
+               for label in ("cac_ofb", "mm_instant_ofb")]  # fmt: skip
+    png = report.make_figures(results)["oscillation_paper_output_feedback.png"]
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"

@@ -12,7 +12,11 @@ forgetting) leaves the CAC side at the cell's other settings, so CAC runs are sh
 
 Per cell and plant the comparison is the paired relative change a/b − 1 of Algorithm 2 (a)
 against its CAC (b), averaged over the plants, and the number of plants on which a < b.
-Negative: Algorithm 2 is better.
+Negative: Algorithm 2 is better. On several plants it has a bootstrap 95 % interval and a
+Wilcoxon p-value (``statistics.compare_paired``), and a cell *holds* by the claims' rule
+(``claims.py``): the interval (one plant: the change) lies wholly below −``claims.MARGIN``;
+``holds_old_rule`` is the rule before the intervals (mean below −``MARGIN``, better on every
+plant).
 
 This module holds no scenario: ``scenarios.py`` builds the ``conditions_*`` scenarios from
 :func:`run_specs`. Results are read as ``metrics[plant_set][run_label][metric]``.
@@ -28,7 +32,10 @@ from typing import Any
 import numpy as np
 
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
+from phantom_mmac.evaluate import statistics
+from phantom_mmac.evaluate.claims import MARGIN, REPRODUCED, compare_smaller
 from phantom_mmac.evaluate.metrics import EVENT_WINDOW
+from phantom_mmac.evaluate.oscillation import OSCILLATION_CUTOFF
 from phantom_mmac.policies import presets
 
 #: feedback -> (Algorithm 2, its CAC): Theorem 2 against CAC, Theorem 3 against CAOFB
@@ -53,6 +60,8 @@ STEP_PAYLOAD = 0.05  # kg, from 0
 COMPARED_METRICS: tuple[tuple[str, str], ...] = (
     ("rms_error_norm", "RMS ‖e‖"),
     ("peak_error_transient", "peak e, 1st period"),
+    ("effort_transient", "∫‖τ‖²dt, 1st period"),
+    ("joint_oscillation", f"e above {OSCILLATION_CUTOFF:g} Hz"),
     ("rms_error_norm_after_event", f"RMS ‖e‖, {STEP_TIME:g}–{STEP_TIME + EVENT_WINDOW:g} s"),
 )
 #: plant set -> the scenarios that play it, the first present wins
@@ -301,6 +310,11 @@ class Comparison:
     better: int  # plants with a_i < b_i
     n: int  # plants
     diverged: int  # plants on which either run diverged
+    ci_low: float  # bootstrap 95 % interval of ``change`` (NaN on one plant)
+    ci_high: float
+    p_value: float  # Wilcoxon signed-rank (NaN on one plant)
+    holds: bool  # the interval (one plant: the change) wholly below −MARGIN
+    holds_old_rule: bool  # the change below −MARGIN and a_i < b_i on every plant
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -320,10 +334,19 @@ def paired_change(
     if va.shape != vb.shape:
         raise ValueError(f"paired runs need the same plants, got {va.shape} and {vb.shape}")
     diverged = (np.asarray(a["diverged"]) > 0) | (np.asarray(b["diverged"]) > 0)
-    with np.errstate(all="ignore"):
-        ratio = va / vb - 1.0
-    change = float(np.nanmean(ratio)) if np.isfinite(ratio).any() else float("nan")
-    return Comparison(change, int(np.sum(va < vb)), int(va.size), int(diverged.sum()))
+    c = statistics.compare_paired(va, vb)  # its (a − b)/|b| is a/b − 1: the metrics are ≥ 0
+    several = c.n > 1
+    return Comparison(
+        change=c.mean_relative,
+        better=int(np.sum(va < vb)),
+        n=int(va.size),
+        diverged=int(diverged.sum()),
+        ci_low=c.ci[0] if several else math.nan,
+        ci_high=c.ci[1] if several else math.nan,
+        p_value=c.p_value,
+        holds=statistics.beyond_margin(c.ci, MARGIN) == statistics.BETTER,
+        holds_old_rule=compare_smaller(va, vb)[0] == REPRODUCED,
+    )
 
 
 Metrics = Mapping[str, Mapping[str, Mapping[str, Mapping[str, np.ndarray]]]]
@@ -371,11 +394,19 @@ def metrics_by_plant_set(
     return out
 
 
+def _pct(x: float) -> str:
+    return f"{x:+.0%}".replace("-", "−")
+
+
 def _percent(c: Comparison, with_count: bool) -> str:
+    """``−32%``, bold where the cell holds by the claims' rule; with ``with_count`` its
+    interval and the plants on which Algorithm 2 is better: ``**−32%** [−36%, −28%] (19/20)``."""
     if not math.isfinite(c.change):
         return "—"
-    text = f"{c.change:+.0%}".replace("-", "−")
+    text = f"**{_pct(c.change)}**" if c.holds else _pct(c.change)
     if with_count:
+        if math.isfinite(c.ci_low):
+            text += f" [{_pct(c.ci_low)}, {_pct(c.ci_high)}]"
         text += f" ({c.better}/{c.n})"
     if c.diverged:
         text += f" †{c.diverged}"
@@ -397,7 +428,9 @@ def map_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     parts = [
         "\n## Conditions map: where Theorem 2 / Theorem 3 beat CAC / CAOFB\n",
         "Paired relative change a/b − 1 of Algorithm 2 (a) against CAC (b) on the same plants "
-        "with the same settings, mean over plants (negative: Algorithm 2 better); (k/n): "
+        "with the same settings, mean over plants (negative: Algorithm 2 better); in brackets "
+        "its bootstrap 95 % confidence interval; **bold**: Algorithm 2 is better by the claims' "
+        f"rule (the interval, on one plant the change, wholly below −{MARGIN:.0%}); (k/n): "
         "better on k of n plants; †k: k plants diverged on one side. The window "
         f"{STEP_TIME:g}–{STEP_TIME + EVENT_WINDOW:g} s is the {EVENT_WINDOW:g} s after the "
         "payload step in the cells with one (claim 9), the same window without a step elsewhere. "

@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from phantom_mmac.envs.dynamics import THETA_MEANINGS  # noqa: E402
+from phantom_mmac.evaluate import oscillation  # noqa: E402
 from phantom_mmac.evaluate.metrics import (  # noqa: E402
     CONVERGENCE_FRACTION,
     GRAVITY_PARAMETERS,
@@ -47,6 +48,63 @@ def tracking_figure(traces: Mapping[str, Mapping[str, np.ndarray]], title: str) 
         for ax in axes[:, j]:
             ax.grid(True, alpha=0.3)
     axes[0, 0].legend(loc="best", fontsize=9)
+    fig.suptitle(title)
+    return _png(fig)
+
+
+def _spectrum(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(f [Hz], amplitude)`` of the samples ``x (T,)`` taken every ``dt`` [s], Hann-windowed
+    (amplitude in x's unit: a sine of amplitude A at a bin gives A); the 0 Hz bin left out."""
+    window = np.hanning(x.size)
+    amplitude = 2 * np.abs(np.fft.rfft(window * (x - x.mean()))) / window.sum()
+    return np.fft.rfftfreq(x.size, dt)[1:], amplitude[1:]
+
+
+def oscillation_figure(
+    traces: Mapping[str, Mapping[str, np.ndarray]],
+    title: str,
+    cutoff: float = oscillation.OSCILLATION_CUTOFF,
+) -> bytes:
+    """Fig. 5 with its joint oscillation marked, per joint, episode 0 of each run: the tracking
+    error e; its part above ``cutoff`` [Hz] (the zero-phase high-pass of ``oscillation``,
+    whose RMS is the metric ``joint_oscillation``, in the legend); the applied torque; and the
+    amplitude spectrum of e [rad] with the reference's (q_des, grey) and the oscillation band
+    f > ``cutoff`` shaded. The spectra are of Hann-windowed samples: without a window the
+    episode's start from rest leaks a 1/f tail that would hide the band's content."""
+    fig, axes = plt.subplots(4, 3, figsize=(14, 11), layout="constrained")
+    first = next(iter(traces.values()))
+    dt = float(first["t"][1] - first["t"][0])
+    for j in range(3):  # behind the errors' spectra
+        f, reference = _spectrum(first["q_des"][0, :, j], dt)
+        axes[3, j].loglog(f, reference, color="grey", lw=0.6, alpha=0.6, label="reference q_des")
+    for style, (label, tr) in zip(STYLES, traces.items(), strict=False):
+        t, valid = tr["t"], np.asarray(tr["valid"], dtype=bool)[:1]
+        dt = float(t[1] - t[0])
+        band = oscillation.high_pass(tr["error"][:1], valid, dt, cutoff)[0]
+        kept = valid[0]
+        for j in range(3):
+            e = tr["error"][0, :, j]
+            axes[0, j].plot(t, e, style, lw=1.0, label=label)
+            rms = float(np.sqrt(np.nanmean(band[:, j] ** 2)))
+            axes[1, j].plot(t, band[:, j], style, lw=0.9, label=f"{label}: RMS {rms:.2g} rad")
+            axes[2, j].plot(t, tr["tau"][0, :, j], style, lw=1.0, label=label)
+            axes[3, j].loglog(*_spectrum(e[kept], dt), style, lw=0.8, label=label)
+    for j in range(3):
+        axes[3, j].axvspan(cutoff, 0.5 / dt, color="tab:orange", alpha=0.15, lw=0)
+        axes[3, j].axvline(cutoff, color="tab:orange", lw=1.0)
+        axes[0, j].set_title(JOINTS[j])
+        axes[1, j].set_title(f"e above {cutoff:g} Hz (joint oscillation)", fontsize=9)
+        axes[3, j].set_xlabel("frequency [Hz] (shaded: the oscillation band)")
+        axes[2, j].set_xlabel("time [s]")
+        axes[1, j].legend(loc="upper right", fontsize=8)
+        for ax in axes[:, j]:
+            ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].set_ylabel("tracking error q - q_des [rad]")
+    axes[1, 0].set_ylabel(f"e above {cutoff:g} Hz [rad]")
+    axes[2, 0].set_ylabel("applied torque [N m]")
+    axes[3, 0].set_ylabel("amplitude [rad]")
+    axes[0, 0].legend(loc="best", fontsize=9)
+    axes[3, 0].legend(loc="lower left", fontsize=8)
     fig.suptitle(title)
     return _png(fig)
 

@@ -24,6 +24,7 @@ from phantom_mmac.evaluate.claims import (
     compare_smaller,
 )
 from phantom_mmac.evaluate.metrics import METRICS, aggregate
+from phantom_mmac.evaluate.oscillation import OSCILLATION_CUTOFF
 from phantom_mmac.evaluate.runner import RunResult
 from phantom_mmac.evaluate.scenarios import (
     FRICTION_STEP_FACTOR,
@@ -39,6 +40,7 @@ FIGURE_PAIRS = {
     "paper_state_feedback": ("cac", "mm_instant", "CAC (solid) and Theorem 2 (dashed)"),
     "paper_output_feedback": ("cac_ofb", "mm_instant_ofb", "CAOFB (solid) and Theorem 3 (dashed)"),
 }
+OSCILLATION_FIGURE = "paper_output_feedback"  # Fig. 5's scenario: claim 4, joint oscillation
 TABLE_COLUMNS = (
     ("rms_error_norm", "RMS ‖e‖ [rad]", False),
     ("rms_error_transient", "RMS e, 1st period, max joint [rad]", True),
@@ -46,6 +48,8 @@ TABLE_COLUMNS = (
     ("effort", "∫‖τ‖²dt [N²m²s]", False),
     ("effort_beyond_gravity", "∫‖τ−G‖²dt", False),
     ("peak_torque", "peak τ, max joint [N m]", True),
+    ("energy_copper_loss", "copper loss [J]", False),
+    ("joint_oscillation", f"e above {OSCILLATION_CUTOFF:g} Hz, max joint [rad]", True),
     ("torque_variation", "TV(τ)/s, max joint [N m/s]", True),
     ("saturation_fraction", "saturated, max joint", True),
     ("switch_count", "switches", False),
@@ -133,6 +137,8 @@ def claims_table(claims: Sequence[ClaimResult]) -> str:
     ]
     for c in claims:
         verdict = f"**{c.verdict}**" + (f": {c.conditions}" if c.conditions else "")
+        if c.old_rule_verdict != c.verdict:
+            verdict += f" (old rule: {c.old_rule_verdict})"
         lines.append(f"| {c.number} | {c.claim} | {_measured_text(c)} | {verdict} |")
     return "\n".join(lines) + f"\n\n{SETTINGS_LEGEND}"
 
@@ -167,29 +173,49 @@ def _number(v: Any) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
+def _change(m: Mapping[str, Any], n_seeds: int, with_p: bool = True) -> str:
+    """A's mean relative difference to B, with its interval (and p-value) when there are
+    several seeds: ``−36%`` or ``−36% [−40%, −31%], p = 2e-09``."""
+    text = _pct(m["relative_difference"])
+    if n_seeds > 1:
+        text += f" [{_pct(m['ci_low'])}, {_pct(m['ci_high'])}]"
+        if with_p:
+            p = m["p_value"]
+            text += ", p = " + (f"{p:.2g}" if p is not None and np.isfinite(p) else "n/a")
+    return text
+
+
+def _pct(x: float | None) -> str:
+    return "n/a" if x is None or not np.isfinite(x) else f"{x:+.0%}"
+
+
 def _setting_text(entry: Mapping[str, Any]) -> str:
-    """``setting: metric a vs b unit (change, seeds)`` for each metric of one setting."""
+    """``setting: metric a vs b unit (change [interval], p, seeds)`` for each metric of one
+    setting; metrics outside the rule after "also:"."""
     paper = " (the paper's setting)" if entry["paper_setting"] else ""
     a, b = entry["a"], entry["b"]
     items = []
     for metric, m in entry["metrics"].items():
         unit = METRICS[metric][1] if metric in METRICS else ""
-        seeds = round(m["fraction_of_seeds"] * m["n_seeds"])
+        n = m["n_seeds"]
+        seeds = round(m["fraction_of_seeds"] * n)
         text = (
-            f"{METRIC_WORDS.get(metric, metric)} {_number(m[a])} vs {_number(m[b])} {unit} "
-            f"({-m['relative_reduction']:+.0%}, {seeds}/{m['n_seeds']} seeds"
+            f"{'' if m['in_rule'] else 'also: '}{METRIC_WORDS.get(metric, metric)} "
+            f"{_number(m[a])} vs {_number(m[b])} {unit} ({_change(m, n)}, {seeds}/{n} seeds"
         )
         if "converged" in m:
             got = m["converged"]
             text += f"; reached in {got[a]} vs {got[b]}"
         text += ")"
-        if m.get("joints_worse") or (m.get("joints_better") and _mixed_joints(m)):
+        worse = m.get("joints_worse") or m.get("joints_worse_beyond_ci")
+        if worse or (m.get("joints_better") and _mixed_joints(m)):
             per = ", ".join(
-                f"j{j} {-pj['relative_reduction']:+.0%}" for j, pj in enumerate(m["per_joint"], 1)
+                f"j{j} {_change(pj, n, with_p=False)}" for j, pj in enumerate(m["per_joint"], 1)
             )
             text += f" [per joint: {per}]"
         items.append(text)
-    return f"*{entry['setting']}*{paper}, {a} vs {b}: " + "; ".join(items)
+    window = f", {entry['window']}" if entry.get("window") else ""
+    return f"*{entry['setting']}{window}*{paper}, {a} vs {b}: " + "; ".join(items)
 
 
 def _mixed_joints(m: Mapping[str, Any]) -> bool:
@@ -210,6 +236,10 @@ def make_figures(results: Sequence[RunResult]) -> dict[str, bytes]:
         if len(pair) == 2:
             out[f"tracking_{scenario}.png"] = figures.tracking_figure(pair, title)
             out[f"parameters_{scenario}.png"] = figures.parameter_figure(pair, title)
+            if scenario == OSCILLATION_FIGURE:
+                out[f"oscillation_{scenario}.png"] = figures.oscillation_figure(
+                    pair, f"Joint oscillation (claim 4): {title}"
+                )
     eps_runs = [r for r in results if r.scenario == "observer_epsilon"]
     if eps_runs:
         from phantom_mmac.evaluate.claims import is_unstable
