@@ -209,15 +209,16 @@ def test_the_oscillation_spectrum_reads_a_sines_amplitude():
     assert amplitude[peak] == pytest.approx(0.3, rel=1e-3)  # the Hann window's coherent gain
 
 
-def test_figures_include_the_oscillation_figure_of_the_observer_pair():
+def test_figures_include_the_oscillation_figure_of_the_observer_pair(monkeypatch):
     from phantom_mmac.evaluate.runner import RunResult
+
+    for other in ("tracking_figure", "parameter_figure"):  # drawn elsewhere, and slow
+        monkeypatch.setattr(report.figures, other, lambda *args: b"")
 
     steps = 400
     t = np.arange(1, steps + 1) * 0.005
     e = 0.01 * np.sin(2 * np.pi * t)[None, :, None] * np.ones((1, 1, 3))
-    traces = {"t": t, "error": e, "q_des": e, "tau": e, "valid": np.ones((1, steps), bool),
-              "theta": np.ones((1, steps, 8)), "gamma": np.eye(8),
-              "theta_hat": np.broadcast_to(t[None, :, None], (1, steps, 8))}  # fmt: skip
+    traces = {"t": t, "error": e, "q_des": e, "tau": e, "valid": np.ones((1, steps), bool)}
     results = [RunResult("paper_output_feedback", label, [0], {}, traces, [""], 0.0)
                for label in ("cac_ofb", "mm_instant_ofb")]  # fmt: skip
     png = report.make_figures(results)["oscillation_paper_output_feedback.png"]
