@@ -156,8 +156,18 @@ def test_claims_table_names_the_old_rules_verdict_where_it_differs():
     # differences: 2 / 2^10
     draws = np.random.default_rng(0).integers(0, 10, size=(10_000, 10))
     lo, hi = np.quantile(r[draws].mean(axis=1), [0.025, 0.975])
-    assert lo < -0.05 < hi
-    assert f"(-6% [{lo:+.0%}, {hi:+.0%}], p = {2 / 2**10:.2g}, 10/10 seeds)" in row
+    assert -0.11 < lo < -0.095 and -0.05 < hi < -0.01  # one decimal below 10 %
+    lo_text = f"{lo:+.1%}" if round(-lo * 100) < 10 else f"{lo:+.0%}"
+    assert f"(-6.5% [{lo_text}, {hi:+.1%}], p = {2 / 2**10:.2g}, 10/10 seeds)" in row
+
+
+@pytest.mark.parametrize(
+    ("x", "text"),
+    [(-0.0453, "-4.5%"), (0.05, "+5.0%"), (-0.0949, "-9.5%"), (0.0999, "+10%"), (-0.36, "-36%"),
+     (None, "n/a"), (float("nan"), "n/a")],
+)  # fmt: skip
+def test_changes_have_one_decimal_below_ten_percent(x, text):
+    assert report._pct(x) == text
 
 
 def test_scenario_table_means_use_the_max_joint(results):

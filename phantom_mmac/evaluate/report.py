@@ -186,7 +186,10 @@ def _change(m: Mapping[str, Any], n_seeds: int, with_p: bool = True) -> str:
 
 
 def _pct(x: float | None) -> str:
-    return "n/a" if x is None or not np.isfinite(x) else f"{x:+.0%}"
+    """A signed percentage, with one decimal below 10 % (where the 5 % margin needs it)."""
+    if x is None or not np.isfinite(x):
+        return "n/a"
+    return f"{x:+.1%}" if round(abs(x) * 100) < 10 else f"{x:+.0%}"
 
 
 def _setting_text(entry: Mapping[str, Any]) -> str:
