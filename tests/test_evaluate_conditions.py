@@ -14,6 +14,7 @@ from scipy import stats
 import phantom_mmac.cli as top_cli
 from phantom_mmac.envs.plant import PlantConfig
 from phantom_mmac.evaluate import cli, conditions
+from phantom_mmac.evaluate.claims import signed_percent
 from phantom_mmac.evaluate.conditions import (
     AXES,
     MAP_CELLS,
@@ -324,9 +325,9 @@ def test_rows_table_and_heatmap_carry_the_same_changes():
     text = conditions.map_markdown(rows)
     # nominal: −20 % on the one plant holds (bold); randomized: r = −0.4, −0.4, −0.4, +1.0 on
     # the scalar metrics (interval from a direct bootstrap), 0 on the per-joint ones
-    lo, hi = (f"{x:+.0%}".replace("-", "−") for x in _bootstrap(np.array([-0.4] * 3 + [1.0])))
-    scalar = f"−5% [{lo}, {hi}] (3/4)"
-    joints = "+0% [+0%, +0%] (0/4)"
+    lo, hi = (signed_percent(x).replace("-", "−") for x in _bootstrap(np.array([-0.4] * 3 + [1.0])))
+    scalar = f"−5.0% [{lo}, {hi}] (3/4)"  # one decimal below 10 %
+    joints = "+0.0% [+0.0%, +0.0%] (0/4)"
     row = (
         "| paper | 0.30 | **−20%** | **−20%** | **−20%** | **−20%** | **−20%** | 0.30 | "
         f"{scalar} | {joints} | {scalar} | {joints} | {scalar} |"

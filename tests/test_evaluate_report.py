@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from phantom_mmac.evaluate import report
-from phantom_mmac.evaluate.claims import SETTINGS_LEGEND, evaluate_claims
+from phantom_mmac.evaluate.claims import SETTINGS_LEGEND, evaluate_claims, signed_percent
 from phantom_mmac.evaluate.metrics import METRICS
 from phantom_mmac.evaluate.runner import RunResult
 from phantom_mmac.evaluate.scenarios import PAPER_STATE_FEEDBACK
@@ -157,8 +157,8 @@ def test_claims_table_names_the_old_rules_verdict_where_it_differs():
     draws = np.random.default_rng(0).integers(0, 10, size=(10_000, 10))
     lo, hi = np.quantile(r[draws].mean(axis=1), [0.025, 0.975])
     assert -0.11 < lo < -0.095 and -0.05 < hi < -0.01  # one decimal below 10 %
-    lo_text = f"{lo:+.1%}" if round(-lo * 100) < 10 else f"{lo:+.0%}"
-    assert f"(-6.5% [{lo_text}, {hi:+.1%}], p = {2 / 2**10:.2g}, 10/10 seeds)" in row
+    text = f"(-6.5% [{signed_percent(lo)}, {signed_percent(hi)}], p = {2 / 2**10:.2g}, 10/10"
+    assert text in row
 
 
 @pytest.mark.parametrize(
@@ -167,7 +167,7 @@ def test_claims_table_names_the_old_rules_verdict_where_it_differs():
      (None, "n/a"), (float("nan"), "n/a")],
 )  # fmt: skip
 def test_changes_have_one_decimal_below_ten_percent(x, text):
-    assert report._pct(x) == text
+    assert signed_percent(x) == text
 
 
 def test_scenario_table_means_use_the_max_joint(results):

@@ -157,6 +157,14 @@ def old_rule_holds(a: np.ndarray, b: np.ndarray) -> bool:
     return all(n["relative_reduction"] >= -MARGIN for n in joints)
 
 
+def signed_percent(x: float | None) -> str:
+    """A relative change as a signed percentage, with one decimal below 10 % (where the 5 %
+    margin needs it): ``-4.5%``, ``+36%``; ``n/a`` for None or NaN."""
+    if x is None or not np.isfinite(x):
+        return "n/a"
+    return f"{x:+.1%}" if round(abs(x) * 100) < 10 else f"{x:+.0%}"
+
+
 def _interval(a: np.ndarray, b: np.ndarray) -> dict[str, Any]:
     """The paired statistics of ``a``, ``b`` ``(n,)``: the mean relative difference, its
     bootstrap interval and p-value (NaN for fewer than two seeds, where there is no interval)

@@ -33,7 +33,7 @@ import numpy as np
 
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.evaluate import statistics
-from phantom_mmac.evaluate.claims import MARGIN, REPRODUCED, compare_smaller
+from phantom_mmac.evaluate.claims import MARGIN, REPRODUCED, compare_smaller, signed_percent
 from phantom_mmac.evaluate.metrics import EVENT_WINDOW
 from phantom_mmac.evaluate.oscillation import OSCILLATION_CUTOFF
 from phantom_mmac.policies import presets
@@ -395,7 +395,7 @@ def metrics_by_plant_set(
 
 
 def _pct(x: float) -> str:
-    return f"{x:+.0%}".replace("-", "−")
+    return signed_percent(x).replace("-", "−")
 
 
 def _percent(c: Comparison, with_count: bool) -> str:

@@ -22,6 +22,7 @@ from phantom_mmac.evaluate.claims import (
     SETTINGS_LEGEND,
     ClaimResult,
     compare_smaller,
+    signed_percent,
 )
 from phantom_mmac.evaluate.metrics import METRICS, aggregate
 from phantom_mmac.evaluate.oscillation import OSCILLATION_CUTOFF
@@ -176,20 +177,13 @@ def _number(v: Any) -> str:
 def _change(m: Mapping[str, Any], n_seeds: int, with_p: bool = True) -> str:
     """A's mean relative difference to B, with its interval (and p-value) when there are
     several seeds: ``−36%`` or ``−36% [−40%, −31%], p = 2e-09``."""
-    text = _pct(m["relative_difference"])
+    text = signed_percent(m["relative_difference"])
     if n_seeds > 1:
-        text += f" [{_pct(m['ci_low'])}, {_pct(m['ci_high'])}]"
+        text += f" [{signed_percent(m['ci_low'])}, {signed_percent(m['ci_high'])}]"
         if with_p:
             p = m["p_value"]
             text += ", p = " + (f"{p:.2g}" if p is not None and np.isfinite(p) else "n/a")
     return text
-
-
-def _pct(x: float | None) -> str:
-    """A signed percentage, with one decimal below 10 % (where the 5 % margin needs it)."""
-    if x is None or not np.isfinite(x):
-        return "n/a"
-    return f"{x:+.1%}" if round(abs(x) * 100) < 10 else f"{x:+.0%}"
 
 
 def _setting_text(entry: Mapping[str, Any]) -> str:
