@@ -10,7 +10,10 @@ i of ``a`` paired with seed i of ``b`` (the same plant):
   dropped, its default): the same quantity as the interval, so both speak of one thing;
 - a **verdict**: better (or worse) when the interval excludes 0 *and* p < ``alpha``, else
   "not distinguishable". Requiring both keeps a verdict from resting on one test's
-  assumptions (the bootstrap's on a small n, the signed-rank test's symmetry).
+  assumptions (the bootstrap's on a small n, the signed-rank test's symmetry);
+- :func:`beyond_margin`, the verdict of the paper's claims (``claims.py``) and of the
+  conditions map: better (worse) when the interval lies wholly beyond a margin on the better
+  (worse) side, so that a difference smaller than the margin counts as none.
 
 A pair where either value is not finite (NaN from a metric that does not apply) is left out;
 :attr:`PairedComparison.n_excluded` counts them. A reference value of 0 with a candidate value
@@ -173,6 +176,20 @@ def change_words(change: float, decimals: int = 0) -> str:
     return f"{text} % {'lower' if change < 0 else 'higher'}"
 
 
+def change_text(change: float | None) -> str:
+    """:func:`change_words` with one decimal below 10 % (where the claims' 5 % margin needs it)
+    and none from 10 % on: ``"4.5 % lower"``, ``"36 % higher"``; ``"n/a"`` for None or NaN."""
+    if change is None or not math.isfinite(change):
+        return "n/a"
+    return change_words(change, 1 if round(abs(change) * 100) < 10 else 0)
+
+
+def interval_text(low: float | None, high: float | None) -> str:
+    """A confidence interval of a relative change in words, lower bound first:
+    ``"[40 % lower to 31 % lower]"`` (each bound by :func:`change_text`)."""
+    return f"[{change_text(low)} to {change_text(high)}]"
+
+
 def compared_words(subject: str, reference: str, quantity: str, change: float,
                    decimals: int = 0) -> str:
     """``"mm_instant's RMS ‖e‖ is 41 % lower than cac's"``: ``subject``'s ``quantity`` against
@@ -182,6 +199,23 @@ def compared_words(subject: str, reference: str, quantity: str, change: float,
     words = change_words(change, decimals)
     joint = {"equal": "equal to", "not comparable": "not comparable with"}.get(words)
     return f"{subject}'s {quantity} is {joint or words + ' than'} {reference}'s"
+
+
+def beyond_margin(
+    ci: tuple[float, float], margin: float, *, smaller_is_better: bool = True
+) -> str:
+    """:data:`BETTER` when the interval ``ci`` of a relative difference lies wholly beyond
+    ``margin`` (a fraction ≥ 0) on the better side — ``hi < −margin`` when smaller is better —,
+    :data:`WORSE` when wholly beyond it on the other side (``lo > margin``), else
+    :data:`NOT_DISTINGUISHABLE`; also for NaN bounds (no pairs). The bounds are strict: an
+    interval that touches the margin is not beyond it."""
+    if not margin >= 0:
+        raise ValueError(f"margin must be a fraction >= 0, got {margin!r}")
+    lo, hi = ci
+    below, above = hi < -margin, lo > margin  # False for NaN
+    if below or above:
+        return BETTER if below == smaller_is_better else WORSE
+    return NOT_DISTINGUISHABLE
 
 
 def compare_paired(
