@@ -1,9 +1,16 @@
 """``phantom-mmac evaluate``: play policies on identical episodes, write tables, figures and the
 verdict on each of the paper's claims.
 
-    phantom-mmac evaluate [--scenario NAME ...] [--study FILE.yaml] [--policy NAME[:PATH] ...]
+    phantom-mmac evaluate [--scenario NAME ...] [--study FILE.yaml] [--policy [LABEL=]SPEC ...]
                           [--seeds N] [--workers K] [--out DIR] [--duration S] [--quiet]
                           [--scheduler ADDRESS [--tls-ca-file F --tls-cert F --tls-key F]]
+    phantom-mmac evaluate --list-policies
+
+``--policy`` takes every spec of :mod:`~phantom_mmac.evaluate.policy_sources` (built-in
+names, learned agents, ``sb3:ALGO:PATH``, installed plug-ins, ``module:attr``), optionally
+labelled (:mod:`~phantom_mmac.evaluate.cli_policies`); a plug-in is built and checked
+against each scenario's env before any episode, and one that fails mid-run ends only its own
+episodes (a note on stderr, the reason in summary.json).
 
 ``--study FILE.yaml`` plays the scenarios of a study file (docs/studies.md) instead of the
 built-in ones; ``--scenario`` then picks among the study's scenarios by name, and
@@ -44,6 +51,12 @@ from phantom_mmac.cluster import (
     open_client,
 )
 from phantom_mmac.evaluate.claims import evaluate_claims
+from phantom_mmac.evaluate.cli_policies import (
+    check_plugins,
+    failure_lines,
+    listing,
+    policy_runs,
+)
 from phantom_mmac.evaluate.orchestrate import n_cluster_workers, run_all
 from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult
 from phantom_mmac.evaluate.scenarios import (
@@ -54,7 +67,6 @@ from phantom_mmac.evaluate.scenarios import (
     SCENARIOS,
     PolicyRun,
     Scenario,
-    parse_policies,
 )
 from phantom_mmac.policies.registry import POLICY_NAMES
 from phantom_mmac.pretrained import rl_available, shipped_agents
@@ -128,15 +140,7 @@ def add_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
         "docs/studies.md; the built-in ones as files: examples/studies/); checked whole before "
         "any episode",
     )
-    p.add_argument(
-        "--policy",
-        action="append",
-        metavar="NAME[:PATH]",
-        help="policy to run (repeatable, a policy given twice runs once; default: each "
-        "scenario's own): a fixed "
-        f"controller ({', '.join(POLICY_NAMES)}) or a learned agent "
-        "residual:PATH / switching:PATH / zoo:FOLDER (an rl-zoo3 run of a direct-torque agent)",
-    )
+    add_policy_arguments(p)
     p.add_argument(
         "--seeds",
         type=seed_count,
@@ -169,6 +173,47 @@ def add_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
     add_scheduler_arguments(p)
     p.set_defaults(handler=run)
     return p
+
+
+def add_policy_arguments(p: argparse.ArgumentParser) -> None:
+    """``--policy [LABEL=]SPEC`` (repeatable) and ``--list-policies``, as ``evaluate`` and
+    ``leaderboard`` take them."""
+    p.add_argument(
+        "--policy",
+        action="append",
+        metavar="[LABEL=]SPEC",
+        help="policy to run (repeatable, a policy given twice runs once; default: each "
+        "scenario's own), under LABEL if given: a fixed "
+        f"controller ({', '.join(POLICY_NAMES)}), a learned agent "
+        "residual:PATH / switching:PATH / zoo:FOLDER (an rl-zoo3 run of a direct-torque agent), "
+        "a plain SB3 zip sb3:ALGO:PATH, the name of an installed plug-in (entry point group "
+        "phantom_mmac.policies) or module:attr (a policy object or a zero-argument factory); "
+        "plug-ins are built and checked before any episode",
+    )
+    p.add_argument(
+        "--list-policies",
+        action="store_true",
+        help="print every policy name and spec form with a description, where it comes from "
+        "and whether it is stateful, and exit",
+    )
+
+
+def print_policy_listing() -> int:
+    """``--list-policies``: the listing on stdout, exit status 0."""
+    print(listing())
+    return 0
+
+
+def policy_values(args: argparse.Namespace) -> dict[str, str]:
+    """Label → the ``--policy`` value that named it (for the messages of the checks)."""
+    return {run.label: value for value in args.policy or () for run in policy_runs([value])}
+
+
+def print_failures(results: Sequence[RunResult]) -> None:
+    """A note on stderr for each run whose policy ended some of its episodes (their reason is
+    in summary.json's termination_reasons too): the other runs are whole."""
+    for line in failure_lines(results):
+        print(f"{PROG}: note: {line}", file=sys.stderr)
 
 
 def check_agent(run: PolicyRun) -> None:
@@ -226,23 +271,26 @@ def select_scenarios(args: argparse.Namespace) -> list[Scenario]:
     if args.duration is not None:
         chosen = [dataclasses.replace(s, duration=args.duration) for s in chosen]
     if args.policy:
-        wanted = parse_policies(args.policy)
+        wanted = policy_runs(args.policy)
+        # a built-in named plainly keeps a scenario's variants of it; a labelled one, a learned
+        # agent or a plug-in is a run of its own
+        plain = {w.policy for w in wanted if _plain(w)}
         out = []
         for sc in chosen:
-            # a policy a scenario already has keeps that scenario's variants of it
-            runs = [
-                r
-                for r in sc.runs
-                if any(w.model_path is None and w.policy == r.policy for w in wanted)
-            ]
+            runs = [r for r in sc.runs if r.model_path is None and r.policy in plain]
             have = {r.policy for r in runs}
             for w in wanted:
-                new = w.model_path is not None or w.policy not in have
+                new = not _plain(w) or w.policy not in have
                 if new and w.label not in {r.label for r in runs}:  # --policy X twice: one run
                     runs.append(w)
             out.append(sc.with_runs(tuple(runs)))
         chosen = out
     return chosen
+
+
+def _plain(run: PolicyRun) -> bool:
+    """A built-in controller under its own name (not relabelled, not learned, no plug-in)."""
+    return run.model_path is None and run.factory is None and run.label == run.policy
 
 
 def new_run_folder(parent: Path, started: _dt.datetime) -> Path:
@@ -388,16 +436,21 @@ def check_memory(scenarios: Sequence[Scenario], n_seeds: int | None, workers: in
 
 
 def _evaluate(args: argparse.Namespace, stopper: Any) -> int:
+    if args.list_policies:
+        return print_policy_listing()
     scenarios = select_scenarios(args)
     agents = {}
     for sc in scenarios:
         for run in sc.runs:
+            if run.factory is not None:  # built by its factory, checked below
+                continue
             if run.model_path is None and run.policy not in POLICY_NAMES:
                 raise CliError(f"unknown policy {run.policy!r} in scenario {sc.name}")
             if run.model_path is not None:
                 agents[(run.policy, run.model_path)] = run
     for run in agents.values():
         check_agent(run)
+    check_plugins(scenarios, policy_values(args))
     args.workers = checked_workers(args.workers)
     check_memory(scenarios, args.seeds, args.workers)
 
@@ -419,6 +472,7 @@ def _evaluate(args: argparse.Namespace, stopper: Any) -> int:
                 raise
             status, interrupted = stop.status, stop
     n_runs = sum(len(sc.runs) for sc in scenarios)
+    print_failures(results)
     try:
         with stopper.deferred():  # the files are written whole, then a signal takes effect
             scenarios, claims = _write(
