@@ -1,6 +1,7 @@
 """The ``phantom-mmac`` command: one argparse parser whose sub-parsers are the commands
-``evaluate``, ``train`` and ``sweep``, each added by its module's ``add_parser(commands)``
-(:mod:`phantom_mmac.evaluate.cli`, :mod:`phantom_mmac.train.cli`,
+``evaluate``, ``leaderboard``, ``train`` and ``sweep``, each added by its module's
+``add_parser(commands)`` (:mod:`phantom_mmac.evaluate.cli`,
+:mod:`phantom_mmac.evaluate.leaderboard`, :mod:`phantom_mmac.train.cli`,
 :mod:`phantom_mmac.train.sweep`) with the function that runs it. ``python -m
 phantom_mmac.evaluate`` and ``python -m phantom_mmac.train`` come here too.
 
@@ -43,15 +44,17 @@ def build_parser() -> OneLineParser:
     """The ``phantom-mmac`` parser with every command's sub-parser; a parsed command line's
     ``handler`` runs it."""
     from phantom_mmac.evaluate import cli as evaluate_cli
+    from phantom_mmac.evaluate import leaderboard
     from phantom_mmac.train import cli as train_cli
     from phantom_mmac.train import sweep
 
     parser = OneLineParser(
         prog=PROG,
-        description="PHANToM testbed: evaluate policies, train RL agents, sweep train configs.",
+        description="PHANToM testbed: evaluate policies, rank them on the benchmark track, "
+        "train RL agents, sweep train configs.",
     )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module in (evaluate_cli, train_cli, sweep):
+    for module in (evaluate_cli, leaderboard, train_cli, sweep):
         module.add_parser(commands)
     return parser
 

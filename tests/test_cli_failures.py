@@ -23,7 +23,7 @@ import yaml
 import phantom_mmac  # noqa: F401  (registers the env ids)
 import phantom_mmac.cli as top_cli
 from phantom_mmac.evaluate import cli as evaluate_cli
-from phantom_mmac.evaluate.cli import usable_cores
+from phantom_mmac.evaluate.cli_common import MAX_DURATION, usable_cores
 from phantom_mmac.evaluate.scenarios import MAX_SEEDS
 from phantom_mmac.pretrained import PRETRAINED_DIR, rl_available
 
@@ -219,7 +219,7 @@ def test_a_duration_whose_traces_exceed_the_memory_is_refused(tmp_path, monkeypa
     # twice the memory (within the one-day limit of --duration up to 1.6 TB of memory)
     batch = evaluate_cli.MAX_BATCH
     duration = 2 * total / (evaluate_cli.TRACE_BYTES_PER_STEP * batch) * DT
-    assert duration <= evaluate_cli.MAX_DURATION
+    assert duration <= MAX_DURATION
     argv = [*TINY_EVAL[:-1], str(batch), "--duration", f"{duration:.6g}", "--workers", "1"]
     assert top_cli.main(["evaluate", *argv, "--out", str(tmp_path / "out")]) == 2
     err = one_line(capsys.readouterr().err, EVALUATE + "--duration ")

@@ -157,3 +157,34 @@ def test_both_the_test_and_the_interval_must_agree():
     assert c.verdict == st.NOT_DISTINGUISHABLE
     clear = st.compare_paired(0.8 * b, b, alpha=1e-9)  # exact p of n = 20 is at least 2/2**20
     assert clear.ci[1] < 0 and clear.verdict == st.NOT_DISTINGUISHABLE
+
+
+def test_the_relative_sentence_says_lower_or_higher_with_the_interval_as_sizes():
+    b = np.linspace(1.0, 2.0, 10)
+    lower = st.compare_paired(b * np.linspace(0.7, 0.9, 10), b)  # 10-30 % below
+    lo, hi = lower.ci
+    assert lower.verdict == st.BETTER and -0.3 <= lo < hi <= -0.1
+    assert lower.relative_sentence("cac") == (
+        f"{-lower.mean_relative * 100:.3g} % lower than cac's [95 % CI {-hi * 100:.3g} %, "
+        f"{-lo * 100:.3g} %], p = {lower.p_value:.2g} (n = 10)"
+    )
+    higher = st.compare_paired(b * np.linspace(1.1, 1.3, 10), b)
+    assert higher.verdict == st.WORSE
+    assert higher.relative_sentence("cac").startswith(
+        f"{higher.mean_relative * 100:.3g} % higher than cac's [95 % CI {higher.ci[0] * 100:.3g} %"
+    )
+    # the direction is the metric's, not the verdict's: a larger reward is higher and better
+    reward = st.compare_paired(b * np.linspace(1.1, 1.3, 10), b, smaller_is_better=False)
+    assert reward.verdict == st.BETTER and " higher than " in reward.relative_sentence()
+
+
+def test_the_relative_sentence_of_no_verdict_is_signed():
+    b = np.ones(10)
+    a = b + np.array([0.1, -0.1, 0.05, -0.05, 0.2, -0.2, 0.01, -0.02, 0.03, -0.01])
+    c = st.compare_paired(a, b)
+    lo, hi = c.ci
+    assert c.relative_sentence("cac") == (
+        f"not distinguishable from cac's: {c.mean_relative * 100:+.3g} % [95 % CI "
+        f"{lo * 100:+.3g} %, {hi * 100:+.3g} %], p = {c.p_value:.2g} (n = 10)"
+    )
+    assert lo < 0 < hi and f"{lo * 100:+.3g}".startswith("-") and f"{hi * 100:+.3g}"[0] == "+"

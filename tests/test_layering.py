@@ -124,7 +124,12 @@ def test_every_task_has_an_agent_policy():
 # --------------------------------------------------------------------------------------------
 #: the command layer: the ``phantom-mmac`` dispatcher and the modules of its sub-commands
 DISPATCHER = "phantom_mmac.cli"
-COMMANDS = ("phantom_mmac.evaluate.cli", "phantom_mmac.train.cli", "phantom_mmac.train.sweep")
+COMMANDS = (
+    "phantom_mmac.evaluate.cli",
+    "phantom_mmac.evaluate.leaderboard",
+    "phantom_mmac.train.cli",
+    "phantom_mmac.train.sweep",
+)
 
 
 def module_name(path: Path) -> str:

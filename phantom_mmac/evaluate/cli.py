@@ -51,12 +51,17 @@ from phantom_mmac.cluster import (
     open_client,
 )
 from phantom_mmac.evaluate.claims import evaluate_claims
-from phantom_mmac.evaluate.cli_policies import (
-    check_plugins,
-    failure_lines,
-    listing,
-    policy_runs,
+from phantom_mmac.evaluate.cli_common import (
+    MIN_DURATION,
+    add_policy_arguments,
+    checked_workers,
+    episode_duration,
+    positive_int,
+    print_failures,
+    print_policy_listing,
+    usable_cores,
 )
+from phantom_mmac.evaluate.cli_policies import check_plugins, policy_runs
 from phantom_mmac.evaluate.orchestrate import n_cluster_workers, run_all
 from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult
 from phantom_mmac.evaluate.scenarios import (
@@ -71,22 +76,11 @@ from phantom_mmac.evaluate.scenarios import (
 from phantom_mmac.policies.registry import POLICY_NAMES
 from phantom_mmac.pretrained import rl_available, shipped_agents
 
-MIN_DURATION = 0.005  # s: one control period
-MAX_DURATION = 86_400.0  # s: one day, 17.28 M control steps
 PROG = "phantom-mmac evaluate"
 # Bytes per episode and control step of the traces runner.play holds for a batch: 28 float64
 # (error, q, q_des, tau: 3 each; theta, theta_hat: 8 each), 2 int64 (active_candidate,
 # switch_count) and 1 bool (valid).
 TRACE_BYTES_PER_STEP = 28 * 8 + 2 * 8 + 1
-
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
 
 
 def seed_count(text: str) -> int:
@@ -94,26 +88,6 @@ def seed_count(text: str) -> int:
     if value > MAX_SEEDS:
         raise argparse.ArgumentTypeError(
             f"expected at most {MAX_SEEDS} seeds (one scenario's seed block), got {value}"
-        )
-    return value
-
-
-def usable_cores() -> int:
-    """Cores this process may run on (its CPU affinity), at least 1."""
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return os.cpu_count() or 1
-
-
-def episode_duration(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (MIN_DURATION <= value <= MAX_DURATION):  # also refuses NaN
-        raise argparse.ArgumentTypeError(
-            f"expected a duration from {MIN_DURATION} s (one control step) to {MAX_DURATION:g} s "
-            f"(one day), got {text}"
         )
     return value
 
@@ -175,45 +149,9 @@ def add_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def add_policy_arguments(p: argparse.ArgumentParser) -> None:
-    """``--policy [LABEL=]SPEC`` (repeatable) and ``--list-policies``, as ``evaluate`` and
-    ``leaderboard`` take them."""
-    p.add_argument(
-        "--policy",
-        action="append",
-        metavar="[LABEL=]SPEC",
-        help="policy to run (repeatable, a policy given twice runs once; default: each "
-        "scenario's own), under LABEL if given: a fixed "
-        f"controller ({', '.join(POLICY_NAMES)}), a learned agent "
-        "residual:PATH / switching:PATH / zoo:FOLDER (an rl-zoo3 run of a direct-torque agent), "
-        "a plain SB3 zip sb3:ALGO:PATH, the name of an installed plug-in (entry point group "
-        "phantom_mmac.policies) or module:attr (a policy object or a zero-argument factory); "
-        "plug-ins are built and checked before any episode",
-    )
-    p.add_argument(
-        "--list-policies",
-        action="store_true",
-        help="print every policy name and spec form with a description, where it comes from "
-        "and whether it is stateful, and exit",
-    )
-
-
-def print_policy_listing() -> int:
-    """``--list-policies``: the listing on stdout, exit status 0."""
-    print(listing())
-    return 0
-
-
 def policy_values(args: argparse.Namespace) -> dict[str, str]:
     """Label → the ``--policy`` value that named it (for the messages of the checks)."""
     return {run.label: value for value in args.policy or () for run in policy_runs([value])}
-
-
-def print_failures(results: Sequence[RunResult]) -> None:
-    """A note on stderr for each run whose policy ended some of its episodes (their reason is
-    in summary.json's termination_reasons too): the other runs are whole."""
-    for line in failure_lines(results):
-        print(f"{PROG}: note: {line}", file=sys.stderr)
 
 
 def check_agent(run: PolicyRun) -> None:
@@ -332,16 +270,6 @@ def run(args: argparse.Namespace) -> int:
         return stop.status
 
 
-def checked_workers(requested: int) -> int:
-    """``requested`` capped at the usable cores (said on stderr: more processes than cores
-    only add memory, each worker holds its own compiled kernels)."""
-    cores = usable_cores()
-    if requested <= cores:
-        return requested
-    print(f"{PROG}: note: --workers {requested} capped at {cores} (usable cores)", file=sys.stderr)
-    return cores
-
-
 def _write(
     out_dir: Path,
     scenarios: list[Scenario],
@@ -451,7 +379,7 @@ def _evaluate(args: argparse.Namespace, stopper: Any) -> int:
     for run in agents.values():
         check_agent(run)
     check_plugins(scenarios, policy_values(args))
-    args.workers = checked_workers(args.workers)
+    args.workers = checked_workers(args.workers, PROG)
     check_memory(scenarios, args.seeds, args.workers)
 
     from phantom_mmac.evaluate.report import claims_table, scenario_table
@@ -472,7 +400,7 @@ def _evaluate(args: argparse.Namespace, stopper: Any) -> int:
                 raise
             status, interrupted = stop.status, stop
     n_runs = sum(len(sc.runs) for sc in scenarios)
-    print_failures(results)
+    print_failures(results, PROG)
     try:
         with stopper.deferred():  # the files are written whole, then a signal takes effect
             scenarios, claims = _write(

@@ -9,16 +9,18 @@
 The JSON (``--out`` with the suffix ``.json``) records the track's version, the package's
 version and provenance, the command, the configuration (seeds, duration, reference, metric,
 bootstrap resamples, the policies and their specs) and, per scenario, its env id and options,
-its seeds, every policy's mean metrics and its paired comparison with the reference; the
-Markdown page shows the same numbers. Both files are written atomically, the JSON first.
-Bad input is one line and exit 2 before any episode; SIGINT/SIGTERM 130/143, nothing
-written.
+its seeds, every policy's mean metrics, its per-seed ``METRIC`` and termination reasons, and
+its paired comparison with the reference; the Markdown page is made from the JSON alone
+(docs/benchmark_track.md). Both files are written atomically, the JSON first; the ranking is
+printed unless ``--quiet``. Bad input is one line and exit 2 before any episode;
+SIGINT/SIGTERM 130/143, nothing written.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -27,7 +29,7 @@ from typing import Any
 
 from phantom_mmac._io import atomic_write, provenance, to_json
 from phantom_mmac._runtime import CliError, Interrupted, stop_on_signals
-from phantom_mmac.evaluate.cli import (
+from phantom_mmac.evaluate.cli_common import (
     add_policy_arguments,
     checked_workers,
     episode_duration,
@@ -35,9 +37,14 @@ from phantom_mmac.evaluate.cli import (
     print_failures,
     print_policy_listing,
 )
-from phantom_mmac.evaluate.cli_policies import check_plugins, policy_runs, split_label
-from phantom_mmac.evaluate.policy_sources import PolicySpecError
-from phantom_mmac.evaluate.statistics import DEFAULT_ALPHA, DEFAULT_CONFIDENCE, DEFAULT_RESAMPLES
+from phantom_mmac.evaluate.cli_policies import policy_runs, split_label
+from phantom_mmac.evaluate.policy_sources import PolicySpecError, checked_policy, resolve
+from phantom_mmac.evaluate.statistics import (
+    DEFAULT_ALPHA,
+    DEFAULT_CONFIDENCE,
+    DEFAULT_RESAMPLES,
+    NOT_DISTINGUISHABLE,
+)
 from phantom_mmac.evaluate.track import (
     DEFAULT_SEEDS,
     METRIC,
@@ -45,9 +52,9 @@ from phantom_mmac.evaluate.track import (
     SEED_BLOCK,
     TRACK,
     TRACK_DURATION,
+    TRACK_SCENARIOS,
     TrackResult,
     run_track,
-    track_scenarios,
 )
 from phantom_mmac.policies.registry import POLICY_NAMES
 from phantom_mmac.pretrained import rl_available, shipped_agents
@@ -55,6 +62,9 @@ from phantom_mmac.pretrained import rl_available, shipped_agents
 PROG = "phantom-mmac leaderboard"
 DEFAULT_OUT = Path("docs/leaderboard.md")
 DESCRIPTION = "Rank the shipped controllers, agents and your policies on the benchmark track."
+# the one policy the contract lets see the plant's parameters (the nominal θ): a bound, not an
+# entry, and the page says so
+PRIVILEGED = "computed_torque"
 
 
 def track_seeds(text: str) -> int:
@@ -121,8 +131,8 @@ def chosen_policies(values: Sequence[str]) -> tuple[dict[str, str], dict[str, st
     CliError for a spec that does not resolve or a label that is taken."""
     policies = shipped_policies()
     given: dict[str, str] = {}
-    for value, run in zip(dict.fromkeys(values), policy_runs(list(dict.fromkeys(values))),
-                          strict=True):
+    unique = list(dict.fromkeys(values))  # a value given twice runs once, as in evaluate
+    for value, run in zip(unique, policy_runs(unique), strict=True):
         spec = split_label(value)[1]
         if run.label in policies and policies[run.label] != spec:
             raise CliError(
@@ -134,10 +144,17 @@ def chosen_policies(values: Sequence[str]) -> tuple[dict[str, str], dict[str, st
     return policies, given
 
 
-def check_given(given: Mapping[str, str], duration: float) -> None:
-    """Build and check every ``--policy`` plug-in against each track env before any episode."""
-    runs = tuple(policy_runs(list(given.values())))
-    check_plugins([sc.with_runs(runs) for sc in track_scenarios(duration)], dict(given))
+def check_given(given: Mapping[str, str]) -> None:
+    """Build every ``--policy`` once per env of the track and check it against the env's
+    spaces, before any episode: CliError naming the value and the cause."""
+    envs = {(sc.env_id, repr(sc.env_kwargs)): sc for sc in TRACK_SCENARIOS}
+    for value in given.values():
+        source = resolve(split_label(value)[1])  # resolved once already: cannot fail here
+        for sc in envs.values():
+            try:
+                checked_policy(source, sc.env_id, sc.env_kwargs)
+            except PolicySpecError as err:
+                raise CliError(f"--policy {value}: {err.cause}") from None
 
 
 def finite(data: Any) -> Any:
@@ -166,6 +183,7 @@ def leaderboard_document(
             "command": command,
             "configuration": {
                 "seeds": result.seeds,
+                "track_seeds": DEFAULT_SEEDS,
                 "duration_s": result.duration,
                 "track_duration_s": TRACK_DURATION,
                 "reference": result.reference,
@@ -188,45 +206,33 @@ def _pct(x: float | None) -> str:
 
 
 def comparison_cell(vs: Mapping[str, Any] | None) -> str:
-    """A paired comparison in a table cell: mean relative difference, its interval, p and the
-    verdict."""
+    """A paired comparison in a ranking cell: the mean relative difference [its interval],
+    p; in bold when the verdict holds (the interval excludes 0 and p < alpha)."""
     if vs is None:
         return "reference"
     lo, hi = vs["ci"]
     p = "n/a" if vs["p_value"] is None else f"{vs['p_value']:.2g}"
-    return f"{_pct(vs['mean_relative'])} [{_pct(lo)}, {_pct(hi)}], p = {p}: {vs['verdict']}"
+    text = f"{_pct(vs['mean_relative'])} [{_pct(lo)}, {_pct(hi)}], p = {p}"
+    return text if vs["verdict"] == NOT_DISTINGUISHABLE else f"**{text}**"
 
 
 def _mrad(x: float | None) -> str:
     return "–" if x is None else f"{x * 1000:.2f}"
 
 
-def leaderboard_markdown(doc: Mapping[str, Any]) -> str:
-    """The Markdown page of a leaderboard document: the ranking, then one table per
-    scenario; every number is the JSON's."""
-    cfg = doc["configuration"]
-    ref = cfg["reference"]
+def _peak(values: Sequence[float | None] | None) -> float | None:
+    """The largest joint's mean peak error (None unless every joint has one)."""
+    return None if not values or None in values else max(values)
+
+
+def ranking_lines(doc: Mapping[str, Any]) -> list[str]:
+    """The ranking of a leaderboard document as Markdown lines: its sentence and its table."""
+    ref = doc["configuration"]["reference"]
     scenarios = doc["scenarios"]
-    rev = (doc["versions"].get("git_revision") or "unknown")[:12]
     lines = [
-        f"# Leaderboard: {doc['track']}",
+        f"By the mean over the scenarios of the mean relative difference to `{ref}`.",
         "",
-        f"Made by `{doc['command']}` (phantom-mmac {doc['package_version']}, git {rev}). "
-        f"{cfg['seeds']} seeds per scenario, {cfg['duration_s']:g} s episodes"
-        + ("" if cfg["duration_s"] == cfg["track_duration_s"] else " (not the track's length)")
-        + f". Every policy is compared with `{ref}` seed by seed on `{cfg['metric']}` (RMS of "
-        "the joint-error norm over the episode): the mean relative difference (negative: "
-        f"smaller errors than {ref}), its {cfg['confidence'] * 100:g} % bootstrap interval "
-        f"({cfg['n_resamples']} resamples) and the Wilcoxon signed-rank p; *better* or *worse* "
-        f"when the interval excludes 0 and p < {cfg['alpha']:g}. The track and how to enter "
-        "it: [benchmark_track.md](benchmark_track.md); the numbers: "
-        "[leaderboard.json](leaderboard.json).",
-        "",
-        "## Ranking",
-        "",
-        f"By the mean over the scenarios of the relative difference to `{ref}`.",
-        "",
-        "| rank | policy | mean vs " + ref + " | better / worse / n.d. | "
+        f"| rank | policy | mean vs {ref} | better / worse / n.d. | "
         + " | ".join(scenarios) + " |",
         "|" + "---|" * (4 + len(scenarios)),
     ]
@@ -238,10 +244,48 @@ def leaderboard_markdown(doc: Mapping[str, Any]) -> str:
         cells = [
             comparison_cell(s["policies"][label].get("vs_reference")) for s in scenarios.values()
         ]
-        lines.append(
-            f"| {k} | {label} | {_pct(row['mean_relative']) if label != ref else 'reference'} "
-            f"| {counts} | " + " | ".join(cells) + " |"
-        )
+        mean = "reference" if label == ref else _pct(row["mean_relative"])
+        lines.append(f"| {k} | {label} | {mean} | {counts} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def leaderboard_markdown(doc: Mapping[str, Any]) -> str:
+    """The Markdown page of a leaderboard document: the ranking, then one table per
+    scenario; every number is the JSON's."""
+    cfg = doc["configuration"]
+    ref = cfg["reference"]
+    scenarios = doc["scenarios"]
+    rev = (doc["versions"].get("git_revision") or "unknown")[:12]
+    # the track is its seeds and its episode length: another choice gives other numbers
+    other = (cfg["seeds"], cfg["duration_s"]) != (cfg["track_seeds"], cfg["track_duration_s"])
+    lines = [
+        f"# Leaderboard: {doc['track']}",
+        "",
+        f"Made by `{doc['command']}` (phantom-mmac {doc['package_version']}, git {rev}, "
+        f"{doc['wall_time_s']:.0f} s with {cfg['workers']} worker(s)). {cfg['seeds']} seeds per "
+        f"scenario, {cfg['duration_s']:g} s episodes"
+        + (f" (**not the track's {cfg['track_seeds']} seeds of {cfg['track_duration_s']:g} s: "
+           "these are not the track's numbers**)" if other else "")
+        + f". Every policy is compared with `{ref}` seed by seed on `{cfg['metric']}`, the RMS "
+        "of the joint-error norm over the episode: the mean over the seeds of the relative "
+        f"difference (negative: smaller errors than {ref}'s), its "
+        f"{cfg['confidence'] * 100:g} % bootstrap interval ({cfg['n_resamples']} resamples) "
+        "and the two-sided Wilcoxon signed-rank p. A difference counts (bold; *better* / "
+        f"*worse*) only when the interval excludes 0 and p < {cfg['alpha']:g}, else it is "
+        "*not distinguishable*. The track and how to enter it: "
+        "[benchmark_track.md](benchmark_track.md); every number here and the per-seed "
+        "values: [leaderboard.json](leaderboard.json).",
+        "",
+        "## Ranking",
+        "",
+        *ranking_lines(doc),
+    ]
+    if PRIVILEGED in cfg["policies"]:
+        lines += [
+            "",
+            f"`{PRIVILEGED}` is handed the nominal θ, which no other policy may use "
+            "(docs/policy_contract.md): it is the ideal reference, not an entry.",
+        ]
     for name, s in scenarios.items():
         seeds = s["seeds"]
         lines += [
@@ -251,22 +295,21 @@ def leaderboard_markdown(doc: Mapping[str, Any]) -> str:
             f"{s['description']} `{s['env_id']}`, seeds {seeds[0]}–{seeds[-1]}.",
             "",
             f"| policy | RMS ‖e‖ [mrad] | peak e, max joint [mrad] | ∫‖τ‖²dt [N²m²s] | "
-            f"diverged | vs {ref} |",
+            f"diverged | RMS ‖e‖ vs {ref}'s |",
             "|---|---|---|---|---|---|",
         ]
         for label, p in s["policies"].items():
-            peak = p["means"]["peak_error"]
             effort = p["means"]["effort"]
+            vs = p["vs_reference"]["sentence"] if "vs_reference" in p else "reference"
             lines.append(
                 f"| {label} | {_mrad(p['means'][cfg['metric']])} "
-                f"| {_mrad(max(peak) if peak and None not in peak else None)} "
+                f"| {_mrad(_peak(p['means']['peak_error']))} "
                 f"| {'–' if effort is None else f'{effort:.4g}'} "
-                f"| {p['diverged']} of {len(seeds)} "
-                f"| {p['vs_reference']['sentence'] if 'vs_reference' in p else 'reference'} |"
+                f"| {p['diverged']} of {len(seeds)} | {vs} |"
             )
         failed = {k: p["failure"] for k, p in s["policies"].items() if p["failure"]}
         if failed:
-            lines += ["", "Ended by their policy: " + "; ".join(
+            lines += ["", "Episodes ended by their policy: " + "; ".join(
                 f"{k} ({why})" for k, why in failed.items()
             ) + "."]
     return "\n".join(lines) + "\n"
@@ -288,8 +331,6 @@ def out_paths(out: Path) -> tuple[Path, Path]:
 
 
 def _writable(folder: Path) -> bool:
-    import os
-
     return os.access(folder, os.W_OK | os.X_OK)
 
 
@@ -316,8 +357,8 @@ def _leaderboard(args: argparse.Namespace, stopper: Any) -> int:
             f"--reference {args.reference}: not among the policies; accepted: "
             + ", ".join(policies)
         )
-    check_given(given, args.duration)
-    workers = checked_workers(args.workers)
+    check_given(given)
+    workers = checked_workers(args.workers, PROG)
     start = time.perf_counter()
     try:
         result = run_track(
@@ -332,14 +373,14 @@ def _leaderboard(args: argparse.Namespace, stopper: Any) -> int:
     except PolicySpecError as err:  # a shipped agent whose files cannot be used
         raise CliError(f"policy {err.spec}: {err.cause}") from None
     wall = time.perf_counter() - start
-    print_failures([r for c in result.comparisons.values() for r in c.results])
+    print_failures([r for c in result.comparisons.values() for r in c.results], PROG)
     command = " ".join(["phantom-mmac", *args.argv])
     doc = leaderboard_document(result, policies, command, workers, wall)
     markdown = leaderboard_markdown(doc)
     with stopper.deferred():  # both files, then a signal takes effect
         atomic_write(json_path, to_json(doc))
         atomic_write(md_path, markdown)
-    if not args.quiet:
-        print(markdown)
+    if not args.quiet:  # the ranking; the scenarios' tables are in the page
+        print("\n".join(ranking_lines(doc)) + "\n")
     print(f"wrote {md_path} and {json_path}")
     return 0

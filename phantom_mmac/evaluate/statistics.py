@@ -161,8 +161,36 @@ class PairedComparison:
         )
 
 
+    def relative_sentence(self, reference: str = "B") -> str:
+        """The comparison with its direction in words, as a reader of a table wants it:
+        ``12.3 % lower than cac's [95 % CI 8.1 %, 16 %], p = 0.0039 (n = 20)`` (or
+        ``higher``) when the verdict holds, the interval's bounds as sizes in that direction;
+        else ``not distinguishable from cac's: +1.2 % [95 % CI -0.8 %, +3.1 %], p = 0.31
+        (n = 20)``, signed."""
+        lo, hi = self.ci
+        p = "n/a" if math.isnan(self.p_value) else f"{self.p_value:.2g}"
+        tail = f"p = {p} (n = {self.n})"
+        conf = f"{self.confidence * 100:g} % CI"
+        if self.verdict == NOT_DISTINGUISHABLE:
+            return (
+                f"not distinguishable from {reference}'s: {_signed_pct(self.mean_relative)} "
+                f"[{conf} {_signed_pct(lo)}, {_signed_pct(hi)}], {tail}"
+            )
+        # a verdict's interval excludes 0: its bounds lie on one side, the direction
+        word = "lower" if hi < 0 else "higher"
+        small, large = sorted((abs(lo), abs(hi)))
+        return (
+            f"{_pct(abs(self.mean_relative))} {word} than {reference}'s "
+            f"[{conf} {_pct(small)}, {_pct(large)}], {tail}"
+        )
+
+
 def _pct(x: float) -> str:
     return f"{x * 100:.3g} %"
+
+
+def _signed_pct(x: float) -> str:
+    return f"{x * 100:+.3g} %"
 
 
 def compare_paired(

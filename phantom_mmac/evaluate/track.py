@@ -38,7 +38,9 @@ TRACK = "phantom-track-v1"
 # seeds 50000 …: above every block the package tunes or trains on (module docstring)
 TRACK_SEED_BASE = 50_000
 SEED_BLOCK = 1_000  # seeds per scenario block: at most this many per scenario
-DEFAULT_SEEDS = 20  # the smallest n at which the signed-rank test reaches p ≈ 2e-6
+# per scenario: the exact signed-rank test of 20 seeds can reach p = 2/2**20 ≈ 1.9e-6 (of 4
+# seeds never below 0.125)
+DEFAULT_SEEDS = 20
 TRACK_DURATION = 8.0  # s: one period of the reference square wave
 INITIAL_STATE_NOISE = 0.02  # rad: σ of q(0) about q_des(0); 170 encoder counts on joint 1
 PAYLOAD_KG = 0.05  # kg: as the payload_step scenario (joint 2 keeps torque headroom)
@@ -140,6 +142,9 @@ class TrackResult:
                 entry: dict[str, Any] = {
                     "spec": next(x.policy for x in sc.runs if x.label == r.label),
                     "means": {m: aggregate(v)["mean"] for m, v in r.metrics.items()},
+                    # what the paired comparison is computed from, seed by seed
+                    METRIC: [float(v) for v in r.metrics[METRIC]],
+                    "termination_reasons": list(r.termination_reasons),
                     "diverged": int(sum(bool(d) for d in r.metrics["diverged"])),
                     "failure": comparison.failures.get(r.label),
                 }
@@ -181,7 +186,7 @@ class TrackResult:
 
 
 def paired_record(p: PairedComparison, reference: str) -> dict[str, Any]:
-    """A paired comparison as plain data, with its sentence."""
+    """A paired comparison as plain data, with its sentence (``12.3 % lower than cac's …``)."""
     return {
         "mean_relative": p.mean_relative,
         "ci": list(p.ci),
@@ -189,7 +194,7 @@ def paired_record(p: PairedComparison, reference: str) -> dict[str, Any]:
         "verdict": p.verdict,
         "n": p.n,
         "n_excluded": p.n_excluded,
-        "sentence": p.sentence(reference),
+        "sentence": p.relative_sentence(reference),
     }
 
 
