@@ -61,3 +61,19 @@ def no_predict():
 
 
 SPRING = Spring()  # a policy object at module level: ``byo_plugins:SPRING``
+
+
+def untrained_sb3_zips(folder) -> dict[str, str]:
+    """Untrained PPO models saved in ``folder``: ``torque`` on the torque env's spaces,
+    ``pendulum`` on Pendulum-v1's (other spaces); name -> path of the zip."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(1)
+    paths = {}
+    for name, env_id in (("torque", "PhantomTracking-v1"), ("pendulum", "Pendulum-v1")):
+        model = PPO("MlpPolicy", gym.make(env_id), n_steps=64, batch_size=64, seed=0, device="cpu")
+        model.save(folder / f"{name}.zip")
+        paths[name] = str(folder / f"{name}.zip")
+    return paths

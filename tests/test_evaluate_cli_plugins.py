@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import byo_plugins
 import pytest
 
 import phantom_mmac.cli as top_cli
@@ -140,20 +141,8 @@ def test_list_policies_prints_every_name_with_its_origin_and_state(capsys):
 @pytest.fixture(scope="module")
 def sb3_zips(tmp_path_factory):
     """Untrained PPO models saved on the torque env and on Pendulum's spaces."""
-    import gymnasium as gym
-
     pytest.importorskip("stable_baselines3")
-    import torch
-    from stable_baselines3 import PPO
-
-    torch.set_num_threads(1)
-    folder = tmp_path_factory.mktemp("sb3")
-    paths = {}
-    for name, env_id in (("torque", "PhantomTracking-v1"), ("pendulum", "Pendulum-v1")):
-        model = PPO("MlpPolicy", gym.make(env_id), n_steps=64, batch_size=64, seed=0, device="cpu")
-        model.save(folder / f"{name}.zip")
-        paths[name] = str(folder / f"{name}.zip")
-    return paths
+    return byo_plugins.untrained_sb3_zips(tmp_path_factory.mktemp("sb3"))
 
 
 def test_an_sb3_zip_plays_and_one_of_other_spaces_is_refused(sb3_zips, tmp_path, capsys):

@@ -11,13 +11,16 @@ import subprocess
 import sys
 from pathlib import Path
 
+import byo_plugins
 import pytest
 import yaml
 
 import phantom_mmac.cli as top_cli
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.envs.episode import RESET_OPTION_KEYS
-from phantom_mmac.evaluate import cli
+from phantom_mmac.evaluate import cli, compare
+from phantom_mmac.evaluate import policy_sources as ps
+from phantom_mmac.evaluate.metrics import aggregate
 from phantom_mmac.evaluate.scenarios import SCENARIOS, PolicyRun, Scenario, parse_policies
 from phantom_mmac.evaluate.study import (
     BUILTIN_FILES,
@@ -150,6 +153,78 @@ def test_a_learned_agent_gets_the_label_the_command_line_gives_it(tmp_path):
     assert sc.runs == (from_cli,) and from_cli.label == "switching:best"
 
 
+# ------------------------------------------------------------------ policies from anywhere
+
+
+@pytest.fixture(scope="module")
+def sb3_zips(tmp_path_factory):
+    pytest.importorskip("stable_baselines3")
+    return byo_plugins.untrained_sb3_zips(tmp_path_factory.mktemp("sb3"))
+
+
+def test_factory_and_sb3_runs_are_policy_sources_and_survive_the_trip(sb3_zips):
+    runs = [
+        {"factory": "byo_plugins:stiff_spring"},
+        {"label": "net", "sb3": f"ppo:{sb3_zips['torque']}", "env_options": {"delay": 1}},
+    ]
+    (sc,) = parse_study({"scenarios": [{"name": "s", "runs": runs}]})
+    factory, net = sc.runs
+    assert factory == ps.resolve("byo_plugins:stiff_spring").run("byo_plugins:stiff_spring")
+    assert factory.factory.kind == ps.IMPORTED and factory.label == "byo_plugins:stiff_spring"
+    spec = f"sb3:ppo:{sb3_zips['torque']}"
+    assert (net.label, net.policy, net.factory) == ("net", spec, ps.resolve(spec))
+    assert net.env_options == {"delay": 1}
+    assert scenario_dict(sc)["runs"] == [
+        {"label": "byo_plugins:stiff_spring", "factory": "byo_plugins:stiff_spring"},
+        {"label": "net", "sb3": f"ppo:{sb3_zips['torque']}", "env_options": {"delay": 1}},
+    ]
+    assert parse_study({"scenarios": [scenario_dict(sc)]}) == [sc]
+
+
+def test_an_sb3_zip_of_other_spaces_is_refused_at_its_key(sb3_zips):
+    run = {"sb3": f"ppo:{sb3_zips['pendulum']}"}
+    with pytest.raises(StudyError) as caught:
+        parse_study({"scenarios": [{"name": "s", "runs": [run]}]})
+    message = str(caught.value)
+    assert message.startswith("scenarios[0].runs[0].sb3: its observation space Box(")
+    assert "does not match the env's Box(" in message and "\n" not in message
+
+
+def test_a_study_of_factory_and_sb3_runs_plays_compares_numbers(sb3_zips, tmp_path):
+    study = {
+        "scenarios": [
+            {
+                "name": "plugins",
+                "duration": 0.25,
+                "n_seeds": 2,
+                "seed_base": 30000,
+                "runs": [
+                    {"policy": "pd"},
+                    {"label": "stiff", "factory": "byo_plugins:stiff_spring"},
+                    {"label": "net", "sb3": f"ppo:{sb3_zips['torque']}"},
+                ],
+            }
+        ]
+    }
+    path = tmp_path / "plugins.yaml"
+    path.write_text(yaml.safe_dump(study))
+    out = tmp_path / "out"
+    argv = ["evaluate", "--study", str(path), "--workers", "1", "--quiet", "--out", str(out)]
+    assert top_cli.main(argv) == 0
+    (folder,) = out.iterdir()
+    runs = json.loads((folder / "summary.json").read_text())["scenarios"]["plugins"]["runs"]
+    (sc,) = parse_study(study)
+    want = compare(
+        {"pd": "pd", "stiff": byo_plugins.stiff_spring, "net": f"sb3:ppo:{sb3_zips['torque']}"},
+        sc,
+    )
+    assert want.seeds == [30000, 30001]
+    for label in ("pd", "stiff", "net"):
+        for metric in ("rms_error_norm", "effort", "peak_error"):
+            expected = aggregate(want.result(label).metrics[metric])
+            assert runs[label]["metrics"][metric] == json.loads(json.dumps(expected)), label
+
+
 # ------------------------------------------------------------------ bad studies: exit 2
 
 
@@ -178,7 +253,7 @@ BAD_STUDIES = {
     "unknown run key": (
         _study(*GOOD_RUNS, "{policy: cac, label: x, override: {gamma: 1.0}}"),
         "study {path}: scenarios[0].runs[2].override: unknown key; accepted: label, policy, "
-        "overrides, env_options",
+        "factory, sb3, overrides, env_options",
     ),
     "bad override value": (
         _study(*GOOD_RUNS, "{policy: cac, label: x, overrides: {gamma: -1.0}}"),
@@ -265,6 +340,46 @@ BAD_STUDIES = {
         "scenarios:\n  - {name: a/b, runs: [{policy: cac}]}\n",
         "study {path}: scenarios[0].name: must match [A-Za-z0-9_][A-Za-z0-9_.-]* (it names "
         "files), got 'a/b'",
+    ),
+    "factory does not import": (
+        _study("{factory: 'byo_no_such_module:Thing'}"),
+        "study {path}: scenarios[0].runs[0].factory: ModuleNotFoundError: No module named "
+        "'byo_no_such_module'",
+    ),
+    "factory raises": (
+        _study("{factory: 'byo_plugins:raising_factory'}"),
+        "study {path}: scenarios[0].runs[0].factory: OSError: no such device",
+    ),
+    "factory without predict": (
+        _study("{factory: 'byo_plugins:no_predict'}"),
+        "study {path}: scenarios[0].runs[0].factory: built a object, which has no predict()",
+    ),
+    "factory a built-in name": (
+        _study("{factory: pd}"),
+        "study {path}: scenarios[0].runs[0].factory: expected module:callable (a policy object "
+        "or a zero-argument factory), got 'pd'; a built-in name or learned agent goes under "
+        "policy",
+    ),
+    "factory with overrides": (
+        _study("{factory: 'byo_plugins:Spring', overrides: {gain: 2.0}}"),
+        "study {path}: scenarios[0].runs[0].overrides: a factory policy takes no overrides",
+    ),
+    "sb3 unknown algorithm": (
+        _study("{sb3: 'a2c:x.zip'}"),
+        "study {path}: scenarios[0].runs[0].sb3: expected sb3:ALGO:PATH with ALGO one of ",
+    ),
+    "sb3 file missing": (
+        _study("{sb3: 'ppo:no/such.zip'}"),
+        "study {path}: scenarios[0].runs[0].sb3: no model file no/such.zip",
+    ),
+    "two policies in a run": (
+        _study("{policy: cac, factory: 'byo_plugins:Spring'}"),
+        "study {path}: scenarios[0].runs[0]: needs exactly one of policy, factory, sb3; got "
+        "policy, factory",
+    ),
+    "no policy in a run": (
+        _study("{label: x}"),
+        "study {path}: scenarios[0].runs[0]: needs exactly one of policy, factory, sb3\n",
     ),
     "duplicate scenario": (
         "scenarios:\n  - {name: a, runs: [{policy: cac}]}\n  - {name: a, runs: [{policy: pd}]}\n",
@@ -392,6 +507,8 @@ def _keyed_cases():
             yield f"scenarios[0].{key}", study(**{key: value})
         for key in ("label", "policy", "overrides", "env_options"):
             yield f"scenarios[0].runs[0].{key}", study({"policy": "cac", key: value})
+        for key in ("factory", "sb3"):  # in place of policy
+            yield f"scenarios[0].runs[0].{key}", study({key: value})
         for key in RESET_OPTION_KEYS:
             run = {"policy": "cac", "env_options": {key: value}}
             yield f"scenarios[0].runs[0].env_options.{key}", study(run)

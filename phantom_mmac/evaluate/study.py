@@ -11,7 +11,10 @@
           - {label: cac, policy: cac}
           - {label: mm_instant forgetting=1/s, policy: mm_instant, overrides: {forgetting: 1.0}}
 
-Every key, its type, default and meaning: docs/studies.md. The file is parsed with
+A run names its policy by ``policy`` (a built-in name or a learned agent, as ``--policy``),
+``factory: module:callable`` or ``sb3: ALGO:PATH`` (resolved by
+:mod:`~phantom_mmac.evaluate.policy_sources`, as ``--policy`` resolves them). Every key, its
+type, default and meaning: docs/studies.md. The file is parsed with
 ``yaml.safe_load`` (no code runs). :func:`load_study` checks everything before anything runs —
 the keys, each value, the env (built once per scenario, reset once per run with that run's
 options) and each fixed policy (built once with its overrides) — and reports the first problem
@@ -42,6 +45,15 @@ from phantom_mmac._io import atomic_write, jsonable, read_yaml
 from phantom_mmac._runtime import CliError
 from phantom_mmac._validate import integer, real_scalar
 from phantom_mmac.envs.episode import RESET_OPTION_KEYS
+from phantom_mmac.evaluate.policy_sources import (
+    IMPORTED,
+    SB3,
+    SB3_PREFIX,
+    PolicySource,
+    PolicySpecError,
+    checked_policy,
+    resolve,
+)
 from phantom_mmac.evaluate.scenarios import (
     LEARNED_SCENARIOS,
     MAX_SEEDS,
@@ -85,7 +97,11 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "keep_traces",
     "runs",
 )
-RUN_KEYS: tuple[str, ...] = ("label", "policy", "overrides", "env_options")
+#: a run names its policy by exactly one of these: a built-in name or learned agent as
+#: ``--policy`` takes it, ``module:callable`` (a policy object or a zero-argument factory), or
+#: a plain Stable-Baselines3 zip ``ALGO:PATH``
+POLICY_KEYS: tuple[str, ...] = ("policy", "factory", "sb3")
+RUN_KEYS: tuple[str, ...] = ("label", *POLICY_KEYS, "overrides", "env_options")
 #: stem of each file of examples/studies -> the built-in scenarios it holds: one file per
 #: scenario, a group (conditions_map) in one file
 BUILTIN_FILES: dict[str, tuple[str, ...]] = {}
@@ -213,16 +229,44 @@ def _scenario_fields(path: str, raw: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _run(path: str, raw: Any) -> PolicyRun:
-    """One run: the policy by name or ``kind:PATH`` (as ``--policy``), checked but not built."""
-    raw = _mapping(path, raw, RUN_KEYS)
-    spec = _string(f"{path}.policy", raw.get("policy"))
+def _plugin_run(path: str, key: str, value: str) -> PolicyRun:
+    """The run of ``factory: module:callable`` or ``sb3: ALGO:PATH``, resolved by
+    :func:`~phantom_mmac.evaluate.policy_sources.resolve` (nothing imported or loaded here;
+    :func:`_check_policy` builds it); its label the spec."""
+    spec, kind = (value, IMPORTED) if key == "factory" else (f"{SB3_PREFIX}:{value}", SB3)
     try:
-        (run,) = parse_policies([spec])
-    except CliError as err:  # "--policy SPEC: ...": the same rules as on the command line
-        raise _AtKey(f"{path}.policy", str(err).removeprefix("--policy ")) from None
+        source = resolve(spec)
+    except PolicySpecError as err:
+        raise _AtKey(path, err.cause) from None
+    if source.kind != kind:  # e.g. factory: pd, a built-in name: that is policy's
+        raise _AtKey(
+            path, f"expected module:callable (a policy object or a zero-argument factory), "
+            f"got {value!r}; a built-in name or learned agent goes under policy"
+        )
+    return source.run(spec)
+
+
+def _run(path: str, raw: Any) -> PolicyRun:
+    """One run: the policy by name or ``kind:PATH`` (as ``--policy``), by ``factory`` or by
+    ``sb3``, checked but not built."""
+    raw = _mapping(path, raw, RUN_KEYS)
+    named = [k for k in POLICY_KEYS if k in raw]
+    if len(named) != 1:
+        given = f"; got {', '.join(named)}" if named else ""
+        raise _AtKey(path, f"needs exactly one of {', '.join(POLICY_KEYS)}{given}")
+    key = named[0]
+    spec = _string(f"{path}.{key}", raw[key])
+    if key == "policy":
+        try:
+            (run,) = parse_policies([spec])
+        except CliError as err:  # "--policy SPEC: ...": the same rules as on the command line
+            raise _AtKey(f"{path}.policy", str(err).removeprefix("--policy ")) from None
+    else:
+        run = _plugin_run(f"{path}.{key}", key, spec)
     label = _string(f"{path}.label", raw.get("label", run.label))
     overrides = _mapping(f"{path}.overrides", raw.get("overrides", {}))
+    if overrides and key != "policy":
+        raise _AtKey(f"{path}.overrides", f"a {key} policy takes no overrides")
     if overrides and run.model_path is not None:
         raise _AtKey(f"{path}.overrides", "a learned agent takes no overrides")
     env_options = _mapping(f"{path}.env_options", raw.get("env_options", {}), RESET_OPTION_KEYS)
@@ -306,8 +350,17 @@ def _check_options(path: str, j: int, sc: Scenario, env: Any) -> None:
         raise _AtKey(where + (f".{key}" if key else ""), rest) from None
 
 
-def _check_policy(path: str, run: PolicyRun, dt: float) -> None:
-    """Build the fixed policy of ``run`` once (learned agents: evaluate checks their files)."""
+def _check_policy(path: str, run: PolicyRun, sc: Scenario, dt: float) -> None:
+    """Build the policy of ``run`` once: a fixed one with its overrides, a ``factory`` or
+    ``sb3`` one checked against the scenario's env too (learned agents: evaluate checks their
+    files)."""
+    if isinstance(run.factory, PolicySource):
+        key = "sb3" if run.factory.kind == SB3 else "factory"
+        try:
+            checked_policy(run.factory, sc.env_id, sc.env_kwargs)
+        except PolicySpecError as err:
+            raise _AtKey(f"{path}.{key}", err.cause) from None
+        return
     if run.model_path is not None:
         return
     accepted = sorted(ACCEPTED_OVERRIDES[run.policy])
@@ -347,7 +400,7 @@ def _scenario(path: str, raw: Any) -> Scenario:
         try:
             for j, run in enumerate(runs):  # in the file's order: options, then the policy
                 _check_options(path, j, sc, env)
-                _check_policy(f"{path}.runs[{j}]", run, env.dt)
+                _check_policy(f"{path}.runs[{j}]", run, sc, env.dt)
         finally:
             env.close()
     return sc
@@ -407,11 +460,21 @@ def select(
 # The inverse: scenarios as study files.
 # --------------------------------------------------------------------------------------------
 def run_dict(run: PolicyRun) -> dict[str, Any]:
-    """``run`` as its study mapping (empty overrides and options left out)."""
-    policy = run.policy if run.model_path is None else f"{run.policy}:{run.model_path}"
+    """``run`` as its study mapping (empty overrides and options left out); ValueError for a
+    run no study names (a learned agent with overrides, a policy object or entry point)."""
+    if run.factory is not None:
+        kind = getattr(run.factory, "kind", None)
+        if kind not in (IMPORTED, SB3):
+            raise ValueError(f"run {run.label!r}: only module:callable and sb3 plug-ins have a "
+                             "study form")
+        spec = run.factory.spec
+        key, value = ("factory", spec) if kind == IMPORTED else ("sb3", spec.split(":", 1)[1])
+    else:
+        key = "policy"
+        value = run.policy if run.model_path is None else f"{run.policy}:{run.model_path}"
     if run.model_path is not None and run.overrides:
         raise ValueError(f"run {run.label!r}: a learned agent with overrides has no study form")
-    out: dict[str, Any] = {"label": run.label, "policy": policy}
+    out: dict[str, Any] = {"label": run.label, key: value}
     for key in ("overrides", "env_options"):
         if getattr(run, key):
             out[key] = jsonable(getattr(run, key))
