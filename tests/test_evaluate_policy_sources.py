@@ -135,3 +135,15 @@ def test_an_sb3_zip_of_other_spaces_is_refused_in_one_line(sb3_zips):
 def test_an_sb3_spec_needs_an_existing_file():
     with pytest.raises(ps.PolicySpecError, match="no model file /no/such.zip"):
         ps.resolve("sb3:ppo:/no/such.zip")
+
+
+def test_module_attr_finds_a_module_of_the_working_directory(tmp_path, monkeypatch):
+    """As under ``python -m``, though the ``phantom-mmac`` console script's sys.path lacks the
+    working directory: it is appended."""
+    (tmp_path / "byo_cwd_module.py").write_text("from byo_plugins import Spring as Here\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
+    monkeypatch.delitem(sys.modules, "byo_cwd_module", raising=False)
+    policy = ps.resolve("byo_cwd_module:Here")()
+    assert type(policy).__name__ == "Spring" and sys.path[-1] == str(tmp_path)
+    sys.modules.pop("byo_cwd_module")  # a module of a folder that goes away

@@ -9,7 +9,8 @@ A spec is one of (tried in this order):
   (``ppo``, ``sac``, ``td3``, ``dqn``; no observation normalisation: use ``zoo:`` for that);
 - a name of the entry-point group ``phantom_mmac.policies``: what an installed package
   registers (a built-in name wins over an entry point of the same name);
-- ``module:attr`` (``attr`` may be dotted): an object of an importable module.
+- ``module:attr`` (``attr`` may be dotted): an object of an importable module (the working
+  directory is searched too, after ``sys.path``).
 
 Nothing is imported or loaded until the policy is built.
 
@@ -33,7 +34,9 @@ import dataclasses
 import importlib
 import importlib.metadata
 import keyword
+import os
 import pickle
+import sys
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -178,8 +181,19 @@ def _entry_point(name: str) -> Any:
     return _instantiate(found[0].load())
 
 
+def _search_working_directory() -> None:
+    """Let ``module:attr`` name a module of the working directory, as ``python -m
+    phantom_mmac.cli`` finds it (its ``sys.path`` starts with the working directory; the
+    ``phantom-mmac`` console script's does not). Appended, so that a file of the working
+    directory never shadows an installed module."""
+    cwd = os.getcwd()
+    if "" not in sys.path and cwd not in sys.path:
+        sys.path.append(cwd)
+
+
 def _imported(target: tuple[str, str]) -> Any:
     module, attr = target
+    _search_working_directory()
     obj: Any = importlib.import_module(module)
     for part in attr.split("."):
         obj = getattr(obj, part)
