@@ -6,6 +6,7 @@ from __future__ import annotations
 import pickle
 import sys
 
+import byo_plugins
 import numpy as np
 import pytest
 
@@ -93,22 +94,8 @@ def test_list_policies_names_everything_with_origin_and_state(installed):
 @pytest.fixture(scope="module")
 def sb3_zips(tmp_path_factory):
     """Untrained PPO models saved on the torque env and on another env's spaces."""
-    import gymnasium as gym
-
     pytest.importorskip("stable_baselines3")
-    import torch
-    from stable_baselines3 import PPO
-
-    torch.set_num_threads(1)
-    folder = tmp_path_factory.mktemp("sb3")
-    paths = {}
-    for name, env_id in (("torque", "PhantomTracking-v1"), ("pendulum", "Pendulum-v1")):
-        env = gym.make(env_id)
-        PPO("MlpPolicy", env, n_steps=64, batch_size=64, seed=0, device="cpu").save(
-            folder / f"{name}.zip"
-        )
-        paths[name] = str(folder / f"{name}.zip")
-    return paths
+    return byo_plugins.untrained_sb3_zips(tmp_path_factory.mktemp("sb3"))
 
 
 def test_a_plain_sb3_zip_plays_as_its_model_predicts(sb3_zips):
@@ -130,6 +117,16 @@ def test_an_sb3_zip_of_other_spaces_is_refused_in_one_line(sb3_zips):
     message = str(caught.value)
     assert message.startswith(f"policy {spec}: its observation space Box(")
     assert "(3,)" in message and "(12,)" in message and "\n" not in message
+
+
+def test_an_sb3_algorithm_is_named_in_any_case(sb3_zips):
+    """As SB3's class (``PPO``) or as ``train --algo`` (``ppo``): the same source."""
+    path = sb3_zips["torque"]
+    upper = ps.resolve(f"sb3:PPO:{path}")
+    assert upper.target == ("ppo", path) == ps.resolve(f"sb3:ppo:{path}").target
+    assert upper.spec == f"sb3:PPO:{path}" and upper().__class__.__name__ == "PPO"
+    with pytest.raises(ps.PolicySpecError, match="with ALGO one of"):
+        ps.resolve(f"sb3:Pp0:{path}")
 
 
 def test_an_sb3_spec_needs_an_existing_file():

@@ -23,9 +23,10 @@ REPO = Path(__file__).resolve().parents[1]
 ERROR = "phantom-mmac leaderboard: error: "
 SEEDS = 2
 DURATION = 0.25  # s: 50 control steps (the five-step failure of byo_plugins fits)
-# the tiny leaderboard's shipped policies: two, so that the test plays 4 x 4 short runs
+# the bad-argument tests' shipped policies (nothing plays)
 SHIPPED = {"pd": "pd", "cac": "cac"}
-ENTRIES = ["spring=byo_plugins:Spring", "bad=byo_plugins:FailsAtStep"]
+# the tiny leaderboard: --no-shipped with two built-ins and two plug-ins, 4 x 4 short runs
+ENTRIES = ["pd", "cac", "spring=byo_plugins:Spring", "bad=byo_plugins:FailsAtStep"]
 
 
 def _train_seed_blocks(config: dict, source: str) -> dict[str, range]:
@@ -88,15 +89,13 @@ def test_the_track_seeds_are_disjoint_from_every_other_seed_block():
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    """A leaderboard of pd, cac and two plug-ins (one failing mid-run): 2 seeds, 0.25 s."""
+    """A leaderboard of pd, cac and two plug-ins (one failing mid-run), none of the other
+    shipped policies: 2 seeds, 0.25 s."""
     out = tmp_path_factory.mktemp("board") / "board.md"
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(leaderboard, "shipped_policies", lambda: dict(SHIPPED))
-        argv = ["leaderboard", "--seeds", str(SEEDS), "--duration", str(DURATION)]
-        for entry in ENTRIES:
-            argv += ["--policy", entry]
-        rc = top_cli.main([*argv, "--workers", "1", "--quiet", "--out", str(out)])
-    assert rc == 0
+    argv = ["leaderboard", "--no-shipped", "--seeds", str(SEEDS), "--duration", str(DURATION)]
+    for entry in ENTRIES:
+        argv += ["--policy", entry]
+    assert top_cli.main([*argv, "--workers", "1", "--quiet", "--out", str(out)]) == 0
     doc = json.loads(out.with_suffix(".json").read_text())
     return doc, out.read_text()
 
@@ -126,7 +125,7 @@ def test_the_json_holds_compares_numbers_and_the_paired_statistics(tiny, indepen
     doc, _ = tiny
     assert doc["track"] == track.TRACK and list(doc["scenarios"]) == list(independent)
     assert doc["configuration"]["policies"] == {
-        **SHIPPED, "spring": "byo_plugins:Spring", "bad": "byo_plugins:FailsAtStep"
+        "pd": "pd", "cac": "cac", "spring": "byo_plugins:Spring", "bad": "byo_plugins:FailsAtStep"
     }
     for name, mine in independent.items():
         s = doc["scenarios"][name]
@@ -244,6 +243,10 @@ BAD = {
                   "accepted: pd, cac"),
     "label taken": (["--policy", "pd=byo_plugins:Spring"], "--policy pd=byo_plugins:Spring: "
                     "label 'pd' is a shipped policy's; give it another label (LABEL=SPEC)"),
+    "no policies": (["--no-shipped"], "--no-shipped: name the policies with --policy, the "
+                    "reference among them (--policy cac)"),
+    "no reference": (["--no-shipped", "--policy", "pd"], "--reference cac: not among the "
+                     "policies; accepted: pd"),
     "module": (["--policy", "byo_no_such_module:Thing"], "--policy byo_no_such_module:Thing: "
                "ModuleNotFoundError: No module named 'byo_no_such_module'"),
     "no predict": (["--policy", "x=byo_plugins:no_predict"], "--policy "

@@ -2,9 +2,9 @@
 ``rl`` extra is installed) plus any ``--policy`` on the benchmark track
 (:mod:`~phantom_mmac.evaluate.track`), written as a Markdown page and its JSON beside it.
 
-    phantom-mmac leaderboard [--policy [LABEL=]SPEC ...] [--out docs/leaderboard.md]
-                             [--seeds N] [--duration S] [--workers K] [--reference LABEL]
-                             [--quiet]
+    phantom-mmac leaderboard [--policy [LABEL=]SPEC ...] [--no-shipped]
+                             [--out docs/leaderboard.md] [--seeds N] [--duration S]
+                             [--workers K] [--reference LABEL] [--quiet]
 
 The JSON (``--out`` with the suffix ``.json``) records the track's version, the package's
 version and provenance, the command, the configuration (seeds, duration, reference, metric,
@@ -112,6 +112,12 @@ def add_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
         metavar="LABEL",
         help="the policy every other is compared with (default: %(default)s)",
     )
+    p.add_argument(
+        "--no-shipped",
+        action="store_true",
+        help="play only the --policy values, the reference among them (a quick look at your "
+        "own policies; the page then ranks only those)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar and no printed table")
     p.set_defaults(handler=run)
     return p
@@ -126,10 +132,13 @@ def shipped_policies() -> dict[str, str]:
     return out
 
 
-def chosen_policies(values: Sequence[str]) -> tuple[dict[str, str], dict[str, str]]:
-    """``(label → spec, label → the --policy value)`` of the shipped policies and ``values``;
-    CliError for a spec that does not resolve or a label that is taken."""
-    policies = shipped_policies()
+def chosen_policies(
+    values: Sequence[str], shipped: bool = True
+) -> tuple[dict[str, str], dict[str, str]]:
+    """``(label → spec, label → the --policy value)`` of the shipped policies (unless not
+    ``shipped``) and ``values``; CliError for a spec that does not resolve or a label that is
+    taken."""
+    policies = shipped_policies() if shipped else {}
     given: dict[str, str] = {}
     unique = list(dict.fromkeys(values))  # a value given twice runs once, as in evaluate
     for value, run in zip(unique, policy_runs(unique), strict=True):
@@ -351,8 +360,11 @@ def _leaderboard(args: argparse.Namespace, stopper: Any) -> int:
     if args.list_policies:
         return print_policy_listing()
     md_path, json_path = out_paths(args.out)
-    policies, given = chosen_policies(args.policy or [])
+    policies, given = chosen_policies(args.policy or [], shipped=not args.no_shipped)
     if args.reference not in policies:
+        if not policies:
+            raise CliError("--no-shipped: name the policies with --policy, the reference among "
+                           f"them (--policy {args.reference})")
         raise CliError(
             f"--reference {args.reference}: not among the policies; accepted: "
             + ", ".join(policies)

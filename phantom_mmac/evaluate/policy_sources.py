@@ -6,7 +6,8 @@ A spec is one of (tried in this order):
   ``phantom-mmac evaluate``;
 - ``residual:PATH``, ``switching:PATH``, ``zoo:FOLDER``: a learned agent of this package;
 - ``sb3:ALGO:PATH``: a plain Stable-Baselines3 zip on the torque env, ``ALGO.load(PATH)``
-  (``ppo``, ``sac``, ``td3``, ``dqn``; no observation normalisation: use ``zoo:`` for that);
+  (``ppo``, ``sac``, ``td3``, ``dqn``, in any case: ``PPO`` too; no observation
+  normalisation: use ``zoo:`` for that);
 - a name of the entry-point group ``phantom_mmac.policies``: what an installed package
   registers (a built-in name wins over an entry point of the same name);
 - ``module:attr`` (``attr`` may be dotted): an object of an importable module (the working
@@ -238,11 +239,12 @@ def resolve(spec: str) -> PolicySource:
         algo, sep2, path = rest.partition(":")
         from phantom_mmac.train.config import ALGORITHMS
 
-        if not sep2 or algo not in ALGORITHMS:
+        # ALGO as SB3's class (PPO) or as train's --algo (ppo)
+        if not sep2 or algo.lower() not in ALGORITHMS:
             raise PolicySpecError(spec, f"expected sb3:ALGO:PATH with ALGO one of {ALGORITHMS}")
         if not Path(path).is_file():
             raise PolicySpecError(spec, f"no model file {path or '(none given)'}")
-        return PolicySource(spec, SB3, (algo, path))
+        return PolicySource(spec, SB3, (algo.lower(), path))
     if spec in _entry_point_names():
         return PolicySource(spec, ENTRY_POINT, spec)
     if sep and _dotted(head) and _dotted(rest):
