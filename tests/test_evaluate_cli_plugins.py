@@ -126,6 +126,23 @@ def test_a_plugin_failing_mid_run_ends_only_its_own_runs(tmp_path, capsys):
     )
 
 
+def test_a_plugin_with_nan_torques_ends_only_those_episodes(tmp_path, capsys):
+    """NaNForEnv1 returns a NaN torque for env 1 of its batch from step 5 on: that episode
+    ends (controller_non_finite), its other episode and the other policy run whole."""
+    rc, summary = _evaluate(tmp_path, "pd", "nan=byo_plugins:NaNForEnv1", seeds="3")
+    assert rc == 0
+    runs = _runs(summary)
+    assert runs["nan"]["termination_reasons"] == ["", "controller_non_finite", ""]
+    assert runs["pd"]["termination_reasons"] == [""] * 3
+    alone = compare({"pd": "pd"}, scenario="paper_state_feedback", seeds=3, duration=DURATION)
+    expected = aggregate(alone.result("pd").metrics["rms_error_norm"])
+    assert runs["pd"]["metrics"]["rms_error_norm"] == json.loads(json.dumps(expected))
+    assert capsys.readouterr().err == (
+        "phantom-mmac evaluate: note: run 'nan' of paper_state_feedback: its policy ended 1 of 3 "
+        "episodes: controller_non_finite\n"
+    )
+
+
 def test_list_policies_prints_every_name_with_its_origin_and_state(capsys):
     assert top_cli.main(["evaluate", "--list-policies"]) == 0
     lines = capsys.readouterr().out.splitlines()

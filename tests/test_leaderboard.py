@@ -25,8 +25,14 @@ SEEDS = 2
 DURATION = 0.25  # s: 50 control steps (the five-step failure of byo_plugins fits)
 # the bad-argument tests' shipped policies (nothing plays)
 SHIPPED = {"pd": "pd", "cac": "cac"}
-# the tiny leaderboard: --no-shipped with two built-ins and two plug-ins, 4 x 4 short runs
-ENTRIES = ["pd", "cac", "spring=byo_plugins:Spring", "bad=byo_plugins:FailsAtStep"]
+# the tiny leaderboard: --no-shipped with two built-ins and three plug-ins (two failing
+# mid-run: an exception, a NaN torque), 4 x 5 short runs
+PLUGINS = {
+    "spring": "byo_plugins:Spring",
+    "bad": "byo_plugins:FailsAtStep",
+    "nan": "byo_plugins:NaNForEnv1",
+}
+ENTRIES = ["pd", "cac", *(f"{k}={v}" for k, v in PLUGINS.items())]
 
 
 def _train_seed_blocks(config: dict, source: str) -> dict[str, range]:
@@ -89,8 +95,8 @@ def test_the_track_seeds_are_disjoint_from_every_other_seed_block():
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    """A leaderboard of pd, cac and two plug-ins (one failing mid-run), none of the other
-    shipped policies: 2 seeds, 0.25 s."""
+    """A leaderboard of pd, cac and three plug-ins, none of the other shipped policies: 2
+    seeds, 0.25 s."""
     out = tmp_path_factory.mktemp("board") / "board.md"
     argv = ["leaderboard", "--no-shipped", "--seeds", str(SEEDS), "--duration", str(DURATION)]
     for entry in ENTRIES:
@@ -104,8 +110,7 @@ def tiny(tmp_path_factory):
 def independent():
     """The same episodes played by compare() on each track scenario, and the paired
     statistics computed from them here."""
-    labels = {"pd": "pd", "cac": "cac", "spring": "byo_plugins:Spring",
-              "bad": "byo_plugins:FailsAtStep"}  # fmt: skip
+    labels = {"pd": "pd", "cac": "cac", **PLUGINS}
     out = {}
     for sc in track.track_scenarios(DURATION):
         c = compare(labels, sc, seeds=SEEDS)
@@ -124,9 +129,7 @@ def independent():
 def test_the_json_holds_compares_numbers_and_the_paired_statistics(tiny, independent):
     doc, _ = tiny
     assert doc["track"] == track.TRACK and list(doc["scenarios"]) == list(independent)
-    assert doc["configuration"]["policies"] == {
-        "pd": "pd", "cac": "cac", "spring": "byo_plugins:Spring", "bad": "byo_plugins:FailsAtStep"
-    }
+    assert doc["configuration"]["policies"] == {"pd": "pd", "cac": "cac", **PLUGINS}
     for name, mine in independent.items():
         s = doc["scenarios"][name]
         c = mine["comparison"]
@@ -149,11 +152,15 @@ def test_the_json_holds_compares_numbers_and_the_paired_statistics(tiny, indepen
             # and again from the JSON's own per-seed values, as a reader would check it
             again = compare_paired(p[track.METRIC], s["policies"]["cac"][track.METRIC])
             assert (again.mean_relative, list(again.ci)) == (vs["mean_relative"], vs["ci"])
-        # the failing plug-in ended its own episodes; the others ran to the end
+        # the failing plug-ins ended their own episodes, the reason recorded; the others ran
+        # to the end (and their numbers are compare()'s without the failing ones, above)
         reason = "policy_error: RuntimeError: the plug-in broke"
         assert s["policies"]["bad"]["failure"] == reason
         assert s["policies"]["bad"]["termination_reasons"] == [reason] * SEEDS
-        assert s["policies"]["spring"]["termination_reasons"] == [""] * SEEDS
+        assert s["policies"]["nan"]["failure"] == "controller_non_finite"
+        assert s["policies"]["nan"]["termination_reasons"] == ["", "controller_non_finite"]
+        for label in ("pd", "cac", "spring"):
+            assert s["policies"][label]["termination_reasons"] == [""] * SEEDS
     assert doc["configuration"]["n_resamples"] == DEFAULT_RESAMPLES
 
 
@@ -161,7 +168,7 @@ def test_the_ranking_is_the_mean_over_the_scenarios(tiny, independent):
     doc, _ = tiny
     means = {
         k: float(np.mean([mine["paired"][k].mean_relative for mine in independent.values()]))
-        for k in ("pd", "spring", "bad")
+        for k in ("pd", *PLUGINS)
     }
     means["cac"] = 0.0
     ranking = doc["ranking"]
@@ -173,6 +180,15 @@ def test_the_ranking_is_the_mean_over_the_scenarios(tiny, independent):
             assert row["better"] == verdicts.count("better")
             assert row["worse"] == verdicts.count("worse")
             assert row["better"] + row["worse"] + row["not_distinguishable"] == 4
+
+
+def test_the_page_names_the_episodes_a_policy_ended(tiny):
+    _, markdown = tiny
+    line = (
+        "Episodes ended by their policy: bad (policy_error: RuntimeError: the plug-in broke); "
+        "nan (controller_non_finite)."
+    )
+    assert markdown.count(line) == 4  # under each scenario's table
 
 
 def _table(markdown: str, heading: str) -> list[list[str]]:
@@ -251,6 +267,8 @@ BAD = {
                "ModuleNotFoundError: No module named 'byo_no_such_module'"),
     "no predict": (["--policy", "x=byo_plugins:no_predict"], "--policy "
                    "x=byo_plugins:no_predict: built a object, which has no predict()"),
+    "factory raises": (["--policy", "byo_plugins:raising_factory"], "--policy "
+                       "byo_plugins:raising_factory: OSError: no such device"),
 }
 
 
