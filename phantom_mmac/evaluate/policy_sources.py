@@ -167,10 +167,9 @@ def _learned(target: tuple[str, str]) -> Any:
 
 
 def _sb3(target: tuple[str, str]) -> Any:
-    from phantom_mmac.train.config import algorithm_class
+    from phantom_mmac.train.agents import load_plain_model
 
-    algo, path = target
-    return algorithm_class(algo).load(path, device="cpu")
+    return load_plain_model(*target)
 
 
 def _entry_point(name: str) -> Any:
@@ -237,7 +236,7 @@ def resolve(spec: str) -> PolicySource:
         return PolicySource(spec, LEARNED, (head, rest))
     if sep and head == SB3_PREFIX:
         algo, sep2, path = rest.partition(":")
-        from phantom_mmac.train.config import ALGORITHMS
+        from phantom_mmac.train.agents import ALGORITHMS
 
         # ALGO as SB3's class (PPO) or as train's --algo (ppo)
         if not sep2 or algo.lower() not in ALGORITHMS:

@@ -17,8 +17,9 @@ ship with this package — never a file from an untrusted source.
 
 Stable-Baselines3 and torch are imported only when a model is loaded (the ``rl`` extra).
 
-This module is what the ``evaluate`` side uses of ``train``: :func:`load_learned_policy`, and,
-before anything is loaded, :func:`agent_label`, :func:`check_saved_agent` and
+This module is what the ``evaluate`` side uses of ``train``: :func:`load_learned_policy`,
+:func:`load_plain_model` (a plain SB3 zip, ``sb3:ALGO:PATH``, ALGO one of ``ALGORITHMS``),
+and, before anything is loaded, :func:`agent_label`, :func:`check_saved_agent` and
 :func:`read_metadata` (a saved agent's metadata, from :mod:`phantom_mmac.train.metadata`).
 """
 
@@ -35,6 +36,7 @@ from numpy.typing import ArrayLike
 
 from phantom_mmac._validate import integer
 from phantom_mmac.policies import ControllerPolicy, Policy
+from phantom_mmac.train.config import ALGORITHMS as ALGORITHMS  # for evaluate: sb3:ALGO:PATH
 from phantom_mmac.train.config import algorithm_class
 from phantom_mmac.train.metadata import (
     PolicyPredictor,
@@ -265,6 +267,13 @@ def load_learned_policy(kind: str, path: str | Path, device: str = "cpu") -> Pol
             f"metadata ({meta.get('obs_dim')},)"
         )
     return AGENT_POLICIES[kind].from_metadata(model, meta)
+
+
+def load_plain_model(algo: str, path: str | Path, device: str = "cpu") -> Any:
+    """A plain Stable-Baselines3 model, ``ALGO.load(path)`` for ``algo`` one of
+    :data:`ALGORITHMS`, with no metadata file: its ``predict`` is SB3's, on the env's raw
+    observation (evaluate checks its spaces). Unpickles the zip: see **Safety** above."""
+    return algorithm_class(algo).load(str(path), device=device)
 
 
 def agent_label(kind: str, path: str | Path) -> str:
