@@ -68,6 +68,8 @@ PRIVILEGED = "computed_torque"
 
 
 def track_seeds(text: str) -> int:
+    """An argparse type: seeds per track scenario, 2 (the paired test needs two) to
+    ``SEED_BLOCK`` (a scenario's block)."""
     value = positive_int(text)
     if not 2 <= value <= SEED_BLOCK:
         raise argparse.ArgumentTypeError(
