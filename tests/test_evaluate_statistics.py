@@ -184,3 +184,35 @@ def test_beyond_margin_at_its_boundaries(ci, verdict):
 def test_beyond_margin_refuses_a_negative_margin():
     with pytest.raises(ValueError, match="margin must be a fraction >= 0"):
         st.beyond_margin((0.0, 0.1), -0.05)
+
+
+def test_the_relative_sentence_says_lower_or_higher_with_the_interval_in_words():
+    b = np.linspace(1.0, 2.0, 10)
+    lower = st.compare_paired(b * np.linspace(0.7, 0.9, 10), b)  # 10-30 % below
+    lo, hi = lower.ci
+    assert lower.verdict == st.BETTER and -0.3 <= lo < hi <= -0.1
+    assert lower.relative_sentence("cac") == (
+        f"{-lower.mean_relative * 100:.1f} % lower than cac's [95 % CI {-lo * 100:.1f} % lower "
+        f"to {-hi * 100:.1f} % lower], p = {lower.p_value:.2g} (n = 10)"
+    )
+    higher = st.compare_paired(b * np.linspace(1.1, 1.3, 10), b)
+    assert higher.verdict == st.WORSE
+    assert higher.relative_sentence("cac").startswith(
+        f"{higher.mean_relative * 100:.1f} % higher than cac's [95 % CI "
+        f"{higher.ci[0] * 100:.1f} % higher"
+    )
+    # the direction is the metric's, not the verdict's: a larger reward is higher and better
+    reward = st.compare_paired(b * np.linspace(1.1, 1.3, 10), b, smaller_is_better=False)
+    assert reward.verdict == st.BETTER and " higher than " in reward.relative_sentence()
+
+
+def test_the_relative_sentence_of_no_verdict_words_each_bound():
+    b = np.ones(10)
+    a = b + np.array([0.1, -0.1, 0.05, -0.05, 0.2, -0.2, 0.01, -0.02, 0.03, -0.01])
+    c = st.compare_paired(a, b)
+    lo, hi = c.ci
+    assert lo < 0 < hi
+    assert c.relative_sentence("cac") == (
+        f"not distinguishable from cac's: {st.change_words(c.mean_relative, 1)} [95 % CI "
+        f"{abs(lo) * 100:.1f} % lower to {hi * 100:.1f} % higher], p = {c.p_value:.2g} (n = 10)"
+    )

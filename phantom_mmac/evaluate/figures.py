@@ -282,6 +282,7 @@ def relative_change_heatmap(
         ax.set_title(name, fontsize=10)
     if image is not None:
         bar = fig.colorbar(image, ax=axes[0].tolist(), shrink=0.6)
-        bar.set_label(f"relative change (clipped at ±{limit:.0%})")
+        # signed cells for want of room; the bar says which way is better
+        bar.set_label(f"Algorithm 2 against CAC: − lower (better), + higher (clipped at ±{limit:.0%})")
     fig.suptitle(title)
     return _png(fig)

@@ -6,10 +6,12 @@ A spec is one of (tried in this order):
   ``phantom-mmac evaluate``;
 - ``residual:PATH``, ``switching:PATH``, ``zoo:FOLDER``: a learned agent of this package;
 - ``sb3:ALGO:PATH``: a plain Stable-Baselines3 zip on the torque env, ``ALGO.load(PATH)``
-  (``ppo``, ``sac``, ``td3``, ``dqn``; no observation normalisation: use ``zoo:`` for that);
+  (``ppo``, ``sac``, ``td3``, ``dqn``, in any case: ``PPO`` too; no observation
+  normalisation: use ``zoo:`` for that);
 - a name of the entry-point group ``phantom_mmac.policies``: what an installed package
   registers (a built-in name wins over an entry point of the same name);
-- ``module:attr`` (``attr`` may be dotted): an object of an importable module.
+- ``module:attr`` (``attr`` may be dotted): an object of an importable module (the working
+  directory is searched too, after ``sys.path``).
 
 Nothing is imported or loaded until the policy is built.
 
@@ -33,7 +35,9 @@ import dataclasses
 import importlib
 import importlib.metadata
 import keyword
+import os
 import pickle
+import sys
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -163,9 +167,9 @@ def _learned(target: tuple[str, str]) -> Any:
 
 
 def _sb3(target: tuple[str, str]) -> Any:
-    from phantom_mmac.train.agents import load_sb3_model
+    from phantom_mmac.train.agents import load_plain_model
 
-    return load_sb3_model(*target)
+    return load_plain_model(*target)
 
 
 def _entry_point(name: str) -> Any:
@@ -177,8 +181,19 @@ def _entry_point(name: str) -> Any:
     return _instantiate(found[0].load())
 
 
+def _search_working_directory() -> None:
+    """Let ``module:attr`` name a module of the working directory, as ``python -m
+    phantom_mmac.cli`` finds it (its ``sys.path`` starts with the working directory; the
+    ``phantom-mmac`` console script's does not). Appended, so that a file of the working
+    directory never shadows an installed module."""
+    cwd = os.getcwd()
+    if "" not in sys.path and cwd not in sys.path:
+        sys.path.append(cwd)
+
+
 def _imported(target: tuple[str, str]) -> Any:
     module, attr = target
+    _search_working_directory()
     obj: Any = importlib.import_module(module)
     for part in attr.split("."):
         obj = getattr(obj, part)
@@ -223,11 +238,12 @@ def resolve(spec: str) -> PolicySource:
         algo, sep2, path = rest.partition(":")
         from phantom_mmac.train.agents import ALGORITHMS
 
-        if not sep2 or algo not in ALGORITHMS:
+        # ALGO as SB3's class (PPO) or as train's --algo (ppo)
+        if not sep2 or algo.lower() not in ALGORITHMS:
             raise PolicySpecError(spec, f"expected sb3:ALGO:PATH with ALGO one of {ALGORITHMS}")
         if not Path(path).is_file():
             raise PolicySpecError(spec, f"no model file {path or '(none given)'}")
-        return PolicySource(spec, SB3, (algo, path))
+        return PolicySource(spec, SB3, (algo.lower(), path))
     if spec in _entry_point_names():
         return PolicySource(spec, ENTRY_POINT, spec)
     if sep and _dotted(head) and _dotted(rest):

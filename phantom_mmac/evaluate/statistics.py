@@ -146,13 +146,26 @@ class PairedComparison:
         """The verdict in words, e.g. ``better than B: 12.3 % lower [95 % CI 16.0 % lower to
         8.1 % lower], p = 0.0039 (n = 20)``: the mean relative difference and its interval
         (lower bound first), each worded by :func:`change_words`."""
+        against = "from" if self.verdict == NOT_DISTINGUISHABLE else "than"
+        return f"{self.verdict} {against} {reference}: {self._change_in_words()}"
+
+    def relative_sentence(self, reference: str = "B") -> str:
+        """The comparison as a table's cell wants it, the metric's own direction first:
+        ``12.3 % lower than cac's [95 % CI 16.0 % lower to 8.1 % lower], p = 0.0039 (n = 20)``
+        when the verdict holds, else ``not distinguishable from cac's: 1.2 % higher [95 % CI
+        0.8 % lower to 3.1 % higher], p = 0.31 (n = 20)``."""
+        words = self._change_in_words()
+        if self.verdict == NOT_DISTINGUISHABLE:
+            return f"not distinguishable from {reference}'s: {words}"
+        change, rest = words.split(" [", 1)
+        return f"{change} than {reference}'s [{rest}"
+
+    def _change_in_words(self) -> str:
         lo, hi = self.ci
         p = "n/a" if math.isnan(self.p_value) else f"{self.p_value:.2g}"
-        against = "from" if self.verdict == NOT_DISTINGUISHABLE else "than"
         return (
-            f"{self.verdict} {against} {reference}: {change_words(self.mean_relative, 1)} "
-            f"[{self.confidence * 100:g} % CI {change_words(lo, 1)} to {change_words(hi, 1)}], "
-            f"p = {p} (n = {self.n})"
+            f"{change_words(self.mean_relative, 1)} [{self.confidence * 100:g} % CI "
+            f"{change_words(lo, 1)} to {change_words(hi, 1)}], p = {p} (n = {self.n})"
         )
 
 
