@@ -283,6 +283,8 @@ def relative_change_heatmap(
     if image is not None:
         bar = fig.colorbar(image, ax=axes[0].tolist(), shrink=0.6)
         # signed cells for want of room; the bar says which way is better
-        bar.set_label(f"Algorithm 2 against CAC: − lower (better), + higher (clipped at ±{limit:.0%})")
+        bar.set_label(
+            f"Algorithm 2 against CAC: − lower (better), + higher (clipped at ±{limit:.0%})"
+        )
     fig.suptitle(title)
     return _png(fig)
