@@ -161,3 +161,58 @@ def test_both_the_test_and_the_interval_must_agree():
     assert c.verdict == st.NOT_DISTINGUISHABLE
     clear = st.compare_paired(0.8 * b, b, alpha=1e-9)  # exact p of n = 20 is at least 2/2**20
     assert clear.ci[1] < 0 and clear.verdict == st.NOT_DISTINGUISHABLE
+
+
+@pytest.mark.parametrize(
+    ("ci", "verdict"),
+    [
+        ((-0.30, -0.0501), st.BETTER),  # wholly below -5 %
+        ((-0.30, -0.05), st.NOT_DISTINGUISHABLE),  # touches the margin: not beyond it
+        ((-0.30, 0.01), st.NOT_DISTINGUISHABLE),  # a large mean, but the interval reaches 0
+        ((-0.04, -0.01), st.NOT_DISTINGUISHABLE),  # surely smaller, but by less than 5 %
+        ((0.0501, 0.2), st.WORSE),
+        ((0.05, 0.2), st.NOT_DISTINGUISHABLE),
+        ((math.nan, math.nan), st.NOT_DISTINGUISHABLE),
+    ],
+)
+def test_beyond_margin_at_its_boundaries(ci, verdict):
+    assert st.beyond_margin(ci, 0.05) == verdict
+    flipped = {st.BETTER: st.WORSE, st.WORSE: st.BETTER}.get(verdict, verdict)
+    assert st.beyond_margin(ci, 0.05, smaller_is_better=False) == flipped
+
+
+def test_beyond_margin_refuses_a_negative_margin():
+    with pytest.raises(ValueError, match="margin must be a fraction >= 0"):
+        st.beyond_margin((0.0, 0.1), -0.05)
+
+
+def test_the_relative_sentence_says_lower_or_higher_with_the_interval_in_words():
+    b = np.linspace(1.0, 2.0, 10)
+    lower = st.compare_paired(b * np.linspace(0.7, 0.9, 10), b)  # 10-30 % below
+    lo, hi = lower.ci
+    assert lower.verdict == st.BETTER and -0.3 <= lo < hi <= -0.1
+    assert lower.relative_sentence("cac") == (
+        f"{-lower.mean_relative * 100:.1f} % lower than cac's [95 % CI {-lo * 100:.1f} % lower "
+        f"to {-hi * 100:.1f} % lower], p = {lower.p_value:.2g} (n = 10)"
+    )
+    higher = st.compare_paired(b * np.linspace(1.1, 1.3, 10), b)
+    assert higher.verdict == st.WORSE
+    assert higher.relative_sentence("cac").startswith(
+        f"{higher.mean_relative * 100:.1f} % higher than cac's [95 % CI "
+        f"{higher.ci[0] * 100:.1f} % higher"
+    )
+    # the direction is the metric's, not the verdict's: a larger reward is higher and better
+    reward = st.compare_paired(b * np.linspace(1.1, 1.3, 10), b, smaller_is_better=False)
+    assert reward.verdict == st.BETTER and " higher than " in reward.relative_sentence()
+
+
+def test_the_relative_sentence_of_no_verdict_words_each_bound():
+    b = np.ones(10)
+    a = b + np.array([0.1, -0.1, 0.05, -0.05, 0.2, -0.2, 0.01, -0.02, 0.03, -0.01])
+    c = st.compare_paired(a, b)
+    lo, hi = c.ci
+    assert lo < 0 < hi
+    assert c.relative_sentence("cac") == (
+        f"not distinguishable from cac's: {st.change_words(c.mean_relative, 1)} [95 % CI "
+        f"{abs(lo) * 100:.1f} % lower to {hi * 100:.1f} % higher], p = {c.p_value:.2g} (n = 10)"
+    )

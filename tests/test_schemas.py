@@ -14,6 +14,7 @@ from pathlib import Path
 import jsonschema
 import pytest
 import yaml
+from pydantic import ValidationError
 
 import phantom_mmac.cli as top_cli
 from phantom_mmac.evaluate.study import load_study
@@ -186,7 +187,8 @@ BAD_VALUES = [  # (kind, a shipped file, key path, value): refused by both
     ("study", STUDY, ("scenarios", 0, "n_seeds"), 10001),
     ("study", STUDY, ("scenarios", 0, "name"), "a/b"),
     ("study", STUDY, ("scenarios", 0, "runs"), []),
-    ("study", STUDY, ("scenarios", 0, "runs", 0, "policy"), {"factory": "a:b", "zoo": "x"}),
+    ("study", STUDY, ("scenarios", 0, "runs", 0, "factory"), "pd"),
+    ("study", STUDY, ("scenarios", 0, "runs", 0, "sb3"), "model.zip"),
 ]
 LOADERS = {
     "train": lambda path: cfg.resolve("residual", "sac", path),
@@ -211,6 +213,28 @@ def test_the_json_schema_and_the_loaders_refuse_the_same_bad_values(
     bad.write_text(yaml.safe_dump(data))
     with pytest.raises(ValueError, match=re.escape(f"{bad}: {key_path(loc)}: ")):
         LOADERS[kind](bad)
+
+
+RUNS = [  # (a run, whether it names exactly one policy)
+    ({"policy": "cac"}, True),
+    ({"factory": "my_pkg.control:make"}, True),
+    ({"sb3": "PPO:agent.zip"}, True),
+    ({"label": "x"}, False),
+    ({"policy": "cac", "sb3": "ppo:agent.zip"}, False),
+    ({"factory": "a:b", "sb3": "ppo:agent.zip", "policy": "pd"}, False),
+]
+
+
+@pytest.mark.parametrize("run, one", RUNS, ids=[", ".join(r) for r, _ in RUNS])
+def test_the_json_schema_and_the_model_want_exactly_one_policy_per_run(run, one):
+    data = {"scenarios": [{"name": "s", "runs": [run]}]}
+    assert json_validator("study").is_valid(data) is one
+    try:
+        StudyFile.model_validate(data)
+    except ValidationError as err:
+        assert not one and err.errors()[0]["type"] == "one_policy"
+    else:
+        assert one
 
 
 # ------------------------------------------------------------------ the train models are SB3's
@@ -274,13 +298,6 @@ def test_the_accepted_keys_follow_the_tag_of_a_discriminated_union():
         "high",
         "log",
         "step",
-    ]
-    assert accepted_keys(StudyFile, ("scenarios", 3, "runs", 0, "policy", "mapping")) == [
-        "factory",
-        "sb3",
-        "residual",
-        "switching",
-        "zoo",
     ]
 
 

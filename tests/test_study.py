@@ -11,13 +11,16 @@ import subprocess
 import sys
 from pathlib import Path
 
+import byo_plugins
 import pytest
 import yaml
 
 import phantom_mmac.cli as top_cli
 from phantom_mmac.envs.dynamics import NOMINAL_THETA
 from phantom_mmac.envs.episode import RESET_OPTION_KEYS
-from phantom_mmac.evaluate import cli
+from phantom_mmac.evaluate import cli, compare
+from phantom_mmac.evaluate import policy_sources as ps
+from phantom_mmac.evaluate.metrics import aggregate
 from phantom_mmac.evaluate.scenarios import SCENARIOS, PolicyRun, Scenario, parse_policies
 from phantom_mmac.evaluate.study import (
     BUILTIN_FILES,
@@ -150,38 +153,88 @@ def test_a_learned_agent_gets_the_label_the_command_line_gives_it(tmp_path):
     assert sc.runs == (from_cli,) and from_cli.label == "switching:best"
 
 
-def test_a_policy_by_kind_is_the_run_of_its_spec_and_survives_the_trip(tmp_path):
-    """``{factory: ...}`` and ``{sb3: ...}`` are the runs of ``module:attr`` and
-    ``sb3:ALGO:PATH`` (nothing imported or loaded yet); ``{residual: PATH}`` is the run of
-    ``residual:PATH``; each reads back from its written file."""
-    model = tmp_path / "agent.zip"
-    model.write_bytes(b"")
+# ------------------------------------------------------------------ policies from anywhere
+
+
+@pytest.fixture(scope="module")
+def sb3_zips(tmp_path_factory):
+    pytest.importorskip("stable_baselines3")
+    return byo_plugins.untrained_sb3_zips(tmp_path_factory.mktemp("sb3"))
+
+
+def test_factory_and_sb3_runs_are_policy_sources_and_survive_the_trip(sb3_zips):
     runs = [
-        {"policy": {"factory": "my_package.control:make_pid"}},
-        {"policy": {"sb3": f"sac:{model}"}, "label": "plain sac"},
-        {"policy": {"residual": str(model)}},
+        {"factory": "byo_plugins:stiff_spring"},
+        {"label": "net", "sb3": f"ppo:{sb3_zips['torque']}", "env_options": {"delay": 1}},
     ]
     (sc,) = parse_study({"scenarios": [{"name": "s", "runs": runs}]})
-    factory, sb3, residual = sc.runs
-    assert (factory.label, factory.policy, factory.factory.target) == (
-        "my_package.control:make_pid",
-        "my_package.control:make_pid",
-        ("my_package.control", "make_pid"),
-    )
-    assert (sb3.label, sb3.factory.spec, sb3.factory.target) == (
-        "plain sac",
-        f"sb3:sac:{model}",
-        ("sac", str(model)),
-    )
-    assert residual == parse_policies([f"residual:{model}"])[0]
-    assert [r["policy"] for r in scenario_dict(sc)["runs"]] == [
-        {"factory": "my_package.control:make_pid"},
-        {"sb3": f"sac:{model}"},
-        f"residual:{model}",
+    factory, net = sc.runs
+    assert factory == ps.resolve("byo_plugins:stiff_spring").run("byo_plugins:stiff_spring")
+    assert factory.factory.kind == ps.IMPORTED and factory.label == "byo_plugins:stiff_spring"
+    spec = f"sb3:ppo:{sb3_zips['torque']}"
+    assert (net.label, net.policy, net.factory) == ("net", spec, ps.resolve(spec))
+    assert net.env_options == {"delay": 1}
+    assert scenario_dict(sc)["runs"] == [
+        {"label": "byo_plugins:stiff_spring", "factory": "byo_plugins:stiff_spring"},
+        {"label": "net", "sb3": f"ppo:{sb3_zips['torque']}", "env_options": {"delay": 1}},
     ]
-    path = tmp_path / "s.yaml"
-    path.write_text(dump_study([sc]))
-    assert load_study(path) == [sc]
+    assert parse_study({"scenarios": [scenario_dict(sc)]}) == [sc]
+
+
+def test_an_sb3_zip_of_other_spaces_is_refused_at_its_key(sb3_zips):
+    run = {"sb3": f"ppo:{sb3_zips['pendulum']}"}
+    with pytest.raises(StudyError) as caught:
+        parse_study({"scenarios": [{"name": "s", "runs": [run]}]})
+    message = str(caught.value)
+    assert message.startswith("the study: scenarios[0].runs[0].sb3: its observation space Box(")
+    assert "does not match the env's Box(" in message and "\n" not in message
+
+
+def test_a_learned_agent_under_factory_is_sent_to_policy(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # a relative path: the form factory's pattern lets through
+    (tmp_path / "agent.zip").write_bytes(b"")
+    with pytest.raises(StudyError) as caught:
+        parse_study({"scenarios": [{"name": "s", "runs": [{"factory": "residual:agent.zip"}]}]})
+    assert str(caught.value) == (
+        "the study: scenarios[0].runs[0].factory: expected module:callable (a policy object or "
+        "a zero-argument factory), got 'residual:agent.zip'; a built-in name or learned agent "
+        "goes under policy"
+    )
+
+
+def test_a_study_of_factory_and_sb3_runs_plays_compares_numbers(sb3_zips, tmp_path):
+    study = {
+        "scenarios": [
+            {
+                "name": "plugins",
+                "duration": 0.25,
+                "n_seeds": 2,
+                "seed_base": 30000,
+                "runs": [
+                    {"policy": "pd"},
+                    {"label": "stiff", "factory": "byo_plugins:stiff_spring"},
+                    {"label": "net", "sb3": f"ppo:{sb3_zips['torque']}"},
+                ],
+            }
+        ]
+    }
+    path = tmp_path / "plugins.yaml"
+    path.write_text(yaml.safe_dump(study))
+    out = tmp_path / "out"
+    argv = ["evaluate", "--study", str(path), "--workers", "1", "--quiet", "--out", str(out)]
+    assert top_cli.main(argv) == 0
+    (folder,) = out.iterdir()
+    runs = json.loads((folder / "summary.json").read_text())["scenarios"]["plugins"]["runs"]
+    (sc,) = parse_study(study)
+    want = compare(
+        {"pd": "pd", "stiff": byo_plugins.stiff_spring, "net": f"sb3:ppo:{sb3_zips['torque']}"},
+        sc,
+    )
+    assert want.seeds == [30000, 30001]
+    for label in ("pd", "stiff", "net"):
+        for metric in ("rms_error_norm", "effort", "peak_error"):
+            expected = aggregate(want.result(label).metrics[metric])
+            assert runs[label]["metrics"][metric] == json.loads(json.dumps(expected)), label
 
 
 # ------------------------------------------------------------------ bad studies: exit 2
@@ -216,7 +269,7 @@ BAD_STUDIES = {
     "unknown run key": (
         _study(*GOOD_RUNS, "{policy: cac, label: x, override: {gamma: 1.0}}"),
         "{path}: scenarios[0].runs[2].override: got {{'gamma': 1.0}}; Extra inputs are not "
-        "permitted; accepted keys: label, policy, overrides, env_options",
+        "permitted; accepted keys: label, policy, factory, sb3, overrides, env_options",
     ),
     "bad override value": (
         _study(*GOOD_RUNS, "{policy: cac, label: x, overrides: {gamma: -1.0}}"),
@@ -257,25 +310,6 @@ BAD_STUDIES = {
     "agent file missing": (
         _study("{policy: 'residual:no/such.zip'}"),
         "{path}: scenarios[0].runs[0].policy: no model file no/such.zip",
-    ),
-    "policy mapping of two kinds": (
-        _study("{policy: {factory: 'a:b', zoo: runs/x}}"),
-        "{path}: scenarios[0].runs[0].policy: got {{'factory': 'a:b', 'zoo': 'runs/x'}}; give "
-        "exactly one of factory, sb3, residual, switching, zoo",
-    ),
-    "unknown policy kind": (
-        _study("{policy: {factry: 'a:b'}}"),
-        "{path}: scenarios[0].runs[0].policy.factry: got 'a:b'; Extra inputs are not permitted; "
-        "accepted keys: factory, sb3, residual, switching, zoo",
-    ),
-    "sb3 without an algorithm": (
-        _study("{policy: {sb3: model.zip}}"),
-        "{path}: scenarios[0].runs[0].policy.sb3: got 'model.zip'; String should match pattern "
-        "'^(ppo|sac|td3|dqn):.+$'",
-    ),
-    "overrides of a factory": (
-        _study("{policy: {factory: 'my_pkg:make'}, overrides: {kp: 1.0}}"),
-        "{path}: scenarios[0].runs[0].overrides: only a fixed controller by name takes overrides",
     ),
     "computed torque without theta": (
         _study("{policy: computed_torque}"),
@@ -330,6 +364,51 @@ BAD_STUDIES = {
         "scenarios:\n  - {name: a/b, runs: [{policy: cac}]}\n",
         "{path}: scenarios[0].name: got 'a/b'; String should match pattern "
         "'^[A-Za-z0-9_][A-Za-z0-9_.-]*$'",
+    ),
+    "factory does not import": (
+        _study("{factory: 'byo_no_such_module:Thing'}"),
+        "{path}: scenarios[0].runs[0].factory: ModuleNotFoundError: No module named "
+        "'byo_no_such_module'",
+    ),
+    "factory raises": (
+        _study("{factory: 'byo_plugins:raising_factory'}"),
+        "{path}: scenarios[0].runs[0].factory: OSError: no such device",
+    ),
+    "factory without predict": (
+        _study("{factory: 'byo_plugins:no_predict'}"),
+        "{path}: scenarios[0].runs[0].factory: built a object, which has no predict()",
+    ),
+    "factory a built-in name": (
+        _study("{factory: pd}"),
+        "{path}: scenarios[0].runs[0].factory: got 'pd'; String should match pattern "
+        "'^[A-Za-z_][\\w.]*:[A-Za-z_][\\w.]*$'",
+    ),
+    "factory with overrides": (
+        _study("{factory: 'byo_plugins:Spring', overrides: {gain: 2.0}}"),
+        "{path}: scenarios[0].runs[0].overrides: a factory policy takes no overrides",
+    ),
+    "sb3 unknown algorithm": (
+        _study("{sb3: 'a2c:x.zip'}"),
+        "{path}: scenarios[0].runs[0].sb3: expected sb3:ALGO:PATH with ALGO one of ",
+    ),
+    "sb3 file missing": (
+        _study("{sb3: 'ppo:no/such.zip'}"),
+        "{path}: scenarios[0].runs[0].sb3: no model file no/such.zip",
+    ),
+    "two policies in a run": (
+        _study("{policy: cac, factory: 'byo_plugins:Spring'}"),
+        "{path}: scenarios[0].runs[0]: got {{'policy': 'cac', 'factory': 'byo_plugins:Spring'}}; "
+        "needs exactly one of policy, factory, sb3; it has policy, factory\n",
+    ),
+    "no policy in a run": (
+        _study("{label: x}"),
+        "{path}: scenarios[0].runs[0]: got {{'label': 'x'}}; needs exactly one of policy, "
+        "factory, sb3; it has none\n",
+    ),
+    "sb3 without an algorithm": (
+        _study("{sb3: model.zip}"),
+        "{path}: scenarios[0].runs[0].sb3: got 'model.zip'; String should match pattern "
+        "'^[^:]+:.+$'",
     ),
     "duplicate scenario": (
         "scenarios:\n  - {name: a, runs: [{policy: cac}]}\n  - {name: a, runs: [{policy: pd}]}\n",
@@ -458,6 +537,8 @@ def _keyed_cases():
             yield f"scenarios[0].{key}", study(**{key: value})
         for key in ("label", "policy", "overrides", "env_options"):
             yield f"scenarios[0].runs[0].{key}", study({"policy": "cac", key: value})
+        for key in ("factory", "sb3"):  # in place of policy
+            yield f"scenarios[0].runs[0].{key}", study({key: value})
         for key in RESET_OPTION_KEYS:
             run = {"policy": "cac", "env_options": {key: value}}
             yield f"scenarios[0].runs[0].env_options.{key}", study(run)

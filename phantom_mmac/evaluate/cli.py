@@ -1,10 +1,17 @@
 """``phantom-mmac evaluate``: play policies on identical episodes, write tables, figures and the
 verdict on each of the paper's claims.
 
-    phantom-mmac evaluate [--scenario NAME ...] [--study FILE.yaml] [--policy NAME[:PATH] ...]
+    phantom-mmac evaluate [--scenario NAME ...] [--study FILE.yaml] [--policy [LABEL=]SPEC ...]
                           [--seeds N] [--workers K] [--out DIR] [--duration S]
                           [--quiet | --verbose]
                           [--scheduler ADDRESS [--tls-ca-file F --tls-cert F --tls-key F]]
+    phantom-mmac evaluate --list-policies
+
+``--policy`` takes every spec of :mod:`~phantom_mmac.evaluate.policy_sources` (built-in
+names, learned agents, ``sb3:ALGO:PATH``, installed plug-ins, ``module:attr``), optionally
+labelled (:mod:`~phantom_mmac.evaluate.cli_policies`); a plug-in is built and checked
+against each scenario's env before any episode, and one that fails mid-run ends only its own
+episodes (a note on stderr, the reason in summary.json).
 
 It prints a line per claim with its verdict, the results table of the paper's experiment and
 the run folder; the run folder's report.md has every table (the claims' numbers in every
@@ -49,6 +56,17 @@ from phantom_mmac.cluster import (
     open_client,
 )
 from phantom_mmac.evaluate.claims import evaluate_claims
+from phantom_mmac.evaluate.cli_common import (
+    MIN_DURATION,
+    add_policy_arguments,
+    checked_workers,
+    episode_duration,
+    positive_int,
+    print_failures,
+    print_policy_listing,
+    usable_cores,
+)
+from phantom_mmac.evaluate.cli_policies import check_plugins, policy_runs
 from phantom_mmac.evaluate.orchestrate import n_cluster_workers, run_all
 from phantom_mmac.evaluate.runner import MAX_BATCH, RunResult
 from phantom_mmac.evaluate.scenarios import (
@@ -59,27 +77,15 @@ from phantom_mmac.evaluate.scenarios import (
     SCENARIOS,
     PolicyRun,
     Scenario,
-    parse_policies,
 )
 from phantom_mmac.policies.registry import POLICY_NAMES
 from phantom_mmac.pretrained import rl_available, shipped_agents
 
-MIN_DURATION = 0.005  # s: one control period
-MAX_DURATION = 86_400.0  # s: one day, 17.28 M control steps
 PROG = "phantom-mmac evaluate"
 # Bytes per episode and control step of the traces runner.play holds for a batch: 28 float64
 # (error, q, q_des, tau: 3 each; theta, theta_hat: 8 each), 2 int64 (active_candidate,
 # switch_count) and 1 bool (valid).
 TRACE_BYTES_PER_STEP = 28 * 8 + 2 * 8 + 1
-
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
 
 
 def seed_count(text: str) -> int:
@@ -87,26 +93,6 @@ def seed_count(text: str) -> int:
     if value > MAX_SEEDS:
         raise argparse.ArgumentTypeError(
             f"expected at most {MAX_SEEDS} seeds (one scenario's seed block), got {value}"
-        )
-    return value
-
-
-def usable_cores() -> int:
-    """Cores this process may run on (its CPU affinity), at least 1."""
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return os.cpu_count() or 1
-
-
-def episode_duration(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (MIN_DURATION <= value <= MAX_DURATION):  # also refuses NaN
-        raise argparse.ArgumentTypeError(
-            f"expected a duration from {MIN_DURATION} s (one control step) to {MAX_DURATION:g} s "
-            f"(one day), got {text}"
         )
     return value
 
@@ -133,15 +119,7 @@ def add_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
         "docs/studies.md; the built-in ones as files: examples/studies/); checked whole before "
         "any episode",
     )
-    p.add_argument(
-        "--policy",
-        action="append",
-        metavar="NAME[:PATH]",
-        help="policy to run (repeatable, a policy given twice runs once; default: each "
-        "scenario's own): a fixed "
-        f"controller ({', '.join(POLICY_NAMES)}) or a learned agent "
-        "residual:PATH / switching:PATH / zoo:FOLDER (an rl-zoo3 run of a direct-torque agent)",
-    )
+    add_policy_arguments(p)
     p.add_argument(
         "--seeds",
         type=seed_count,
@@ -183,6 +161,11 @@ def add_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
     add_scheduler_arguments(p)
     p.set_defaults(handler=run)
     return p
+
+
+def policy_values(args: argparse.Namespace) -> dict[str, str]:
+    """Label → the ``--policy`` value that named it (for the messages of the checks)."""
+    return {run.label: value for value in args.policy or () for run in policy_runs([value])}
 
 
 def check_agent(run: PolicyRun) -> None:
@@ -240,23 +223,26 @@ def select_scenarios(args: argparse.Namespace) -> list[Scenario]:
     if args.duration is not None:
         chosen = [dataclasses.replace(s, duration=args.duration) for s in chosen]
     if args.policy:
-        wanted = parse_policies(args.policy)
+        wanted = policy_runs(args.policy)
+        # a built-in named plainly keeps a scenario's variants of it; a labelled one, a learned
+        # agent or a plug-in is a run of its own
+        plain = {w.policy for w in wanted if _plain(w)}
         out = []
         for sc in chosen:
-            # a policy a scenario already has keeps that scenario's variants of it
-            runs = [
-                r
-                for r in sc.runs
-                if any(w.model_path is None and w.policy == r.policy for w in wanted)
-            ]
+            runs = [r for r in sc.runs if r.model_path is None and r.policy in plain]
             have = {r.policy for r in runs}
             for w in wanted:
-                new = w.model_path is not None or w.policy not in have
+                new = not _plain(w) or w.policy not in have
                 if new and w.label not in {r.label for r in runs}:  # --policy X twice: one run
                     runs.append(w)
             out.append(sc.with_runs(tuple(runs)))
         chosen = out
     return chosen
+
+
+def _plain(run: PolicyRun) -> bool:
+    """A built-in controller under its own name (not relabelled, not learned, no plug-in)."""
+    return run.model_path is None and run.factory is None and run.label == run.policy
 
 
 def new_run_folder(parent: Path, started: _dt.datetime) -> Path:
@@ -296,16 +282,6 @@ def run(args: argparse.Namespace) -> int:
         message = f"{PROG}: interrupted by {stop} before a run finished; nothing written"
         print(message, file=sys.stderr)
         return stop.status
-
-
-def checked_workers(requested: int) -> int:
-    """``requested`` capped at the usable cores (said on stderr: more processes than cores
-    only add memory, each worker holds its own compiled kernels)."""
-    cores = usable_cores()
-    if requested <= cores:
-        return requested
-    print(f"{PROG}: note: --workers {requested} capped at {cores} (usable cores)", file=sys.stderr)
-    return cores
 
 
 def _write(
@@ -402,17 +378,22 @@ def check_memory(scenarios: Sequence[Scenario], n_seeds: int | None, workers: in
 
 
 def _evaluate(args: argparse.Namespace, stopper: Any) -> int:
+    if args.list_policies:
+        return print_policy_listing()
     scenarios = select_scenarios(args)
     agents = {}
     for sc in scenarios:
         for run in sc.runs:
+            if run.factory is not None:  # built by its factory, checked below
+                continue
             if run.model_path is None and run.policy not in POLICY_NAMES:
                 raise CliError(f"unknown policy {run.policy!r} in scenario {sc.name}")
             if run.model_path is not None:
                 agents[(run.policy, run.model_path)] = run
     for run in agents.values():
         check_agent(run)
-    args.workers = checked_workers(args.workers)
+    check_plugins(scenarios, policy_values(args))
+    args.workers = checked_workers(args.workers, PROG)
     check_memory(scenarios, args.seeds, args.workers)
 
     started = _dt.datetime.now(_dt.timezone.utc)
@@ -431,6 +412,7 @@ def _evaluate(args: argparse.Namespace, stopper: Any) -> int:
                 raise
             status, interrupted = stop.status, stop
     n_runs = sum(len(sc.runs) for sc in scenarios)
+    print_failures(results, PROG)
     try:
         with stopper.deferred():  # the files are written whole, then a signal takes effect
             scenarios, claims = _write(

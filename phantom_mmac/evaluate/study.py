@@ -11,8 +11,11 @@
           - {label: cac, policy: cac}
           - {label: mm_instant forgetting=1/s, policy: mm_instant, overrides: {forgetting: 1.0}}
 
-Every key, its type, default and meaning: :mod:`phantom_mmac.schemas.study` (``phantom-mmac
-schema study``) and docs/studies.md. The file is parsed with ``yaml.safe_load`` (no code runs).
+A run names its policy by exactly one of ``policy`` (a built-in name or a learned agent, as
+``--policy``), ``factory: module:callable`` or ``sb3: ALGO:PATH`` (resolved by
+:mod:`~phantom_mmac.evaluate.policy_sources`, as ``--policy`` resolves them). Every key, its
+type, default and meaning: :mod:`phantom_mmac.schemas.study` (``phantom-mmac schema study``)
+and docs/studies.md. The file is parsed with ``yaml.safe_load`` (no code runs).
 :func:`load_study` checks everything before anything runs — the file against the schema, then
 the env (built once per scenario, reset once per run with that run's options), each fixed
 policy (built once with its overrides) and that names and labels are unique — and reports the
@@ -47,6 +50,7 @@ from phantom_mmac.evaluate.policy_sources import (
     SB3_PREFIX,
     PolicySource,
     PolicySpecError,
+    checked_policy,
     resolve,
 )
 from phantom_mmac.evaluate.scenarios import (
@@ -58,7 +62,7 @@ from phantom_mmac.evaluate.scenarios import (
 )
 from phantom_mmac.policies.registry import ACCEPTED_OVERRIDES, make_policy
 from phantom_mmac.schemas.errors import BAD_VALUE, Loc, culprit, line, validated
-from phantom_mmac.schemas.study import Run, ScenarioEntry, StudyFile
+from phantom_mmac.schemas.study import POLICY_KEYS, Run, ScenarioEntry, StudyFile
 
 #: the keys of a scenario (Scenario's fields, in the order the files are written in)
 SCENARIO_KEYS: tuple[str, ...] = tuple(ScenarioEntry.model_fields)
@@ -106,14 +110,24 @@ def _default_label(source: PolicySource) -> str:
 
 
 def _run(at: Loc, entry: Run) -> PolicyRun:
-    """One run, its policy resolved (a model path that is there) but not built."""
-    spec = entry.policy if isinstance(entry.policy, str) else entry.policy.spec
+    """One run, its policy resolved (a model path that is there) but not built: ``policy`` as
+    ``--policy`` takes it, ``factory`` as ``module:callable``, ``sb3`` as ``sb3:ALGO:PATH``."""
+    (key,) = (k for k in POLICY_KEYS if k in entry.model_fields_set)  # the schema: just one
+    value = getattr(entry, key)
+    spec = f"{SB3_PREFIX}:{value}" if key == "sb3" else value
     try:
         source = resolve(spec)
     except PolicySpecError as err:
-        raise _Refused((*at, "policy"), err.cause) from None
+        raise _Refused((*at, key), err.cause) from None
+    if key == "factory" and source.kind != IMPORTED:  # e.g. a learned agent: policy's
+        raise _Refused(
+            (*at, key),
+            f"expected module:callable (a policy object or a zero-argument factory), got "
+            f"{value!r}; a built-in name or learned agent goes under policy",
+        )
     if entry.overrides and source.kind != BUILT_IN:
-        raise _Refused((*at, "overrides"), "only a fixed controller by name takes overrides")
+        taker = "a learned agent" if key == "policy" else f"a {key} policy"
+        raise _Refused((*at, "overrides"), f"{taker} takes no overrides")
     run = source.run(entry.label or _default_label(source))
     # overrides as written: no default added (--policy computed_torque adds the nominal θ)
     return dataclasses.replace(run, overrides=entry.overrides, env_options=entry.env_options)
@@ -166,10 +180,18 @@ def _check_options(at: Loc, j: int, sc: Scenario, env: Any) -> None:
         raise _Refused(_under(where, key), str(err)) from None
 
 
-def _check_policy(at: Loc, run: PolicyRun, dt: float) -> None:
-    """Build the fixed policy of ``run`` once (a learned agent or a policy from anywhere:
-    evaluate checks it before any episode)."""
-    if run.model_path is not None or run.factory is not None:
+def _check_policy(at: Loc, run: PolicyRun, sc: Scenario, dt: float) -> None:
+    """Build the policy of ``run`` once: a fixed one with its overrides, a ``factory`` or
+    ``sb3`` one checked against the scenario's env too (learned agents: evaluate checks their
+    files)."""
+    if isinstance(run.factory, PolicySource):
+        key = "sb3" if run.factory.kind == SB3 else "factory"
+        try:
+            checked_policy(run.factory, sc.env_id, sc.env_kwargs)
+        except PolicySpecError as err:
+            raise _Refused((*at, key), err.cause) from None
+        return
+    if run.model_path is not None:
         return
     accepted = ACCEPTED_OVERRIDES[run.policy]
     unknown = [k for k in run.overrides if k not in accepted]
@@ -200,7 +222,7 @@ def _scenario(at: Loc, entry: ScenarioEntry) -> Scenario:
         try:
             for j, run in enumerate(runs):  # in the file's order: options, then the policy
                 _check_options(at, j, sc, env)
-                _check_policy((*at, "runs", j), run, env.dt)
+                _check_policy((*at, "runs", j), run, sc, env.dt)
         finally:
             env.close()
     return sc
@@ -255,23 +277,24 @@ def select(
 # --------------------------------------------------------------------------------------------
 # The inverse: scenarios as study files.
 # --------------------------------------------------------------------------------------------
-def _policy_entry(run: PolicyRun) -> str | dict[str, str]:
-    """The ``policy`` of ``run`` as a study writes it; ValueError if it has no study form."""
-    if run.factory is None:
-        policy = run.policy if run.model_path is None else f"{run.policy}:{run.model_path}"
-        if run.model_path is None or not run.overrides:
-            return policy
-    elif isinstance(run.factory, PolicySource) and not run.overrides:
+def _policy_entry(run: PolicyRun) -> tuple[str, str]:
+    """(key, value) naming the policy of ``run`` in a study; ValueError for a run no study
+    names (a learned agent or plug-in with overrides, a policy object or entry point)."""
+    if run.factory is None and (run.model_path is None or not run.overrides):
+        return "policy", run.policy if run.model_path is None else f"{run.policy}:{run.model_path}"
+    if isinstance(run.factory, PolicySource) and not run.overrides:
         if run.factory.kind == IMPORTED:
-            return {"factory": run.factory.spec}
+            return "factory", run.factory.spec
         if run.factory.kind == SB3:
-            return {SB3_PREFIX: run.factory.spec.removeprefix(f"{SB3_PREFIX}:")}
+            return "sb3", run.factory.spec.split(":", 1)[1]
     raise ValueError(f"run {run.label!r}: its policy with these overrides has no study form")
 
 
 def run_dict(run: PolicyRun) -> dict[str, Any]:
-    """``run`` as its study mapping (empty overrides and options left out)."""
-    out: dict[str, Any] = {"label": run.label, "policy": _policy_entry(run)}
+    """``run`` as its study mapping (empty overrides and options left out); ValueError for a
+    run no study names (:func:`_policy_entry`)."""
+    key, value = _policy_entry(run)
+    out: dict[str, Any] = {"label": run.label, key: value}
     for key in ("overrides", "env_options"):
         if getattr(run, key):
             out[key] = jsonable(getattr(run, key))

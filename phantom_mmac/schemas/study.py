@@ -4,7 +4,8 @@ with its runs.
 
 What the models check is what the file says on its own. The env's arguments and reset options
 and a controller's overrides are checked by the env and the controller themselves (the env
-built and reset, the controller built once), and that labels and names are unique, by
+built and reset, the controller built once), a ``factory`` or ``sb3`` policy by being built
+and checked against the scenario's env, and that labels and names are unique, by
 :func:`phantom_mmac.evaluate.study.parse_study` after them.
 """
 
@@ -51,60 +52,23 @@ ResetOptions = Annotated[
 ]
 
 
-class PolicyMapping(FileModel):
-    """A policy named by its kind: exactly one of these keys."""
-
-    model_config = ConfigDict(json_schema_extra={"minProperties": 1, "maxProperties": 1})
-
-    factory: str = Field(
-        None,
-        pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$",
-        description="module:callable: an importable policy object (SB3's predict), or a "
-        "zero-argument callable returning one",
-    )
-    sb3: str = Field(
-        None,
-        pattern=rf"^({'|'.join(CONFIGS)}):.+$",
-        description="ALGO:PATH: a plain Stable-Baselines3 zip on the torque env",
-    )
-    residual: str = Field(None, min_length=1, description="PATH of a learned residual agent")
-    switching: str = Field(None, min_length=1, description="PATH of a learned switching agent")
-    zoo: str = Field(None, min_length=1, description="FOLDER of an rl-zoo3 run")
-
-    @model_validator(mode="after")
-    def _exactly_one(self) -> PolicyMapping:
-        if len(self.model_fields_set) != 1:
-            keys = ", ".join(type(self).model_fields)
-            raise PydanticCustomError("one_policy", "give exactly one of {keys}", {"keys": keys})
-        return self
-
-    @property
-    def spec(self) -> str:
-        """The policy as ``evaluate --policy`` (and ``policy_sources.resolve``) names it."""
-        (kind,) = self.model_fields_set
-        value = getattr(self, kind)
-        return value if kind == "factory" else f"{kind}:{value}"
-
-
 def _policy_form(value: Any) -> str:
-    """The member of :data:`Policy` ``value`` is: a mapping, a learned agent's KIND:PATH (a
-    controller's name has no colon), else a name."""
-    if isinstance(value, dict):
-        return "mapping"
+    """The member of :data:`Policy` ``value`` is: a learned agent's KIND:PATH (a controller's
+    name has no colon), else a name."""
     return "path" if isinstance(value, str) and ":" in value else "name"
 
 
 Policy = Annotated[
     Annotated[Literal[POLICY_NAMES], Tag("name")]  # type: ignore[valid-type]
-    | Annotated[str, Field(pattern=rf"^({'|'.join(LEARNED_KINDS)}):.+$"), Tag("path")]
-    | Annotated[PolicyMapping, Tag("mapping")],
+    | Annotated[str, Field(pattern=rf"^({'|'.join(LEARNED_KINDS)}):.+$"), Tag("path")],
     Discriminator(_policy_form),
     Field(
-        description="a fixed controller by name, a learned agent KIND:PATH (as --policy "
-        "takes them), or a mapping {factory: module:callable}, {sb3: ALGO:PATH}, "
-        "{residual|switching: PATH}, {zoo: FOLDER}"
+        description="a fixed controller by name or a learned agent KIND:PATH, as --policy "
+        "takes them (" + "|".join(LEARNED_KINDS) + ")"
     ),
 ]
+#: a run names its policy by exactly one of these keys
+POLICY_KEYS: tuple[str, ...] = ("policy", "factory", "sb3")
 
 
 def _set_by_evaluate(key: str) -> str:
@@ -118,7 +82,12 @@ def _set_by_evaluate(key: str) -> str:
 
 
 class Run(FileModel):
-    """One run of a scenario: a policy, its label and settings, options of its own."""
+    """One run of a scenario: a policy (by exactly one of policy, factory, sb3), its label and
+    settings, options of its own."""
+
+    model_config = ConfigDict(
+        json_schema_extra={"oneOf": [{"required": [key]} for key in POLICY_KEYS]}
+    )
 
     label: str = Field(
         None,
@@ -126,7 +95,20 @@ class Run(FileModel):
         description="the run's name in tables and figures, unique in its scenario; default: "
         "what --policy calls it (the controller's name, kind:<file stem> for an agent)",
     )
-    policy: Policy
+    policy: Policy = None
+    factory: str = Field(
+        None,
+        pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$",
+        description="module:callable: an importable policy object (SB3's predict), or a "
+        "zero-argument callable returning one; checked against the scenario's env",
+    )
+    sb3: str = Field(
+        None,
+        pattern=r"^[^:]+:.+$",
+        description="ALGO:PATH: a plain Stable-Baselines3 zip on the torque env, ALGO one of "
+        + ", ".join(CONFIGS)
+        + " in any case; checked against the scenario's env",
+    )
     overrides: dict[str, Any] = Field(
         {},
         description="a fixed controller's settings as written, checked by make_policy (keys: "
@@ -135,6 +117,17 @@ class Run(FileModel):
     env_options: ResetOptions = Field(
         {}, description="reset options of this run only, on top of the scenario's"
     )
+
+    @model_validator(mode="after")
+    def _one_policy(self) -> Run:
+        given = [key for key in POLICY_KEYS if key in self.model_fields_set]
+        if len(given) != 1:
+            raise PydanticCustomError(
+                "one_policy",
+                "needs exactly one of {keys}; it has {given}",
+                {"keys": ", ".join(POLICY_KEYS), "given": ", ".join(given) or "none"},
+            )
+        return self
 
 
 class ScenarioEntry(FileModel):
