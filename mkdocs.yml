@@ -66,6 +66,7 @@ nav:
       # tutorials/*.md and leaderboard.md: placeholders here, the pages come from their branches
       - "Tutorial: your own controller": tutorials/own_controller.md
       - "Tutorial: your own agent": tutorials/own_agent.md
+      - The benchmark track: benchmark_track.md
       - The leaderboard: leaderboard.md
   - Evaluation:
       - The paper's claims: claims.md

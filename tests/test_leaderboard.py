@@ -198,6 +198,12 @@ def _table(markdown: str, heading: str) -> list[list[str]]:
     return [[c.strip() for c in line.strip("|").split("|")] for line in rows[2:]]
 
 
+def _words(change: float) -> str:
+    """The page's wording of a relative change, written out here: its size to one decimal and
+    its direction."""
+    return f"{abs(change) * 100:.1f} % {'lower' if change < 0 else 'higher'}"
+
+
 def test_the_page_shows_the_jsons_numbers(tiny):
     doc, markdown = tiny
     assert markdown == leaderboard.leaderboard_markdown(doc)  # the page is the JSON's
@@ -207,12 +213,12 @@ def test_the_page_shows_the_jsons_numbers(tiny):
         if row["policy"] == "cac":
             assert cells[2] == "reference"
             continue
-        assert cells[2] == f"{row['mean_relative'] * 100:+.1f} %"
+        assert cells[2] == _words(row["mean_relative"])
         for cell, s in zip(cells[4:], doc["scenarios"].values(), strict=True):
             vs = s["policies"][row["policy"]]["vs_reference"]
             lo, hi = vs["ci"]
             text = (
-                f"{vs['mean_relative'] * 100:+.1f} % [{lo * 100:+.1f} %, {hi * 100:+.1f} %], "
+                f"{_words(vs['mean_relative'])} [{_words(lo)} to {_words(hi)}], "
                 f"p = {vs['p_value']:.2g}"
             )
             assert cell == (text if vs["verdict"] == "not distinguishable" else f"**{text}**")
