@@ -6,6 +6,12 @@ from __future__ import annotations
 import numpy as np
 
 from phantom_mmac.envs.observation import Q_DES, Q_ENC
+from phantom_mmac.evaluate.policy_sources import CHECK_STEPS
+
+# the control step of an episode from which the failing plug-ins fail: past the episodes of
+# the contract check every plug-in passes first, so that they fail mid-run, as a plug-in that
+# keeps the contract on short episodes can
+FAIL_STEP = CHECK_STEPS + 5
 
 
 class Spring:
@@ -27,29 +33,51 @@ def stiff_spring() -> Spring:
 
 
 class FailsAtStep(Spring):
-    """Raises from its 6th call on (step 5 of the first batch)."""
+    """Raises from step ``FAIL_STEP`` of an episode on (counted from its episode_start)."""
+
+    stateful = True
 
     def __init__(self) -> None:
         super().__init__()
-        self.calls = 0
+        self.steps = 0
+
+    def _count(self, episode_start) -> int:
+        if episode_start is not None and np.any(episode_start):
+            self.steps = 0
+        self.steps += 1
+        return self.steps
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        self.calls += 1
-        if self.calls > 5:
+        if self._count(episode_start) > FAIL_STEP:
             raise RuntimeError("the plug-in broke\nsecond line")
         return super().predict(obs, state)
 
 
 class NaNForEnv1(FailsAtStep):
-    """A NaN torque for env 1 of the batch from step 5 on."""
+    """A NaN torque for env 1 of the batch from step ``FAIL_STEP`` of an episode on."""
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        self.calls += 1
         tau, state = Spring.predict(self, obs, state)
-        if self.calls > 5:
-            tau = tau.copy()
+        if self._count(episode_start) > FAIL_STEP:
+            tau = np.array(tau, dtype=float)
             tau[1, 0] = np.nan
         return tau, state
+
+
+class KeepsState(Spring):
+    """An integral term that an episode_start does not clear: breaks the contract's
+    episode_start rule (its second episode starts with the first one's integral)."""
+
+    stateful = True
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.integral = 0.0
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        tau, state = super().predict(obs, state)
+        self.integral = self.integral + 0.1 * tau
+        return tau + self.integral, state
 
 
 def raising_factory():

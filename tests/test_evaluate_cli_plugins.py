@@ -17,7 +17,7 @@ from phantom_mmac.evaluate.metrics import aggregate
 
 ERROR = "phantom-mmac evaluate: error: "
 SCENARIO = ["--scenario", "paper_state_feedback"]
-DURATION = 0.25  # s: 50 control steps, enough for the five-step failures of byo_plugins
+DURATION = 0.25  # s: 50 control steps, past byo_plugins.FAIL_STEP
 
 
 def _evaluate(out: Path, *policies: str, seeds: str = "2") -> tuple[int, dict | None]:
@@ -82,6 +82,19 @@ def test_a_bad_plugin_is_one_line_naming_the_value_before_any_episode(
     assert not (tmp_path / "out").exists()
 
 
+def test_a_plugin_breaking_the_contract_is_refused_before_any_episode(tmp_path, capsys):
+    """check_policy runs on every plug-in first: KeepsState carries its integral into the next
+    episode, which the episode_start rule catches (its replay on a fresh copy differs)."""
+    rc, _ = _evaluate(tmp_path / "out", "pd", "k=byo_plugins:KeepsState")
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and not (tmp_path / "out").exists()
+    assert err.startswith(
+        f"{ERROR}--policy k=byo_plugins:KeepsState: breaks the policy contract: episode_start: "
+        "episode 2 (restarted by episode_start) against a fresh copy: env 0's torque at step 0 "
+        "differs by "
+    )
+
+
 def test_the_labelled_classic_errors_keep_their_cause(tmp_path, capsys):
     _evaluate(tmp_path / "out", "c=cac:/etc/hostname")
     assert capsys.readouterr().err == (
@@ -127,7 +140,7 @@ def test_a_plugin_failing_mid_run_ends_only_its_own_runs(tmp_path, capsys):
 
 
 def test_a_plugin_with_nan_torques_ends_only_those_episodes(tmp_path, capsys):
-    """NaNForEnv1 returns a NaN torque for env 1 of its batch from step 5 on: that episode
+    """NaNForEnv1 returns a NaN torque for env 1 of its batch from step FAIL_STEP on: that episode
     ends (controller_non_finite), its other episode and the other policy run whole."""
     rc, summary = _evaluate(tmp_path, "pd", "nan=byo_plugins:NaNForEnv1", seeds="3")
     assert rc == 0

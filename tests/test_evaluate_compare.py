@@ -16,7 +16,7 @@ from phantom_mmac.evaluate.report import SCHEMA_PATH
 from phantom_mmac.evaluate.scenarios import RANDOMIZED, default_run
 from phantom_mmac.evaluate.statistics import compare_paired
 
-DURATION = 0.1  # s: 20 control steps
+DURATION = 0.25  # s: 50 control steps, past byo_plugins.FAIL_STEP
 SEEDS = 3
 SHORT = dataclasses.replace(RANDOMIZED, duration=DURATION)
 
@@ -132,7 +132,7 @@ def test_a_policy_that_fails_mid_run_ends_only_its_own_episodes():
     assert both.result("nan").termination_reasons == ["", "controller_non_finite", ""]
     assert both.failures == {"raises": reason, "nan": "controller_non_finite"}
     np.testing.assert_array_equal(both.result("raises").metrics["diverged"], np.ones(seeds))
-    # five steps played before the failure: their samples count, the rest do not
+    # the steps played before the failure: their samples count, the rest do not
     runs = {"raises": both.result("raises"), "spring": both.result("spring")}
     assert np.all(runs["raises"].metrics["effort"] < runs["spring"].metrics["effort"])
     assert np.isfinite(runs["raises"].metrics["rms_error_norm"]).all()

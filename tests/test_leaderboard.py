@@ -22,7 +22,7 @@ from phantom_mmac.pretrained import PRETRAINED_DIR
 REPO = Path(__file__).resolve().parents[1]
 ERROR = "phantom-mmac leaderboard: error: "
 SEEDS = 2
-DURATION = 0.25  # s: 50 control steps (the five-step failure of byo_plugins fits)
+DURATION = 0.25  # s: 50 control steps, past byo_plugins.FAIL_STEP
 # the bad-argument tests' shipped policies (nothing plays)
 SHIPPED = {"pd": "pd", "cac": "cac"}
 # the tiny leaderboard: --no-shipped with two built-ins and three plug-ins (two failing

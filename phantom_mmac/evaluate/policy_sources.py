@@ -31,6 +31,7 @@ cause; :func:`checked_policy` finds them before any episode.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import importlib
 import importlib.metadata
@@ -46,7 +47,7 @@ import gymnasium as gym
 import numpy as np
 
 from phantom_mmac.evaluate.scenarios import LEARNED_KINDS, PolicyRun, default_run
-from phantom_mmac.policies.contract import is_policy
+from phantom_mmac.policies.contract import PolicyContractError, check_policy, is_policy
 from phantom_mmac.policies.registry import POLICY_DESCRIPTIONS, POLICY_NAMES
 
 ENTRY_POINT_GROUP = "phantom_mmac.policies"
@@ -68,6 +69,10 @@ SPEC_FORMS: dict[str, str] = {
     "module:attr": "an importable policy object, or a zero-argument callable returning one",
 }
 
+
+# control steps of each contract-check episode (0.2 s): enough to see state kept across an
+# episode_start and a batch that differs from its envs alone, cheap before every run
+CHECK_STEPS = 40
 
 class PolicySpecError(ValueError):
     """A policy that cannot be used: ``spec`` what was named, ``cause`` why (one line)."""
@@ -302,15 +307,21 @@ def _same_box(a: Any, b: Any) -> bool:
 def checked_policy(
     source: PolicySource, env_id: str, env_kwargs: Mapping[str, Any] | None = None
 ) -> Any:
-    """Build ``source`` once (a given policy object is taken as is) and check it against the
-    spaces of ``env_id`` (with ``env_kwargs``): the policy, or a PolicySpecError before any
-    episode."""
+    """Build ``source`` once (a given policy object is taken as is), check it against the
+    spaces of ``env_id`` (with ``env_kwargs``), then its contract with
+    :func:`~phantom_mmac.policies.contract.check_policy` (short episodes of randomized plants,
+    on fresh copies: a factory's new builds, a given object's deep copies, so its own state is
+    untouched): the policy, or a PolicySpecError before any episode."""
     policy = source()
     env = gym.make(env_id, **dict(env_kwargs or {}))
     try:
         check_spaces(policy, env, source.spec)
     finally:
         env.close()
+    try:
+        check_policy(source if source.kind != GIVEN else copy.deepcopy(policy), steps=CHECK_STEPS)
+    except (PolicySpecError, PolicyContractError) as err:
+        raise PolicySpecError(source.spec, f"breaks the policy contract: {err}") from None
     return policy
 
 

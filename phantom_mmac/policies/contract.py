@@ -38,10 +38,12 @@ from phantom_mmac.policies.presets import CONTROL_PERIOD
 
 # every env of the batch its own plant, so that the batch check compares different episodes
 DEFAULT_ENV_ID = "PhantomTrackingRandomized-v1"
-# Batch and single-env torques may differ by a float32 network's blocked sums (a few ulps of
-# float32), never by more than this: far below the encoder's resolution in torque terms.
+# Batch and single-env torques may differ by a float32 network's blocked sums: a few ulps of
+# float32 (eps 1.2e-7) of the torque scale (τ_max ≈ 0.4 N·m) where an output is near 0, so
+# atol ≈ 2 · 1.2e-7 · 0.4; far below the encoder's resolution in torque terms (K_P · one count
+# ≈ 1e-4 N·m). A stateful float64 controller that breaks a rule differs by far more.
 DEFAULT_RTOL = 1e-6
-DEFAULT_ATOL = 1e-9  # N·m
+DEFAULT_ATOL = 1e-7  # N·m
 
 
 class PolicyContractError(ValueError):
