@@ -87,7 +87,8 @@ def test_own_controller(tmp_path):
     assert set(runs["payload_step_mine"]) == {"cac", "mine"}  # section 5
     # section 4: the table, then the sentence
     assert outputs[2].startswith("| run | RMS ‖e‖ [rad] |")
-    said = r"^mine: (not distinguishable from cac's: [+-]|[\d.]+ % (lower|higher) than cac's )"
+    change = r"([\d.]+ % (lower|higher)|equal)"
+    said = rf"^mine: (not distinguishable from cac's: {change} \[|{change} than cac's \[)"
     assert re.search(said, outputs[2], re.MULTILINE), outputs[2]
     board = json.loads((tmp_path / "results" / "board.json").read_text())  # section 6
     assert set(board["configuration"]["policies"]) == {"cac", "mine"}
