@@ -186,10 +186,15 @@ def _actuate(
                 tau_sat = 0.0  # nothing has reached the motors yet
         tau_out[n, j] = tau_sat
     # parameter changes take effect at the first control period starting at/after t_switch
+    # element by element: a slice assignment compiles numba's shape-mismatch error message,
+    # string formatting that was a fifth of a single env's cold compile
     while sched_next[n] < n_sched and t[n] + 1e-12 >= sched_t[n, sched_next[n]]:
-        theta[n, :] = sched_theta[n, sched_next[n], :]
-        visc[n, :] = sched_visc[n, sched_next[n], :]
-        coul[n, :] = sched_coul[n, sched_next[n], :]
+        k = sched_next[n]
+        for p in range(8):
+            theta[n, p] = sched_theta[n, k, p]
+        for j in range(3):
+            visc[n, j] = sched_visc[n, k, j]
+            coul[n, j] = sched_coul[n, k, j]
         sched_next[n] += 1
 
 
