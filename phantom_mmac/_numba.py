@@ -13,6 +13,14 @@ import numba as nb
 # the same to the bit on every IEEE-754 machine, with or without FMA or wide vectors.
 JIT = {"cache": True, "nogil": True, "fastmath": False}
 
+# A small function called in a loop: compiled once and inlined by LLVM into every caller, so a
+# loop over lanes that calls it still becomes packed code. numba's own inline="always" instead
+# copies the callee's IR into each call site and types it again there, the slowest part of a
+# cold compile (a second per inlined sincos). The numpy error model: no zero-division branch
+# (these functions' divisors are nonzero by construction), named here because a function
+# compiled for a caller would otherwise inherit the caller's.
+INLINE_JIT = {**JIT, "forceinline": True, "error_model": "numpy"}
+
 PARALLEL_MIN_BATCH = 256  # envs; below this, thread hand-off costs more than it saves
 
 

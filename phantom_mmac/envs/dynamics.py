@@ -96,8 +96,7 @@ def _coriolis_into(q, dq, th, out):
     out[2, 2] = 0.0
 
 
-# Called, not inlined: the branch-free sin and cos cost LLVM about a second per inlined copy,
-# and every kernel of M, C and the regressors would carry three.
+# Called, not inlined: every kernel of M, C and the regressors would carry three sincos.
 @nb.njit(**JIT)
 def _regressor_trig(q):
     """The sines and cosines the regressor needs: (sin q2, cos q2, sin q3, cos q3,

@@ -5,8 +5,9 @@ not from the platform's libm, whose results differ between libraries, versions a
 ulp here and there: written as additions, multiplications, divisions, comparisons and two bit
 casts, each rounded once (numba compiles without fast-math, so nothing is reordered or fused
 into an FMA), these give one result everywhere (tests/test_reproducibility.py compiles them for
-a CPU without FMA or AVX and compares). They are inlined into their caller and contain no
-branch and no call, so a loop over lanes of envs that calls them becomes packed (ymm/zmm) code.
+a CPU without FMA or AVX and compares). They contain no branch and no call, and LLVM inlines
+them into their caller (``INLINE_JIT``), so a loop over lanes of envs that calls them becomes
+packed (ymm/zmm) code.
 
 Accuracy, measured against exact values (mpmath) and NumPy in tests/test_portable_math.py:
 
@@ -37,7 +38,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from phantom_mmac._numba import JIT
+from phantom_mmac._numba import INLINE_JIT, JIT
 
 # fdlibm's π/2 in 33-bit pieces (pio2_k exact times any |n| < 2²⁰) and their tails
 _INV_PIO2 = float.fromhex("0x1.45f306dc9c883p-1")
@@ -143,7 +144,7 @@ def _kernel_cos(x, y):
     return w + (((1.0 - w) - hz) + (z * r - x * y))
 
 
-@nb.njit(inline="always", **JIT)
+@nb.njit(**INLINE_JIT)
 def sincos(x):
     """(sin x, cos x) for x [rad], one shared reduction; NaN beyond ±:data:`SINCOS_MAX`."""
     inside = abs(x) <= SINCOS_MAX  # False for ±inf and NaN
@@ -188,7 +189,7 @@ def _expm1_reduced(r):
     return r + (r * r) * p
 
 
-@nb.njit(inline="always", **JIT)
+@nb.njit(**INLINE_JIT)
 def tanh(x):
     """tanh x for any float x (±1 beyond ±:data:`TANH_SATURATION`, NaN for NaN)."""
     a = abs(x)
