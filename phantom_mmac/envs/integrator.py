@@ -37,18 +37,6 @@ from phantom_mmac.envs.lane_block import (
 )
 
 
-@nb.njit(inline="always", **LANE_JIT)
-def _at(block, field, b):
-    """Field ``field`` of lane b (:mod:`.lane_block`)."""
-    return block[field * LANES + b]
-
-
-@nb.njit(inline="always", **LANE_JIT)
-def _set(block, field, b, value):
-    """Field ``field`` of lane b := ``value``."""
-    block[field * LANES + b] = value
-
-
 # Compiled once, as a function of its own, and called by every kernel that integrates (one call
 # per block): inlined into each of them, it would be compiled once per caller.
 @nb.njit(**LANE_JIT)
@@ -61,38 +49,41 @@ def rk4_lanes(block, v_eps, dt, n_sub):
     Y, W) and a packed loop over the lanes that adds its result to the sums S (accelerations)
     and P (velocities), weights 1 2 2 1, and sets the next stage's Y and W."""
     h = dt / n_sub
+    # each field's row of the block (field f of lane b is block[f * LANES + b]), indexed
+    # directly: a small accessor function per read and write cost more to compile than the rest
+    x1, x2, y1, y2 = X1 * LANES, X2 * LANES, Y1 * LANES, Y2 * LANES
     for _ in range(n_sub):
         for b in range(LANES):  # k1 at the sub-step's start
-            _set(block, Y1, b, _at(block, X1, b))
-            _set(block, Y2, b, _at(block, X2, b))
+            block[y1 + b] = block[x1 + b]
+            block[y2 + b] = block[x2 + b]
             for j in range(3):
-                _set(block, W + j, b, _at(block, V0 + j, b))
+                block[(W + j) * LANES + b] = block[(V0 + j) * LANES + b]
         accel_lanes(block, v_eps)
         for b in range(LANES):  # k2's point: half a step on with k1
             for j in range(3):
-                _set(block, S + j, b, _at(block, A + j, b))
-                _set(block, P + j, b, _at(block, V0 + j, b))
-            _set(block, Y1, b, _at(block, X1, b) + 0.5 * h * _at(block, V1, b))
-            _set(block, Y2, b, _at(block, X2, b) + 0.5 * h * _at(block, V2, b))
-            for j in range(3):
-                _set(block, W + j, b, _at(block, V0 + j, b) + 0.5 * h * _at(block, A + j, b))
+                v, acc = block[(V0 + j) * LANES + b], block[(A + j) * LANES + b]
+                block[(S + j) * LANES + b] = acc
+                block[(P + j) * LANES + b] = v
+                block[(W + j) * LANES + b] = v + 0.5 * h * acc
+            block[y1 + b] = block[x1 + b] + 0.5 * h * block[V1 * LANES + b]
+            block[y2 + b] = block[x2 + b] + 0.5 * h * block[V2 * LANES + b]
         for step in (0.5 * h, h):  # k2, then k3; the next point half a step, then a step on
             accel_lanes(block, v_eps)
             for b in range(LANES):
+                block[y1 + b] = block[x1 + b] + step * block[(W + 1) * LANES + b]
+                block[y2 + b] = block[x2 + b] + step * block[(W + 2) * LANES + b]
                 for j in range(3):
-                    _set(block, P + j, b, _at(block, P + j, b) + 2.0 * _at(block, W + j, b))
-                    _set(block, S + j, b, _at(block, S + j, b) + 2.0 * _at(block, A + j, b))
-                _set(block, Y1, b, _at(block, X1, b) + step * _at(block, W + 1, b))
-                _set(block, Y2, b, _at(block, X2, b) + step * _at(block, W + 2, b))
-                for j in range(3):
-                    _set(block, W + j, b, _at(block, V0 + j, b) + step * _at(block, A + j, b))
+                    w, acc = block[(W + j) * LANES + b], block[(A + j) * LANES + b]
+                    block[(P + j) * LANES + b] += 2.0 * w
+                    block[(S + j) * LANES + b] += 2.0 * acc
+                    block[(W + j) * LANES + b] = block[(V0 + j) * LANES + b] + step * acc
         accel_lanes(block, v_eps)  # k4
         for b in range(LANES):
             for j in range(3):
-                _set(block, X0 + j, b, _at(block, X0 + j, b)
-                     + h / 6.0 * (_at(block, P + j, b) + _at(block, W + j, b)))  # fmt: skip
-                _set(block, V0 + j, b, _at(block, V0 + j, b)
-                     + h / 6.0 * (_at(block, S + j, b) + _at(block, A + j, b)))  # fmt: skip
+                p, w = block[(P + j) * LANES + b], block[(W + j) * LANES + b]
+                s, acc = block[(S + j) * LANES + b], block[(A + j) * LANES + b]
+                block[(X0 + j) * LANES + b] += h / 6.0 * (p + w)
+                block[(V0 + j) * LANES + b] += h / 6.0 * (s + acc)
 
 
 def _period_py(q, dq, tau, th, visc, coul, v_eps, dt, n_sub, q_out, dq_out):
