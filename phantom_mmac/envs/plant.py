@@ -12,12 +12,11 @@ from __future__ import annotations
 import dataclasses
 import math
 from numbers import Real
-from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
-from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, bind_entry, start_threads, variant
+from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, start_threads, variant
 from phantom_mmac.envs.integrator import rk4_lanes
 from phantom_mmac.envs.kinematics import (
     COUPLING_MAX_Q2_MINUS_Q3,
@@ -107,11 +106,9 @@ class PlantConfig:
         check("max_limit_excess", self.max_limit_excess > 0, "> 0 rad")
 
 
-# The plant step's arguments, grouped and named. The compiled step is handed the per-env data
-# as a few buffers (:class:`PlantBatch`'s arrays are views into them) and makes the records on
-# entry, as views: numba's dispatcher costs about 0.1 µs per array argument, 19 arrays cost a
-# single env about 1.5 µs per step more than these 9 (docs/architecture.md, "Kernels take named
-# records").
+# The plant step's per-env data in a few buffers (:class:`PlantBatch`'s named arrays are views
+# into them), the columns named here: numba's dispatcher costs about 0.1 µs per array argument,
+# 19 arrays cost a single env about 1.5 µs per step more than these 9.
 # per-env floats (n, P_COLS): θ (8), viscous (3), Coulomb (3), disturbance (3), t
 P_THETA, P_VISCOUS, P_COULOMB, P_DISTURBANCE, P_T, P_COLS = 0, 8, 11, 14, 17, 18
 # per-env integers (n, I_COLS): control periods so far, next schedule entry, delay [samples]
@@ -120,51 +117,6 @@ I_STEPS, I_SCHED_NEXT, I_DELAY, I_COLS = 0, 1, 2, 3
 S_T, S_THETA, S_VISCOUS, S_COULOMB, S_COLS = 0, 1, 9, 12, 15
 # constants (L_COLS,): τ_max (3), joint limits (8), Coulomb width, dt, max speed, max excess
 L_TAU_MAX, L_JOINT, L_VEPS, L_DT, L_SPEED, L_EXCESS, L_COLS = 0, 3, 11, 12, 13, 14, 15
-
-
-class PlantState(NamedTuple):
-    """What one control period changes, per env (in/out of the plant step)."""
-
-    q: np.ndarray  # (n, 3) joint angles [rad]
-    dq: np.ndarray  # (n, 3) joint velocities [rad/s]
-    t: np.ndarray  # (n,) time [s] = steps · dt
-    steps: np.ndarray  # (n,) int64 control periods since the episode start
-    theta: np.ndarray  # (n, 8) plant θ in effect (the schedule replaces it)
-    viscous: np.ndarray  # (n, 3) viscous friction [N·m·s/rad] in effect
-    coulomb: np.ndarray  # (n, 3) Coulomb friction [N·m] in effect
-    sched_next: np.ndarray  # (n,) int64 the next schedule entry to apply
-    delay_buf: np.ndarray  # (n, max_delay + 1, 3) ring of saturated torques [N·m]
-
-
-class PlantEpisode(NamedTuple):
-    """What an episode fixes, per env (:meth:`PlantBatch.load`; read by the plant step)."""
-
-    delay: np.ndarray  # (n,) int64 actuation delay [samples]
-    disturbance: np.ndarray  # (n, 3) external torque [N·m], added after saturation
-    sched_t: np.ndarray  # (n, K) switch times [s] of the payload/friction schedule, inf-padded
-    sched_theta: np.ndarray  # (n, K, 8) θ from sched_t[:, k] on
-    sched_viscous: np.ndarray  # (n, K, 3) viscous friction [N·m·s/rad] from sched_t[:, k] on
-    sched_coulomb: np.ndarray  # (n, K, 3) Coulomb friction [N·m] from sched_t[:, k] on
-
-
-class PlantLimits(NamedTuple):
-    """The hardware's and the integration's constants (from :class:`PlantConfig`)."""
-
-    tau_max: np.ndarray  # (3,) torque saturation [N·m]
-    coulomb_velocity: float  # [rad/s] width of the smooth Coulomb term
-    dt: float  # control period [s]
-    n_substeps: int  # RK4 sub-steps per period
-    joint_limits: np.ndarray  # (8,) lower (3), upper (3) [rad], q2 − q3 max, q3 − q2 max [rad]
-    max_speed: float  # [rad/s] beyond this: RUNAWAY_SPEED
-    max_limit_excess: float  # [rad] beyond the joint/coupling limits: JOINT_LIMIT
-
-
-class PlantOutput(NamedTuple):
-    """What the plant step returns, per env."""
-
-    tau_applied: np.ndarray  # (n, 3) the torque that acted [N·m] (saturated, delayed)
-    theta_used: np.ndarray  # (n, 8) the plant θ during the period (SI)
-    code: np.ndarray  # (n,) int8 OK or a key of TERMINATION_REASONS
 
 
 @nb.njit(inline="always", **JIT)
@@ -228,23 +180,31 @@ def _accept(
         code_out[n] = OK
 
 
-def _plant_step_py(tau_cmd, state, episode, limits, out):
+def _plant_step_py(tau_cmd, q, dq, ints, params, delay_buf, sched, limits, n_substeps, tau_out,
+                   theta_out, code_out):  # fmt: skip
     """One control period of every env under ``tau_cmd (n, 3)`` [N·m], fused, block by block
     of :data:`~.lane_block.LANES` envs: saturation, whole-sample delay, payload and friction
     schedule, disturbance, RK4 under zero-order hold (:func:`~.integrator.rk4_lanes`),
-    divergence checks (see :meth:`PlantBatch.step`), on a :class:`PlantState`,
-    :class:`PlantEpisode`, :class:`PlantLimits` and :class:`PlantOutput`."""
-    # the fields as locals before the loop: reached through a record inside the parallel loop
-    # (the records passed to _actuate and _accept), stores into t were lost (numba 0.68)
-    q, dq, t, steps, theta = state.q, state.dq, state.t, state.steps, state.theta
-    visc, coul, sched_next = state.viscous, state.coulomb, state.sched_next
-    delay_buf, delay, disturbance = state.delay_buf, episode.delay, episode.disturbance
-    sched_t, sched_theta = episode.sched_t, episode.sched_theta
-    sched_visc, sched_coul = episode.sched_viscous, episode.sched_coulomb
-    tau_max, dt, n_sub = limits.tau_max, limits.dt, limits.n_substeps
-    v_eps, bounds = limits.coulomb_velocity, limits.joint_limits
-    max_speed, max_excess = limits.max_speed, limits.max_limit_excess
-    tau_out, theta_out, code_out = out.tau_applied, out.theta_used, out.code
+    divergence checks (see :meth:`PlantBatch.step`), on :class:`PlantBatch`'s buffers: ``q,
+    dq (n, 3)`` [rad, rad/s], ``ints (n, I_COLS)``, ``params (n, P_COLS)``, ``delay_buf (n,
+    max_delay + 1, 3)`` (a ring of saturated torques [N·m]), ``sched (n, K, S_COLS)`` (the
+    schedule, inf-padded), ``limits (L_COLS,)`` (the column constants above say what each
+    holds), ``n_substeps`` RK4 sub-steps per period; out: ``tau_out (n, 3)`` the torque that
+    acted [N·m] (saturated, delayed), ``theta_out (n, 8)`` the plant θ during the period,
+    ``code_out (n,)`` int8 OK or a key of TERMINATION_REASONS.
+
+    The buffers' columns are named here, as views, before the loop; the kernel takes no
+    records: each would be one more compiled function (an entry making them) and typed getattrs,
+    about a second of a single env's cold compile."""
+    t, steps, theta = params[:, P_T], ints[:, I_STEPS], params[:, P_THETA:P_VISCOUS]
+    visc, coul = params[:, P_VISCOUS:P_COULOMB], params[:, P_COULOMB:P_DISTURBANCE]
+    disturbance = params[:, P_DISTURBANCE:P_T]
+    sched_next, delay = ints[:, I_SCHED_NEXT], ints[:, I_DELAY]
+    sched_t, sched_theta = sched[:, :, S_T], sched[:, :, S_THETA:S_VISCOUS]
+    sched_visc, sched_coul = sched[:, :, S_VISCOUS:S_COULOMB], sched[:, :, S_COULOMB:]
+    tau_max, bounds = limits[L_TAU_MAX:L_JOINT], limits[L_JOINT:L_VEPS]
+    v_eps, dt = limits[L_VEPS], limits[L_DT]
+    max_speed, max_excess = limits[L_SPEED], limits[L_EXCESS]
     n_envs = q.shape[0]
     for k in nb.prange((n_envs + LANES - 1) // LANES):
         block = np.empty(BLOCK_SIZE)
@@ -264,47 +224,19 @@ def _plant_step_py(tau_cmd, state, episode, limits, out):
                 tau_out[n, 1] + disturbance[n, 1], tau_out[n, 2] + disturbance[n, 2], theta[n],
                 visc[n], coul[n],
             )  # fmt: skip
-        rk4_lanes(block, v_eps, dt, n_sub)
+        rk4_lanes(block, v_eps, dt, n_substeps)
         for b in range(m):
             x0, x1, x2, v0, v1, v2 = lane_state(block, b)
             _accept(start + b, x0, x1, x2, v0, v1, v2, q, dq, steps, t, dt, bounds, max_speed,
                     max_excess, code_out)  # fmt: skip
 
 
-# the plant step serially (up to PARALLEL_MIN_BATCH envs) or over blocks on all cores
+# the plant step serially (up to PARALLEL_MIN_BATCH envs) or over blocks on all cores: two
+# compilations (see _numba.entry_pair on why not one with a run-time flag)
 _PLANT_STEPS = {
     "serial": nb.njit(**LANE_JIT)(variant(_plant_step_py, "_serial")),
     "parallel": nb.njit(parallel=True, **LANE_JIT)(variant(_plant_step_py, "_parallel")),
 }
-
-
-def _plant_entry_py(tau_cmd, q, dq, ints, params, delay_buf, sched, limits, n_substeps,
-                    tau_out, theta_out, code):  # fmt: skip
-    """``KERNEL`` (a compilation of :func:`_plant_step_py`, bound by
-    :func:`~phantom_mmac._numba.bind_entry`) on :class:`PlantBatch`'s buffers (see ``P_COLS``),
-    made records of views here, outside the parallel kernel: made inside it, numba's parallel
-    pass lost the stores into arrays the loop never reads (``out.code``)."""
-    state = PlantState(
-        q=q, dq=dq, t=params[:, P_T], steps=ints[:, I_STEPS], theta=params[:, P_THETA:P_VISCOUS],
-        viscous=params[:, P_VISCOUS:P_COULOMB], coulomb=params[:, P_COULOMB:P_DISTURBANCE],
-        sched_next=ints[:, I_SCHED_NEXT], delay_buf=delay_buf,
-    )  # fmt: skip
-    episode = PlantEpisode(
-        delay=ints[:, I_DELAY], disturbance=params[:, P_DISTURBANCE:P_T],
-        sched_t=sched[:, :, S_T], sched_theta=sched[:, :, S_THETA:S_VISCOUS],
-        sched_viscous=sched[:, :, S_VISCOUS:S_COULOMB], sched_coulomb=sched[:, :, S_COULOMB:],
-    )  # fmt: skip
-    limits = PlantLimits(
-        tau_max=limits[L_TAU_MAX:L_JOINT], coulomb_velocity=limits[L_VEPS], dt=limits[L_DT],
-        n_substeps=n_substeps, joint_limits=limits[L_JOINT:L_VEPS], max_speed=limits[L_SPEED],
-        max_limit_excess=limits[L_EXCESS],
-    )  # fmt: skip
-    KERNEL(tau_cmd, state, episode, limits, PlantOutput(tau_out, theta_out, code))  # noqa: F821
-
-
-# kind → entry, each bound to its own kernel: the serial path stays free of the threading layer
-# (docs/architecture.md, "Kernels take named records")
-_PLANT_ENTRIES = {kind: bind_entry(_plant_entry_py, k) for kind, k in _PLANT_STEPS.items()}
 
 
 _VIEW_NAMES = ("theta", "viscous", "coulomb", "disturbance", "t", "steps", "delay")
@@ -424,7 +356,7 @@ class PlantBatch:
             start_threads()
         # fresh arrays, every entry written by the kernel: returned as they are, not copied
         tau, theta, code = np.empty((self.n, 3)), np.empty((self.n, 8)), np.empty(self.n, np.int8)
-        _PLANT_ENTRIES[kind](
+        _PLANT_STEPS[kind](
             tau_cmd, self.q, self.dq, self._ints, self._params, self._delay_buf, self._sched,
             self._limits, self._n_substeps, tau, theta, code,
         )  # fmt: skip
