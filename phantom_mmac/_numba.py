@@ -22,6 +22,13 @@ JIT = {"cache": True, "nogil": True, "fastmath": False}
 INLINE_JIT = {**JIT, "forceinline": True, "error_model": "numpy"}
 
 PARALLEL_MIN_BATCH = 256  # envs; below this, thread hand-off costs more than it saves
+# The serial and the parallel compilation of a kernel are two functions (:func:`variant`), the
+# caller picks one by the batch size: one function calling both behind a run-time flag would
+# embed the parallel code in every call; loaded from numba's cache it then needs the thread
+# pool even for one env (a segmentation fault when the pool was not started), and a forked
+# child of such a process cannot run it (GNU OpenMP refuses). A parallel kernel makes no
+# records (NamedTuples of arrays): made inside it, numba's parallel pass can drop stores into
+# their arrays; the serial function it calls per chunk makes them.
 
 
 def variant(func: Callable, suffix: str, **names: Callable) -> Callable:
@@ -35,35 +42,7 @@ def variant(func: Callable, suffix: str, **names: Callable) -> Callable:
     return clone
 
 
-def entry_pair(entry: Callable, serial: Callable, parallel: Callable) -> tuple[Callable, Callable]:
-    """The serial and the parallel compilation of ``entry``, a function whose body calls the
-    global name ``KERNEL``: bound to ``serial`` in the first, to ``parallel`` in the second.
-
-    An entry turns plain tuples into records outside the parallel kernel (built inside it,
-    numba's parallel pass can drop stores into their arrays). One entry calling both kernels
-    behind a run-time flag would embed the parallel code in every call: loaded from numba's
-    cache, it then needs the thread pool even for one env (a segmentation fault when the pool
-    was not started), and a forked child of such a process cannot run it (GNU OpenMP refuses).
-    Two entries keep the serial path free of the threading layer, as a direct call would be;
-    call :func:`start_threads` before the parallel one."""
-
-    return bind_entry(entry, serial), bind_entry(entry, parallel)
-
-
-def bind_entry(entry: Callable, kernel: Callable) -> Callable:
-    """``entry`` compiled with its global name ``KERNEL`` bound to ``kernel`` (see
-    :func:`entry_pair`)."""
-    env = dict(entry.__globals__, KERNEL=kernel)
-    # named after the kernel too: numba's cache is keyed by the name (see variant), and one entry
-    # may be bound to several kernels
-    suffix = "__" + kernel.__name__
-    clone = types.FunctionType(entry.__code__, env, entry.__name__ + suffix)
-    clone.__qualname__ = entry.__qualname__ + suffix
-    clone.__doc__ = entry.__doc__
-    return nb.njit(**JIT)(clone)
-
-
 def start_threads() -> None:
-    """Start numba's thread pool (once; later calls are no-ops): a parallel kernel reached
-    through an entry loaded from the cache does not start it itself."""
+    """Start numba's thread pool (once; later calls are no-ops), before a parallel kernel: one
+    loaded from the cache does not always start it itself."""
     nb.get_num_threads()

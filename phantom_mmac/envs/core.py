@@ -125,8 +125,8 @@ def _step_outputs_py(observe, q, dq, t, steps, code, tau, slot, tables, noise_co
 
 
 # serial for a few envs, over numba's threads from PARALLEL_MIN_BATCH envs: two compilations
-# (see _numba.entry_pair on why not one with a run-time flag); the divisors are > 0, so no
-# zero-division branch (error_model "numpy")
+# (see _numba.PARALLEL_MIN_BATCH on why not one with a run-time flag); the divisors are > 0, so
+# no zero-division branch (error_model "numpy")
 _STEP_OUTPUTS = (
     nb.njit(**JIT, error_model="numpy")(variant(_step_outputs_py, "_serial")),
     nb.njit(**JIT, error_model="numpy", parallel=True)(variant(_step_outputs_py, "_parallel")),

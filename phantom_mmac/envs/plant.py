@@ -194,8 +194,8 @@ def _plant_step_py(tau_cmd, q, dq, ints, params, delay_buf, sched, limits, n_sub
     ``code_out (n,)`` int8 OK or a key of TERMINATION_REASONS.
 
     The buffers' columns are named here, as views, before the loop; the kernel takes no
-    records: each would be one more compiled function (an entry making them) and typed getattrs,
-    about a second of a single env's cold compile."""
+    records, which a parallel kernel cannot make itself (see ``_numba.PARALLEL_MIN_BATCH``):
+    made in a compiled entry, they cost a second of a single env's cold compile."""
     t, steps, theta = params[:, P_T], ints[:, I_STEPS], params[:, P_THETA:P_VISCOUS]
     visc, coul = params[:, P_VISCOUS:P_COULOMB], params[:, P_COULOMB:P_DISTURBANCE]
     disturbance = params[:, P_DISTURBANCE:P_T]
@@ -232,7 +232,7 @@ def _plant_step_py(tau_cmd, q, dq, ints, params, delay_buf, sched, limits, n_sub
 
 
 # the plant step serially (up to PARALLEL_MIN_BATCH envs) or over blocks on all cores: two
-# compilations (see _numba.entry_pair on why not one with a run-time flag)
+# compilations (see _numba.PARALLEL_MIN_BATCH on why not one with a run-time flag)
 _PLANT_STEPS = {
     "serial": nb.njit(**LANE_JIT)(variant(_plant_step_py, "_serial")),
     "parallel": nb.njit(parallel=True, **LANE_JIT)(variant(_plant_step_py, "_parallel")),

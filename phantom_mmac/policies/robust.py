@@ -61,7 +61,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike
 
-from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, entry_pair, start_threads, variant
+from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, start_threads
 from phantom_mmac.policies._robust_lanes import _sigma_lanes_py
 from phantom_mmac.policies.adaptive import CACLaw
 from phantom_mmac.policies.base import TrackingSignals
@@ -136,14 +136,20 @@ class RobustState(NamedTuple):
     bound: np.ndarray  # (n,) out: Σ_j U_j [J] of the reset made (0: none)
 
 
-def _robust_py(n_chunks, kappa, step, theta_hat, state, log, settings, gain, grid, robust):
-    """One step of the robust rule for every env (see the module docstring) with confidence
-    ``kappa`` κ at ``step (n,)``, resetting ``theta_hat (n, 8)``; returns the number of
-    switches. ``state``: Algorithm 2's :class:`~.switching.kernel.EnvState` after its step (ξ,
-    β, and this step's τ_data and validity in ``reg_state``; its ``best``, ``best_index``:
-    the nearest candidate to θ_LS, which is the search's answer when κ = 0 (the target is θ_LS
-    itself), so it is reused); ``log``, ``settings``, ``gain``, ``grid``: its other records;
-    ``robust``: a :class:`RobustState`, ``tau_sq`` advanced here."""
+@nb.njit(error_model="numpy", **JIT)  # every divisor is > 0: no zero checks needed
+def robust_range(lo, hi, kappa, step, theta_hat, state, log, settings, gain, grid, robust):
+    """One step of the robust rule (see the module docstring) for the envs of blocks ``lo …
+    hi − 1`` with confidence ``kappa`` κ at ``step (n,)``, resetting ``theta_hat (n, 8)``;
+    returns the number of switches. ``state``: Algorithm 2's
+    :class:`~.switching.kernel.EnvState` after its step (ξ, β, and this step's τ_data and
+    validity in ``reg_state``; its ``best``, ``best_index``: the nearest candidate to θ_LS,
+    which is the search's answer when κ = 0 (the target is θ_LS itself), so it is reused);
+    ``log``, ``settings``, ``gain``, ``grid``: its other records; ``robust``: a
+    :class:`RobustState`, ``tau_sq`` advanced here. The records come as plain tuples and are
+    made records here, as in :func:`~.switching.kernel.instant_range` (which see: serial
+    callers call this directly)."""
+    state, log, settings = EnvState(*state), SwitchState(*log), Settings(*settings)
+    gain, grid, robust = Gain(*gain), GridTables(*grid), RobustState(*robust)
     # the fields as locals before the loop (the loop body reads arrays, no records)
     reg_state, ok, theta_ls = state.reg_state, state.ok, state.theta_ls
     best, best_index = state.best, state.best_index
@@ -152,96 +158,89 @@ def _robust_py(n_chunks, kappa, step, theta_hat, state, log, settings, gain, gri
     values, offsets, inv_step, gamma_diag = grid.values, grid.offsets, grid.inv_step, gain.diag
     tau_sq, sigma, bound = robust.tau_sq, robust.sigma, robust.bound
     n = theta_hat.shape[0]
-    blocks = reg_state.shape[0]
     total = 0
-    for c in nb.prange(n_chunks):  # whole blocks of LANES envs per chunk
-        acc, out = np.empty(LANES), np.empty(_P * LANES)
-        target, cand = np.empty(_P * LANES), np.empty(_P * LANES)
-        one, flat = np.empty(2 * _P), np.empty(LANES, np.int64)
-        exact, due = np.empty(LANES, np.bool_), np.empty(LANES, np.bool_)
-        moved = np.empty(LANES, np.bool_)
-        for blk in range(c * blocks // n_chunks, (c + 1) * blocks // n_chunks):
-            block = reg_state[blk]
-            start = blk * LANES
-            m = min(LANES, n - start)
+    acc, out = np.empty(LANES), np.empty(_P * LANES)
+    target, cand = np.empty(_P * LANES), np.empty(_P * LANES)
+    one, flat = np.empty(2 * _P), np.empty(LANES, np.int64)
+    exact, due = np.empty(LANES, np.bool_), np.empty(LANES, np.bool_)
+    moved = np.empty(LANES, np.bool_)
+    for blk in range(lo, hi):
+        block = reg_state[blk]
+        start = blk * LANES
+        m = min(LANES, n - start)
+        for b in range(m):
+            e = start + b
+            switched[e] = False
+            bound[e] = 0.0
+            if block[VALID_AT + b] > 0.0:  # the regression took this step's rows
+                t2 = 0.0
+                for r in range(_ROWS):
+                    t = block[TAU_AT + r * LANES + b]
+                    t2 += t * t
+                tau_sq[e] = decay * tau_sq[e] + dt * t2
+        _sigma_block(m, start, block, scale, theta_ls, ok, tau_sq, sigma, acc, out)
+        # U_j(v) = ½[(v − m_j)² − (θ̂_j − m_j)²]/γ_j on the side of θ̂_j towards θ_LS,j,
+        # with the shrunk target m_j = θ_LS,j ∓ κσ_j, and > 0 on the other side: the best v
+        # is the grid value nearest m_j, taken if it is nearer m_j than θ̂_j is (U_j < 0).
+        for b in range(m):
+            e = start + b
+            due[b] = ok[e] and (step[e] - last_step[e]) * dt >= dwell * (1.0 - 1e-12)
+            moved[b] = False
+        movable = False  # a parameter of a due env whose target is off θ̂ (else no reset)
+        for j in range(_P):
             for b in range(m):
                 e = start + b
-                switched[e] = False
-                bound[e] = 0.0
-                if block[VALID_AT + b] > 0.0:  # the regression took this step's rows
-                    t2 = 0.0
-                    for r in range(_ROWS):
-                        t = block[TAU_AT + r * LANES + b]
-                        t2 += t * t
-                    tau_sq[e] = decay * tau_sq[e] + dt * t2
-            _sigma_block(m, start, block, scale, theta_ls, ok, tau_sq, sigma, acc, out)
-            # U_j(v) = ½[(v − m_j)² − (θ̂_j − m_j)²]/γ_j on the side of θ̂_j towards θ_LS,j,
-            # with the shrunk target m_j = θ_LS,j ∓ κσ_j, and > 0 on the other side: the best v
-            # is the grid value nearest m_j, taken if it is nearer m_j than θ̂_j is (U_j < 0).
+                h, t, margin = theta_hat[e, j], theta_ls[e, j], kappa * sigma[e, j]
+                up, down = t - margin > h, t + margin < h
+                target[j * LANES + b] = t - margin if up else (t + margin if down else h)
+                movable |= due[b] and (up or down)
+        if not movable:  # the search could not find a reset: skip it
+            continue
+        if kappa == 0.0:  # target = θ_LS: Algorithm 2's pass has searched it already
             for b in range(m):
                 e = start + b
-                due[b] = ok[e] and (step[e] - last_step[e]) * dt >= dwell * (1.0 - 1e-12)
-                moved[b] = False
-            movable = False  # a parameter of a due env whose target is off θ̂ (else no reset)
-            for j in range(_P):
-                for b in range(m):
-                    e = start + b
-                    h, t, margin = theta_hat[e, j], theta_ls[e, j], kappa * sigma[e, j]
-                    up, down = t - margin > h, t + margin < h
-                    target[j * LANES + b] = t - margin if up else (t + margin if down else h)
-                    movable |= due[b] and (up or down)
-            if not movable:  # the search could not find a reset: skip it
-                continue
-            if kappa == 0.0:  # target = θ_LS: Algorithm 2's pass has searched it already
-                for b in range(m):
-                    e = start + b
-                    flat[b] = best_index[e]
-                    for j in range(_P):
-                        cand[j * LANES + b] = best[e, j]
-            else:
-                _nearest_lanes(m, target, values, offsets, inv_step, cand, flat, exact, due, one)
-            for j in range(_P):
-                g = gamma_diag[j]
-                for b in range(m):
-                    e = start + b
-                    h, v, mj = theta_hat[e, j], cand[j * LANES + b], target[j * LANES + b]
-                    if due[b] and abs(v - mj) < abs(h - mj):
-                        t = theta_ls[e, j]
-                        u = 0.5 * ((v - t) * (v - t) - (h - t) * (h - t))
-                        bound[e] += (u + kappa * sigma[e, j] * abs(v - h)) / g
-                        theta_hat[e, j] = v
-                        moved[b] = True
+                flat[b] = best_index[e]
+                for j in range(_P):
+                    cand[j * LANES + b] = best[e, j]
+        else:
+            _nearest_lanes(m, target, values, offsets, inv_step, cand, flat, exact, due, one)
+        for j in range(_P):
+            g = gamma_diag[j]
             for b in range(m):
                 e = start + b
-                if moved[b]:
-                    last_step[e] = step[e]
-                    if flat[b] != active[e]:
-                        active[e] = flat[b]
-                        count[e] += 1
-                        switched[e] = True
-                        total += 1
+                h, v, mj = theta_hat[e, j], cand[j * LANES + b], target[j * LANES + b]
+                if due[b] and abs(v - mj) < abs(h - mj):
+                    t = theta_ls[e, j]
+                    u = 0.5 * ((v - t) * (v - t) - (h - t) * (h - t))
+                    bound[e] += (u + kappa * sigma[e, j] * abs(v - h)) / g
+                    theta_hat[e, j] = v
+                    moved[b] = True
+        for b in range(m):
+            e = start + b
+            if moved[b]:
+                last_step[e] = step[e]
+                if flat[b] != active[e]:
+                    active[e] = flat[b]
+                    count[e] += 1
+                    switched[e] = True
+                    total += 1
     return total
 
 
-_robust_serial = nb.njit(error_model="numpy", **JIT)(variant(_robust_py, "_serial"))
-_robust_parallel = nb.njit(parallel=True, error_model="numpy", **JIT)(
-    variant(_robust_py, "_parallel")
-)
+def _robust_chunks_py(n_chunks, kappa, step, theta_hat, state, log, settings, gain, grid, robust):
+    """:func:`robust_range` over ``n_chunks`` chunks of whole blocks on numba's threads (its
+    arguments); returns the number of switches. The records stay plain tuples here."""
+    blocks = state[0].shape[0]  # EnvState.reg_state: (n_blocks, BLOCK_SIZE)
+    total = 0
+    for c in nb.prange(n_chunks):
+        total += robust_range(
+            c * blocks // n_chunks, (c + 1) * blocks // n_chunks, kappa, step, theta_hat, state,
+            log, settings, gain, grid, robust,
+        )  # fmt: skip
+    return total
 
 
-def _robust_entry_py(n_chunks, kappa, step, theta_hat, state, log, settings, gain, grid, robust):
-    """``KERNEL`` (a compilation of :func:`_robust_py`, bound by
-    :func:`~phantom_mmac._numba.entry_pair`) on the records given as plain tuples, made records
-    here, outside the parallel kernel (see ``kernel._instant_entry_py``)."""
-    records = (
-        EnvState(*state), SwitchState(*log), Settings(*settings), Gain(*gain), GridTables(*grid),
-        RobustState(*robust),
-    )  # fmt: skip
-    return KERNEL(n_chunks, kappa, step, theta_hat, *records)  # noqa: F821  (bound by entry_pair)
-
-
-# [parallel] → the entry
-ROBUST_STEP = entry_pair(_robust_entry_py, _robust_serial, _robust_parallel)
+robust_chunks = nb.njit(parallel=True, error_model="numpy", **JIT)(_robust_chunks_py)
 
 
 class RobustSupervisor(InstantaneousSupervisor):
@@ -290,12 +289,13 @@ class RobustSupervisor(InstantaneousSupervisor):
         ``law.theta_hat`` (in place)."""
         super().update(sig, law)
         log = self._log
+        records = self._state, self._switches, self._settings, self._gain, self._grid
+        args = self.confidence, sig.step, law.theta_hat, *records, self._robust
         if self._robust_parallel:
             start_threads()
-        switches = ROBUST_STEP[self._robust_parallel](
-            self._robust_chunks, self.confidence, sig.step, law.theta_hat,
-            self._state, self._switches, self._settings, self._gain, self._grid, self._robust,
-        )  # fmt: skip
+            switches = robust_chunks(self._robust_chunks, *args)
+        else:
+            switches = robust_range(0, len(self._reg_state), *args)
         if switches:
             log.record(np.flatnonzero(self._switched), sig.step)
 

@@ -22,7 +22,6 @@ from phantom_mmac.policies.switching.kernel import (
     _CHUNKS_PER_THREAD,
     _P,
     _WORK_SIZE,
-    INSTANT_STEP,
     EnvState,
     GridTables,
     Settings,
@@ -30,6 +29,8 @@ from phantom_mmac.policies.switching.kernel import (
     _delta_w_rows,
     decide_rows,
     gain_record,
+    instant_chunks,
+    instant_range,
     request_resets,
 )
 from phantom_mmac.policies.switching.prediction import MomentumPrediction, PaperPrediction, _trig
@@ -223,12 +224,13 @@ class InstantaneousSupervisor:
         """This step's regression, θ_LS, nearest candidate and ΔW; in automatic mode also
         Algorithm 2's reset of ``law.theta_hat`` (in place)."""
         records = self._state, self._switches, self._settings, self._gain
+        signals = _trig(sig), sig.dq, sig.y, sig.step, law.theta_hat
         if self._parallel:
             start_threads()
-        switches = INSTANT_STEP[self._parallel](
-            self._n_chunks, _trig(sig), sig.dq, sig.y, sig.step, law.theta_hat,
-            *records, self._grid, self._work,
-        )  # fmt: skip
+            switches = instant_chunks(self._n_chunks, *signals, *records, self._grid, self._work)
+        else:
+            n, work = len(self._has_prev), self._work[0]
+            switches = instant_range(0, n, *signals, *records, self._grid, work)
         first = self._ok & (self._first_ok_step < 0)
         self._first_ok_step[first] = sig.step[first]
         if not self._search:

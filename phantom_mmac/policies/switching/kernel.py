@@ -12,7 +12,7 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from phantom_mmac._numba import JIT, entry_pair, variant
+from phantom_mmac._numba import JIT
 from phantom_mmac.policies.base import SymmetricGain
 from phantom_mmac.policies.candidates import (
     grid_nearest_into,
@@ -24,7 +24,7 @@ from phantom_mmac.policies.switching.prediction import _momentum_rows_env
 
 _P = 8  # parameters θ1 … θ8; a compile-time constant of the fused step (unrolled loops)
 _CHUNKS_PER_THREAD = 4  # work split of the parallel kernel
-_WORK_SIZE = 135 + (_P + 2) * LANES  # scratch doubles per chunk of the fused step (_instant_range)
+_WORK_SIZE = 135 + (_P + 2) * LANES  # scratch doubles per chunk of the fused step (instant_range)
 
 
 # --------------------------------------------------------------------------------------------
@@ -258,11 +258,20 @@ def _delta_w_lanes(m, start, cand_lanes, theta_lanes, theta_hat, gamma_diag, out
 
 
 @nb.njit(error_model="numpy", **JIT)  # every divisor is > 0: no zero checks needed
-def _instant_range(lo, hi, sig, state, log, settings, gain, grid, ws):
+def instant_range(lo, hi, trig, dq, y, step, theta_hat, state, log, settings, gain, grid, ws):
     """Envs ``lo … hi − 1`` of one Algorithm 2 step (see ``InstantaneousSupervisor.update``),
-    ``lo`` a multiple of LANES, on the records :class:`StepInputs`, :class:`EnvState`,
-    :class:`SwitchState`, :class:`Settings`, :class:`Gain` and :class:`GridTables`; returns
-    the number of switches. ``ws (_WORK_SIZE,)``: per-env scratch space."""
+    ``lo`` a multiple of LANES; returns the number of switches. The signals are the fields of
+    :class:`StepInputs`; ``state``, ``log``, ``settings``, ``gain`` and ``grid`` an
+    :class:`EnvState`, :class:`SwitchState`, :class:`Settings`, :class:`Gain` and
+    :class:`GridTables` as plain tuples, made records here (not in the parallel kernel that
+    calls this per chunk: numba's parallel pass can drop stores into the arrays of a record
+    made inside it). ``ws (_WORK_SIZE,)``: per-env scratch space. Serial callers call this
+    directly, over all envs: no entry function between, whose compilation would have LLVM
+    optimize all of this once more (a second and a half of a first prediction)."""
+    u = _unmanaged  # every array as a view without reference counting (see there)
+    sig = u(StepInputs(trig=trig, dq=dq, y=y, step=step, theta_hat=theta_hat))
+    state, log, settings = u(EnvState(*state)), u(SwitchState(*log)), u(Settings(*settings))
+    gain, grid, ws = u(Gain(*gain)), u(GridTables(*grid)), u(ws)
     p = _P
     dq_n, tau, tau_data = ws[0:3], ws[3:6], ws[6:9]
     unit, zero = ws[9:12], ws[12:15]
@@ -341,46 +350,24 @@ def _instant_range(lo, hi, sig, state, log, settings, gain, grid, ws):
     return total
 
 
-def _instant_kernel_py(n_chunks, sig, state, log, settings, gain, grid, work):
-    """:func:`_instant_range` over ``n_chunks`` chunks of whole blocks (``work (n_chunks,
-    _WORK_SIZE)``: a chunk's scratch); returns the number of switches."""
-    n = sig.dq.shape[0]
-    blocks = state.reg_state.shape[0]
+def _instant_chunks_py(n_chunks, trig, dq, y, step, theta_hat, state, log, settings, gain, grid,
+                       work):  # fmt: skip
+    """:func:`instant_range` over ``n_chunks`` chunks of whole blocks on numba's threads (its
+    arguments, ``work (n_chunks, _WORK_SIZE)``: a chunk's scratch); returns the number of
+    switches. Records stay plain tuples here (see :func:`instant_range`)."""
+    n = dq.shape[0]
+    blocks = (n + LANES - 1) // LANES
     total = 0
     for c in nb.prange(n_chunks):  # whole blocks of LANES envs per chunk
-        u = _unmanaged  # every array as a view without reference counting (see there)
         lo = c * blocks // n_chunks * LANES
         hi = min((c + 1) * blocks // n_chunks * LANES, n)
-        total += _instant_range(
-            lo, hi, u(sig), u(state), u(log), u(settings), u(gain), u(grid), u(work[c])
+        total += instant_range(
+            lo, hi, trig, dq, y, step, theta_hat, state, log, settings, gain, grid, work[c]
         )  # fmt: skip
     return total
 
 
-_instant_kernel_serial = nb.njit(**JIT)(variant(_instant_kernel_py, "_serial"))
-_instant_kernel_parallel = nb.njit(parallel=True, **JIT)(variant(_instant_kernel_py, "_parallel"))
-
-
-def _instant_entry_py(n_chunks, trig, dq, y, step, theta_hat, state, log, settings, gain, grid,
-                      work):  # fmt: skip
-    """One Algorithm 2 step of every env (``InstantaneousSupervisor.update``) by ``KERNEL``
-    (the serial or the parallel kernel, bound by :func:`~phantom_mmac._numba.entry_pair`), in
-    ``n_chunks`` chunks; returns the number of switches. The signals are the
-    fields of :class:`StepInputs`; ``state``, ``log``, ``settings``, ``gain`` and ``grid`` an
-    :class:`EnvState`, :class:`SwitchState`, :class:`Settings`, :class:`Gain` and
-    :class:`GridTables` as plain tuples, made records here, outside the parallel kernel:
-    numba's parallel pass can drop stores into the arrays of a record made inside it (seen in
-    the plant step, ``envs/plant.py``). ``work (n_chunks, _WORK_SIZE)``: scratch."""
-    sig = StepInputs(trig=trig, dq=dq, y=y, step=step, theta_hat=theta_hat)
-    records = (
-        sig, EnvState(*state), SwitchState(*log), Settings(*settings), Gain(*gain),
-        GridTables(*grid),
-    )  # fmt: skip
-    return KERNEL(n_chunks, *records, work)  # noqa: F821  (bound by entry_pair)
-
-
-# [parallel] → the entry
-INSTANT_STEP = entry_pair(_instant_entry_py, _instant_kernel_serial, _instant_kernel_parallel)
+instant_chunks = nb.njit(parallel=True, **JIT)(_instant_chunks_py)
 
 
 @nb.njit(**JIT)
@@ -388,7 +375,7 @@ def decide_rows(rows, cands, index, step, theta_hat, state, log, settings, gain)
     """:func:`_decide_env` for envs ``rows`` with their nearest candidates ``cands (m, 8)``,
     ``index (m,)`` found outside (a list, or a non-diagonal Γ), at ``step (n,)``, resetting
     ``theta_hat (n, 8)``; returns the switch count. The records as plain tuples, as for
-    :func:`_instant_entry_py`."""
+    :func:`instant_range`."""
     state, log = EnvState(*state), SwitchState(*log)
     settings, gain = Settings(*settings), Gain(*gain)
     cand, work = np.empty(_P), np.empty(_P)
@@ -408,7 +395,7 @@ def request_resets(req_index, req_theta, step, theta_hat, state, log, settings):
     """Requested resets (external-decision mode): env n to candidate ``req_index[n]`` (≥ 0),
     θ ``req_theta[n] (8,)``, where θ_LS is available and the dwell is over at ``step[n]``, in
     ``theta_hat (n, 8)``; returns the switch count. The records as plain tuples, as for
-    :func:`_instant_entry_py`."""
+    :func:`instant_range`."""
     state, log, settings = EnvState(*state), SwitchState(*log), Settings(*settings)
     cand = np.empty(_P)
     total = 0
