@@ -372,7 +372,11 @@ def _train_argv(tmp_path: Path, out: Path, *extra: str) -> list[str]:
 
 
 @needs_rl
-def test_concurrent_train_is_refused_and_an_early_interrupt_resumes_from_step_0(tmp_path):
+def test_concurrent_train_is_refused_and_an_early_interrupt_resumes_from_step_0(
+    tmp_path, capsys
+):
+    """The run that is interrupted is a command in a subprocess (it gets the signal); the
+    others run the same command line in this process, the first holding the folder's lock."""
     import torch
     from stable_baselines3 import PPO
 
@@ -385,9 +389,9 @@ def test_concurrent_train_is_refused_and_an_early_interrupt_resumes_from_step_0(
         wait_for((run / "versions.json").is_file, first, "run folder")
         config_before = (run / "config.yaml").read_bytes()
 
-        second = cli(*_train_argv(tmp_path, run, "--timesteps", "256", "--seed", "1"))
-        assert second.returncode == 2
-        err = one_line(second.stderr, TRAIN + f"--out {run}: in use by another run")
+        second = _train_argv(tmp_path, run, "--timesteps", "256", "--seed", "1")
+        assert top_cli.main(second) == 2
+        err = one_line(capsys.readouterr().err, TRAIN + f"--out {run}: in use by another run")
         assert f"(process {first.pid})" in err
         assert (run / "config.yaml").read_bytes() == config_before  # seed 0's, untouched
         assert yaml.safe_load(config_before)["seed"] == 0
@@ -405,11 +409,9 @@ def test_concurrent_train_is_refused_and_an_early_interrupt_resumes_from_step_0(
     assert not [p for p in run.rglob("*") if ".tmp" in p.name]
 
     # the printed command works: it trains from step 0 with the saved config ...
-    resumed = cli(*command[1:], "--timesteps", "256", "--quiet")
-    assert resumed.returncode == 0, resumed.stderr
+    assert top_cli.main([*command[1:], "--timesteps", "256", "--quiet"]) == 0
     # ... and gives what a run that was never interrupted gives (same config, same seed)
-    fresh = cli(*_train_argv(tmp_path, tmp_path / "fresh", "--timesteps", "256"))
-    assert fresh.returncode == 0, fresh.stderr
+    assert top_cli.main(_train_argv(tmp_path, tmp_path / "fresh", "--timesteps", "256")) == 0
     a, b = PPO.load(run / "model.zip"), PPO.load(tmp_path / "fresh" / "model.zip")
     assert a.num_timesteps == b.num_timesteps == 256
     sa, sb = a.policy.state_dict(), b.policy.state_dict()
@@ -438,7 +440,9 @@ def test_train_interrupted_while_making_the_folder_leaves_nothing(tmp_path, monk
 @pytest.mark.parametrize(
     "text, words",
     [
-        ("algo: " + "[" * 5000 + "]" * 5000 + "\n", ["nests 5001 levels deep", "at most 16"]),
+        # 1000 levels: beyond what PyYAML's recursive composer survives (about 500); its scanner
+        # takes time growing with the square of the depth, so not more
+        ("algo: " + "[" * 1000 + "]" * 1000 + "\n", ["nests 1001 levels deep", "at most 16"]),
         ("".join("  " * i + f"k{i}:\n" for i in range(17)) + "  " * 17 + "x: 1\n",
          ["nests 18 levels deep"]),
         ("# padding\n" * 110_000, ["1100000 bytes", "at most 1048576"]),
@@ -448,7 +452,7 @@ def test_train_interrupted_while_making_the_folder_leaves_nothing(tmp_path, monk
          ["'algo.policy_kwargs.net_arch.pi'"]),
         ("algo: {policy_kwargs: {ortho_initt: true}}\n", ["unexpected keyword", "ortho_initt"]),
     ],
-    ids=["5000 levels", "18 levels", "1.1 MB", "net_arch -1", "net_arch pi 0", "SB3 kwarg"],
+    ids=["1000 levels", "18 levels", "1.1 MB", "net_arch -1", "net_arch pi 0", "SB3 kwarg"],
 )
 def test_configs_sb3_or_the_parser_would_reject_exit_2(tmp_path, text, words, capsys):
 
