@@ -19,6 +19,11 @@ from typing import Any
 import filelock
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# Python code that C calls back through ctypes, where an exception is printed and dropped
+# ("Exception ignored on calling ctypes callback"): LLVM calls numba's code generator back
+# while it compiles a kernel. A signal that lands there is sent again a moment later.
+CALLBACK_MODULES = ("llvmlite", "numba.core.codegen")
+RESEND_DELAY = 0.05  # s
 
 
 class Interrupted(BaseException):
@@ -45,6 +50,11 @@ class _Stopper:
     def __call__(self, signum: int, frame: Any) -> None:
         if self.depth:
             self.pending = self.pending or signum
+            return
+        if frame is not None and frame.f_globals.get("__name__", "").startswith(CALLBACK_MODULES):
+            resend = threading.Timer(RESEND_DELAY, os.kill, (os.getpid(), signum))
+            resend.daemon = True
+            resend.start()
             return
         raise Interrupted(signum)
 

@@ -1,4 +1,5 @@
-"""The run-time pieces the commands share (phantom_mmac/_runtime.py): the output folder lock.
+"""The run-time pieces the commands share (phantom_mmac/_runtime.py): the output folder lock,
+and the stop on a signal.
 
 A lock is an operating-system lock on ``FOLDER/.lock`` holding the owner's pid: a second claim
 is refused naming that pid, and a killed owner's lock does not block the next claim."""
@@ -9,11 +10,20 @@ import os
 import signal
 import subprocess
 import sys
+import threading
+import time
+import types
 from pathlib import Path
 
 import pytest
 
-from phantom_mmac._runtime import FolderError, FolderLock
+from phantom_mmac._runtime import (
+    RESEND_DELAY,
+    FolderError,
+    FolderLock,
+    Interrupted,
+    stop_on_signals,
+)
 
 HOLD = (
     "import sys, time\n"
@@ -65,3 +75,20 @@ def test_a_folder_that_cannot_hold_the_lock_file_is_one_line(tmp_path):
     a_file.write_text("not a folder")
     with pytest.raises(FolderError, match=f"--out {a_file}: cannot create .lock"):
         FolderLock(a_file, "--out")
+
+
+@pytest.mark.skipif(
+    threading.current_thread() is not threading.main_thread(),
+    reason="Python installs signal handlers in the main thread only",
+)
+def test_a_signal_inside_a_compiler_callback_is_sent_again():
+    """A SIGTERM handled inside numba's code-generator callback (where ctypes would drop the
+    exception) does not raise there; it comes again and stops the block from plain Python."""
+    callback_frame = types.SimpleNamespace(f_globals={"__name__": "numba.core.codegen"})
+    returned = False
+    with pytest.raises(Interrupted) as caught:
+        with stop_on_signals() as stopper:
+            stopper(signal.SIGTERM, callback_frame)
+            returned = True  # nothing raised inside the callback
+            time.sleep(60 * RESEND_DELAY)  # the signal sent again ends this sleep
+    assert returned and caught.value.signum == signal.SIGTERM and caught.value.status == 143
