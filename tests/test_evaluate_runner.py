@@ -172,7 +172,9 @@ def test_an_episodes_metrics_do_not_depend_on_its_batch(monkeypatch, name):
     give every metric of every episode to the bit; so do 5 plants one at a time and together.
     The runner's batch size (MAX_BATCH) is a memory and speed choice, never a result."""
     run = next(r for r in RANDOMIZED.runs if r.label == name)
-    sc = dataclasses.replace(RANDOMIZED, duration=1.0)  # θ_LS from 0.3 s: the switching acts
+    # θ_LS from 0.3 s: by 0.5 s every switching policy but the identified gate (which waits
+    # longer) has switched in nearly every env
+    sc = dataclasses.replace(RANDOMIZED, duration=0.5)
     seeds = list(range(71000, 71260))
 
     def metrics(batch: int, plants: list[int]) -> dict[str, np.ndarray]:

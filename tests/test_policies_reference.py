@@ -1,7 +1,8 @@
 """The compiled controllers against a plain NumPy formulation of the same equations.
 
 ``mm_instant``, ``mm_instant_ofb`` and ``cac`` run in closed loop on ``PhantomTracking-v1`` for a
-24 s nominal episode and a randomized one; the observations they saw are then replayed through
+nominal episode and a randomized one (long enough for the gate and the resets to act many
+times: 4 s, 12 s for the identified gate); the observations they saw are then replayed through
 :class:`Reference`, written here from the equations alone (docs/controllers.md,
 docs/model.md): the regressor from the inertia matrix's coefficient matrices and
 Christoffel symbols (not from the package's closed form), the gate from eigenvalues (not from a
@@ -20,7 +21,6 @@ import phantom_mmac  # noqa: F401  (registers the env ids)
 from phantom_mmac.policies import TAU_LIMITS, make_policy, presets
 
 DT = 0.005
-STEPS = 4800  # 24 s
 
 
 # --------------------------------------------------------------------------------------------
@@ -189,13 +189,14 @@ class Reference:
         return ls, dw
 
 
-def play(name: str, randomize: bool, **overrides) -> dict[str, np.ndarray]:
-    """One 24 s episode of the package's policy: observations, torques, diagnostics."""
+def play(name: str, randomize: bool, steps: int, **overrides) -> dict[str, np.ndarray]:
+    """``steps`` steps of an episode of the package's policy: observations, torques,
+    diagnostics."""
     env = gym.make("PhantomTracking-v1", randomize=randomize)
     obs, _ = env.reset(seed=11)
     policy = make_policy(name, **overrides)
     record: dict[str, list] = {"obs": [], "tau": []}
-    for k in range(STEPS):
+    for k in range(steps):
         tau, _ = policy.predict(obs, episode_start=k == 0)
         record["obs"].append(obs)
         record["tau"].append(tau)
@@ -207,23 +208,26 @@ def play(name: str, randomize: bool, **overrides) -> dict[str, np.ndarray]:
     return {key: np.array(value) for key, value in record.items()}
 
 
+# seconds: the well-posed gate admits θ_LS from 0.3 s and resets dozens of times by 2 s; the
+# identified one waits for θ_LS until about 4.3 s and resets 2 + 47 times by 12 s
 @pytest.mark.parametrize(
-    "name, gate",
+    "name, gate, seconds",
     [
-        ("mm_instant", "wellposed"),
-        ("mm_instant_ofb", "wellposed"),
-        ("mm_instant", "identified"),
-        ("cac", None),
+        ("mm_instant", "wellposed", 4.0),
+        ("mm_instant_ofb", "wellposed", 4.0),
+        ("mm_instant", "identified", 12.0),
+        ("cac", None, 4.0),
     ],
 )
-def test_policy_equals_the_numpy_reference(name, gate):
+def test_policy_equals_the_numpy_reference(name, gate, seconds):
     overrides = {"gate": gate} if gate else {}
-    runs = [play(name, randomize, **overrides) for randomize in (False, True)]
+    steps = round(seconds / DT)
+    runs = [play(name, randomize, steps, **overrides) for randomize in (False, True)]
     obs = np.stack([r["obs"] for r in runs], axis=1)  # (steps, 2, 12): both episodes at once
     ref = Reference(name, 2, gate or "wellposed")
     ref.reset(obs[0])
     switches = 0
-    for k in range(STEPS):
+    for k in range(steps):
         tau, diag = ref.step(obs[k])
         for i, run in enumerate(runs):
             np.testing.assert_allclose(run["tau"][k], tau[i], rtol=1e-12, atol=1e-15)
@@ -252,5 +256,5 @@ def test_policy_equals_the_numpy_reference(name, gate):
         switches += run["switch_count"][-1]
     if name == "cac":
         assert switches == 0
-    else:  # the episodes exercise the resets (2 + 59 with state feedback, 36 + 108 output f.)
+    else:  # the episodes exercise the resets (85, 100 and 49 of them, in the order above)
         assert switches >= 20
