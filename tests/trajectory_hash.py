@@ -19,7 +19,9 @@ STEPS = 120
 def trajectories() -> list[np.ndarray]:
     """Observations, rewards and true angles of ``N_ENVS`` randomized plants (seeds 23100 …):
     open loop under uniform torques of ±1 N·m (beyond every limit, so saturated), then a closed
-    loop of CAC on the nominal plant."""
+    loop of CAC on ``N_ENVS`` nominal plants. Both on the vector env, with encoder noise: a
+    single env runs the same code as each of its lanes (tests/test_reproducibility.py), so it
+    would add compiling, not numbers."""
     arrays = []
     vec = gym.make_vec("PhantomTrackingRandomized-v1", num_envs=N_ENVS, encoder_noise=0.5,
                        vectorization_mode="vector_entry_point")  # fmt: skip
@@ -29,13 +31,14 @@ def trajectories() -> list[np.ndarray]:
     for action in actions:
         obs, reward, _, _, info = vec.step(action)
         arrays += [obs, reward, info["q"]]
-    env = gym.make("PhantomTracking-v1")
+    vec = gym.make_vec("PhantomTracking-v1", num_envs=N_ENVS, encoder_noise=0.5,
+                       vectorization_mode="vector_entry_point")  # fmt: skip
     policy = make_policy("cac")
-    obs, _ = env.reset(seed=23102)
+    obs, _ = vec.reset(seed=23102)
     for _ in range(STEPS):
         action, _ = policy.predict(obs)
-        obs, reward, _, _, info = env.step(action)
-        arrays += [action, obs, np.array([reward]), info["q"]]
+        obs, reward, _, _, info = vec.step(action)
+        arrays += [action, obs, reward, info["q"]]
     return arrays
 
 
