@@ -26,7 +26,7 @@ from collections.abc import Sequence
 import numba as nb
 import numpy as np
 
-from phantom_mmac._numba import JIT
+from phantom_mmac._numba import INLINE_JIT, JIT
 from phantom_mmac.envs import portable_math
 from phantom_mmac.envs.lane_block import (
     BLOCK_SIZE,
@@ -108,7 +108,7 @@ def _regressor_trig(q):
     return s2, c2, s3, c3, s23, c23
 
 
-@nb.njit(inline="always", **JIT)
+@nb.njit(**INLINE_JIT)
 def _regressor_from_trig(trig, v, w, a, out):
     """Y with Y θ = M(q) a + C(q, v) w + G(q), ``trig`` = :func:`_regressor_trig` (q)
     (docs/model.md §5.2)."""
