@@ -1,5 +1,15 @@
 """Wall time of the evaluate command's work, against its targets and a reference run.
 
+The warm default run (``--command``): the command ``make evaluate`` runs, ``python -m
+phantom_mmac.evaluate`` with its default scenarios and workers, in a subprocess after one
+untimed run that fills numba's cache; its wall time against the 60 s target, and its CPU
+seconds (the command and its workers, from the children's resource usage: the figure that a
+loaded machine changes least). ``--reference DIR`` also times the same command of another
+checkout (e.g. main's) in alternation with this one, medians over ``--repeats``, and checks
+with compare_runs.py that both wrote the same report. ``--workers 1`` gives the CPU a change
+saves; the wall time of 2 workers on a quiet machine is about the serial parts (start,
+report) plus half the rest.
+
 Targets: the default evaluate without ``randomized`` in under 60 s, ``randomized`` with 1,000
 plants per policy in under 5 minutes, on this 2-core machine; and the Monte-Carlo throughput
 (closed-loop env-steps/s of ``randomized``, all its policies) at least 60× the steps/s of one
@@ -10,6 +20,7 @@ through the same vector env, so the printed overhead ratio says how much the con
 recording and metrics cost on top of the plant.
 
     python benchmarks/bench_evaluate.py [--quick] [--workers K]
+    python benchmarks/bench_evaluate.py --command [--workers K] [--repeats R] [--reference DIR]
 
 Writes a record to benchmarks/results/ (records.py).
 """
@@ -17,11 +28,18 @@ Writes a record to benchmarks/results/ (records.py).
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from compare_runs import compare
 from records import write_record
 
 import phantom_mmac  # noqa: F401
@@ -70,11 +88,95 @@ def reacher_rates(repeats: int, steps: int = 5000) -> list[float]:
     return rates
 
 
+WARM_TARGET = 60.0  # s: the warm default `make evaluate` on the 2-core machine
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def evaluate_command(code: Path, workers: int | None, out: Path) -> tuple[float, float, Path]:
+    """Run the default ``python -m phantom_mmac.evaluate`` of the checkout ``code`` (its
+    default workers when ``workers`` is None) into a new run folder under ``out``: ``(wall
+    [s], CPU [s] of the command and its workers, the run folder)``."""
+    command = [sys.executable, "-m", "phantom_mmac.evaluate", "--quiet", "--out", str(out)]
+    if workers is not None:
+        command += ["--workers", str(workers)]
+    env = {**os.environ, "PYTHONPATH": str(code)}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    done = subprocess.run(command, cwd=code, env=env, check=True, capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    folder = Path(done.stdout.strip().split()[-1])  # --quiet prints "wrote FOLDER"
+    return wall, cpu, folder
+
+
+def warm_command(args: argparse.Namespace) -> None:
+    """The ``--command`` measurement (module docstring); prints it and writes its record."""
+    codes = {"this checkout": ROOT}
+    if args.reference is not None:
+        codes["reference"] = args.reference.resolve()
+    times: dict[str, list[tuple[float, float]]] = {name: [] for name in codes}
+    folders: dict[str, Path] = {}
+    with tempfile.TemporaryDirectory() as out:
+        for name, code in codes.items():  # fills each checkout's numba cache
+            evaluate_command(code, args.workers, Path(out) / name)
+        for _ in range(args.repeats):
+            for name, code in codes.items():
+                wall, cpu, folders[name] = evaluate_command(code, args.workers, Path(out) / name)
+                times[name].append((wall, cpu))
+        differences = compare(*folders.values()) if len(folders) == 2 else []
+    workers = "default" if args.workers is None else args.workers
+    figures: dict[str, object] = {"workers": workers, "repeats": args.repeats}
+    for name, pairs in times.items():
+        wall = statistics.median(w for w, _ in pairs)
+        cpu = statistics.median(c for _, c in pairs)
+        print(f"warm default evaluate, {name} ({workers} workers): {wall:6.1f} s wall, "
+              f"{cpu:6.1f} s CPU (medians of {args.repeats}); target {WARM_TARGET:.0f} s wall "
+              f"-> ratio {wall / WARM_TARGET:.2f}")  # fmt: skip
+        figures[f"warm default evaluate, {name}"] = {
+            "wall_s": wall, "cpu_s": cpu, "target_s": WARM_TARGET,
+            "runs": [{"wall_s": w, "cpu_s": c} for w, c in pairs]}  # fmt: skip
+    if args.reference is not None:
+        mine, ref = (figures[f"warm default evaluate, {n}"] for n in codes)
+        print(
+            f"  this checkout / reference: {mine['wall_s'] / ref['wall_s']:.2f} wall, "
+            f"{mine['cpu_s'] / ref['cpu_s']:.2f} CPU; the reports: "
+            + ("the same" if not differences else f"{len(differences)} differences")
+        )
+        for line in differences:
+            print(f"  {line}")
+        figures["reference"] = {"path": str(args.reference), "same_report": not differences}
+    print(f"record: {write_record('evaluate_command', figures)}")
+    if differences:
+        sys.exit(1)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="100 randomized plants, not 1000")
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes (default: 2; with --command the command's own)",
+    )
+    parser.add_argument(
+        "--command",
+        action="store_true",
+        help="only the warm default evaluate command (module docstring)",
+    )
+    parser.add_argument("--repeats", type=int, default=1, help="with --command: timed runs")
+    parser.add_argument(
+        "--reference",
+        type=Path,
+        metavar="DIR",
+        help="with --command: another checkout to time and compare with",
+    )
     args = parser.parse_args()
+    if args.command:
+        warm_command(args)
+        return
+    args.workers = 2 if args.workers is None else args.workers
     randomized = SCENARIOS["randomized"]
 
     # what `phantom-mmac evaluate` runs by default (the opt-in conditions map is not in it)

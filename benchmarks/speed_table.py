@@ -69,6 +69,18 @@ def _evaluate_rows(figures: dict) -> Iterator[Row]:
                f"{_verdict(default['wall_s'] < default['target_s'])}")  # fmt: skip
 
 
+def _command_rows(figures: dict) -> Iterator[Row]:
+    row = figures.get("warm default evaluate, this checkout")
+    if row:
+        ref = figures.get("warm default evaluate, reference")
+        against = f"{row['cpu_s']:.0f} s CPU" + (
+            f"; the reference {ref['wall_s']:.0f} s, {ref['cpu_s']:.0f} s CPU" if ref else ""
+        )
+        met = _verdict(row["wall_s"] <= row["target_s"])
+        yield (f"`make evaluate`, warm cache, {figures['workers']} workers",
+               f"{row['wall_s']:.0f} s", against, f"≤ {row['target_s']:.0f} s: {met}")  # fmt: skip
+
+
 def _cold_rows(figures: dict) -> Iterator[Row]:
     for name, row in figures.items():
         if name == "default evaluate":
@@ -118,6 +130,7 @@ SOURCES: dict[str, tuple[str, Callable[[dict], Iterator[Row]]]] = {
     "fresh_clone": ("python benchmarks/bench_fresh_clone.py", _fresh_clone_rows),
     "env": ("python benchmarks/bench_env.py", _env_rows),
     "evaluate": ("python benchmarks/bench_evaluate.py", _evaluate_rows),
+    "evaluate_command": ("python benchmarks/bench_evaluate.py --command", _command_rows),
     "cold_start": ("python benchmarks/bench_cold_start.py --evaluate", _cold_rows),
     "policies": ("python benchmarks/bench_policies.py", _policy_rows),
     "train": ("python benchmarks/bench_train.py", _train_rows),
