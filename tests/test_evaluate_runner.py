@@ -17,6 +17,7 @@ from phantom_mmac.evaluate.scenarios import (
     PolicyRun,
     default_run,
 )
+from phantom_mmac.policies.registry import POLICY_NAMES
 
 SEEDS = [0, 1, 2]
 DT = 0.005
@@ -157,8 +158,6 @@ def test_diverged_time_is_when_the_env_terminated():
 
 
 def test_every_scenario_names_known_policies_and_unique_labels():
-    from phantom_mmac.policies.registry import POLICY_NAMES
-
     for sc in SCENARIOS.values():
         labels = [r.label for r in sc.runs]
         assert len(labels) == len(set(labels)), sc.name
@@ -184,3 +183,47 @@ def test_an_episodes_metrics_do_not_depend_on_its_batch(monkeypatch, name):
         assert together.keys() == apart.keys()
         for key in together:
             np.testing.assert_array_equal(together[key], apart[key], err_msg=key)
+
+
+class _PublicOnly:
+    """A policy seen only through ``predict`` and ``diagnostics``, as a plug-in is seen."""
+
+    def __init__(self, policy):
+        self._policy = policy
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return self._policy.predict(obs, state, episode_start, deterministic)
+
+    def diagnostics(self):
+        return self._policy.diagnostics()
+
+
+def _shipped_runs() -> list[PolicyRun]:
+    from phantom_mmac.pretrained import rl_available, shipped_agents
+
+    if not rl_available():
+        return []
+    agents = {kind: path for kind, path in shipped_agents()}  # one agent of each task
+    return [PolicyRun(path.stem, kind, model_path=str(path)) for kind, path in agents.items()]
+
+
+@pytest.mark.parametrize(
+    "run", [default_run(name) for name in POLICY_NAMES] + _shipped_runs(), ids=lambda r: r.label
+)
+def test_the_recorded_internals_are_those_of_the_public_diagnostics(monkeypatch, run):
+    """The runner records a policy's ``recorded_diagnostics`` (its arrays, no copies): the
+    traces equal, to the bit, those recorded through ``predict`` and ``diagnostics`` alone,
+    with switches made and θ_LS available (``theta_ls_since``) within the half second."""
+    sc = dataclasses.replace(RANDOMIZED, duration=0.5)
+    direct, _ = runner.play(sc, run, SEEDS)
+    build = runner.build_policy
+    monkeypatch.setattr(runner, "build_policy", lambda r, dt: _PublicOnly(build(r, dt)))
+    public, _ = runner.play(sc, run, SEEDS)
+    assert direct.keys() == public.keys()
+    for key in direct.keys() - {"gamma"}:  # Γ is read off the policy's law, which _PublicOnly hides
+        np.testing.assert_array_equal(direct[key], public[key], err_msg=key)
+    if run.policy.startswith("mm_"):  # the supervisors' entries are there to be compared
+        assert (direct["switch_count"][:, -1] > 0).all()
+        assert (direct["active_candidate"] >= 0).any()
+    if run.policy.startswith(("mm_instant", "mm_robust")):
+        assert np.isfinite(direct["theta_ls_since"]).all()

@@ -83,9 +83,15 @@ def actions(policy: Any, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarr
     return np.array(action, dtype=np.float64, copy=True).reshape(len(obs), 3)
 
 
-def diagnostics(policy: Any) -> dict[str, np.ndarray]:
-    """The policy's per-env internals after a step (``Policy.diagnostics``), {} without."""
-    return policy.diagnostics() if hasattr(policy, "diagnostics") else {}
+def diagnostics_reader(policy: Any) -> Callable[[], dict[str, np.ndarray]]:
+    """What :func:`play` calls after each step for the policy's per-env internals: a
+    Policy's ``recorded_diagnostics`` (its own arrays, copied into the traces at once), another
+    object's ``diagnostics``, or ``dict`` for one without."""
+    for name in ("recorded_diagnostics", "diagnostics"):
+        method = getattr(policy, name, None)
+        if method is not None:
+            return method
+    return dict
 
 
 def adaptation_gain(policy: Any) -> np.ndarray:
@@ -137,12 +143,20 @@ def play(
     }
     alive = np.ones(n, dtype=bool)
     reasons = [""] * n
-    episode_start = np.ones(n, dtype=bool)
+    read_diagnostics = diagnostics_reader(policy)
+    valid, error, q, q_des, tau, theta = (
+        tr[k] for k in ("valid", "error", "q", "q_des", "tau", "theta")
+    )
+    theta_hat, active, switches, since = (
+        tr[k] for k in ("theta_hat", "active_candidate", "switch_count", "theta_ls_since")
+    )
+    episode_start, later = np.ones(n, dtype=bool), np.zeros(n, dtype=bool)
     for k in range(0 if failure else n_steps):
         action, failure = _guarded(plugin, actions, policy, obs, episode_start)
         if failure:
             break
-        episode_start[:] = False
+        episode_start = later
+        ended = False  # whether an env ended at this step
         finite = np.isfinite(action)
         if not finite.all():  # rare: the common step pays one check
             bad = alive & ~finite.all(axis=1)
@@ -151,30 +165,32 @@ def play(
                 tr["diverged"][i] = True
             alive &= ~bad
             action[~finite] = 0.0
+            ended = True
         obs, _, terminated, _, info = env.step(action)
-        tr["valid"][:, k] = alive
-        tr["error"][:, k] = info["tracking_error"]
-        tr["q"][:, k] = info["q"]
-        tr["q_des"][:, k] = obs[:, 3:6]
-        tr["tau"][:, k] = info["tau"]
-        tr["theta"][:, k] = info["theta"]
-        diag, failure = _guarded(plugin, diagnostics, policy)
+        valid[:, k] = alive
+        error[:, k] = info["tracking_error"]
+        q[:, k] = info["q"]
+        q_des[:, k] = obs[:, 3:6]
+        tau[:, k] = info["tau"]
+        theta[:, k] = info["theta"]
+        diag, failure = _guarded(plugin, read_diagnostics)
         if failure:
             break
         if "theta_hat" in diag:
-            tr["theta_hat"][:, k] = diag["theta_hat"]
+            theta_hat[:, k] = diag["theta_hat"]
         if "active_candidate" in diag:
-            tr["active_candidate"][:, k] = diag["active_candidate"]
+            active[:, k] = diag["active_candidate"]
         if "switch_count" in diag:
-            tr["switch_count"][:, k] = diag["switch_count"]
+            switches[:, k] = diag["switch_count"]
         if "theta_ls_since" in diag:
-            tr["theta_ls_since"][alive] = diag["theta_ls_since"][alive]
+            np.copyto(since, diag["theta_ls_since"], where=alive)
         if terminated.any():
             for i in np.flatnonzero(alive & terminated):
                 reasons[i] = str(info["termination_reason"][i])
                 tr["diverged"][i] = True
             alive &= ~terminated
-        if not alive.any():
+            ended = True
+        if ended and not alive.any():
             break
     env.close()
     if failure is not None:

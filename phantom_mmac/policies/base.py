@@ -39,6 +39,10 @@ ratio (docs/model.md §6.1), the limits the env saturates at. A policy may know 
 on the data sheet); it uses them to know the torque that actually acted, never the env's info."""
 TAU_LIMITS.setflags(write=False)
 
+#: the entries of ``Policy.diagnostics`` that evaluation records at every step
+#: (:meth:`Policy.recorded_diagnostics`)
+RECORDED_DIAGNOSTICS = ("theta_hat", "active_candidate", "switch_count", "theta_ls_since")
+
 
 class SymmetricGain:
     """A constant symmetric positive definite gain matrix ``(m, m)`` applied to ``(n, m)`` rows.
@@ -164,6 +168,16 @@ class Policy:
             "theta_ls_since": np.full(n, np.nan),
             "dq_hat": np.full((n, N_JOINTS), np.nan),
         }
+
+    def recorded_diagnostics(self) -> dict[str, np.ndarray]:
+        """The entries of :meth:`diagnostics` that evaluation records at every step
+        (:data:`RECORDED_DIAGNOSTICS`), without the copies: the policy's own arrays, to be read
+        before its next step and never written. An entry may be left out where it would hold
+        only diagnostics' default in every env (NaN, −1 or 0). This one takes them from
+        :meth:`diagnostics`, so a subclass that overrides that one is recorded right; the
+        policies of this package override it to skip the copies."""
+        out = self.diagnostics()
+        return {k: out[k] for k in RECORDED_DIAGNOSTICS if k in out}
 
     def switch_times(self, i: int) -> list[float]:
         """Times [s since the episode start] of env ``i``'s switches in its current episode."""
@@ -456,6 +470,16 @@ class ControllerPolicy(Policy):
         out["dq_hat"] = self._dq_hat.copy()
         if self.supervisor is not None:
             out.update(self.supervisor.diagnostics())
+        return out
+
+    def recorded_diagnostics(self) -> dict[str, np.ndarray]:
+        """:meth:`Policy.recorded_diagnostics`: θ in the loop (none for a law without θ) and
+        the supervisor's entries."""
+        theta = self.law.theta_in_loop()
+        out = {} if theta is None else {"theta_hat": theta}
+        if self.supervisor is not None:
+            entries = self.supervisor.diagnostics()
+            out.update((k, entries[k]) for k in RECORDED_DIAGNOSTICS if k in entries)
         return out
 
     def switch_times(self, i: int) -> list[float]:

@@ -160,6 +160,11 @@ class LearnedResidualPolicy(AgentOnController):
         out["residual_torque"] = self._residual.copy()
         return out
 
+    def recorded_diagnostics(self) -> dict[str, np.ndarray]:
+        """The base controller's (``Policy.recorded_diagnostics``)."""
+        self._require_state()
+        return self.base.recorded_diagnostics()
+
     def switch_times(self, i: int) -> list[float]:
         """Times [s since the episode start] of env ``i``'s switches: its base controller's."""
         return self.base.switch_times(i)
@@ -234,6 +239,11 @@ class SwitchingAgentPolicy(AgentOnController):
         """The controller's diagnostics (θ̂, θ_LS, ΔW, switches, …)."""
         self._require_state()
         return self.controller.diagnostics()
+
+    def recorded_diagnostics(self) -> dict[str, np.ndarray]:
+        """The controller's (``Policy.recorded_diagnostics``)."""
+        self._require_state()
+        return self.controller.recorded_diagnostics()
 
     def switch_times(self, i: int) -> list[float]:
         """Times [s since the episode start] of env ``i``'s θ̂ resets, the agent's choices."""
