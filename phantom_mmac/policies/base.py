@@ -130,8 +130,20 @@ class Policy:
         SB3 compatibility; fixed controllers are deterministic either way, a learned policy's
         ``_step`` reads it as ``self._deterministic``.
         """
+        obs, batched = self._validate_observation(observation)
+        starts = self._validate_episode_start(episode_start, obs.shape[0])
+        action = self._predict_valid(obs, starts, deterministic)
+        return (action if batched else action[0]), state
+
+    def _predict_valid(
+        self, obs: np.ndarray, starts: np.ndarray, deterministic: bool = True
+    ) -> np.ndarray:
+        """:meth:`predict` of inputs already validated: ``obs (n, 12)`` float64 and finite,
+        ``starts (n,)`` bool (read, not kept); returns the torques ``(n, 3)``. A policy that
+        acts through another calls this with its own validated inputs, so they are checked
+        once, where they enter."""
         self._deterministic = bool(deterministic)
-        obs, batched = self._begin_step(observation, episode_start)
+        self._begin_step(obs, starts)
         action = self._step(obs)
         if self.check_finite:
             bad = ~np.isfinite(action).all(axis=1)
@@ -142,7 +154,7 @@ class Policy:
                     f"observations reach |obs| = {np.abs(obs[rows]).max():.3g} (angles in rad, "
                     "velocities in rad/s): outside what the controller can compute with"
                 )
-        return (action if batched else action[0]), state
+        return action
 
     def reset(self) -> None:
         """Forget all per-env state; the next ``predict`` starts every env afresh."""
@@ -184,14 +196,10 @@ class Policy:
         self._check_env_index(i)
         return []
 
-    def _begin_step(
-        self, observation: ArrayLike, episode_start: ArrayLike | None
-    ) -> tuple[np.ndarray, bool]:
-        """Validate, (re)allocate, restart the envs that start an episode and count the step:
-        ``(obs (n, 12), batched)``, everything :meth:`predict` does before ``_step``."""
-        obs, batched = self._validate_observation(observation)
+    def _begin_step(self, obs: np.ndarray, starts: np.ndarray) -> None:
+        """(Re)allocate, restart the envs that start an episode and count the step: everything
+        :meth:`predict` does between validating ``obs (n, 12)``, ``starts (n,)`` and ``_step``."""
         n = obs.shape[0]
-        starts = self._validate_episode_start(episode_start, n)
         if self._n_envs != n:
             self._allocate(n)
             self._n_envs = n
@@ -201,7 +209,6 @@ class Policy:
             self._steps[starts] = 0
             self._reset_envs(starts, obs)
         self._steps += 1
-        return obs, batched
 
     # ---- subclass hooks -------------------------------------------------------------------
     def _allocate(self, n: int) -> None:
@@ -235,15 +242,17 @@ class Policy:
                 f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}) with n >= 1, "
                 f"got {obs.shape}"
             )
-        if not np.all(np.isfinite(obs)):
+        if not np.isfinite(obs).all():
             raise ValueError("observation must be finite (no NaN or inf)")
-        return np.atleast_2d(obs), obs.ndim == 2
+        return (obs, True) if obs.ndim == 2 else (obs[None], False)
 
     @staticmethod
     def _validate_episode_start(episode_start: ArrayLike | None, n: int) -> np.ndarray:
         if episode_start is None:
             return np.zeros(n, dtype=bool)
         arr = np.asarray(episode_start)
+        if arr.dtype == np.bool_ and arr.shape == (n,):  # the common case: a copy, as below
+            return arr.copy()
         if arr.dtype.kind not in "biu" or arr.shape not in ((), (n,)):
             raise ValueError(
                 f"episode_start must be None, a bool or a bool array of shape ({n},), "
@@ -440,7 +449,14 @@ class ControllerPolicy(Policy):
         step (Alg. 2: θ_LS, the nearest candidate and its ΔW) can be read, and resets requested.
         Call :meth:`act` next; a second ``prepare`` before it would take in two measurements
         for one torque."""
-        obs, batched = self._begin_step(observation, episode_start)
+        obs, batched = self._validate_observation(observation)
+        starts = self._validate_episode_start(episode_start, obs.shape[0])
+        self._prepare_valid(obs, starts, batched)
+
+    def _prepare_valid(self, obs: np.ndarray, starts: np.ndarray, batched: bool = True) -> None:
+        """:meth:`prepare` of inputs already validated (as for :meth:`_predict_valid`); the
+        torque :meth:`act` then returns is ``(n, 3)`` if ``batched``, else ``(3,)``."""
+        self._begin_step(obs, starts)
         self._pending = (self._sense(obs), batched)
 
     @property

@@ -143,7 +143,7 @@ class LearnedResidualPolicy(AgentOnController):
         self._residual = np.zeros((n, 3))
 
     def _step(self, obs: np.ndarray) -> np.ndarray:
-        tau_base, _ = self.base.predict(obs, episode_start=self._starts)
+        tau_base = self.base._predict_valid(obs, self._starts)
         self._starts[:] = False
         features = residual_observation(obs, tau_base, self.base.diagnostics())
         action, _ = self.model.predict(
@@ -219,7 +219,7 @@ class SwitchingAgentPolicy(AgentOnController):
         )
 
     def _step(self, obs: np.ndarray) -> np.ndarray:
-        self.controller.prepare(obs, episode_start=self._starts)
+        self.controller._prepare_valid(obs, self._starts)
         self._starts[:] = False
         deciding = self.step_index() % self.decision_steps == 0
         if deciding.any():
