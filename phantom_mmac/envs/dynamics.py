@@ -284,12 +284,21 @@ def _accel_batch(q, dq, tau, th, visc, coul, v_eps, out):
 # --------------------------------------------------------------------------------------
 def _flatten(arrays: Sequence[np.ndarray], widths: Sequence[int]) -> tuple[tuple, list]:
     """Broadcast the batch dimensions of ``arrays`` (last axis of width ``widths[i]``)."""
+    first = arrays[0]
+    if type(first) is np.ndarray and first.ndim == 2:
+        # a policy's step: (n, w) float64 arrays of one n, passed on as they are (contiguous)
+        n = first.shape[0]
+        if all(
+            type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n, w)
+            for a, w in zip(arrays, widths, strict=True)
+        ):
+            return (n,), [np.ascontiguousarray(a) for a in arrays]
     arrs = [np.asarray(a, dtype=np.float64) for a in arrays]
     for a, w in zip(arrs, widths, strict=True):
         if a.ndim == 0 or a.shape[-1] != w:
             raise ValueError(f"expected an array with last dimension {w}, got shape {a.shape}")
-    # the common case, one batch shape for all (a policy's step), skips numpy's broadcasting
-    # (broadcast_shapes and broadcast_to were about a tenth of CAC's step at n = 128)
+    # one batch shape for all skips numpy's broadcasting (broadcast_shapes and broadcast_to
+    # were about a tenth of CAC's step at n = 128)
     batch = arrs[0].shape[:-1]
     if any(a.shape[:-1] != batch for a in arrs):
         batch = np.broadcast_shapes(*(a.shape[:-1] for a in arrs))
@@ -353,6 +362,8 @@ def regressor_and_trig(
     out = np.empty((qf.shape[0], 3, 8))
     trig = np.empty((qf.shape[0], 6))
     _regressor_batch(qf, vf, wf, af, out, trig)
+    if len(batch) == 1:  # already of its shape
+        return out, trig
     return out.reshape(batch + (3, 8)), trig.reshape(batch + (6,))
 
 

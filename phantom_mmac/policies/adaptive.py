@@ -50,7 +50,9 @@ def cac_adaptation_step(
 
     ``theta_hat (n, 8)``, ``y (n, 3, 8)``, ``s (n, 3)`` [rad/s], ``dt`` [s], ``bound (8,)``."""
     yts = np.einsum("nji,nj->ni", y, s)
-    return np.clip(theta_hat - dt * gamma.apply(yts), -bound, bound)
+    # np.clip's max-then-min as two ufunc calls (a few times cheaper for one env): the same
+    # bits, as the bounds are nonzero (a tie of signed zeros is the only case they could differ)
+    return np.minimum(np.maximum(theta_hat - dt * gamma.apply(yts), -bound), bound)
 
 
 class CACLaw:

@@ -349,6 +349,11 @@ class Supervisor(Protocol):
         and shapes of :meth:`Policy.diagnostics` it owns (``active_candidate``, ``theta_ls``…)."""
         ...
 
+    def recorded_diagnostics(self) -> dict[str, np.ndarray]:
+        """Those of the :meth:`diagnostics` entries in ``RECORDED_DIAGNOSTICS``, without the
+        copies (``Policy.recorded_diagnostics``)."""
+        ...
+
     def switch_times(self, i: int) -> list[float]:
         """Times [s since the episode start] of env ``i``'s switches in its current episode."""
         ...
@@ -420,7 +425,7 @@ class ControllerPolicy(Policy):
 
     def _sense(self, obs: np.ndarray) -> TrackingSignals:
         q_enc, q_des, dq_des, ddq_des = split_observation(obs)
-        q, dq = self.velocity.update(q_enc, q_des, dq_des)
+        q, dq = self.velocity._advance(q_enc, q_des, dq_des)  # slices of a validated obs
         self._dq_hat = dq
         sig = tracking_signals(
             q, dq, q_des, dq_des, ddq_des, self.lambda0, self.step_index(), self._needs_regressor
@@ -494,8 +499,7 @@ class ControllerPolicy(Policy):
         theta = self.law.theta_in_loop()
         out = {} if theta is None else {"theta_hat": theta}
         if self.supervisor is not None:
-            entries = self.supervisor.diagnostics()
-            out.update((k, entries[k]) for k in RECORDED_DIAGNOSTICS if k in entries)
+            out.update(self.supervisor.recorded_diagnostics())
         return out
 
     def switch_times(self, i: int) -> list[float]:

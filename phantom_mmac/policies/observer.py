@@ -99,11 +99,20 @@ class VelocitySource(ABC):
             self._n_envs = n_envs
         self._reinit(rows, q_meas, q_des)
 
-    @abstractmethod
     def update(
         self, q_meas: ArrayLike, q_des: ArrayLike, dq_des: ArrayLike
     ) -> tuple[np.ndarray, np.ndarray]:
         """One control step: returns ``(q_hat, dq_hat)``, each ``(n_envs, n_joints)``."""
+        q = self._batch("q_meas", q_meas)
+        q_ref = self._batch("q_des", q_des)
+        return self._advance(q, q_ref, self._batch("dq_des", dq_des))
+
+    @abstractmethod
+    def _advance(
+        self, q_meas: np.ndarray, q_des: np.ndarray, dq_des: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`update` of inputs already checked: float64 ``(n_envs, n_joints)`` each, after
+        :meth:`reset` (a policy's slices of its validated observation)."""
 
     @abstractmethod
     def _allocate(self, n_envs: int) -> None:
@@ -139,13 +148,10 @@ class BackwardDifference(VelocitySource):
     ) -> None:
         self._has_prev[rows] = False
 
-    def update(
-        self, q_meas: ArrayLike, q_des: ArrayLike, dq_des: ArrayLike
+    def _advance(
+        self, q: np.ndarray, q_des: np.ndarray, dq_ref: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Returns ``(q_meas, backward-difference velocity)``, each ``(n_envs, n_joints)``."""
-        q = self._batch("q_meas", q_meas)
-        self._batch("q_des", q_des)
-        dq_ref = self._batch("dq_des", dq_des)
         dq_hat = np.where(self._has_prev[:, None], (q - self._q_prev) / self._dt, dq_ref)
         self._q_prev[...] = q
         self._has_prev[:] = True
@@ -316,13 +322,10 @@ class HighGainObserver(VelocitySource):
         self._e2_hat[rows] = 0.0
         self._pending[rows] = False
 
-    def update(
-        self, q_meas: ArrayLike, q_des: ArrayLike, dq_des: ArrayLike
+    def _advance(
+        self, q: np.ndarray, q_ref: np.ndarray, dq_ref: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Advance one period with e1 = q_meas − q_des; returns ``(q_des + ê1, dq_des + ê2)``."""
-        q = self._batch("q_meas", q_meas)
-        q_ref = self._batch("q_des", q_des)
-        dq_ref = self._batch("dq_des", dq_des)
         e1 = q - q_ref
         if self._pending.any():
             self._e1_hat[self._pending] = e1[self._pending]

@@ -175,6 +175,7 @@ class InstantaneousSupervisor:
         self._best_index = np.full(n, -1, dtype=np.int64)
         self._ok = np.zeros(n, dtype=bool)
         self._first_ok_step = np.full(n, -1, dtype=np.int64)  # step θ_LS was first available
+        self._since = np.full(n, np.nan)  # its time [s], NaN before (diagnostics' theta_ls_since)
         self._switched = np.zeros(n, dtype=bool)
         self._req_index = np.full(n, -1, dtype=np.int64)
         self._req_theta = np.zeros((n, p))
@@ -217,6 +218,7 @@ class InstantaneousSupervisor:
         self._best_index[mask] = -1
         self._ok[mask] = False
         self._first_ok_step[mask] = -1
+        self._since[mask] = np.nan
         self._req_index[mask] = -1
 
     def update(self, sig: TrackingSignals, law: CACLaw) -> None:
@@ -230,7 +232,9 @@ class InstantaneousSupervisor:
             *records, self._grid, self._work,
         )  # fmt: skip
         first = self._ok & (self._first_ok_step < 0)
-        self._first_ok_step[first] = sig.step[first]
+        if first.any():
+            self._first_ok_step[first] = sig.step[first]
+            self._since[first] = self._first_ok_step[first] * self.dt
         if not self._search:
             rows = np.flatnonzero(self._ok)
             if rows.size:
@@ -326,9 +330,14 @@ class InstantaneousSupervisor:
             "switch_count": self._log.count.copy(),
             "theta_ls": self._theta_ls.copy(),
             "delta_w": self._delta_w.copy(),
-            "theta_ls_since": np.where(
-                self._first_ok_step >= 0, self._first_ok_step * self.dt, np.nan
-            ),
+            "theta_ls_since": self._since.copy(),
+        }
+
+    def recorded_diagnostics(self) -> dict[str, np.ndarray]:
+        return {
+            "active_candidate": self._log.active,
+            "switch_count": self._log.count,
+            "theta_ls_since": self._since,
         }
 
     def switch_times(self, i: int) -> list[float]:

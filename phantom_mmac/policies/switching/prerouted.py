@@ -106,5 +106,8 @@ class PreroutedSupervisor:
     def diagnostics(self) -> dict[str, np.ndarray]:
         return {"active_candidate": self._log.active.copy(), "switch_count": self._log.count.copy()}
 
+    def recorded_diagnostics(self) -> dict[str, np.ndarray]:
+        return {"active_candidate": self._log.active, "switch_count": self._log.count}
+
     def switch_times(self, i: int) -> list[float]:
         return self._log.times(i)
