@@ -234,8 +234,8 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
         a = self._core.validate_action(actions)
         obs, reward, terminated, truncated, info = self._core.step(a)
         if mode is AutoresetMode.NEXT_STEP:
-            idx = np.flatnonzero(self._needs_reset)
-            if idx.size:
+            if self._needs_reset.any():  # rare: the common step pays one check
+                idx = np.flatnonzero(self._needs_reset)
                 obs[idx], reset_info = self._reset_index(idx)
                 reward[idx] = 0.0
                 terminated[idx] = False
@@ -248,8 +248,9 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
                     info["termination_reason"][idx] = ""
             self._needs_reset = terminated | truncated
         elif mode is AutoresetMode.SAME_STEP:
-            idx = np.flatnonzero(terminated | truncated)
-            if idx.size:
+            done = terminated | truncated
+            if done.any():
+                idx = np.flatnonzero(done)
                 final_obs = np.full(self.num_envs, None, dtype=object)
                 for i in idx:
                     final_obs[i] = obs[i].copy()
@@ -280,18 +281,18 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
             self._frames.close()
 
     def _with_masks(self, info: dict[str, Any]) -> dict[str, Any]:
-        # Gymnasium's vector info convention: every key k has a boolean mask "_k".
+        # Gymnasium's vector info convention: every key k has a boolean mask "_k", all true
+        # but for the keys of some envs only (their masks replace the first ones in place)
         everywhere = np.ones(self.num_envs, dtype=bool)
         out = dict(info)
-        for key, value in info.items():
-            if key == "termination_reason":
-                out["_" + key] = value != ""
-            elif key == "final_obs":
-                out["_" + key] = np.array([v is not None for v in value], dtype=bool)
-            elif key == "final_info":
-                out["_" + key] = value["_q"]
-            else:
-                out["_" + key] = everywhere
+        for key in info:
+            out["_" + key] = everywhere
+        if "termination_reason" in info:
+            out["_termination_reason"] = info["termination_reason"] != ""
+        if "final_obs" in info:
+            out["_final_obs"] = np.array([v is not None for v in info["final_obs"]], dtype=bool)
+        if "final_info" in info:
+            out["_final_info"] = info["final_info"]["_q"]
         return out
 
 
