@@ -101,3 +101,29 @@ def test_state_feedback_overlay_changes_only_the_controller_and_the_action_set()
     assert (sf["env"]["controller"], sf["env"]["n_candidates"]) == ("mm_instant", 1)
     sf["env"].update(controller="mm_instant_ofb", n_candidates=8)
     assert sf == shipped
+
+
+@pytest.mark.parametrize("kind, path", AGENTS[::2], ids=[p.stem for _, p in AGENTS[::2]])
+def test_a_loaded_agent_predicts_as_sb3_and_still_switches_to_training(kind, path):
+    """load_learned_policy's model is in evaluation mode for good (metadata.for_prediction):
+    its predictions equal, to the bit, those of the same zip loaded by SB3 alone, and a switch
+    to training mode still sets every module as SB3's does (and the next predict switches
+    back)."""
+    import numpy as np
+
+    model = load_learned_policy(kind, path).model
+    plain = cfg.algorithm_class(read_metadata(path)["algo"]).load(path, device="cpu")
+    obs = np.random.default_rng(0).uniform(-2, 2, (7, *model.observation_space.shape))
+    obs = obs.astype(np.float32)
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0],
+                                  plain.predict(obs, deterministic=True)[0])  # fmt: skip
+
+    def modes(m):
+        return [module.training for module in m.policy.modules()]
+
+    assert not any(modes(model))
+    for m in (model, plain):
+        m.policy.set_training_mode(True)
+    assert modes(model) == modes(plain) and any(modes(model))
+    model.predict(obs, deterministic=True)
+    assert not any(modes(model))

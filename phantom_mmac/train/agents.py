@@ -41,6 +41,7 @@ from phantom_mmac.train.config import algorithm_class
 from phantom_mmac.train.metadata import (
     PolicyPredictor,
     check_metadata,
+    for_prediction,
     model_file,
     normalize_observation,
     read_metadata,
@@ -274,7 +275,7 @@ def load_learned_policy(kind: str, path: str | Path, device: str = "cpu") -> Pol
         raise FileNotFoundError(f"no agent at {path}")
     meta = read_metadata(path)
     check_metadata(meta, kind, spec.obs_layout, path)
-    model = algorithm_class(meta.get("algo")).load(path, device=device)
+    model = for_prediction(algorithm_class(meta.get("algo")).load(path, device=device))
     if model.observation_space.shape != (meta.get("obs_dim"),):
         raise ValueError(
             f"{path}: observation shape {model.observation_space.shape} does not match its "
@@ -286,8 +287,9 @@ def load_learned_policy(kind: str, path: str | Path, device: str = "cpu") -> Pol
 def load_plain_model(algo: str, path: str | Path, device: str = "cpu") -> Any:
     """A plain Stable-Baselines3 model, ``ALGO.load(path)`` for ``algo`` one of
     :data:`ALGORITHMS`, with no metadata file: its ``predict`` is SB3's, on the env's raw
-    observation (evaluate checks its spaces). Unpickles the zip: see **Safety** above."""
-    return algorithm_class(algo).load(str(path), device=device)
+    observation (evaluate checks its spaces), the policy in evaluation mode
+(:func:`~phantom_mmac.train.metadata.for_prediction`). Unpickles the zip: see **Safety** above."""
+    return for_prediction(algorithm_class(algo).load(str(path), device=device))
 
 
 def agent_label(kind: str, path: str | Path) -> str:

@@ -13,6 +13,7 @@ for loading the model itself).
 from __future__ import annotations
 
 import json
+import types
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Protocol
@@ -82,6 +83,27 @@ def check_metadata(meta: Mapping[str, Any], kind: str, obs_layout: str, source: 
             f"{source} has observation layout {meta.get('obs_layout')!r}; task {kind!r} now "
             f"uses {obs_layout!r} (retrain the agent)"
         )
+
+
+def for_prediction(model: Any) -> Any:
+    """``model`` (a loaded SB3 algorithm) with its policy in evaluation mode from now on, and
+    returned. SB3's ``predict`` switches the policy to evaluation mode at every call, which
+    walks every module (a SAC policy's critics too, which predicting does not use): 40 % of a
+    residual agent's prediction at one env. Afterwards the switch walks only when it changes
+    the mode (training switches to training mode, and the next ``predict`` back), so every
+    prediction is SB3's own."""
+    policy = model.policy
+    policy.set_training_mode(False)
+    policy.set_training_mode = types.MethodType(set_training_mode, policy)
+    return model
+
+
+def set_training_mode(policy: Any, mode: bool) -> None:
+    """The ``set_training_mode`` of a policy made by :func:`for_prediction`: its class's, when
+    it changes the mode. (Named as the method, so that a pickled policy is restored with its
+    class's own.)"""
+    if bool(mode) != policy.training:
+        type(policy).set_training_mode(policy, mode)
 
 
 def normalize_observation(obs: np.ndarray, normalization: Mapping[str, Any] | None) -> np.ndarray:

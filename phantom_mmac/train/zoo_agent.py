@@ -27,7 +27,7 @@ import numpy as np
 from phantom_mmac.envs.observation import OBS_DIM
 from phantom_mmac.policies.base import N_JOINTS, Policy
 from phantom_mmac.policies.presets import CONTROL_PERIOD
-from phantom_mmac.train.metadata import PolicyPredictor, normalize_observation
+from phantom_mmac.train.metadata import PolicyPredictor, for_prediction, normalize_observation
 
 #: the ids whose action is the joint torque itself [N·m]
 TORQUE_ENV_IDS = ("PhantomTracking-v1", "PhantomTrackingRandomized-v1")
@@ -107,7 +107,7 @@ def load_zoo_policy(folder: str | Path, device: str = "cpu") -> ZooPolicy:
         norm = pickle.load(f)  # noqa: S301  (a run folder the user chose to trust)
     if not isinstance(norm, VecNormalize):
         raise ValueError(f"{run.vecnormalize} is not a VecNormalize ({type(norm).__name__})")
-    model = algorithm_class(run.algo).load(run.model, device=device)
+    model = for_prediction(algorithm_class(run.algo).load(run.model, device=device))
     if model.observation_space.shape != (OBS_DIM,) or model.action_space.shape != (N_JOINTS,):
         raise ValueError(
             f"{run.model}: observation {model.observation_space.shape} and action "
