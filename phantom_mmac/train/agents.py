@@ -41,6 +41,7 @@ from phantom_mmac.train.config import algorithm_class
 from phantom_mmac.train.metadata import (
     PolicyPredictor,
     check_metadata,
+    for_prediction,
     model_file,
     normalize_observation,
     read_metadata,
@@ -143,7 +144,7 @@ class LearnedResidualPolicy(AgentOnController):
         self._residual = np.zeros((n, 3))
 
     def _step(self, obs: np.ndarray) -> np.ndarray:
-        tau_base, _ = self.base.predict(obs, episode_start=self._starts)
+        tau_base = self.base._predict_valid(obs, self._starts)
         self._starts[:] = False
         features = residual_observation(obs, tau_base, self.base.diagnostics())
         action, _ = self.model.predict(
@@ -159,6 +160,11 @@ class LearnedResidualPolicy(AgentOnController):
         out = self.base.diagnostics()
         out["residual_torque"] = self._residual.copy()
         return out
+
+    def recorded_diagnostics(self) -> dict[str, np.ndarray]:
+        """The base controller's (``Policy.recorded_diagnostics``)."""
+        self._require_state()
+        return self.base.recorded_diagnostics()
 
     def switch_times(self, i: int) -> list[float]:
         """Times [s since the episode start] of env ``i``'s switches: its base controller's."""
@@ -214,7 +220,7 @@ class SwitchingAgentPolicy(AgentOnController):
         )
 
     def _step(self, obs: np.ndarray) -> np.ndarray:
-        self.controller.prepare(obs, episode_start=self._starts)
+        self.controller._prepare_valid(obs, self._starts)
         self._starts[:] = False
         deciding = self.step_index() % self.decision_steps == 0
         if deciding.any():
@@ -234,6 +240,11 @@ class SwitchingAgentPolicy(AgentOnController):
         """The controller's diagnostics (θ̂, θ_LS, ΔW, switches, …)."""
         self._require_state()
         return self.controller.diagnostics()
+
+    def recorded_diagnostics(self) -> dict[str, np.ndarray]:
+        """The controller's (``Policy.recorded_diagnostics``)."""
+        self._require_state()
+        return self.controller.recorded_diagnostics()
 
     def switch_times(self, i: int) -> list[float]:
         """Times [s since the episode start] of env ``i``'s θ̂ resets, the agent's choices."""
@@ -264,7 +275,7 @@ def load_learned_policy(kind: str, path: str | Path, device: str = "cpu") -> Pol
         raise FileNotFoundError(f"no agent at {path}")
     meta = read_metadata(path)
     check_metadata(meta, kind, spec.obs_layout, path)
-    model = algorithm_class(meta.get("algo")).load(path, device=device)
+    model = for_prediction(algorithm_class(meta.get("algo")).load(path, device=device))
     if model.observation_space.shape != (meta.get("obs_dim"),):
         raise ValueError(
             f"{path}: observation shape {model.observation_space.shape} does not match its "
@@ -276,8 +287,9 @@ def load_learned_policy(kind: str, path: str | Path, device: str = "cpu") -> Pol
 def load_plain_model(algo: str, path: str | Path, device: str = "cpu") -> Any:
     """A plain Stable-Baselines3 model, ``ALGO.load(path)`` for ``algo`` one of
     :data:`ALGORITHMS`, with no metadata file: its ``predict`` is SB3's, on the env's raw
-    observation (evaluate checks its spaces). Unpickles the zip: see **Safety** above."""
-    return algorithm_class(algo).load(str(path), device=device)
+    observation (evaluate checks its spaces), the policy in evaluation mode
+(:func:`~phantom_mmac.train.metadata.for_prediction`). Unpickles the zip: see **Safety** above."""
+    return for_prediction(algorithm_class(algo).load(str(path), device=device))
 
 
 def agent_label(kind: str, path: str | Path) -> str:
