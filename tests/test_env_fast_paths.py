@@ -24,7 +24,7 @@ from phantom_mmac.envs.core import (
 )
 from phantom_mmac.envs.dynamics import PhantomParameters, point_mass_theta
 from phantom_mmac.envs.episode import EpisodeFactory, PlantRandomization, _child
-from phantom_mmac.envs.plant import PlantConfig
+from phantom_mmac.envs.plant import I_COLS, I_STEPS, P_COLS, P_T, PlantConfig
 from phantom_mmac.envs.reference import (
     FilteredSquareWave,
     QuinticMove,
@@ -116,9 +116,12 @@ MAX_STEP_COST = CAP + 3 * TORQUE_WEIGHT
 def _step_outputs_by_name(kernel, observe, q, steps, code, slot, tables, noise_counts, noise,
                           quantize, tau, length, max_steps, obs):  # fmt: skip
     """The compiled pass's outputs by name (its return value as "ended"); q̇ and t made up,
-    and their copies checked."""
+    and their copies checked. t and the steps are passed as the plant keeps them: columns of
+    its float and int buffers."""
     n = len(q)
     dq, t = -2.0 * q, steps * 0.005
+    params, ints = np.full((n, P_COLS), np.nan), np.full((n, I_COLS), -1, dtype=np.int64)
+    params[:, P_T], ints[:, I_STEPS] = t, steps
     res = np.array(PlantConfig().encoder_resolution)
     constants = np.concatenate(
         [WEIGHTS, [ERROR_SCALE**2, CAP, length, max_steps, MAX_STEP_COST], res, [quantize]]
@@ -126,7 +129,7 @@ def _step_outputs_by_name(kernel, observe, q, steps, code, slot, tables, noise_c
     assert len(constants) == C_COLS
     states, error = np.empty((2, n, 3)), np.empty((n, 3))
     scalars, flags = np.empty((S_ROWS, n)), np.empty((2, n), dtype=bool)
-    ended = kernel(observe, q, dq, t, steps, code, tau, slot, tables, noise_counts, noise,
+    ended = kernel(observe, q, dq, params, ints, code, tau, slot, tables, noise_counts, noise,
                           constants, obs, states, error, scalars, flags)  # fmt: skip
     if ended >= 0:  # else nothing is written
         np.testing.assert_array_equal(states[1], dq)

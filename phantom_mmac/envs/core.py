@@ -26,7 +26,14 @@ import numpy as np
 from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, variant
 from phantom_mmac.envs.episode import EpisodeFactory, EpisodeSpec, reference_option
 from phantom_mmac.envs.observation import OBS_DIM
-from phantom_mmac.envs.plant import OK, TERMINATION_REASONS, PlantBatch, encoder_reading
+from phantom_mmac.envs.plant import (
+    I_STEPS,
+    OK,
+    P_T,
+    TERMINATION_REASONS,
+    PlantBatch,
+    encoder_reading,
+)
 from phantom_mmac.envs.reference import Reference
 
 ERROR_SCALE = 0.02  # rad: an error of this size costs 1 per joint and step
@@ -74,13 +81,14 @@ def _env_costs(i, q, ref, tau, constants, error, scalars):
     scalars[S_REWARD, i] = -(cost + effort)
 
 
-def _step_outputs_py(observe, q, dq, t, steps, code, tau, slot, tables, noise_counts, noise,
+def _step_outputs_py(observe, q, dq, params, ints, code, tau, slot, tables, noise_counts, noise,
                      constants, obs, states, error, scalars, flags):  # fmt: skip
     """Everything a step returns besides the plant's torque and θ, for every env in one pass
     (the NumPy calls and temporaries it replaces were a sixth of a 4096-env step): with
     ``observe``, the observation ``obs (n, 12)`` (:func:`~phantom_mmac.envs.plant.encoder_reading`
     of ``q``, with ``noise`` [counts] where ``noise_counts`` > 0, and the reference row
-    ``tables[slot[i], steps[i]]``), else ``obs`` as given; then the step's end against the
+    ``tables[slot[i], steps[i]]``, with each env's time and steps from the plant's buffers
+    ``params``, ``ints``), else ``obs`` as given; then the step's end against the
     reference in ``obs[:, 3:]`` (below). Returns the number of envs that terminated, or −1, with
     nothing written, when observing and an env is past the tables' horizon (the caller then
     fills ``obs`` from the references' closed forms and calls again without ``observe``).
@@ -91,6 +99,7 @@ def _step_outputs_py(observe, q, dq, t, steps, code, tau, slot, tables, noise_co
     steps reached). (Written here, not as an inlined function of its own: numba's inlining
     made that loop five times slower.)"""
     n = q.shape[0]
+    steps = ints[:, I_STEPS]
     if observe:
         horizon = tables.shape[1] - 1
         for i in range(n):
@@ -111,7 +120,7 @@ def _step_outputs_py(observe, q, dq, t, steps, code, tau, slot, tables, noise_co
                 ref[i, c] = row[c]
         for c in range(3):
             states[0, i, c], states[1, i, c] = q[i, c], dq[i, c]
-        scalars[S_T, i] = t[i]
+        scalars[S_T, i] = params[i, P_T]
         _env_costs(i, q, ref, tau, constants, error, scalars)
         terminated = code[i] != OK
         flags[F_TERMINATED, i] = terminated
@@ -322,8 +331,10 @@ class TrackingCore:
         obs, states, error = np.empty((n, OBS_DIM)), np.empty((2, n, 3)), np.empty((n, 3))
         scalars, flags = np.empty((S_ROWS, n)), np.empty((2, n), dtype=bool)
         noise = plant.encoder_noise(plant.rows)
+        # the plant's buffers, not its t and steps views: a view's numba layout is contiguous
+        # for one env and strided for more, one more compilation of the kernel
         args = (
-            plant.q, plant.dq, plant.t, plant.steps, code, tau, self.references.slot,
+            plant.q, plant.dq, plant._params, plant._ints, code, tau, self.references.slot,
             self.references.stack, plant.noise_counts, noise, self._step_constants, obs, states,
             error, scalars, flags,
         )  # fmt: skip

@@ -302,10 +302,12 @@ def _flatten(arrays: Sequence[np.ndarray], widths: Sequence[int]) -> tuple[tuple
     if any(a.shape[:-1] != batch for a in arrs):
         batch = np.broadcast_shapes(*(a.shape[:-1] for a in arrs))
     n = math.prod(batch)
+    # a broadcast is copied, also where it is contiguous (one row): a view of it is read-only,
+    # another numba type, and the kernels would be compiled for both
     flat = [
-        np.ascontiguousarray(
-            (a if a.shape[:-1] == batch else np.broadcast_to(a, batch + (w,))).reshape(n, w)
-        )
+        np.ascontiguousarray(a.reshape(n, w))
+        if a.shape[:-1] == batch
+        else np.broadcast_to(a, batch + (w,)).reshape(n, w).copy()
         for a, w in zip(arrs, widths, strict=True)
     ]
     return batch, flat

@@ -395,8 +395,9 @@ class PlantBatch:
         return out
 
 
+# writable, though nothing can be written into it: a read-only array is another numba type,
+# the kernels reading it would be compiled once more for the noisy envs' writable draws
 _NO_NOISE = np.zeros((0, 3))
-_NO_NOISE.flags.writeable = False
 
 
 @nb.njit(inline="always", **JIT)

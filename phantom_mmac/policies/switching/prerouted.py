@@ -46,7 +46,8 @@ class PreroutedSupervisor:
         self.kp = kp
         self.decay_rate = float(decay_rate)
         self.k_f = float(k_f)
-        self.model_theta = np.asarray(model_theta, dtype=np.float64)
+        # a writable copy: NOMINAL_THETA is read-only, another numba type for M̂'s kernel
+        self.model_theta = np.array(model_theta, dtype=np.float64)
         self._log = _SwitchLog(self.dt)
 
     def allocate(self, n: int) -> None:
