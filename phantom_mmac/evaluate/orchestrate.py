@@ -127,12 +127,20 @@ def run_task(task: Task) -> RunResult:
 
 def run_task_on_one_thread(task: Task) -> RunResult:
     """:func:`run_task` in a worker that shares the machine's cores with other workers (a pool's,
-    a cluster's): its kernels on one numba thread. A batch of 256 envs or more takes the parallel
-    kernels, and two workers each running them on both cores made the Monte Carlo 2.5× slower.
-    (``set_num_threads`` applies to the calling thread, the one that plays the task.)"""
+    a cluster's): its kernels on one numba thread, and a learned agent's network on one torch
+    thread. A batch of 256 envs or more takes the parallel kernels, and two workers each running
+    them on both cores made the Monte Carlo 2.5× slower; two workers each running torch on both
+    cores of the loaded 2-core machine took 5 to 50 ms for a prediction of 50 envs that one
+    thread makes in 1 ms, with the same bits (numba's ``set_num_threads`` applies to the calling
+    thread, the one that plays the task; torch's to the process). torch is imported for the
+    tasks of learned agents, which load it anyway, and set whenever a plug-in loaded it."""
     import numba
 
     numba.set_num_threads(1)
+    if task.run.model_path is not None or "torch" in sys.modules:
+        import torch
+
+        torch.set_num_threads(1)
     return run_task(task)
 
 
