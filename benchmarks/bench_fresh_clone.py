@@ -41,11 +41,11 @@ def _timed(command: list[str], cwd: Path) -> dict[str, object]:
     env.update(OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     load_before = os.getloadavg()[0]
     start = time.perf_counter()
-    done = subprocess.run(command, cwd=cwd, env=env, stdout=subprocess.DEVNULL,
-                          stderr=subprocess.PIPE, text=True)  # fmt: skip
+    done = subprocess.run(command, cwd=cwd, env=env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True)  # fmt: skip
     wall = time.perf_counter() - start
     if done.returncode != 0:
-        raise SystemExit(f"{' '.join(command)} failed ({done.returncode}): {done.stderr[-2000:]}")
+        raise SystemExit(f"{' '.join(command)} failed ({done.returncode}):\n{done.stdout[-4000:]}")
     return {"wall_s": wall, "load_before": load_before, "load_after": os.getloadavg()[0]}
 
 
