@@ -83,13 +83,11 @@ def _command_rows(figures: dict) -> Iterator[Row]:
 
 def _cold_rows(figures: dict) -> Iterator[Row]:
     for name, row in figures.items():
-        if name == "default evaluate":
-            yield ("`make evaluate`, warm cache", f"{row['warm_wall_s']:.0f} s",
-                   f"cold: {row['cold_wall_s']:.0f} s", "≤ 60 s: "
-                   f"{_verdict(row['warm_wall_s'] <= 60.0)}")  # fmt: skip
+        if name == "default evaluate":  # its warm wall time: bench_evaluate.py --command
             yield ("`make evaluate`: what it compiles, cold cache",
                    f"{row['compiling_cpu_s']:.0f} s CPU",
-                   f"cold {row['cold_cpu_s']:.0f} − warm {row['warm_cpu_s']:.0f} s CPU",
+                   f"cold {row['cold_cpu_s']:.0f} − warm {row['warm_cpu_s']:.0f} s CPU "
+                   f"({row['cold_wall_s']:.0f} s / {row['warm_wall_s']:.0f} s wall)",
                    f"≤ {row['target_cpu_s']:.0f} s CPU: "
                    f"{_verdict(row['compiling_cpu_s'] <= row['target_cpu_s'])}")  # fmt: skip
         else:
@@ -100,11 +98,18 @@ def _cold_rows(figures: dict) -> Iterator[Row]:
 
 
 def _policy_rows(figures: dict) -> Iterator[Row]:
+    """One row per policy, its ratios at every batch size measured ("mm_instant / cac, n = 1")."""
+    by_policy: dict[str, list[tuple[str, dict]]] = {}
     for name, row in figures.items():
         if "/ cac" in name:
-            yield (f"{name} (cost per step)", f"{row['ratio']:.2f}×", "cac in the same run",
-                   f"≤ {row['target_ratio']:g}×: "
-                   f"{_verdict(row['ratio'] <= row['target_ratio'])}")  # fmt: skip
+            policy, batch = name.split(", ", 1)
+            by_policy.setdefault(policy, []).append((batch, row))
+    for policy, rows in by_policy.items():
+        target = rows[0][1]["target_ratio"]
+        met = all(row["ratio"] <= row["target_ratio"] for _, row in rows)
+        measured = ", ".join(f"{row['ratio']:.2f}× ({batch})" for batch, row in rows)
+        yield (f"{policy}, cost per step", measured, "cac in the same run",
+               f"≤ {target:g}×: {_verdict(met)}")  # fmt: skip
 
 
 def _train_rows(figures: dict) -> Iterator[Row]:

@@ -35,3 +35,15 @@ def test_every_row_comes_from_the_newest_record(tmp_path: Path, monkeypatch) -> 
 def test_missing_markers_are_named() -> None:
     with pytest.raises(ValueError, match="lacks the markers"):
         speed_table.readme_table("# a README without a table\n")
+
+
+def test_a_policys_ratios_share_a_row_that_is_met_only_when_every_one_is() -> None:
+    """mm_instant at n = 1 within its target and at n = 1024 beyond it: one row, missed."""
+    figures = {
+        "mm_instant / cac, n = 1": {"ratio": 1.5, "target_ratio": 2.0},
+        "mm_instant / cac, n = 1024": {"ratio": 2.25, "target_ratio": 2.0},
+        "mm_instant, brute force": {"ratio": 900.0},
+    }
+    (row,) = speed_table._policy_rows(figures)
+    assert row == ("mm_instant / cac, cost per step", "1.50× (n = 1), 2.25× (n = 1024)",
+                   "cac in the same run", "≤ 2×: **missed**")  # fmt: skip
