@@ -30,19 +30,32 @@ def high_pass(
     """The part of ``x (n, T, J)`` above ``cutoff`` [Hz], sampled every ``dt`` [s]: per
     episode and joint, its valid samples up to the first one that is not finite, filtered
     zero-phase (module docstring); NaN elsewhere, and where the samples are too few for the
-    filter's edge padding. Same unit and shape as ``x``."""
+    filter's edge padding. Same unit and shape as ``x``.
+
+    The series whose kept samples are the same steps (every episode that ran to the end) are
+    filtered in one ``sosfiltfilt`` call along their time axis: scipy runs each row through the
+    same loop, so every row's result is that of its own call, bit for bit (tested)."""
     sos = signal.butter(FILTER_ORDER, cutoff, btype="highpass", fs=1.0 / dt, output="sos")
-    out = np.full(np.shape(x), np.nan)
+    n, steps, joints = np.shape(x)
+    series = np.moveaxis(np.asarray(x, dtype=float), 2, 1).reshape(n * joints, steps)
+    out = np.full_like(series, np.nan)  # (n·J, T): series i·J + j is episode i's joint j
     shortest = 3 * (2 * len(sos) + 1) + 1  # sosfiltfilt's default edge padding, plus one
-    for i in range(x.shape[0]):
-        steps = np.flatnonzero(valid[i])
-        for j in range(x.shape[2]):
-            samples = np.asarray(x[i, steps, j], dtype=float)
-            bad = np.flatnonzero(~np.isfinite(samples))
-            kept = steps[: bad[0]] if len(bad) else steps
+    groups: dict[bytes, tuple[np.ndarray, list[int]]] = {}
+    for i in range(n):
+        kept_steps = np.flatnonzero(valid[i])
+        for j in range(joints):
+            bad = np.flatnonzero(~np.isfinite(series[i * joints + j, kept_steps]))
+            kept = kept_steps[: bad[0]] if len(bad) else kept_steps
             if len(kept) >= shortest:
-                out[i, kept, j] = signal.sosfiltfilt(sos, samples[: len(kept)])
-    return out
+                groups.setdefault(kept.tobytes(), (kept, []))[1].append(i * joints + j)
+    for kept, members in groups.values():
+        rows = np.array(members)[:, None]
+        if len(kept) and kept[-1] == len(kept) - 1:  # the steps from the first on: a slice
+            out[rows, : len(kept)] = signal.sosfiltfilt(sos, series[rows, : len(kept)])
+        else:
+            out[rows, kept] = signal.sosfiltfilt(sos, series[rows, kept])
+    # C order, as the reductions it feeds are compiled for
+    return np.ascontiguousarray(np.moveaxis(out.reshape(n, joints, steps), 1, 2))
 
 
 def reference_share_above(
