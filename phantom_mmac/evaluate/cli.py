@@ -331,7 +331,7 @@ def _write(
             "runs; only the finished runs are here, and a claim is judged only on scenarios "
             "whose every run finished. " + header
         )
-    write_run_folder(out_dir, scenarios, results, claims, config, header)
+    write_run_folder(out_dir, scenarios, results, claims, config, header, args.workers)
     return scenarios, claims
 
 

@@ -25,6 +25,7 @@ from phantom_mmac.evaluate.claims import (
 )
 from phantom_mmac.evaluate.metrics import METRICS, aggregate
 from phantom_mmac.evaluate.oscillation import OSCILLATION_CUTOFF
+from phantom_mmac.evaluate.render import FigureJob, rendering
 from phantom_mmac.evaluate.runner import RunResult
 from phantom_mmac.evaluate.scenarios import (
     FRICTION_STEP_FACTOR,
@@ -226,17 +227,23 @@ def _traces_of(results: Sequence[RunResult], scenario: str, labels: Sequence[str
 
 
 def make_figures(results: Sequence[RunResult]) -> dict[str, bytes]:
-    """All figures that the results allow, as PNG bytes by file name."""
-    out: dict[str, bytes] = {}
+    """All figures that the results allow, as PNG bytes by file name (drawn here)."""
+    with rendering(figure_jobs(results), workers=1) as rendered:
+        return rendered()
+
+
+def figure_jobs(results: Sequence[RunResult]) -> list[FigureJob]:
+    """The figures that the results allow, as jobs for :func:`~.render.rendering`."""
+    out: list[FigureJob] = []
     for scenario, (a, b, title) in FIGURE_PAIRS.items():
         pair = _traces_of(results, scenario, (a, b))
         if len(pair) == 2:
-            out[f"tracking_{scenario}.png"] = figures.tracking_figure(pair, title)
-            out[f"parameters_{scenario}.png"] = figures.parameter_figure(pair, title)
+            out.append((f"tracking_{scenario}.png", figures.tracking_figure, (pair, title)))
+            out.append((f"parameters_{scenario}.png", figures.parameter_figure, (pair, title)))
             if scenario == OSCILLATION_FIGURE:
-                out[f"oscillation_{scenario}.png"] = figures.oscillation_figure(
-                    pair, f"Joint oscillation (claim 4): {title}"
-                )
+                heading = f"Joint oscillation (claim 4): {title}"
+                out.append((f"oscillation_{scenario}.png", figures.oscillation_figure,
+                            (pair, heading)))  # fmt: skip
     eps_runs = [r for r in results if r.scenario == "observer_epsilon"]
     if eps_runs:
         from phantom_mmac.evaluate.claims import is_unstable
@@ -253,18 +260,16 @@ def make_figures(results: Sequence[RunResult]) -> dict[str, bytes]:
                 (float(run.overrides["epsilon"]), peak, bool(is_unstable(r.metrics).any()))
             )
         if points:
-            out["observer_epsilon.png"] = figures.epsilon_figure(points)
+            out.append(("observer_epsilon.png", figures.epsilon_figure, (points,)))
     payload = {r.label: r.traces for r in results if r.scenario == "payload_step" and r.traces}
     if payload:
-        out["payload_step.png"] = figures.payload_figure(payload, PAYLOAD_STEP_TIME)
+        out.append(("payload_step.png", figures.payload_figure, (payload, PAYLOAD_STEP_TIME)))
     friction = {r.label: r.traces for r in results if r.scenario == "friction_step" and r.traces}
     if friction:
-        out["friction_step.png"] = figures.payload_figure(
-            friction,
-            FRICTION_STEP_TIME,
-            f"friction x{FRICTION_STEP_FACTOR:g}",
-            "Sudden friction change (outside the model)",
-        )
+        what = f"friction x{FRICTION_STEP_FACTOR:g}"
+        heading = "Sudden friction change (outside the model)"
+        out.append(("friction_step.png", figures.payload_figure,
+                    (friction, FRICTION_STEP_TIME, what, heading)))  # fmt: skip
     mc = [r for r in results if r.scenario == "randomized"]
     if mc:
         values = {
@@ -275,12 +280,11 @@ def make_figures(results: Sequence[RunResult]) -> dict[str, bytes]:
             for m in ("rms_error_norm", "peak_error_transient", "effort")
         }
         values = {f"{METRICS[m][2]} [{METRICS[m][1]}]": v for m, v in values.items()}
-        out["randomized.png"] = figures.distribution_figure(
-            values, f"Monte Carlo over {len(mc[0].seeds)} randomized plants (paired seeds)"
-        )
+        title = f"Monte Carlo over {len(mc[0].seeds)} randomized plants (paired seeds)"
+        out.append(("randomized.png", figures.distribution_figure, (values, title)))
     rows = conditions.rows_of(results)
     if rows:
-        out["conditions_map.png"] = conditions.map_figure(rows)
+        out.append(("conditions_map.png", conditions.map_figure, (rows,)))
     return out
 
 
@@ -406,18 +410,19 @@ def learned_markdown(comparison: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def learning_curve_figures(scenarios: Sequence[Scenario]) -> dict[str, bytes]:
-    """One learning-curve figure per learned agent that has a training record."""
+def learning_curve_jobs(scenarios: Sequence[Scenario]) -> list[FigureJob]:
+    """One learning-curve figure per learned agent that has a training record (jobs for
+    :func:`~.render.rendering`)."""
     from phantom_mmac.pretrained import training_record
 
-    out = {}
+    out: list[FigureJob] = []
     models = {r.label: r.model_path for sc in scenarios for r in sc.runs if r.model_path}
     for label, path in sorted(models.items()):
         record = training_record(path)
         if record and record.get("learning_curve"):
-            out[f"learning_curve_{label}.png"] = figures.learning_curve_figure(
-                record["learning_curve"], f"{label}: {record.get('command', '')}"
-            )
+            title = f"{label}: {record.get('command', '')}"
+            out.append((f"learning_curve_{label}.png", figures.learning_curve_figure,
+                        (record["learning_curve"], title)))  # fmt: skip
     return out
 
 
@@ -463,9 +468,31 @@ def write_run_folder(
     claims: Sequence[ClaimResult],
     config: Mapping[str, Any],
     header: str,
+    workers: int = 1,
 ) -> dict[str, Any]:
-    """Write every output file into ``out_dir``; returns the summary document."""
+    """Write every output file into ``out_dir``; returns the summary document. The figures
+    are drawn on ``workers`` processes while the other files are written."""
     out_dir = Path(out_dir)
+    jobs = figure_jobs(results) + learning_curve_jobs(scenarios)
+    with rendering(jobs, workers) as rendered:
+        summary = _write_data(out_dir, scenarios, results, claims, config)
+        figs = rendered()
+    for name, png in figs.items():
+        atomic_write(out_dir / "figures" / name, png)
+    comparison = summary.get("learned_comparison", {})
+    markdown = report_markdown(scenarios, results, claims, list(figs), header, comparison)
+    atomic_write(out_dir / "report.md", markdown)
+    return summary
+
+
+def _write_data(
+    out_dir: Path,
+    scenarios: Sequence[Scenario],
+    results: Sequence[RunResult],
+    claims: Sequence[ClaimResult],
+    config: Mapping[str, Any],
+) -> dict[str, Any]:
+    """config.json, summary.json, summary.csv and the traces; returns the summary."""
     summary = build_summary(scenarios, results, claims, config)
     comparison = learned_comparison(scenarios, results)
     if comparison:
@@ -482,12 +509,6 @@ def write_run_folder(
             np.savez_compressed(buf, **r.traces)
             safe = "".join(ch if ch.isalnum() or ch in "-_=." else "_" for ch in r.label)
             atomic_write(out_dir / "traces" / f"{r.scenario}__{safe}.npz", buf.getvalue())
-    figs = make_figures(results)
-    figs.update(learning_curve_figures(scenarios))
-    for name, png in figs.items():
-        atomic_write(out_dir / "figures" / name, png)
-    markdown = report_markdown(scenarios, results, claims, list(figs), header, comparison)
-    atomic_write(out_dir / "report.md", markdown)
     return summary
 
 
