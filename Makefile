@@ -17,9 +17,11 @@ $(STAMP_CORE): $(BIN)/python pyproject.toml constraints.txt
 	$(PIP) -e ".[rl]"
 	touch $@
 
-$(STAMP_TEST): $(STAMP_CORE)
+# one pip run for everything the tests need (not the core's and then the test extra's: on a
+# fresh clone a second resolution and install pass is time spent twice); it installs the core too
+$(STAMP_TEST): $(BIN)/python pyproject.toml constraints.txt
 	$(PIP) -e ".[rl,test]"
-	touch $@
+	touch $(STAMP_CORE) $@
 
 test: $(STAMP_TEST)
 	$(BIN)/ruff check .
