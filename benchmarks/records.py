@@ -1,5 +1,5 @@
 """One JSON record per measurement in ``benchmarks/results/``: the command, the machine, the
-versions and the figures, so that the README's speed table can be made from the latest records
+versions and the figures, so that the README's speed table can be made from the newest records
 and a past figure is found in git and these files, not in prose."""
 
 from __future__ import annotations
@@ -66,7 +66,14 @@ def write_record(benchmark: str, figures: dict[str, object]) -> Path:
     return path
 
 
-def latest(benchmark: str) -> dict | None:
-    """The newest record of ``benchmark``, or None."""
+def newest_figures(benchmark: str) -> dict | None:
+    """Each figure of ``benchmark`` from the newest record that has it (a run of part of a
+    benchmark, e.g. ``bench_fresh_clone.py --only test``, renews only its own figures), or
+    None without records."""
     paths = sorted(RESULTS.glob(f"{benchmark}-*.json"))
-    return json.loads(paths[-1].read_text()) if paths else None
+    if not paths:
+        return None
+    figures: dict = {}
+    for path in paths:  # oldest first: a newer record's figure replaces an older one's
+        figures.update(json.loads(path.read_text())["figures"])
+    return figures

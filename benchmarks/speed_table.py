@@ -1,4 +1,4 @@
-"""The README's speed table, made from the newest record of each benchmark (records.py).
+"""The README's speed table, made from the newest record of each benchmark's figures (records.py).
 
     python benchmarks/speed_table.py           # print the table
     python benchmarks/speed_table.py --write   # replace the table between README's markers
@@ -15,7 +15,7 @@ import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from records import latest
+from records import newest_figures
 
 README = Path(__file__).parent.parent / "README.md"
 BEGIN = "<!-- speed table: made by benchmarks/speed_table.py from benchmarks/results -->"
@@ -146,10 +146,10 @@ def table() -> str:
     """The speed table in Markdown, one row per figure of the newest records."""
     lines = [HEADER]
     for benchmark, (command, rows) in SOURCES.items():
-        record = latest(benchmark)
-        if record is None:
+        figures = newest_figures(benchmark)
+        if figures is None:
             continue
-        for measure, measured, reference, target in rows(record["figures"]):
+        for measure, measured, reference, target in rows(figures):
             lines.append(f"| {measure} | {measured} | {reference} | {target} | `{command}` |")
     return "\n".join(lines)
 

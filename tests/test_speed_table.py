@@ -47,3 +47,20 @@ def test_a_policys_ratios_share_a_row_that_is_met_only_when_every_one_is() -> No
     (row,) = speed_table._policy_rows(figures)
     assert row == ("mm_instant / cac, cost per step", "1.50× (n = 1), 2.25× (n = 1024)",
                    "cac in the same run", "≤ 2×: **missed**")  # fmt: skip
+
+
+def test_a_partial_run_renews_only_its_own_figures(tmp_path: Path, monkeypatch) -> None:
+    """A fresh-clone record of both commands, then one of `make test` alone: the table shows
+    the newer `make test` time and keeps the older `make evaluate` one."""
+    monkeypatch.setattr(records, "RESULTS", tmp_path)
+    row = {"load_before": 1.0, "load_after": 1.0}
+    both = {"make test": {**row, "wall_s": 400.0, "target_s": 360.0},
+            "make evaluate": {**row, "wall_s": 150.0, "target_s": 240.0}}  # fmt: skip
+    only_test = {"make test": {**row, "wall_s": 350.0, "target_s": 360.0}}
+    for stamp, figures in (("20000101T000000Z", both), ("20000102T000000Z", only_test)):
+        (tmp_path / f"fresh_clone-{stamp}.json").write_text(json.dumps({"figures": figures}))
+    rows = speed_table.table().splitlines()[2:]
+    assert len(rows) == 2
+    assert "| `make test`, fresh clone, install included | 350 s |" in rows[0]
+    assert "≤ 360 s: met" in rows[0]
+    assert "| `make evaluate`, fresh clone, install included | 150 s |" in rows[1]
