@@ -23,7 +23,7 @@ from phantom_mmac.envs.core import (
     ReferenceTables,
 )
 from phantom_mmac.envs.dynamics import PhantomParameters, point_mass_theta
-from phantom_mmac.envs.episode import EpisodeFactory, PlantRandomization, _child
+from phantom_mmac.envs.episode import EpisodeFactory, EpisodeSeeds, PlantRandomization, _child
 from phantom_mmac.envs.plant import I_COLS, I_STEPS, P_COLS, P_T, PlantConfig
 from phantom_mmac.envs.reference import (
     FilteredSquareWave,
@@ -100,6 +100,68 @@ def test_build_many_equals_build_per_seed() -> None:
         one = factory.build(None, seed)
         for name in ("theta", "schedule_t", "schedule_theta", "viscous", "coulomb", "q0"):
             np.testing.assert_array_equal(getattr(spec, name), getattr(one, name))
+
+
+def test_episode_seeds_are_the_seeds_spawn_gives_episode_after_episode() -> None:
+    """Env 0 plays four episodes from one root, env 1 two, then env 0 starts over from a new
+    root: each episode's three streams are those of the k-th ``root.spawn(1)`` (numpy's)."""
+    seeds = EpisodeSeeds(2)
+    seeds.reseed(0, np.random.SeedSequence(70300))
+    seeds.reseed(1, np.random.SeedSequence([70301, 5]))
+    got = [seeds.next([0]) for _ in range(3)] + [seeds.next(np.array([0, 1])), seeds.next([1])]
+    roots = np.random.SeedSequence(70300), np.random.SeedSequence([70301, 5])
+    spawned = [[roots[e].spawn(1)[0] for _ in range(4 if e == 0 else 2)] for e in (0, 1)]
+    expected = [[spawned[0][0]], [spawned[0][1]], [spawned[0][2]],
+                [spawned[0][3], spawned[1][0]], [spawned[1][1]]]  # fmt: skip
+    for ours, theirs in zip(got, expected, strict=True):
+        for seed, sequence in zip(ours, theirs, strict=True):
+            for i, child in enumerate(sequence.spawn(3)):
+                assert (_child(seed, i).generate_state(4) == child.generate_state(4)).all()
+    seeds.reseed(0, np.random.SeedSequence(70302))
+    (again,) = seeds.next([0])
+    first = np.random.SeedSequence(70302).spawn(1)[0].spawn(3)[0]
+    assert (_child(again, 0).generate_state(4) == first.generate_state(4)).all()
+    with pytest.raises(RuntimeError, match="env 0 has no seed sequence"):
+        EpisodeSeeds(1).next([0])
+
+
+def test_episodes_that_draw_nothing_share_one_spec_and_its_checks() -> None:
+    """Without randomization or noise every seed gives the same episode: one spec serves the
+    batch (and its θ is still checked); with encoder noise each episode has its own stream."""
+    seeds = EpisodeSeeds(5)
+    for i in range(5):
+        seeds.reseed(i, np.random.SeedSequence(70310 + i))
+    factory = EpisodeFactory(PlantConfig(), PhantomParameters())
+    batch = factory.build_many(None, seeds.next(range(5)))
+    assert all(spec is batch[0] for spec in batch)
+    one = factory.build(None, np.random.SeedSequence(1))
+    for name in ("theta", "q0", "dq0", "viscous", "coulomb", "schedule_t", "disturbance"):
+        np.testing.assert_array_equal(getattr(batch[0], name), getattr(one, name))
+    indefinite = PhantomParameters().theta()
+    indefinite[0] = -1.0  # θ1 < 0: M(q) is not positive definite
+    with pytest.raises(ValueError, match="positive definite"):
+        factory.build_many({"theta": indefinite}, seeds.next(range(5)))
+    noisy = factory.build_many({"encoder_noise": 0.5}, seeds.next(range(5)))
+    draws = [spec.noise_rng.standard_normal() for spec in noisy]
+    assert len(set(draws)) == 5
+
+
+def test_many_envs_set_to_one_reference_count_as_its_users() -> None:
+    """set_many of every env, then of some: the rows are each env's reference's, and a table
+    stays cached while any env uses it, through the evictions of many later references."""
+    horizon, dt = 40, 0.005
+    tables = ReferenceTables(6, dt, horizon)
+    a, b = REFERENCES[0], REFERENCES[1]
+    tables.set_many(np.arange(6), a)
+    tables.set_many(np.array([0, 1, 2]), b)
+    for j in range(3 * ReferenceTables.MAX_CACHED):  # env 0 cycles through new references
+        tables.set(0, Sinusoid(amplitude=[0.1 + 0.01 * j, 0.2, 0.1], frequency_hz=[1, 0.5, 0.2]))
+    steps = np.full(6, 17)
+    want = _tables_of([a, b], horizon, dt)[:, 17]
+    rows = tables.lookup(steps)
+    np.testing.assert_array_equal(rows[1:3], want[[1, 1]])
+    np.testing.assert_array_equal(rows[3:], want[[0, 0, 0]])
+    assert len(tables.stack) <= 2 * ReferenceTables.MAX_CACHED
 
 
 def _tables_of(references, horizon: int, dt: float) -> np.ndarray:

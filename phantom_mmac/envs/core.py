@@ -17,14 +17,14 @@ episode, whatever the controller does meanwhile.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numba as nb
 import numpy as np
 
 from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, variant
-from phantom_mmac.envs.episode import EpisodeFactory, EpisodeSpec, reference_option
+from phantom_mmac.envs.episode import EpisodeFactory, EpisodeSeed, EpisodeSpec, reference_option
 from phantom_mmac.envs.observation import OBS_DIM
 from phantom_mmac.envs.plant import (
     I_STEPS,
@@ -161,6 +161,11 @@ class ReferenceTables:
         self._users: list[int] = []
 
     def set(self, i: int, reference: Reference) -> None:
+        """Env ``i`` follows ``reference`` from its next step on."""
+        self.set_many(np.array([i], dtype=np.int64), reference)
+
+    def set_many(self, envs: np.ndarray, reference: Reference) -> None:
+        """Envs ``envs (k,)`` follow ``reference`` (one table for them all)."""
         k = next((j for j, r in enumerate(self._references) if r is reference), -1)
         if k < 0:
             self._evict_unused()
@@ -173,11 +178,12 @@ class ReferenceTables:
             self.stack[k] = np.concatenate(reference(t), axis=-1)
             self._references.append(reference)
             self._users.append(0)
-        old = int(self.slot[i])
-        if old >= 0:
-            self._users[old] -= 1
-        self._users[k] += 1
-        self.slot[i] = k
+        old, leaving = np.unique(self.slot[envs], return_counts=True)
+        for j, count in zip(old.tolist(), leaving.tolist(), strict=True):
+            if j >= 0:
+                self._users[j] -= count
+        self._users[k] += len(envs)
+        self.slot[envs] = k
 
     def _evict_unused(self) -> None:
         # Unused tables stay cached (the next reset usually reuses the same reference) until
@@ -249,42 +255,53 @@ class TrackingCore:
     def reset_envs(
         self,
         index: np.ndarray,
-        seeds: list[np.random.SeedSequence],
+        seeds: Sequence[EpisodeSeed],
         options: Mapping[str, Any] | None,
     ) -> None:
-        """Start new episodes in envs ``index`` with one seed sequence each."""
+        """Start new episodes in envs ``index`` with one seed each."""
         if options and "reference" in options:
             # one object for all these envs, so they share one reference table
             options = {**options, "reference": reference_option(options["reference"])}
         specs: list[EpisodeSpec] = self.factory.build_many(options, seeds)
-        k_max = max(len(s.schedule_t) for s in specs)
-        sched_t = np.full((len(specs), k_max), np.inf)
-        sched_theta = np.zeros((len(specs), k_max, 8))
-        sched_visc = np.zeros((len(specs), k_max, 3))
-        sched_coul = np.zeros((len(specs), k_max, 3))
-        for j, s in enumerate(specs):
+        # one spec shared by every env (episodes that draw nothing): its rows made once
+        shared = all(s is specs[0] for s in specs)
+        distinct = specs[:1] if shared else specs
+        k_max = max(len(s.schedule_t) for s in distinct)
+        sched_t = np.full((len(distinct), k_max), np.inf)
+        sched_theta = np.zeros((len(distinct), k_max, 8))
+        sched_visc = np.zeros((len(distinct), k_max, 3))
+        sched_coul = np.zeros((len(distinct), k_max, 3))
+        for j, s in enumerate(distinct):
             sched_t[j, : len(s.schedule_t)] = s.schedule_t
             sched_theta[j, : len(s.schedule_t)] = s.schedule_theta
             sched_visc[j, : len(s.schedule_t)] = s.schedule_viscous
             sched_coul[j, : len(s.schedule_t)] = s.schedule_coulomb
+
+        def rows(values: Any) -> np.ndarray:
+            a = np.asarray(values)
+            return np.repeat(a, len(specs), axis=0) if shared else a
+
         self.plant.load(
             index,
-            theta=np.array([s.theta for s in specs]),
-            q0=np.array([s.q0 for s in specs]),
-            dq0=np.array([s.dq0 for s in specs]),
-            viscous=np.array([s.viscous for s in specs]),
-            coulomb=np.array([s.coulomb for s in specs]),
-            disturbance=np.array([s.disturbance for s in specs]),
-            delay=np.array([s.delay for s in specs]),
-            noise_counts=np.array([s.encoder_noise for s in specs]),
+            theta=rows([s.theta for s in distinct]),
+            q0=rows([s.q0 for s in distinct]),
+            dq0=rows([s.dq0 for s in distinct]),
+            viscous=rows([s.viscous for s in distinct]),
+            coulomb=rows([s.coulomb for s in distinct]),
+            disturbance=rows([s.disturbance for s in distinct]),
+            delay=rows([s.delay for s in distinct]),
+            noise_counts=rows([s.encoder_noise for s in distinct]),
             noise_rngs=[s.noise_rng for s in specs],
-            schedule_t=sched_t,
-            schedule_theta=sched_theta,
-            schedule_viscous=sched_visc,
-            schedule_coulomb=sched_coul,
+            schedule_t=rows(sched_t),
+            schedule_theta=rows(sched_theta),
+            schedule_viscous=rows(sched_visc),
+            schedule_coulomb=rows(sched_coul),
         )
-        for i, s in zip(index, specs, strict=True):
-            self.references.set(int(i), s.reference)
+        if shared:
+            self.references.set_many(np.asarray(index, dtype=np.int64), specs[0].reference)
+        else:
+            for i, s in zip(index, specs, strict=True):
+                self.references.set(int(i), s.reference)
 
     def validate_action(self, action: Any) -> np.ndarray:
         """Return the action as ``(n, 3)`` float64 or raise ``ValueError`` (shape, finiteness)."""

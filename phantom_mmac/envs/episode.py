@@ -10,8 +10,8 @@ draws.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -172,7 +172,53 @@ for _empty in (_NO_THETAS, _NO_COEFS):
     _empty.setflags(write=False)
 
 
-def _child(seed: np.random.SeedSequence, i: int) -> np.random.SeedSequence:
+class EpisodeSeed(NamedTuple):
+    """An episode's seed as the numbers that define a ``SeedSequence`` (numpy's entropy, spawn
+    key and pool size), made into one only when the episode draws: most episodes draw nothing
+    (no randomization, no noise), and a ``SeedSequence`` costs more to make than the rest of
+    a reset. The k-th episode of an env whose root sequence is ``root`` has
+    :meth:`of_episode` ``(root, k)``: the sequence ``root.spawn`` makes k-th."""
+
+    entropy: Any
+    spawn_key: tuple[int, ...]
+    pool_size: int
+
+    @classmethod
+    def of_episode(cls, root: np.random.SeedSequence, k: int) -> EpisodeSeed:
+        return cls(root.entropy, (*root.spawn_key, k), root.pool_size)
+
+
+class EpisodeSeeds:
+    """Each env's root seed sequence and the number of episodes it has started since: the k-th
+    gets :meth:`EpisodeSeed.of_episode` ``(root, k)``, the seed ``root.spawn(1)`` would give at
+    its k-th call, so that episode k of env i is the same in a single env and in every lane
+    of a vector env."""
+
+    def __init__(self, n: int) -> None:
+        self._roots: list[np.random.SeedSequence | None] = [None] * n
+        self._started = np.zeros(n, dtype=np.int64)
+
+    def has_root(self, i: int) -> bool:
+        return self._roots[i] is not None
+
+    def reseed(self, i: int, root: np.random.SeedSequence) -> None:
+        """Env ``i`` starts over from ``root`` (its next episode is root's first)."""
+        self._roots[i] = root
+        self._started[i] = 0
+
+    def next(self, envs: Sequence[int] | np.ndarray) -> list[EpisodeSeed]:
+        """The seeds of the next episode of each of ``envs`` (each env's count advances)."""
+        seeds = []
+        for i in envs:
+            root = self._roots[i]
+            if root is None:
+                raise RuntimeError(f"env {i} has no seed sequence: reset it first")
+            seeds.append(EpisodeSeed.of_episode(root, int(self._started[i])))
+        self._started[np.asarray(envs, dtype=np.int64)] += 1
+        return seeds
+
+
+def _child(seed: np.random.SeedSequence | EpisodeSeed, i: int) -> np.random.SeedSequence:
     """Child ``i`` of ``seed``, the one ``seed.spawn`` makes i-th (numpy's own definition),
     without making the others."""
     return np.random.SeedSequence(
@@ -245,25 +291,39 @@ class EpisodeFactory:
         return base_theta + point_mass_theta(total, parameters.l1, parameters.l2, parameters.g)
 
     def build_many(
-        self, options: Mapping[str, Any] | None, seeds: list[np.random.SeedSequence]
+        self, options: Mapping[str, Any] | None, seeds: Sequence[EpisodeSeed]
     ) -> list[EpisodeSpec]:
         """:meth:`build` for each of ``seeds``, their plants' θ checked in one vectorized call
-        (the check costs as much for one θ as for hundreds)."""
-        specs = [self.build(options, s, check=False) for s in seeds]
-        fresh = [s.theta for s in specs if s.theta is not self._theta0]
+        (the check costs as much for one θ as for hundreds). Where the episodes draw nothing
+        from their seeds (:meth:`draws`), one spec serves them all: specs are only read."""
+        first = self.build(options, seeds[0], check=False)
+        if self.draws(first):
+            distinct = [first] + [self.build(options, s, check=False) for s in seeds[1:]]
+        else:
+            distinct = [first]
+        fresh = [s.theta for s in distinct if s.theta is not self._theta0]
         if fresh:
             validate_theta(np.array(fresh), name="plant theta")
-        scheduled = [s.schedule_theta for s in specs if len(s.schedule_theta)]
+        scheduled = [s.schedule_theta for s in distinct if len(s.schedule_theta)]
         if scheduled:
             validate_theta(
                 np.concatenate(scheduled), name="reset option 'payload_schedule' theta"
             )
-        return specs
+        return distinct if len(distinct) == len(seeds) else distinct * len(seeds)
+
+    def draws(self, spec: EpisodeSpec) -> bool:
+        """Whether an episode like ``spec`` draws from its seed: a randomized plant, a noisy
+        initial state or a noisy encoder (else every seed gives the same spec)."""
+        return (
+            self.randomization is not None
+            or self.initial_state_noise > 0
+            or spec.noise_rng is not None
+        )
 
     def build(
         self,
         options: Mapping[str, Any] | None,
-        seed: np.random.SeedSequence,
+        seed: EpisodeSeed | np.random.SeedSequence,
         *,
         check: bool = True,
     ) -> EpisodeSpec:

@@ -19,7 +19,7 @@ from gymnasium.envs.registration import EnvSpec
 
 from phantom_mmac.envs.core import ERROR_SCALE, TORQUE_WEIGHT, TrackingCore
 from phantom_mmac.envs.dynamics import NOMINAL_PARAMETERS, PhantomParameters
-from phantom_mmac.envs.episode import EpisodeFactory, PlantRandomization
+from phantom_mmac.envs.episode import EpisodeFactory, EpisodeSeeds, PlantRandomization
 from phantom_mmac.envs.observation import OBS_DIM
 from phantom_mmac.envs.plant import PlantConfig
 
@@ -370,7 +370,7 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
         self.observation_space, self.action_space = spaces_for(self._core)
         self.dt = self._core.plant.config.dt
         self.metadata = {**type(self).metadata, "render_fps": frame_rate(self.dt)}
-        self._seed_seq: np.random.SeedSequence | None = None
+        self._seeds = EpisodeSeeds(1)
         self._renderer = None
 
     def _episode_steps(self) -> int | None:
@@ -389,10 +389,10 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
         episode's plant, initial state and sensor noise; without one the env's own stream
         gives the next episode's."""
         super().reset(seed=seed)
-        if seed is not None or self._seed_seq is None:
-            self._seed_seq = episode_seed(seed, self.np_random)
+        if seed is not None or not self._seeds.has_root(0):
+            self._seeds.reseed(0, episode_seed(seed, self.np_random))
         index = np.zeros(1, dtype=np.int64)
-        self._core.reset_envs(index, self._seed_seq.spawn(1), options)
+        self._core.reset_envs(index, self._seeds.next(index), options)
         obs, ref = self._core.observe()
         info = {k: v[0] for k, v in self._core.reset_info(index, ref).items()}
         info["t"] = float(info["t"])
@@ -401,7 +401,7 @@ class PhantomTrackingEnv(EpisodeLengthSpec, gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply joint torques ``action (3,)`` [N·m] for one control period (``dt``):
         ``(observation (12,), reward, terminated, truncated, info)`` as described above."""
-        if self._seed_seq is None:
+        if not self._seeds.has_root(0):
             raise RuntimeError("PhantomTrackingEnv.step() before reset(): call reset() first")
         a = self._core.validate_action(action)
         obs, reward, terminated, truncated, info = self._core.step(a)

@@ -10,6 +10,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from phantom_mmac.envs.core import TrackingCore
+from phantom_mmac.envs.episode import EpisodeSeeds
 from phantom_mmac.envs.tracking import (
     ArmFrames,
     EpisodeLengthSpec,
@@ -134,7 +135,7 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
         self.single_observation_space, self.single_action_space = spaces_for(self._core)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._seqs: list[np.random.SeedSequence | None] = [None] * self.num_envs
+        self._seeds = EpisodeSeeds(self.num_envs)
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._options: dict[str, Any] | None = None
         self._started = False
@@ -175,8 +176,8 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
         # the first reset starts every env; a later one those of the mask (with their seeds)
         index = np.flatnonzero(mask) if self._started else np.arange(self.num_envs)
         for i in index:
-            if seeds[i] is not None or self._seqs[i] is None:
-                self._seqs[i] = episode_seed(seeds[i], self.np_random)
+            if seeds[i] is not None or not self._seeds.has_root(i):
+                self._seeds.reseed(i, episode_seed(seeds[i], self.np_random))
         self._options = options or None
         obs, info = self._reset_index(index)
         self._needs_reset[index] = False
@@ -212,7 +213,7 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
         return m
 
     def _reset_index(self, index: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        self._core.reset_envs(index, [self._seqs[i].spawn(1)[0] for i in index], self._options)
+        self._core.reset_envs(index, self._seeds.next(index), self._options)
         obs, ref = self._core.observe(index)
         return obs, self._core.reset_info(index, ref)
 
