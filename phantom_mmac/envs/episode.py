@@ -185,6 +185,7 @@ class EpisodeSeed(NamedTuple):
 
     @classmethod
     def of_episode(cls, root: np.random.SeedSequence, k: int) -> EpisodeSeed:
+        """The seed of episode ``k`` (from 0) of an env whose root sequence is ``root``."""
         return cls(root.entropy, (*root.spawn_key, k), root.pool_size)
 
 
@@ -199,6 +200,7 @@ class EpisodeSeeds:
         self._started = np.zeros(n, dtype=np.int64)
 
     def has_root(self, i: int) -> bool:
+        """Whether env ``i`` has a root sequence (it has been reset)."""
         return self._roots[i] is not None
 
     def reseed(self, i: int, root: np.random.SeedSequence) -> None:
