@@ -162,10 +162,25 @@ class ReferenceTables:
 
     def set(self, i: int, reference: Reference) -> None:
         """Env ``i`` follows ``reference`` from its next step on."""
-        self.set_many(np.array([i], dtype=np.int64), reference)
+        k = self._table_of(reference)
+        old = int(self.slot[i])
+        if old >= 0:
+            self._users[old] -= 1
+        self._users[k] += 1
+        self.slot[i] = k
 
     def set_many(self, envs: np.ndarray, reference: Reference) -> None:
         """Envs ``envs (k,)`` follow ``reference`` (one table for them all)."""
+        k = self._table_of(reference)
+        old = self.slot[envs]
+        leaving = np.bincount(old[old >= 0], minlength=len(self._users))
+        for j in np.flatnonzero(leaving):
+            self._users[j] -= int(leaving[j])
+        self._users[k] += len(envs)
+        self.slot[envs] = k
+
+    def _table_of(self, reference: Reference) -> int:
+        """The index of ``reference``'s table in the stack, tabulated there if it is new."""
         k = next((j for j, r in enumerate(self._references) if r is reference), -1)
         if k < 0:
             self._evict_unused()
@@ -178,12 +193,7 @@ class ReferenceTables:
             self.stack[k] = np.concatenate(reference(t), axis=-1)
             self._references.append(reference)
             self._users.append(0)
-        old, leaving = np.unique(self.slot[envs], return_counts=True)
-        for j, count in zip(old.tolist(), leaving.tolist(), strict=True):
-            if j >= 0:
-                self._users[j] -= count
-        self._users[k] += len(envs)
-        self.slot[envs] = k
+        return k
 
     def _evict_unused(self) -> None:
         # Unused tables stay cached (the next reset usually reuses the same reference) until
@@ -279,7 +289,7 @@ class TrackingCore:
 
         def rows(values: Any) -> np.ndarray:
             a = np.asarray(values)
-            return np.repeat(a, len(specs), axis=0) if shared else a
+            return np.repeat(a, len(specs), axis=0) if len(distinct) < len(specs) else a
 
         self.plant.load(
             index,
@@ -297,7 +307,7 @@ class TrackingCore:
             schedule_viscous=rows(sched_visc),
             schedule_coulomb=rows(sched_coul),
         )
-        if shared:
+        if shared and len(specs) > 1:
             self.references.set_many(np.asarray(index, dtype=np.int64), specs[0].reference)
         else:
             for i, s in zip(index, specs, strict=True):

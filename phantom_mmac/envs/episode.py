@@ -197,7 +197,7 @@ class EpisodeSeeds:
 
     def __init__(self, n: int) -> None:
         self._roots: list[np.random.SeedSequence | None] = [None] * n
-        self._started = np.zeros(n, dtype=np.int64)
+        self._started = [0] * n  # a list: a single env's reset counts one, cheaper than numpy
 
     def has_root(self, i: int) -> bool:
         """Whether env ``i`` has a root sequence (it has been reset)."""
@@ -215,8 +215,8 @@ class EpisodeSeeds:
             root = self._roots[i]
             if root is None:
                 raise RuntimeError(f"env {i} has no seed sequence: reset it first")
-            seeds.append(EpisodeSeed.of_episode(root, int(self._started[i])))
-        self._started[np.asarray(envs, dtype=np.int64)] += 1
+            seeds.append(EpisodeSeed.of_episode(root, self._started[i]))
+            self._started[i] += 1
         return seeds
 
 
