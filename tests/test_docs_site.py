@@ -229,3 +229,13 @@ def test_pages_name_existing_repository_files() -> None:
             if not list(ROOT.glob(path)):
                 missing.append(f"{page.relative_to(ROOT)}: {path}")
     assert not missing, "docs name files that do not exist:\n" + "\n".join(sorted(missing))
+
+
+def test_the_readme_is_a_front_door_of_at_most_200_lines_without_dates() -> None:
+    """The README holds the current state only (history lives in benchmarks/results and git):
+    no dates, and short enough to read, the generated speed table included."""
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 200
+    assert not re.findall(r"\b20\d\d-\d\d-\d\d\b", text)
