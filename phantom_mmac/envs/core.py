@@ -358,10 +358,9 @@ class TrackingCore:
         obs, states, error = np.empty((n, OBS_DIM)), np.empty((2, n, 3)), np.empty((n, 3))
         scalars, flags = np.empty((S_ROWS, n)), np.empty((2, n), dtype=bool)
         noise = plant.encoder_noise(plant.rows)
-        # the plant's buffers, not its t and steps views: a view's numba layout is contiguous
-        # for one env and strided for more, one more compilation of the kernel
+        params, ints = plant.clock_buffers  # t and steps as the plant keeps them
         args = (
-            plant.q, plant.dq, plant._params, plant._ints, code, tau, self.references.slot,
+            plant.q, plant.dq, params, ints, code, tau, self.references.slot,
             self.references.stack, plant.noise_counts, noise, self._step_constants, obs, states,
             error, scalars, flags,
         )  # fmt: skip

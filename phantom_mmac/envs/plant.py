@@ -272,6 +272,14 @@ class PlantBatch:
         ).astype(np.float64)  # fmt: skip
         self._n_substeps = int(config.n_substeps)
 
+    @property
+    def clock_buffers(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(params (n, P_COLS), ints (n, I_COLS))``: the compiled step's buffers, for a
+        kernel that reads each env's time (column ``P_T``) [s] and step count (``I_STEPS``)
+        there: ``t`` and ``steps`` are views of them whose numba layout is contiguous for one
+        env and strided for more (one more compilation), the buffers are C arrays always."""
+        return self._params, self._ints
+
     def _bind_views(self) -> None:
         """The named per-env arrays as views into the step's buffers (see ``P_COLS``)."""
         self.theta = self._params[:, P_THETA:P_VISCOUS]  # (n, 8)
