@@ -42,7 +42,10 @@ bench: $(STAMP_BENCH)
 	$(BIN)/python benchmarks/bench_sweep.py
 	$(BIN)/python benchmarks/bench_policies.py
 	$(BIN)/python benchmarks/bench_evaluate.py
+	$(BIN)/python benchmarks/bench_evaluate.py --command
+	$(BIN)/python benchmarks/bench_cold_start.py --evaluate
 	$(BIN)/python benchmarks/bench_train.py
+	$(BIN)/python benchmarks/bench_fresh_clone.py
 
 STAMP_DOCS := $(VENV)/.docs-installed
 
