@@ -9,7 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from phantom_mmac.envs import dynamics as dyn
-from phantom_mmac.envs import integrator
+from phantom_mmac.envs import integrator, portable_math
 from phantom_mmac.envs.dynamics import (
     NOMINAL_THETA,
     PhantomParameters,
@@ -307,6 +307,46 @@ def test_forward_dynamics_inverts_the_model(coulomb_velocity: float) -> None:
     np.testing.assert_allclose(
         dyn.friction_torque(dq, visc, coul, coulomb_velocity), friction, rtol=1e-15
     )
+
+
+def test_coulomb_shortcuts_give_the_polynomials_bits() -> None:
+    """A joint fast in every lane of a block (|q̇| ≥ 19.1 v_eps, the boundary included) or at
+    rest in every lane (±0) takes its Coulomb factor ±1 / ±0 without tanh's polynomial. Each such
+    env alone (its block all copies of it: the shortcut) and beside seven slow envs in one block
+    (the polynomial for every joint) must give the same accelerations to the bit, and those
+    must agree with NumPy's tanh in the model (tests above)."""
+    v_eps = 0.05
+    edge = portable_math.TANH_SATURATION * v_eps
+    fast = np.array([
+        [0.0, 2.0, -3.0],  # a falling arm: the base at rest, the others fast
+        [-0.0, edge, -edge],  # at the saturation boundary, a negative zero
+        [40.0, -1e3, 7.0],
+        [0.0, 0.0, 0.0],
+    ])  # fmt: skip
+    rng = _rng(11)
+    q = _random_q(rng, (len(fast),))
+    tau = rng.uniform(-0.3, 0.3, size=(len(fast), 3))
+    th = _random_theta(rng, (len(fast),))
+    visc, coul = np.array([5e-4, 1e-3, 2e-3]), np.array([0.01, 0.02, 0.005])
+    slow = rng.uniform(-0.5, 0.5, size=(7, 3))  # |q̇| < 19.1 v_eps: polynomial lanes
+    for k in range(len(fast)):
+        alone = forward_dynamics(q[k], fast[k], tau[k], th[k], visc, coul, v_eps)
+        mixed = forward_dynamics(
+            np.vstack([q[k], _random_q(rng, (7,))]), np.vstack([fast[k], slow]),
+            np.vstack([tau[k], np.zeros((7, 3))]), np.vstack([th[k], _random_theta(rng, (7,))]),
+            visc, coul, v_eps,
+        )[0]  # fmt: skip
+        np.testing.assert_array_equal(alone, mixed)
+        friction = visc * fast[k] + coul * np.tanh(fast[k] / v_eps)
+        residual = (
+            ref_mass(q[k], th[k]) @ alone
+            + ref_coriolis(q[k], fast[k], th[k]) @ fast[k]
+            + ref_gravity(q[k], th[k])
+            + friction
+        )
+        # ref_coriolis' finite differences: ~1e-10 relative of C q̇, which grows as |q̇|²
+        scale = 1.0 + np.abs(fast[k]).max() ** 2
+        np.testing.assert_allclose(residual, tau[k], atol=1e-9 * scale)
 
 
 def test_forward_dynamics_rejects_bad_coulomb_velocity() -> None:

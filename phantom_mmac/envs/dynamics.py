@@ -41,6 +41,7 @@ from phantom_mmac.envs.lane_block import (
     Y1,
     Y2,
     A,
+    F,
     W,
     lane_of,
     load_lane,
@@ -167,13 +168,12 @@ def _kinetic_gradient_into(q, v, out, unit, zero, y_c):
 
 
 @nb.njit(inline="always", **LANE_JIT)
-def _accel_lane(block, b, x1, x2, v0, v1, v2, inv_v_eps):
-    """q̈ = M⁻¹(τ − C q̇ − G − friction) of lane b of ``block`` (θ, torque and friction read
-    from it) as three floats [rad/s²], at the angles ``x1, x2`` = q[1], q[2] [rad] (q̈ does not
-    depend on q[0]) and velocities ``v0 … v2`` [rad/s]; ``inv_v_eps`` [s/rad] is 1 / the width
-    of the smooth Coulomb term. M is block diagonal (1) ⊕ (2×2), solved in closed form.
-    Branch-free (sin, cos and tanh from :mod:`.portable_math`), so a loop over the lanes is
-    packed code."""
+def _accel_lane(block, b, x1, x2, v0, v1, v2):
+    """q̈ = M⁻¹(τ − C q̇ − G − friction) of lane b of ``block`` (θ, torque, friction and the
+    Coulomb factors F read from it) as three floats [rad/s²], at the angles ``x1, x2`` = q[1],
+    q[2] [rad] (q̈ does not depend on q[0]) and velocities ``v0 … v2`` [rad/s]. M is block
+    diagonal (1) ⊕ (2×2), solved in closed form. Branch-free (sin and cos from
+    :mod:`.portable_math`), so a loop over the lanes is packed code."""
     th0, th1, th2, th3 = block[TH * LANES + b], block[(TH + 1) * LANES + b], \
         block[(TH + 2) * LANES + b], block[(TH + 3) * LANES + b]  # fmt: skip
     th4, th5, th6, th7 = block[(TH + 4) * LANES + b], block[(TH + 5) * LANES + b], \
@@ -194,13 +194,44 @@ def _accel_lane(block, b, x1, x2, v0, v1, v2, inv_v_eps):
     h1 = v0 * v0 * a + c23 * v2 * v2
     h2 = -v0 * v0 * b_ - c23 * v1 * v1
     r0 = block[T0 * LANES + b] - h0 - block[VISC * LANES + b] * v0 \
-        - block[COUL * LANES + b] * portable_math.tanh(v0 * inv_v_eps)  # fmt: skip
+        - block[COUL * LANES + b] * block[F * LANES + b]  # fmt: skip
     r1 = block[T1 * LANES + b] - h1 - th6 * c2 - block[(VISC + 1) * LANES + b] * v1 \
-        - block[(COUL + 1) * LANES + b] * portable_math.tanh(v1 * inv_v_eps)  # fmt: skip
+        - block[(COUL + 1) * LANES + b] * block[(F + 1) * LANES + b]  # fmt: skip
     r2 = block[T2 * LANES + b] - h2 - th7 * s3 - block[(VISC + 2) * LANES + b] * v2 \
-        - block[(COUL + 2) * LANES + b] * portable_math.tanh(v2 * inv_v_eps)  # fmt: skip
+        - block[(COUL + 2) * LANES + b] * block[(F + 2) * LANES + b]  # fmt: skip
     inv_det = 1.0 / (th3 * th4 - m23 * m23)
     return r0 / m11, (th4 * r1 - m23 * r2) * inv_det, (th3 * r2 - m23 * r1) * inv_det
+
+
+@nb.njit(inline="always", **LANE_JIT)
+def _coulomb_factors(block, inv_v_eps):
+    """The Coulomb factors tanh(q̇ / v_eps) of every joint and lane: the velocities W
+    [rad/s] in, the factors F out. A joint whose every lane is beyond
+    :data:`~.portable_math.TANH_SATURATION` · v_eps (fast: a falling arm) or at zero (at rest)
+    takes ±1 or ±0 without the polynomial: tanh rounds to exactly those there, so the bits are
+    the same, at up to half an RK4 stage's cost saved."""
+    first, last = 3, 0  # the joints from first to last - 1 need the polynomial
+    for j in range(3):
+        saturated, at_rest = True, True
+        for b in range(LANES):  # left at the first lane that needs the polynomial
+            v = block[(W + j) * LANES + b]
+            saturated = saturated and abs(v * inv_v_eps) >= portable_math.TANH_SATURATION
+            at_rest = at_rest and v == 0.0
+            if not (saturated or at_rest):
+                break
+        if saturated or at_rest:
+            for b in range(LANES):
+                v = block[(W + j) * LANES + b]
+                block[(F + j) * LANES + b] = math.copysign(1.0 if saturated else 0.0, v)
+        else:
+            first, last = min(first, j), j + 1
+    # one loop over those joints' lanes, bounds known only at run time and unsigned indices (no
+    # negative-index wrap-around): LLVM vectorizes it (a loop of at most LANES iterations, or
+    # of a constant count, it would unroll into scalar code instead)
+    velocity_at, factor_at = np.uint64(W * LANES), np.uint64(F * LANES)
+    for i in range(first * LANES, last * LANES):
+        k = np.uint64(i)
+        block[factor_at + k] = portable_math.tanh(block[velocity_at + k] * inv_v_eps)
 
 
 # Compiled once and called (four times per RK4 sub-step): inlined into each stage, the four
@@ -211,11 +242,12 @@ def accel_lanes(block, v_eps):
     ``Y1, Y2`` and velocities ``W`` into the fields ``A`` [rad/s²]; ``v_eps`` [rad/s] is the
     width of the smooth Coulomb term. The one formula of the forward dynamics: the plant's RK4
     evaluates its stages with it and :func:`forward_dynamics` calls it too."""
-    inv_v_eps = 1.0 / v_eps  # multiplications in the lane loop, not divisions
+    inv_v_eps = 1.0 / v_eps  # multiplications in the lane loops, not divisions
+    _coulomb_factors(block, inv_v_eps)
     for b in range(LANES):
         a0, a1, a2 = _accel_lane(
             block, b, block[Y1 * LANES + b], block[Y2 * LANES + b], block[W * LANES + b],
-            block[(W + 1) * LANES + b], block[(W + 2) * LANES + b], inv_v_eps,
+            block[(W + 1) * LANES + b], block[(W + 2) * LANES + b],
         )  # fmt: skip
         block[A * LANES + b], block[(A + 1) * LANES + b], block[(A + 2) * LANES + b] = \
             a0, a1, a2  # fmt: skip

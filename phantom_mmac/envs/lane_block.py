@@ -22,14 +22,16 @@ TH = 9
 VISC = TH + 8
 COUL = VISC + 3
 # where an acceleration is evaluated (an RK4 stage): angles q2, q3 [rad], velocities [rad/s];
-# the accelerations there [rad/s²]; the RK4's sums of stage accelerations and velocities
+# the accelerations there [rad/s²]; the RK4's sums of stage accelerations and velocities; the
+# stage's Coulomb factors tanh(q̇ / v_eps)
 Y1 = COUL + 3
 Y2 = Y1 + 1
 W = Y2 + 1
 A = W + 3
 S = A + 3
 P = S + 3
-N_FIELDS = P + 3
+F = P + 3
+N_FIELDS = F + 3
 BLOCK_SIZE = N_FIELDS * LANES  # float64 entries of one block
 # no zero-division branch in a lane loop (a branch per lane would keep it scalar)
 LANE_JIT = {**JIT, "error_model": "numpy"}
