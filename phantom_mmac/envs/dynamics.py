@@ -203,7 +203,8 @@ def _accel_lane(block, b, x1, x2, v0, v1, v2):
     return r0 / m11, (th4 * r1 - m23 * r2) * inv_det, (th3 * r2 - m23 * r1) * inv_det
 
 
-@nb.njit(inline="always", **LANE_JIT)
+# Called, not inlined: numba inlining it added half a second to accel_lanes' cold compile.
+@nb.njit(**LANE_JIT)
 def _coulomb_factors(block, inv_v_eps):
     """The Coulomb factors tanh(q̇ / v_eps) of every joint and lane: the velocities W
     [rad/s] in, the factors F out. A joint whose every lane is beyond
