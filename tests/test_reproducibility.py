@@ -107,7 +107,9 @@ def test_every_lane_of_the_vector_env_equals_a_single_env(n):
 def test_a_cpu_without_fma_or_avx_computes_the_same_bits(tmp_path):
     """The fingerprint of tests/trajectory_hash.py (randomized plants under saturating torques,
     and CAC's closed loop) compiled for numba's generic x86-64 CPU — SSE2, no FMA, no AVX —
-    in a fresh process with an empty cache, equals this process's, compiled for this CPU."""
+    in a fresh process with an empty cache, equals this process's, compiled for this CPU. NumPy
+    there runs its baseline code too (its AVX2/FMA kernels switched off), as on such a CPU: the
+    controllers' NumPy arithmetic (einsum, sums) must not depend on its SIMD dispatch either."""
     if os.uname().machine not in ("x86_64", "AMD64"):
         pytest.skip("the generic CPU named here is x86-64's")
     env = {
@@ -115,8 +117,15 @@ def test_a_cpu_without_fma_or_avx_computes_the_same_bits(tmp_path):
         "NUMBA_CPU_NAME": "generic",
         "NUMBA_CPU_FEATURES": "-fma,-avx,-avx2,-avx512f",
         "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache"),
+        "NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4",  # NumPy 2.4's groups: AVX2+FMA, AVX-512
         "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]),
     }
+    dispatched = subprocess.run(
+        [sys.executable, "-c", "from numpy._core._multiarray_umath import __cpu_features__ as f,"
+         " __cpu_dispatch__ as d; print([x for x in d if f[x]])"],
+        env=env, capture_output=True, text=True, timeout=60, check=True,
+    )  # fmt: skip
+    assert dispatched.stdout.strip() == "[]"  # NumPy's SIMD kernels are off there
     result = subprocess.run(
         [sys.executable, str(TESTS / "trajectory_hash.py")], env=env, capture_output=True,
         text=True, timeout=540, check=True,
