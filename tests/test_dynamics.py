@@ -9,7 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from phantom_mmac.envs import dynamics as dyn
-from phantom_mmac.envs import integrator, portable_math
+from phantom_mmac.envs import integrator, lane_block, portable_math
 from phantom_mmac.envs.dynamics import (
     NOMINAL_THETA,
     PhantomParameters,
@@ -309,19 +309,53 @@ def test_forward_dynamics_inverts_the_model(coulomb_velocity: float) -> None:
     )
 
 
+@pytest.mark.parametrize(
+    "lanes",
+    [
+        [0.0] * 8,
+        [-0.0, 0.0] * 4,  # at rest, signed zeros
+        [19.1, -19.1, 40.0, -1e300, np.inf, -np.inf, 19.1, 25.0],  # saturated, boundary included
+        [19.0] * 8,  # tanh 19 = 1 − 2⁻⁵³: not saturated
+        [19.1] * 7 + [19.0],  # one lane short of saturated
+        [0.0] * 7 + [1e-300],  # one lane not at rest
+        [np.nan] + [19.1] * 7,  # NaN: the polynomial, NaN out
+    ],
+)
+def test_coulomb_factors_equal_tanh_lane_by_lane(lanes: list[float]) -> None:
+    """The factors F of one block equal portable_math.tanh of each lane's q̇ / v_eps to the
+    bit (sign of zero included), whichever path a joint takes; joints 0–2 get the pattern,
+    rolled by one lane per joint, with v_eps = 1 (1 / v_eps = 1, so the pattern is q̇ / v_eps)."""
+    block = np.zeros(lane_block.BLOCK_SIZE)
+    expected = np.empty((3, lane_block.LANES))
+    for j in range(3):
+        v = np.roll(np.asarray(lanes), j)
+        block[(lane_block.W + j) * lane_block.LANES : (lane_block.W + j + 1) * lane_block.LANES] = v
+        expected[j] = [portable_math.tanh(x) for x in v]
+    dyn._coulomb_factors(block, 1.0)
+    factors = block[lane_block.F * lane_block.LANES : (lane_block.F + 3) * lane_block.LANES]
+    np.testing.assert_array_equal(factors.reshape(3, -1), expected)
+    assert np.array_equal(np.signbit(factors.reshape(3, -1)), np.signbit(expected))
+
+
 def test_coulomb_shortcuts_give_the_polynomials_bits() -> None:
     """A joint fast in every lane of a block (|q̇| ≥ 19.1 v_eps, the boundary included) or at
-    rest in every lane (±0) takes its Coulomb factor ±1 / ±0 without tanh's polynomial. Each such
-    env alone (its block all copies of it: the shortcut) and beside seven slow envs in one block
+    rest in every lane (±0) takes its Coulomb factor ±1 / ±0 without tanh's polynomial, the
+    others the polynomial. Each env alone (its block all copies of it: the shortcut for such
+    joints, the polynomial for the rest, in any mix) and beside seven slow envs in one block
     (the polynomial for every joint) must give the same accelerations to the bit, and those
     must agree with NumPy's tanh in the model (tests above)."""
     v_eps = 0.05
     edge = portable_math.TANH_SATURATION * v_eps
+    below = 19.0 * v_eps  # tanh 19 = 1 − 2⁻⁵³, not 1: a shortcut taken here would show
     fast = np.array([
         [0.0, 2.0, -3.0],  # a falling arm: the base at rest, the others fast
         [-0.0, edge, -edge],  # at the saturation boundary, a negative zero
         [40.0, -1e3, 7.0],
         [0.0, 0.0, 0.0],
+        [0.0, 0.3, 2.0],  # the polynomial for the middle joint only
+        [0.3, 2.0, 0.3],  # for the outer joints, the fast one between them
+        [2.0, -2.0, 0.3],  # for the last joint only
+        [below, -below, 3.0],  # below the saturation: the polynomial
     ])  # fmt: skip
     rng = _rng(11)
     q = _random_q(rng, (len(fast),))
@@ -349,9 +383,14 @@ def test_coulomb_shortcuts_give_the_polynomials_bits() -> None:
         np.testing.assert_allclose(residual, tau[k], atol=1e-9 * scale)
 
 
-def test_forward_dynamics_rejects_bad_coulomb_velocity() -> None:
+@pytest.mark.parametrize("width", [0.0, -0.01, np.nan, np.inf, 1e-310])
+def test_forward_dynamics_and_rk4_reject_a_bad_coulomb_width(width: float) -> None:
+    """Not > 0, not finite, or so small that the stages' 1 / width is inf (0 · inf = NaN)."""
+    z = np.zeros(3)
+    with pytest.raises(ValueError, match="coulomb_velocity must be a finite number >= 1e-300"):
+        forward_dynamics(z, z, z, NOMINAL_THETA, 0, 0, width)
     with pytest.raises(ValueError, match="coulomb_velocity"):
-        forward_dynamics(np.zeros(3), np.zeros(3), np.zeros(3), NOMINAL_THETA, 0, 0, 0.0)
+        integrator.rk4_period(z, z, z, NOMINAL_THETA, 0.005, coulomb_velocity=width)
 
 
 # --------------------------------------------------------------------------------------

@@ -585,6 +585,8 @@ BAD_KWARGS = [
     ({"n_substeps": "5"}, "n_substeps"),
     ({"max_speed": None}, "max_speed"),
     ({"parameters": 1}, "parameters"),
+    ({"coulomb_velocity": float("nan")}, "coulomb_velocity"),
+    ({"coulomb_velocity": 1e-310}, "coulomb_velocity"),  # 1 / width overflows to inf
 ]
 
 

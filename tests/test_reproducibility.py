@@ -18,6 +18,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from numpy._core._multiarray_umath import __cpu_dispatch__  # NumPy's SIMD targets
 from plant_states import plant_at
 from trajectory_hash import fingerprint
 
@@ -117,7 +118,7 @@ def test_a_cpu_without_fma_or_avx_computes_the_same_bits(tmp_path):
         "NUMBA_CPU_NAME": "generic",
         "NUMBA_CPU_FEATURES": "-fma,-avx,-avx2,-avx512f",
         "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache"),
-        "NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4",  # NumPy 2.4's groups: AVX2+FMA, AVX-512
+        "NPY_DISABLE_CPU_FEATURES": " ".join(__cpu_dispatch__),  # every SIMD target it has
         "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]),
     }
     dispatched = subprocess.run(

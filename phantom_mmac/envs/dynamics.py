@@ -430,6 +430,16 @@ def kinetic_gradient_regressor(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return out.reshape(batch + (3, 8))
 
 
+COULOMB_WIDTH_RANGE = "a finite number >= 1e-300 rad/s (its inverse must be finite)"
+
+
+def coulomb_width_ok(coulomb_velocity: float) -> bool:
+    """Whether ``coulomb_velocity`` [rad/s] is a width the kernels take: the stages multiply by
+    its inverse, which must be finite and > 0 (an inf inverse would make 0 · inf = NaN)."""
+    v = float(coulomb_velocity)
+    return math.isfinite(v) and v >= 1e-300
+
+
 def friction_torque(
     dq: np.ndarray,
     viscous: np.ndarray | float = 0.0,
@@ -457,8 +467,8 @@ def forward_dynamics(
     """Joint acceleration q̈ [rad/s²], ``(..., 3)``, from M q̈ + C q̇ + G + friction = τ.
 
     ``tau (..., 3)`` [N·m]; ``viscous`` [N·m·s/rad], ``coulomb`` [N·m]: scalars or ``(..., 3)``."""
-    if coulomb_velocity <= 0:
-        raise ValueError(f"coulomb_velocity must be > 0 rad/s, got {coulomb_velocity}")
+    if not coulomb_width_ok(coulomb_velocity):
+        raise ValueError(f"coulomb_velocity must be {COULOMB_WIDTH_RANGE}, got {coulomb_velocity}")
     visc = np.broadcast_to(np.asarray(viscous, dtype=np.float64), np.shape(dq))
     coul = np.broadcast_to(np.asarray(coulomb, dtype=np.float64), np.shape(dq))
     batch, (qf, vf, tf, thf, vif, cof) = _flatten(

@@ -14,7 +14,12 @@ import numba as nb
 import numpy as np
 
 from phantom_mmac._numba import PARALLEL_MIN_BATCH, variant
-from phantom_mmac.envs.dynamics import _flatten, accel_lanes
+from phantom_mmac.envs.dynamics import (
+    COULOMB_WIDTH_RANGE,
+    _flatten,
+    accel_lanes,
+    coulomb_width_ok,
+)
 from phantom_mmac.envs.lane_block import (
     BLOCK_SIZE,
     LANE_JIT,
@@ -146,6 +151,8 @@ def rk4_period(
         raise ValueError(f"dt must be > 0 s, got {dt}")
     if int(n_substeps) < 1:
         raise ValueError(f"n_substeps must be >= 1, got {n_substeps}")
+    if not coulomb_width_ok(coulomb_velocity):
+        raise ValueError(f"coulomb_velocity must be {COULOMB_WIDTH_RANGE}, got {coulomb_velocity}")
     visc = np.broadcast_to(np.asarray(viscous, dtype=np.float64), np.shape(dq))
     coul = np.broadcast_to(np.asarray(coulomb, dtype=np.float64), np.shape(dq))
     batch, (qf, vf, tf, thf, vif, cof) = _flatten(

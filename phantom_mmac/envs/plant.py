@@ -17,6 +17,7 @@ import numba as nb
 import numpy as np
 
 from phantom_mmac._numba import JIT, PARALLEL_MIN_BATCH, start_threads, variant
+from phantom_mmac.envs.dynamics import COULOMB_WIDTH_RANGE, coulomb_width_ok
 from phantom_mmac.envs.integrator import rk4_lanes
 from phantom_mmac.envs.kinematics import (
     COUPLING_MAX_Q2_MINUS_Q3,
@@ -100,7 +101,7 @@ class PlantConfig:
                 v.shape == (3,) and bool(np.all(v >= 0) and np.all(np.isfinite(v))),
                 "3 finite numbers >= 0",
             )
-        check("coulomb_velocity", self.coulomb_velocity > 0, "> 0 rad/s")
+        check("coulomb_velocity", coulomb_width_ok(self.coulomb_velocity), COULOMB_WIDTH_RANGE)
         check("max_delay", int(self.max_delay) == self.max_delay >= 0, "an integer >= 0")
         check("max_speed", self.max_speed > 0, "> 0 rad/s")
         check("max_limit_excess", self.max_limit_excess > 0, "> 0 rad")
