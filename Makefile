@@ -18,14 +18,17 @@ $(STAMP_CORE): $(BIN)/python pyproject.toml constraints.txt
 	touch $@
 
 # one pip run for everything the tests need (not the core's and then the test extra's: on a
-# fresh clone a second resolution and install pass is time spent twice); it installs the core too
+# fresh clone a second resolution and install pass is time spent twice); it installs the core
+# too. Without bytecode: pip compiling every file of torch and the rest was 37 of its 87 s, and
+# the suite imports a fraction of them; Python writes those as it imports them (the test run
+# allows it even where PYTHONDONTWRITEBYTECODE is set, or every process would compile them).
 $(STAMP_TEST): $(BIN)/python pyproject.toml constraints.txt
-	$(PIP) -e ".[rl,test]"
+	$(PIP) --no-compile -e ".[rl,test]"
 	touch $(STAMP_CORE) $@
 
 test: $(STAMP_TEST)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -n 2
+	env -u PYTHONDONTWRITEBYTECODE $(BIN)/python -m pytest -n 2
 
 evaluate: $(STAMP_CORE)
 	$(BIN)/python -m phantom_mmac.evaluate
