@@ -207,10 +207,10 @@ def _accel_lane(block, b, x1, x2, v0, v1, v2):
 @nb.njit(**LANE_JIT)
 def _coulomb_factors(block, inv_v_eps):
     """The Coulomb factors tanh(q̇ / v_eps) of every joint and lane: the velocities W
-    [rad/s] in, the factors F out. A joint whose every lane is beyond
+    [rad/s] in, the factors F out. A joint whose every lane is at or beyond
     :data:`~.portable_math.TANH_SATURATION` · v_eps (fast: a falling arm) or at zero (at rest)
-    takes ±1 or ±0 without the polynomial: tanh rounds to exactly those there, so the bits are
-    the same, at up to half an RK4 stage's cost saved."""
+    takes ±1 or ±0 without the polynomial: tanh is exactly those there, so the bits are the
+    same, and up to half a stage's arithmetic (tanh's) is saved."""
     first, last = 3, 0  # the joints from first to last - 1 need the polynomial
     for j in range(3):
         saturated, at_rest = True, True
