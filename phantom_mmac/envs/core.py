@@ -142,6 +142,13 @@ _STEP_OUTPUTS = (
 )
 
 
+# The termination reason of each plant code ("" for OK), indexed by the code; object dtype,
+# as info["termination_reason"] has always had (a copy is made by the indexing).
+_REASON_OF_CODE = np.array(
+    [TERMINATION_REASONS.get(c, "") for c in range(max(TERMINATION_REASONS) + 1)], dtype=object
+)
+
+
 class ReferenceTables:
     """Per-env references, sampled once at the control instants k·dt of an episode.
 
@@ -380,9 +387,7 @@ class TrackingCore:
             "torque_cost": scalars[S_TORQUE],
             "terminal_cost": scalars[S_TERMINAL],
         }
-        if ended:
-            info["termination_reason"] = np.array(
-                [TERMINATION_REASONS.get(int(c), "") for c in code], dtype=object
-            )
+        if ended:  # one lookup for all envs (a Python loop took 1.6 ms for 4096)
+            info["termination_reason"] = _REASON_OF_CODE[code]
         reward, terminated, truncated = scalars[S_REWARD], flags[F_TERMINATED], flags[F_TRUNCATED]
         return obs, reward, terminated, truncated, info

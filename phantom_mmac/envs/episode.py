@@ -208,16 +208,37 @@ class EpisodeSeeds:
         self._roots[i] = root
         self._started[i] = 0
 
-    def next(self, envs: Sequence[int] | np.ndarray) -> list[EpisodeSeed]:
+    def next(self, envs: Sequence[int] | np.ndarray) -> EpisodeSeedBatch:
         """The seeds of the next episode of each of ``envs`` (each env's count advances)."""
-        seeds = []
+        envs = envs.tolist() if isinstance(envs, np.ndarray) else list(envs)
+        roots = [self._roots[i] for i in envs]
+        if None in roots:
+            i = envs[roots.index(None)]
+            raise RuntimeError(f"env {i} has no seed sequence: reset it first")
+        episodes = [self._started[i] for i in envs]
         for i in envs:
-            root = self._roots[i]
-            if root is None:
-                raise RuntimeError(f"env {i} has no seed sequence: reset it first")
-            seeds.append(EpisodeSeed.of_episode(root, self._started[i]))
             self._started[i] += 1
-        return seeds
+        return EpisodeSeedBatch(roots, episodes)
+
+
+class EpisodeSeedBatch(Sequence[EpisodeSeed]):
+    """The next episodes' seeds of several envs, each :class:`EpisodeSeed` made when it is read:
+    a batch whose episodes draw nothing reads only its first (``EpisodeFactory.build_many``),
+    and making 4096 of them was a third of a 4096-env reset."""
+
+    __slots__ = ("_roots", "_episodes")
+
+    def __init__(self, roots: list[np.random.SeedSequence], episodes: list[int]) -> None:
+        self._roots = roots  # each env's root sequence
+        self._episodes = episodes  # the episode each env starts, counted from 0
+
+    def __len__(self) -> int:
+        return len(self._roots)
+
+    def __getitem__(self, k: int | slice) -> Any:
+        if isinstance(k, slice):
+            return EpisodeSeedBatch(self._roots[k], self._episodes[k])
+        return EpisodeSeed.of_episode(self._roots[k], self._episodes[k])
 
 
 def _child(seed: np.random.SeedSequence | EpisodeSeed, i: int) -> np.random.SeedSequence:

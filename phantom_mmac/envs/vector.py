@@ -253,8 +253,8 @@ class PhantomTrackingVectorEnv(EpisodeLengthSpec, VectorEnv):
             if done.any():
                 idx = np.flatnonzero(done)
                 final_obs = np.full(self.num_envs, None, dtype=object)
-                for i in idx:
-                    final_obs[i] = obs[i].copy()
+                # each ended env's row, an array of its own (rows of one copy: no Python loop)
+                final_obs[idx] = list(obs[idx])
                 # Gymnasium's layout: the ended episodes' info as arrays over all envs, each key
                 # with its mask (what SyncVectorEnv builds env by env, here in one copy per key)
                 ended = np.zeros(self.num_envs, dtype=bool)
