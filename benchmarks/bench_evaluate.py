@@ -106,7 +106,8 @@ def evaluate_command(code: Path, workers: int | None, out: Path) -> tuple[float,
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    folder = Path(done.stdout.strip().split()[-1])  # --quiet prints "wrote FOLDER"
+    # --quiet prints "wrote FOLDER"; FOLDER may hold spaces (the checkouts' "this checkout")
+    folder = Path(done.stdout.strip().splitlines()[-1].removeprefix("wrote "))
     return wall, cpu, folder
 
 
