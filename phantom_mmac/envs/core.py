@@ -280,8 +280,8 @@ class TrackingCore:
             # one object for all these envs, so they share one reference table
             options = {**options, "reference": reference_option(options["reference"])}
         specs: list[EpisodeSpec] = self.factory.build_many(options, seeds)
-        # one spec shared by every env (episodes that draw nothing): its rows made once
-        shared = all(s is specs[0] for s in specs)
+        # episodes that draw nothing share one spec (build_many): its rows made once
+        shared = not self.factory.draws(specs[0])
         distinct = specs[:1] if shared else specs
         k_max = max(len(s.schedule_t) for s in distinct)
         sched_t = np.full((len(distinct), k_max), np.inf)

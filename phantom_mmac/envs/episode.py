@@ -318,7 +318,8 @@ class EpisodeFactory:
     ) -> list[EpisodeSpec]:
         """:meth:`build` for each of ``seeds``, their plants' θ checked in one vectorized call
         (the check costs as much for one θ as for hundreds). Where the episodes draw nothing
-        from their seeds (:meth:`draws`), one spec serves them all: specs are only read."""
+        from their seeds (:meth:`draws` of the first is False), one spec object serves them all:
+        specs are only read."""
         first = self.build(options, seeds[0], check=False)
         if self.draws(first):
             distinct = [first] + [self.build(options, s, check=False) for s in seeds[1:]]
